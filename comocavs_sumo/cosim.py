@@ -1,0 +1,222 @@
+"""The co-simulation core: SUMO drives the slow traffic, Python's bicycle model drives the CAVs.
+
+One :meth:`CoSimulation.step` integrates every CAV's bicycle model, places the CAVs in SUMO with
+``moveToXY``, advances SUMO by ``dt``, reads the slow vehicles back, projects every vehicle onto
+the track in one vectorised call, and counts collision onsets.
+Vehicle order in every array: CAVs ``0..n_cavs-1`` first, then the slow vehicles.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from comocavs_sumo.bicycle import BicycleState, KinematicBicycle
+from comocavs_sumo.collisions import CollisionEvents, CollisionTracker, box_corners, pairwise_contacts
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.lanes import NO_LANE, lane_from_offset
+from comocavs_sumo.net_builder import NetFiles
+from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.placement import free_places, place_vehicles
+from comocavs_sumo.sumo_sim import SumoSimulation
+from comocavs_sumo.track import RingTrack, load_track
+
+RESPAWN_CLEARANCE = 0.5
+"""A re-spawned CAV starts at least this far (m, centre to centre) from every other vehicle."""
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """All vehicle states after a step, one array entry per vehicle (CAVs first), lab units."""
+
+    step: int
+    time: float
+    """Seconds since reset."""
+    n_cavs: int
+    ids: tuple[str, ...]
+    xy: np.ndarray
+    """Box centres (V, 2)."""
+    heading: np.ndarray
+    speed: np.ndarray
+    lane: np.ndarray
+    """Paper lane of the box centre; NO_LANE (-1) when the centre is off the road."""
+    s: np.ndarray
+    """Arc length along the dashed centre line (the ring's common coordinate)."""
+    offset: np.ndarray
+    """Signed lateral offset from the dashed centre line, + left."""
+    lane_s: np.ndarray
+    """Arc length along the centre line of the lane the vehicle is in (nearest lane if off road)."""
+    s_on_lane: np.ndarray
+    """(V, 2): arc length of each vehicle's normal foot point along each paper lane's centre line."""
+    road_heading: np.ndarray
+    """Heading of the road (dashed line) at each vehicle."""
+    road_curvature: np.ndarray
+    """Signed curvature of the dashed line at each vehicle (1/m, + = left turn)."""
+    length: np.ndarray
+    width: np.ndarray
+    corners: np.ndarray
+    """Box corners (V, 4, 2)."""
+    steering: np.ndarray
+    """Current steering angle of each CAV (n_cavs,)."""
+
+    @property
+    def n_vehicles(self) -> int:
+        return len(self.ids)
+
+    @property
+    def is_cav(self) -> np.ndarray:
+        return np.arange(self.n_vehicles) < self.n_cavs
+
+
+@dataclass(frozen=True)
+class StepResult:
+    snapshot: Snapshot
+    events: CollisionEvents
+
+
+class CoSimulation:
+    """A SUMO simulation of the ring with ``n_cavs`` bicycle-model CAVs and ``n_slow`` SUMO vehicles."""
+
+    def __init__(self, cfg: ScenarioConfig, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH, track: RingTrack | None = None) -> None:
+        self.cfg = cfg
+        self.track = track if track is not None else load_track(Path(map_path))
+        self.sumo = SumoSimulation(NetFiles(Path(net_dir)), cfg)
+        self.bicycle = KinematicBicycle(cfg.cav, cfg.dt)
+        self.cav_ids = [f"cav{i}" for i in range(cfg.n_cavs)]
+        self.slow_ids = [f"slow{i}" for i in range(cfg.n_slow)]
+        self.ids = tuple(self.cav_ids + self.slow_ids)
+        n = len(self.ids)
+        self._length = np.array([cfg.cav.length] * cfg.n_cavs + [cfg.slow.length] * cfg.n_slow)
+        self._width = np.array([cfg.cav.width] * cfg.n_cavs + [cfg.slow.width] * cfg.n_slow)
+        self._index = {vid: i for i, vid in enumerate(self.ids)}
+        self.tracker = CollisionTracker(cfg.n_cavs, n)
+        self.state = BicycleState.zeros(cfg.n_cavs)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.step_count = 0
+        self.snapshot: Snapshot | None = None
+        self.last_reset_s = float("nan")
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> Snapshot:
+        """Re-seed and re-place everything; the same seed gives the same scenario."""
+        t0 = time.perf_counter()
+        seed = self.cfg.seed if seed is None else int(seed)
+        self.rng = np.random.default_rng(seed)
+        placement = place_vehicles(self.track, self.cfg, self.rng)
+        self.sumo.start(seed)
+        for k, vid in enumerate(self.slow_ids):
+            lane = int(placement.slow_lane[k])
+            xy, _ = self.track.lane_pose(lane, placement.slow_lane_s[k])
+            speed = float(placement.slow_speed[k])
+            self.sumo.add_slow(vid, lane, xy[0], speed=speed, max_speed=speed)
+        for vid in self.cav_ids:
+            self.sumo.add_cav(vid)
+        self.state = self._cav_state_at(placement.cav_lane, placement.cav_lane_s, placement.cav_offset, placement.cav_heading_error)
+        self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
+        self.sumo.step()
+        self.sumo.subscribe(self.slow_ids)
+        self.tracker = CollisionTracker(self.cfg.n_cavs, len(self.ids))
+        self.step_count = 0
+        self.snapshot, _ = self._observe()
+        self.last_reset_s = time.perf_counter() - t0
+        return self.snapshot
+
+    def close(self) -> None:
+        self.sumo.close()
+
+    def __enter__(self) -> CoSimulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self, speed_cmd: np.ndarray, steer_cmd: np.ndarray) -> StepResult:
+        """Advance by ``dt`` with one (speed m/s, steering rad) command per CAV; returns the new snapshot and collision onsets."""
+        self.state = self.bicycle.step(self.state, speed_cmd, steer_cmd)
+        self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
+        self.sumo.step()
+        self.step_count += 1
+        self.snapshot, events = self._observe()
+        return StepResult(self.snapshot, events)
+
+    def respawn(self, cav_indices: np.ndarray) -> Snapshot:
+        """Move the given CAVs to free places on lane centres (seeded), at rest heading along the lane."""
+        cav_indices = np.asarray(cav_indices, dtype=int)
+        if len(cav_indices) == 0:
+            return self.snapshot
+        keep = np.setdiff1d(np.arange(len(self.ids)), cav_indices)
+        lanes, lane_s = free_places(self.track, self.snapshot.xy[keep], len(cav_indices), RESPAWN_CLEARANCE, self.rng)
+        fresh = self._cav_state_at(lanes, lane_s, np.zeros(len(lanes)), np.zeros(len(lanes)))
+        for name in ("x", "y", "psi", "v", "delta"):
+            getattr(self.state, name)[cav_indices] = getattr(fresh, name)
+        ids = [self.cav_ids[i] for i in cav_indices]
+        self.sumo.move(ids, fresh.xy, fresh.psi, fresh.v)
+        self.tracker.forget(cav_indices)
+        # The snapshot shows the re-spawned poses now; SUMO shows them after the next step.
+        self.snapshot, _ = self._observe(count_collisions=False)
+        return self.snapshot
+
+    # -- internals ---------------------------------------------------------------------------
+    def _cav_state_at(self, lanes: np.ndarray, lane_s: np.ndarray, offset: np.ndarray, heading_error: np.ndarray) -> BicycleState:
+        n = len(lanes)
+        xy, heading = self.track.lane_pose(lanes, lane_s) if n else (np.zeros((0, 2)), np.zeros(0))
+        normal = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
+        xy = xy + offset[:, None] * normal
+        v = np.full(n, self.cfg.spawn.initial_speed)
+        return BicycleState(xy[:, 0].copy(), xy[:, 1].copy(), heading + heading_error, v, np.zeros(n))
+
+    def _observe(self, count_collisions: bool = True) -> tuple[Snapshot, CollisionEvents]:
+        n_cavs = self.cfg.n_cavs
+        slow = self.sumo.read(self.slow_ids)
+        xy = np.concatenate([self.state.xy, slow.xy])
+        heading = np.concatenate([self.state.psi, slow.heading])
+        speed = np.concatenate([self.state.v, slow.speed])
+        corners = box_corners(xy, heading, self._length, self._width)
+        # One projection for every centre and every CAV corner.
+        proj = self.track.project(np.concatenate([xy, corners[:n_cavs].reshape(-1, 2)]))
+        n = len(self.ids)
+        centre_offset = proj.offset[:n]
+        half = self.track.half_width
+        on_road = np.abs(centre_offset) <= half
+        lane = np.where(on_road, lane_from_offset(centre_offset), NO_LANE)
+        seg, frac = proj.segment[:n], proj.fraction[:n]
+        s_on_lane = np.stack([line.s_at(seg, frac) for line in self.track.lane_lines], axis=1)
+        snap = Snapshot(
+            step=self.step_count,
+            time=self.step_count * self.cfg.dt,
+            n_cavs=n_cavs,
+            ids=self.ids,
+            xy=xy,
+            heading=heading,
+            speed=speed,
+            lane=lane,
+            s=proj.s[:n],
+            offset=centre_offset,
+            lane_s=np.where(centre_offset >= 0.0, s_on_lane[:, 0], s_on_lane[:, 1]),
+            s_on_lane=s_on_lane,
+            road_heading=self.track.centre.heading_at(seg, frac),
+            road_curvature=self.track.centre.curvature_at(seg, frac),
+            length=self._length,
+            width=self._width,
+            corners=corners,
+            steering=self.state.delta.copy(),
+        )
+        if not count_collisions:
+            return snap, CollisionEvents()
+        corner_offset = proj.offset[n:].reshape(n_cavs, 4)
+        off_road = np.any(np.abs(corner_offset) > half, axis=1)
+        contact = pairwise_contacts(xy, heading, self._length, self._width, corners, self.tracker.pairs)
+        return snap, self.tracker.update(contact, off_road)
+
+    def sumo_contacts(self) -> set[tuple[int, int]]:
+        """SUMO's own collision reports of the last step as sorted index pairs (a cross-check)."""
+        pairs = set()
+        for a, b in self.sumo.collisions():
+            if a in self._index and b in self._index:
+                i, j = sorted((self._index[a], self._index[b]))
+                pairs.add((i, j))
+        return pairs

@@ -1,0 +1,39 @@
+"""The one place where lane numbering conventions meet.
+
+Paper (and every public API, config and output of this project): lane 0 is the LEFT (outer)
+lane, lane 1 the RIGHT (inner) lane of the clockwise CPM Lab ring. SUMO numbers lanes of an
+edge from the right, so SUMO lane index 0 is the inner (right) lane.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+LEFT_LANE = 0
+"""Paper lane 0: the outer lane, left of the dashed line in driving direction."""
+RIGHT_LANE = 1
+"""Paper lane 1: the inner lane, right of the dashed line in driving direction."""
+N_LANES = 2
+PAPER_LANES = (LEFT_LANE, RIGHT_LANE)
+NO_LANE = -1
+"""Lane number for a vehicle that is off the road."""
+
+
+def paper_to_sumo_lane(lane: int | np.ndarray) -> int | np.ndarray:
+    """Paper lane number -> SUMO lane index on a two-lane edge."""
+    return (N_LANES - 1) - lane
+
+
+def sumo_to_paper_lane(sumo_index: int | np.ndarray) -> int | np.ndarray:
+    """SUMO lane index on a two-lane edge -> paper lane number."""
+    return (N_LANES - 1) - sumo_index
+
+
+def lane_from_offset(lateral_offset: np.ndarray) -> np.ndarray:
+    """Paper lane of points at a signed lateral offset from the dashed line (+left); 0 on the line counts as left."""
+    return np.where(np.asarray(lateral_offset) >= 0.0, LEFT_LANE, RIGHT_LANE)
+
+
+def lane_sign(lane: int | np.ndarray) -> int | np.ndarray:
+    """+1 for the left lane (positive lateral offsets), -1 for the right lane."""
+    return 1 - 2 * np.asarray(lane)

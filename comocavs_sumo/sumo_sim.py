@@ -1,0 +1,213 @@
+"""The one place that talks to libsumo, and the one boundary between lab and SUMO units.
+
+Everything passed in and returned is in lab metres, seconds, radians (math convention) and
+box-centre positions; SUMO's scaled metres, compass degrees and front-bumper positions never
+leave this module. libsumo holds ONE simulation per process, so a process-wide guard refuses a
+second live :class:`SumoSimulation`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.errors import SimulationError
+from comocavs_sumo.lanes import NO_LANE, paper_to_sumo_lane, sumo_to_paper_lane
+from comocavs_sumo.net_builder import CAV_TYPE, EDGE_IDS, SLOW_TYPE, NetFiles
+from comocavs_sumo.units import from_sumo_length, heading_to_sumo_angle, sumo_angle_to_heading, to_sumo_length
+
+os.environ.setdefault("LIBSUMO_AS_TRACI", "1")
+import libsumo  # noqa: E402  (after the environment flag, as SUMO documents)
+
+_ACTIVE: SumoSimulation | None = None
+"""The live simulation of this process, if any."""
+
+MOVE_KEEP_ROUTE = 2
+"""moveToXY keepRoute: exact x/y (incl. lateral offset and off-road), any edge of the net."""
+_VARS = (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE, libsumo.constants.VAR_SPEED, libsumo.constants.VAR_LANE_INDEX, libsumo.constants.VAR_ROAD_ID)
+
+
+@dataclass(frozen=True)
+class VehicleReadback:
+    """States SUMO reports for a list of vehicles (lab units, box centres)."""
+
+    xy: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    sumo_paper_lane: np.ndarray
+    """Paper lane of the SUMO lane the vehicle is on, NO_LANE when off the road or on a junction."""
+
+
+class SumoSimulation:
+    """A libsumo simulation of the ring net with the scenario's step length and collision options."""
+
+    def __init__(self, files: NetFiles, cfg: ScenarioConfig) -> None:
+        files.check_exists()
+        self.files = files
+        self.cfg = cfg
+        self._running = False
+        self._lengths: dict[str, float] = {}
+        self._subscribed: list[str] = []
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def _args(self, seed: int) -> list[str]:
+        args = [
+            "-c", str(self.files.sumocfg),
+            "--step-length", repr(self.cfg.dt),
+            "--seed", str(seed),
+            "--no-step-log", "true",
+            "--no-warnings", "true",
+            "--duration-log.disable", "true",
+            "--time-to-teleport", "-1",
+            "--collision.action", "warn" if self.cfg.sumo.sumo_collision_check else "none",
+            "--collision.mingap-factor", "0",
+            "--collision.check-junctions", "true",
+            "--default.speeddev", "0",
+        ]
+        if self.cfg.sumo.lateral_resolution is not None:
+            args += ["--lateral-resolution", f"{to_sumo_length(self.cfg.sumo.lateral_resolution):.4f}"]
+        return args
+
+    def start(self, seed: int) -> None:
+        """Start (or reload, which is much cheaper) the simulation with an empty ring at time 0."""
+        global _ACTIVE
+        if _ACTIVE is not None and _ACTIVE is not self:
+            raise SimulationError(
+                "a libsumo simulation is already running in this process; libsumo supports one per process: "
+                "close it first, or run each simulation in its own process (e.g. SB3 SubprocVecEnv)"
+            )
+        try:
+            if self._running:
+                libsumo.simulation.load(self._args(seed))
+            else:
+                libsumo.simulation.start(["sumo", *self._args(seed)])
+        except libsumo.TraCIException as exc:
+            raise SimulationError(f"SUMO could not start with {self.files.sumocfg}: {exc}") from None
+        self._running = True
+        _ACTIVE = self
+        self._lengths = {}
+        self._subscribed = []
+        self._apply_vtypes()
+
+    def _apply_vtypes(self) -> None:
+        """Set the run's vehicle parameters on the net's vTypes (the files hold the defaults)."""
+        c, s = self.cfg.cav, self.cfg.slow
+        vt = libsumo.vehicletype
+        L = to_sumo_length
+        vt.setLength(CAV_TYPE, L(c.length))
+        vt.setWidth(CAV_TYPE, L(c.width))
+        vt.setMaxSpeed(CAV_TYPE, L(2.0 * c.v_max))
+        vt.setLength(SLOW_TYPE, L(s.length))
+        vt.setWidth(SLOW_TYPE, L(s.width))
+        vt.setMinGap(SLOW_TYPE, L(s.min_gap))
+        vt.setAccel(SLOW_TYPE, L(s.accel))
+        vt.setDecel(SLOW_TYPE, L(s.decel))
+        vt.setEmergencyDecel(SLOW_TYPE, L(s.emergency_decel))
+        vt.setTau(SLOW_TYPE, s.tau)
+
+    def close(self) -> None:
+        global _ACTIVE
+        if self._running:
+            libsumo.simulation.close()
+            self._running = False
+        if _ACTIVE is self:
+            _ACTIVE = None
+
+    @property
+    def running(self) -> bool:
+        return self._running
+
+    @property
+    def time(self) -> float:
+        return libsumo.simulation.getTime()
+
+    # -- vehicles ----------------------------------------------------------------------------
+    def _road_position(self, xy: np.ndarray) -> tuple[str, float, int]:
+        x, y = to_sumo_length(xy)
+        edge, pos, lane_index = libsumo.simulation.convertRoad(float(x), float(y), False, "passenger")
+        return edge, pos, lane_index
+
+    def _route_from(self, edge: str) -> str:
+        """A route that starts on ``edge`` (the rerouters keep every vehicle looping afterwards)."""
+        route_id = f"ring_from_{edge}"
+        if route_id not in libsumo.route.getIDList():
+            i = EDGE_IDS.index(edge)
+            libsumo.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i]])
+        return route_id
+
+    def add_slow(self, vid: str, lane: int, centre_xy: np.ndarray, speed: float, max_speed: float) -> None:
+        """Insert a SUMO-driven vehicle in paper lane ``lane`` with its box centre at ``centre_xy``."""
+        length = self.cfg.slow.length
+        heading_edge, pos, _ = self._road_position(centre_xy)
+        if heading_edge not in EDGE_IDS:
+            raise SimulationError(f"slow vehicle {vid} would start on junction {heading_edge}; choose another place")
+        front_pos = pos + to_sumo_length(length / 2.0)
+        libsumo.vehicle.add(
+            vid, self._route_from(heading_edge), typeID=SLOW_TYPE, depart="now",
+            departLane=str(int(paper_to_sumo_lane(lane))), departPos=f"{front_pos:.4f}", departSpeed=f"{to_sumo_length(speed):.4f}",
+        )
+        libsumo.vehicle.setMaxSpeed(vid, to_sumo_length(max_speed))
+        libsumo.vehicle.setLaneChangeMode(vid, 0)
+        self._lengths[vid] = length
+
+    def add_cav(self, vid: str, type_id: str = CAV_TYPE) -> None:
+        """Insert a vehicle that :meth:`move` places exactly (speed and lane-change logic of SUMO off)."""
+        libsumo.vehicle.add(vid, self._route_from(EDGE_IDS[0]), typeID=type_id, depart="now")
+        libsumo.vehicle.setSpeedMode(vid, 0)
+        libsumo.vehicle.setLaneChangeMode(vid, 0)
+        self._lengths[vid] = self.cfg.cav.length
+
+    def remove(self, vid: str) -> None:
+        libsumo.vehicle.remove(vid)
+        self._lengths.pop(vid, None)
+
+    def move(self, ids: list[str], xy: np.ndarray, heading: np.ndarray, speed: np.ndarray) -> None:
+        """Place vehicles (box centres, lab units) for the next step with moveToXY, telling SUMO their speed."""
+        half = np.array([self._lengths[v] for v in ids]) / 2.0
+        front = xy + half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        fx, fy = to_sumo_length(front).T
+        angle = heading_to_sumo_angle(heading)
+        v = to_sumo_length(speed)
+        move, prev = libsumo.vehicle.moveToXY, libsumo.vehicle.setPreviousSpeed
+        for i, vid in enumerate(ids):
+            move(vid, "", -1, float(fx[i]), float(fy[i]), float(angle[i]), MOVE_KEEP_ROUTE)
+            prev(vid, float(v[i]))
+
+    def step(self) -> None:
+        libsumo.simulationStep()
+
+    def subscribe(self, ids: list[str]) -> None:
+        """Subscribe once to the state variables read back each step."""
+        for vid in ids:
+            libsumo.vehicle.subscribe(vid, _VARS)
+        self._subscribed = list(ids)
+
+    def read(self, ids: list[str]) -> VehicleReadback:
+        """States of ``ids`` after the last step (from subscriptions where available)."""
+        results = libsumo.vehicle.getAllSubscriptionResults()
+        n = len(ids)
+        xy, angle, speed, lane = np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n, dtype=int)
+        P, A, S, LI, R = _VARS
+        for i, vid in enumerate(ids):
+            r = results.get(vid)
+            if r is None:
+                raise SimulationError(f"vehicle {vid} is not in the SUMO simulation (lost or never inserted)")
+            xy[i] = r[P]
+            angle[i] = r[A]
+            speed[i] = r[S]
+            lane[i] = -1 if r[R].startswith(":") or r[R] == "" else r[LI]
+        heading = sumo_angle_to_heading(angle)
+        half = np.array([self._lengths[v] for v in ids]) / 2.0
+        centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        paper_lane = np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE)
+        return VehicleReadback(centre, heading, from_sumo_length(speed), paper_lane)
+
+    def vehicle_ids(self) -> list[str]:
+        return list(libsumo.vehicle.getIDList())
+
+    def collisions(self) -> list[tuple[str, str]]:
+        """Pairs SUMO reports in contact this step (with collision.action warn: every step of a contact)."""
+        return [(c.collider, c.victim) for c in libsumo.simulation.getCollisions()]

@@ -1,0 +1,209 @@
+"""Precomputed numpy geometry of the ring: projection, lane arc lengths, boundaries, reference paths.
+
+Every polyline of the ring has the same number of vertices, vertex k of each lying on one normal
+to the road (see :class:`~comocavs_sumo.cpm_map.RingPolylines`). Points are projected once onto
+the dashed centre line; lane arc lengths, lane headings and boundary distances follow from the
+segment index and fraction, so one vectorised projection per step serves every query.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from comocavs_sumo.cpm_map import RingPolylines, read_ring
+from comocavs_sumo.lanes import LEFT_LANE, N_LANES, RIGHT_LANE, lane_from_offset
+from comocavs_sumo.units import wrap_angle
+
+LANE_WIDTH = 0.15
+"""Lab metres, every lane of the CPM Lab map."""
+
+
+class LoopLine:
+    """A closed polyline with precomputed segments, arc lengths, headings and curvature."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        self.points = np.ascontiguousarray(points, dtype=float)
+        nxt = np.roll(self.points, -1, axis=0)
+        prv = np.roll(self.points, 1, axis=0)
+        self.seg_vec = nxt - self.points
+        self.seg_len = np.hypot(self.seg_vec[:, 0], self.seg_vec[:, 1])
+        self.s_start = np.concatenate([[0.0], np.cumsum(self.seg_len)[:-1]])
+        self.length = float(self.seg_len.sum())
+        self.seg_heading = np.arctan2(self.seg_vec[:, 1], self.seg_vec[:, 0])
+        tangent = nxt - prv
+        self.vertex_heading = np.arctan2(tangent[:, 1], tangent[:, 0])
+        # Signed Menger curvature (+ = turning left) from each vertex and its neighbours.
+        a, b = self.points - prv, nxt - self.points
+        cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        self.vertex_curvature = 2.0 * cross / (np.hypot(*a.T) * np.hypot(*b.T) * np.hypot(*(nxt - prv).T))
+        # Closed copies for np.interp over one full loop.
+        self._s_closed = np.append(self.s_start, self.length)
+        self._x_closed = np.append(self.points[:, 0], self.points[0, 0])
+        self._y_closed = np.append(self.points[:, 1], self.points[0, 1])
+        self._kappa_closed = np.append(self.vertex_curvature, self.vertex_curvature[0])
+        unwrapped = np.unwrap(self.vertex_heading)
+        self._heading_closed = np.append(unwrapped, unwrapped[0] + (np.unwrap(np.append(self.vertex_heading, self.vertex_heading[0]))[-1] - unwrapped[0]))
+
+    def at(self, s: np.ndarray) -> np.ndarray:
+        """Points at arc lengths ``s`` (any shape, wrapped onto the loop) -> shape + (2,)."""
+        s = np.mod(s, self.length)
+        return np.stack([np.interp(s, self._s_closed, self._x_closed), np.interp(s, self._s_closed, self._y_closed)], axis=-1)
+
+    def curvature_at_s(self, s: np.ndarray) -> np.ndarray:
+        """Signed curvature (1/m) at arc lengths ``s`` (wrapped onto the loop)."""
+        return np.interp(np.mod(s, self.length), self._s_closed, self._kappa_closed)
+
+    def heading_at_s(self, s: np.ndarray) -> np.ndarray:
+        """Tangent heading (rad) at arc lengths ``s`` (wrapped onto the loop)."""
+        return wrap_angle(np.interp(np.mod(s, self.length), self._s_closed, self._heading_closed))
+
+    def s_at(self, segment: np.ndarray, fraction: np.ndarray) -> np.ndarray:
+        """Arc length of the point at ``fraction`` of ``segment`` (same vertex indexing on every ring line)."""
+        return self.s_start[segment] + fraction * self.seg_len[segment]
+
+    def heading_at(self, segment: np.ndarray, fraction: np.ndarray) -> np.ndarray:
+        """Tangent heading interpolated between vertex tangents, continuous along the loop."""
+        h0 = self.vertex_heading[segment]
+        h1 = self.vertex_heading[(segment + 1) % len(self.points)]
+        return wrap_angle(h0 + fraction * wrap_angle(h1 - h0))
+
+    def curvature_at(self, segment: np.ndarray, fraction: np.ndarray) -> np.ndarray:
+        k0 = self.vertex_curvature[segment]
+        k1 = self.vertex_curvature[(segment + 1) % len(self.points)]
+        return k0 + fraction * (k1 - k0)
+
+
+class Projection:
+    """Points projected onto the ring's dashed centre line (all arrays of the input's leading shape).
+
+    ``s``, ``offset``, ``segment`` and ``fraction`` are computed at once; ``heading`` and
+    ``curvature`` only when asked for, since the step path rarely needs them.
+    """
+
+    __slots__ = ("s", "offset", "segment", "fraction", "_line", "_heading", "_curvature")
+
+    def __init__(self, line: LoopLine, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray) -> None:
+        self._line = line
+        self.segment = segment
+        self.fraction = fraction
+        self.offset = offset
+        """Signed lateral offset from the dashed line, + to the left (towards lane 0)."""
+        self.s = line.s_at(segment, fraction)
+        """Arc length along the dashed centre line, in [0, centre length)."""
+        self._heading = None
+        self._curvature = None
+
+    @property
+    def heading(self) -> np.ndarray:
+        """Road heading at the projection (rad)."""
+        if self._heading is None:
+            self._heading = self._line.heading_at(self.segment, self.fraction)
+        return self._heading
+
+    @property
+    def curvature(self) -> np.ndarray:
+        """Signed road curvature at the projection (1/m, + = left turn)."""
+        if self._curvature is None:
+            self._curvature = self._line.curvature_at(self.segment, self.fraction)
+        return self._curvature
+
+    @property
+    def lane(self) -> np.ndarray:
+        """Paper lane whose half of the road the point lies in (ignoring the road edges)."""
+        return lane_from_offset(self.offset)
+
+
+class RingTrack:
+    """The two-lane ring: lane centre lines, solid boundaries and the dashed centre, in lab metres."""
+
+    def __init__(self, ring: RingPolylines) -> None:
+        self.ring = ring
+        self.centre = LoopLine(ring.dashed_line)
+        self.lane_lines = (LoopLine(ring.left_centre), LoopLine(ring.right_centre))
+        self.outer_boundary = LoopLine(ring.outer_boundary)
+        self.inner_boundary = LoopLine(ring.inner_boundary)
+        self.lane_width = LANE_WIDTH
+        self.half_width = LANE_WIDTH * N_LANES / 2.0
+        """Distance from the dashed line to each solid boundary."""
+        self.lane_centre_offset = np.array([+LANE_WIDTH / 2.0, -LANE_WIDTH / 2.0])
+        """Lateral offset of each paper lane's centre line from the dashed line."""
+        self.lane_lengths = np.array([line.length for line in self.lane_lines])
+        c = self.centre
+        self._a = c.points
+        self._v = c.seg_vec
+        self._inv_len2 = 1.0 / (c.seg_len**2)
+        self._n = len(c.points)
+
+    @property
+    def length(self) -> float:
+        """Length of the dashed centre line: the ring's common arc-length coordinate."""
+        return self.centre.length
+
+    def project(self, xy: np.ndarray) -> Projection:
+        """Project points of shape (..., 2) onto the dashed centre line, all at once."""
+        xy = np.asarray(xy, dtype=float)
+        lead = xy.shape[:-1]
+        p = xy.reshape(-1, 2)
+        # Nearest vertex first (cheap), then the exact foot point on its two adjacent segments.
+        # On this densely sampled, smooth ring the nearest segment always touches the nearest vertex.
+        dx = p[:, None, 0] - self._a[None, :, 0]
+        dy = p[:, None, 1] - self._a[None, :, 1]
+        nearest = np.argmin(dx * dx + dy * dy, axis=1)
+        k = np.stack([nearest - 1, nearest], axis=1) % self._n
+        qx = p[:, 0, None] - self._a[k, 0]
+        qy = p[:, 1, None] - self._a[k, 1]
+        vx, vy = self._v[k, 0], self._v[k, 1]
+        t = np.minimum(np.maximum((qx * vx + qy * vy) * self._inv_len2[k], 0.0), 1.0)
+        ex, ey = qx - t * vx, qy - t * vy
+        rows = np.arange(len(p))
+        pick = np.argmin(ex * ex + ey * ey, axis=1)
+        k, t, ex, ey = k[rows, pick], t[rows, pick], ex[rows, pick], ey[rows, pick]
+        cross = self._v[k, 0] * ey - self._v[k, 1] * ex
+        offset = np.copysign(np.hypot(ex, ey), cross)
+        return Projection(self.centre, k.reshape(lead), t.reshape(lead), offset.reshape(lead))
+
+    def boundary_distances(self, proj: Projection) -> tuple[np.ndarray, np.ndarray]:
+        """Distances to the left (outer) and right (inner) solid boundaries; negative once beyond one."""
+        return self.half_width - proj.offset, self.half_width + proj.offset
+
+    def lane_s(self, lane: np.ndarray | int, proj: Projection) -> np.ndarray:
+        """Arc length along paper lane ``lane``'s own centre line at the projected points."""
+        lane = np.broadcast_to(np.asarray(lane), proj.segment.shape)
+        left = self.lane_lines[LEFT_LANE].s_at(proj.segment, proj.fraction)
+        right = self.lane_lines[RIGHT_LANE].s_at(proj.segment, proj.fraction)
+        return np.where(lane == LEFT_LANE, left, right)
+
+    def lane_points_ahead(self, lane: np.ndarray | int, lane_s: np.ndarray, distances: np.ndarray) -> np.ndarray:
+        """Points on paper lane ``lane``'s centre line at ``distances`` (K,) ahead of ``lane_s`` (N,) -> (N, K, 2)."""
+        lane_s = np.atleast_1d(np.asarray(lane_s, dtype=float))
+        lane = np.broadcast_to(np.asarray(lane), lane_s.shape)
+        s = lane_s[:, None] + np.asarray(distances, dtype=float)[None, :]
+        left = self.lane_lines[LEFT_LANE].at(s)
+        right = self.lane_lines[RIGHT_LANE].at(s)
+        return np.where((lane == LEFT_LANE)[:, None, None], left, right)
+
+    def lane_pose(self, lane: np.ndarray | int, lane_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centre-line point (N, 2) and heading (N,) of paper lane ``lane`` at arc length ``lane_s``."""
+        lane_s = np.atleast_1d(np.asarray(lane_s, dtype=float))
+        xy = self.lane_points_ahead(lane, lane_s, np.array([0.0]))[:, 0]
+        proj = self.project(xy)
+        return xy, proj.heading
+
+    def centre_s_from_lane_s(self, lane: int, lane_s: np.ndarray) -> np.ndarray:
+        """Dashed-line arc length at the normal through arc length ``lane_s`` of paper lane ``lane``."""
+        line = self.lane_lines[lane]
+        s_closed = np.append(self.centre.s_start, self.centre.length)
+        return np.mod(np.interp(np.mod(lane_s, line.length), line._s_closed, s_closed), self.centre.length)
+
+    def forward_gap(self, s_from: np.ndarray, s_to: np.ndarray, loop_length: float) -> np.ndarray:
+        """Distance driven from ``s_from`` forward to ``s_to`` along a loop, in [0, loop_length)."""
+        return np.mod(np.asarray(s_to) - np.asarray(s_from), loop_length)
+
+
+@lru_cache(maxsize=4)
+def load_track(map_path: Path) -> RingTrack:
+    """Read the map and build its track once per process (geometry is immutable)."""
+    return RingTrack(read_ring(Path(map_path)))
