@@ -160,6 +160,23 @@ class CoSimulation:
         self.snapshot, _ = self._observe(count_collisions=False)
         return self.snapshot
 
+    def set_cav_poses(self, cav_indices: np.ndarray, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray) -> Snapshot:
+        """Teleport CAVs to given box-centre poses (tests, scripted scenarios); steering is reset to 0."""
+        cav_indices = np.asarray(cav_indices, dtype=int)
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        self.state.x[cav_indices], self.state.y[cav_indices] = xy[:, 0], xy[:, 1]
+        self.state.psi[cav_indices] = heading
+        self.state.v[cav_indices] = speed
+        self.state.delta[cav_indices] = 0.0
+        self.sumo.move([self.cav_ids[i] for i in cav_indices], xy, self.state.psi[cav_indices], self.state.v[cav_indices])
+        self.tracker.forget(cav_indices)
+        self.snapshot, _ = self._observe(count_collisions=False)
+        return self.snapshot
+
+    def sumo_cav_positions(self) -> np.ndarray:
+        """Box centres of the CAVs as SUMO reports them now (for checks that SUMO follows the bicycle model)."""
+        return self.sumo.read_unsubscribed(self.cav_ids).xy
+
     # -- internals ---------------------------------------------------------------------------
     def _cav_state_at(self, lanes: np.ndarray, lane_s: np.ndarray, offset: np.ndarray, heading_error: np.ndarray) -> BicycleState:
         n = len(lanes)

@@ -8,11 +8,10 @@ than the lab (see :mod:`comocavs_sumo.units`) so that SUMO's internal-lane minim
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import subprocess
-import tempfile
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import numpy as np
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cpm_map import RingPolylines, read_ring
 from comocavs_sumo.errors import NetError
+from comocavs_sumo.io import write_text_atomic
 from comocavs_sumo.paths import MAP_PATH, NET_BASENAME, SUMO_NET_DIR
 from comocavs_sumo.track import LANE_WIDTH, RingTrack
 from comocavs_sumo.units import to_sumo_length
@@ -80,10 +80,24 @@ class NetFiles:
     def all(self) -> list[Path]:
         return [self.nodes, self.edges, self.net, self.routes, self.additional, self.sumocfg]
 
-    def check_exists(self) -> None:
+    def check(self) -> None:
+        """Raise NetError unless every file exists and the net is the two-lane ring this project builds."""
+        if not self.directory.is_dir():
+            raise NetError(f"SUMO net directory not found: {self.directory}; run `comocavs build-net` first")
         missing = [p.name for p in self.all() if not p.is_file()]
         if missing:
             raise NetError(f"SUMO net files missing in {self.directory}: {', '.join(missing)}; run `comocavs build-net` first")
+        try:
+            root = ET.parse(self.net).getroot()
+        except ET.ParseError as exc:
+            raise NetError(f"SUMO net file {self.net} is not well-formed XML: {exc}") from None
+        edges = {e.get("id"): e for e in root.iter("edge") if e.get("function") != "internal"}
+        if set(edges) != set(EDGE_IDS):
+            raise NetError(f"SUMO net file {self.net} has edges {sorted(edges)}; expected the ring edges {list(EDGE_IDS)} (rebuild with `comocavs build-net`)")
+        for eid, edge in edges.items():
+            n_lanes = len(edge.findall("lane"))
+            if n_lanes != 2:
+                raise NetError(f"SUMO net file {self.net}: edge {eid} has {n_lanes} lane(s); expected 2 (rebuild with `comocavs build-net`)")
 
 
 def edge_split_vertices(ring: RingPolylines) -> tuple[int, int]:
@@ -211,15 +225,7 @@ def run_netconvert(nodes: Path, edges: Path, out: Path) -> None:
         raise NetError(f"netconvert warned, which means the ring would be distorted: {warnings[0]}")
     text = _HEADER_RE.sub("", tmp.read_text(), count=1)
     tmp.unlink()
-    _write_atomic(out, text)
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    write_text_atomic(out, text)
 
 
 @dataclass(frozen=True)
@@ -237,11 +243,11 @@ def build_net(map_path: Path = MAP_PATH, out_dir: Path = SUMO_NET_DIR) -> BuildR
     out_dir.mkdir(parents=True, exist_ok=True)
     files = NetFiles(out_dir)
     defaults = ScenarioConfig()
-    _write_atomic(files.nodes, nodes_xml(ring))
-    _write_atomic(files.edges, edges_xml(ring))
+    write_text_atomic(files.nodes, nodes_xml(ring))
+    write_text_atomic(files.edges, edges_xml(ring))
     run_netconvert(files.nodes, files.edges, files.net)
-    _write_atomic(files.routes, routes_xml(defaults))
-    _write_atomic(files.additional, additional_xml())
-    _write_atomic(files.sumocfg, sumocfg_xml(files))
+    write_text_atomic(files.routes, routes_xml(defaults))
+    write_text_atomic(files.additional, additional_xml())
+    write_text_atomic(files.sumocfg, sumocfg_xml(files))
     track = RingTrack(ring)
     return BuildReport(files, {lane: float(track.lane_lengths[lane]) for lane in (0, 1)}, track.length)

@@ -8,7 +8,6 @@ second live :class:`SumoSimulation`.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,8 +18,7 @@ from comocavs_sumo.lanes import NO_LANE, paper_to_sumo_lane, sumo_to_paper_lane
 from comocavs_sumo.net_builder import CAV_TYPE, EDGE_IDS, SLOW_TYPE, NetFiles
 from comocavs_sumo.units import from_sumo_length, heading_to_sumo_angle, sumo_angle_to_heading, to_sumo_length
 
-os.environ.setdefault("LIBSUMO_AS_TRACI", "1")
-import libsumo  # noqa: E402  (after the environment flag, as SUMO documents)
+import libsumo
 
 _ACTIVE: SumoSimulation | None = None
 """The live simulation of this process, if any."""
@@ -45,7 +43,7 @@ class SumoSimulation:
     """A libsumo simulation of the ring net with the scenario's step length and collision options."""
 
     def __init__(self, files: NetFiles, cfg: ScenarioConfig) -> None:
-        files.check_exists()
+        files.check()
         self.files = files
         self.cfg = cfg
         self._running = False
@@ -204,6 +202,17 @@ class SumoSimulation:
         centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
         paper_lane = np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE)
         return VehicleReadback(centre, heading, from_sumo_length(speed), paper_lane)
+
+    def read_unsubscribed(self, ids: list[str]) -> VehicleReadback:
+        """Like :meth:`read` but with plain getters (slower; for checks outside the step path)."""
+        v = libsumo.vehicle
+        xy = np.array([v.getPosition(i) for i in ids], dtype=float).reshape(-1, 2)
+        heading = sumo_angle_to_heading(np.array([v.getAngle(i) for i in ids]))
+        speed = from_sumo_length(np.array([v.getSpeed(i) for i in ids]))
+        lane = np.array([-1 if v.getRoadID(i).startswith(":") or v.getRoadID(i) == "" else v.getLaneIndex(i) for i in ids], dtype=int)
+        half = np.array([self._lengths[i] for i in ids]) / 2.0
+        centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        return VehicleReadback(centre, heading, speed, np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE))
 
     def vehicle_ids(self) -> list[str]:
         return list(libsumo.vehicle.getIDList())

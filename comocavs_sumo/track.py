@@ -91,7 +91,7 @@ class Projection:
         self.fraction = fraction
         self.offset = offset
         """Signed lateral offset from the dashed line, + to the left (towards lane 0)."""
-        self.s = line.s_at(segment, fraction)
+        self.s = np.mod(line.s_at(segment, fraction), line.length)
         """Arc length along the dashed centre line, in [0, centre length)."""
         self._heading = None
         self._curvature = None
