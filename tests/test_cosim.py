@@ -1,0 +1,141 @@
+"""The co-simulation against the real SUMO: placement, moveToXY, looping, reset, determinism, guard."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.cosim import CoSimulation
+from comocavs_sumo.errors import SimulationError
+from comocavs_sumo.lanes import NO_LANE
+from comocavs_sumo.placement import place_vehicles
+
+
+def test_reset_places_every_vehicle_on_its_lane(make_cosim):
+    sim = make_cosim()
+    snap = sim.reset(0)
+    assert snap.n_vehicles == 9 and snap.n_cavs == 6
+    assert set(sim.sumo.vehicle_ids()) == set(snap.ids)
+    assert np.all(snap.lane != NO_LANE)
+    np.testing.assert_allclose(np.abs(snap.offset[:6]), 0.075, atol=1e-3)
+    # SUMO drives a straight box along its lane: on curves its centre sits a few mm inside the lane centre.
+    np.testing.assert_allclose(np.abs(snap.offset[6:]), 0.075, atol=5e-3)
+    # SUMO shows the CAVs exactly where the bicycle model put them.
+    np.testing.assert_allclose(sim.sumo_cav_positions(), snap.xy[:6], atol=1e-6)
+
+
+def test_slow_vehicles_do_not_block_both_lanes_at_start(track):
+    cfg = ScenarioConfig(n_slow=5)
+    for seed in range(20):
+        p = place_vehicles(track, cfg, np.random.default_rng(seed))
+        s = track.centre_s_from_lane_s(0, p.slow_lane_s) * (p.slow_lane == 0) + track.centre_s_from_lane_s(1, p.slow_lane_s) * (p.slow_lane == 1)
+        for a in range(5):
+            for b in range(a + 1, 5):
+                if p.slow_lane[a] != p.slow_lane[b]:
+                    gap = abs(s[a] - s[b])
+                    assert min(gap, track.length - gap) >= cfg.slow.side_by_side_gap
+
+
+def test_same_seed_same_scenario_other_seed_other_scenario(make_cosim):
+    sim = make_cosim()
+    a = sim.reset(3)
+    xy_a, speeds_a = a.xy.copy(), None
+    for _ in range(30):
+        res = sim.step(np.full(6, 0.5), np.zeros(6))
+    speeds_a = res.snapshot.speed.copy()
+    b = sim.reset(3)
+    np.testing.assert_array_equal(b.xy, xy_a)
+    for _ in range(30):
+        res = sim.step(np.full(6, 0.5), np.zeros(6))
+    np.testing.assert_array_equal(res.snapshot.speed, speeds_a)
+    c = sim.reset(4)
+    assert not np.allclose(c.xy, xy_a)
+
+
+def test_slow_vehicles_loop_forever_with_lane_discipline(make_cosim):
+    sim = make_cosim(n_cavs=0, n_slow=3)
+    snap = sim.reset(1)
+    slow_lanes = snap.lane.copy()
+    travelled = np.zeros(3)
+    prev_s = snap.s.copy()
+    for _ in range(1000):  # 100 s: more than a full loop at 0.2 m/s, through both junctions
+        snap = sim.step(np.zeros(0), np.zeros(0)).snapshot
+        travelled += np.mod(snap.s - prev_s, sim.track.length)
+        prev_s = snap.s.copy()
+        assert np.array_equal(snap.lane, slow_lanes)  # lane discipline
+    assert np.all(travelled > sim.track.length)  # looped past the route's end
+    assert set(sim.sumo.vehicle_ids()) == set(snap.ids)  # nobody lost
+    assert np.all((snap.speed > 0.19) & (snap.speed <= 0.4 + 1e-9))  # the seeded speed range
+
+
+def test_sumo_vehicles_react_to_a_moved_cav(make_cosim, track):
+    """A slow vehicle stops behind a CAV parked in its lane (SUMO sees moveToXY vehicles)."""
+    sim = make_cosim(n_cavs=1, n_slow=1)
+    snap = sim.reset(0)
+    lane, s_slow = int(snap.lane[1]), snap.s_on_lane[1, snap.lane[1]]
+    xy, heading = track.lane_pose(lane, s_slow + 1.0)
+    sim.set_cav_poses(np.array([0]), xy, heading, np.array([0.0]))
+    collisions = 0
+    for _ in range(300):
+        res = sim.step(np.array([0.0]), np.array([0.0]))
+        collisions += res.events.total
+    assert collisions == 0
+    assert res.snapshot.speed[1] < 0.01
+    gap = np.mod(res.snapshot.s_on_lane[0, lane] - res.snapshot.s_on_lane[1, lane], track.lane_lengths[lane]) - 0.22
+    assert 0.0 < gap < 0.3
+
+
+def test_moved_cav_tracks_bicycle_state_exactly(make_cosim):
+    sim = make_cosim(n_cavs=2, n_slow=0)
+    sim.reset(0)
+    for k in range(50):
+        sim.step(np.array([0.6, 0.8]), np.array([0.1, -0.05]))
+        np.testing.assert_allclose(sim.sumo_cav_positions(), sim.snapshot.xy, atol=1e-6)
+
+
+def test_reset_is_fast(make_cosim):
+    sim = make_cosim()
+    sim.reset(0)
+    times = []
+    for seed in range(5):
+        sim.reset(seed)
+        times.append(sim.last_reset_s)
+    assert np.median(times) < 1.0  # sanity only; the benchmark reports the real figure
+
+
+def test_second_live_simulation_in_one_process_is_refused(make_cosim):
+    first = make_cosim(n_cavs=1, n_slow=0)
+    first.reset(0)
+    second = make_cosim(n_cavs=1, n_slow=0)
+    with pytest.raises(SimulationError, match="one per process"):
+        second.reset(0)
+    first.close()
+    second.reset(0)  # allowed once the first is closed
+
+
+def test_too_many_vehicles_is_a_clear_error(make_cosim):
+    from comocavs_sumo.errors import ConfigError
+
+    sim = make_cosim(n_cavs=40, n_slow=20)
+    with pytest.raises(ConfigError, match="do not fit on the ring"):
+        sim.reset(0)
+
+
+def test_respawn_moves_cav_to_a_free_place(make_cosim):
+    sim = make_cosim()
+    snap = sim.reset(0)
+    snap = sim.respawn(np.array([2]))
+    d = np.linalg.norm(snap.xy - snap.xy[2], axis=1)
+    d[2] = np.inf
+    assert d.min() >= 0.5
+    assert snap.speed[2] == 0.0
+    sim.step(np.zeros(6), np.zeros(6))
+    np.testing.assert_allclose(sim.sumo_cav_positions()[2], sim.snapshot.xy[2], atol=1e-6)
+
+
+def test_cosim_close_is_idempotent():
+    sim = CoSimulation(ScenarioConfig(n_cavs=1, n_slow=0))
+    sim.reset(0)
+    sim.close()
+    sim.close()
