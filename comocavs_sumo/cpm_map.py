@@ -155,7 +155,7 @@ def extract_ring(lanelets: dict[int, Lanelet], where: str = "map") -> RingPolyli
         raise MapError(f"{where}: ring lanes have {len(left_order)} and {len(right_order)} lanelets; expected {RING_PAIRS} each")
     outer, dashed, inner, starts = [], [], [], []
     n = 0
-    for lid, rid in zip(left_order, right_order):
+    for lid, rid in zip(left_order, right_order, strict=True):
         left, right = lanelets[lid], lanelets[rid]
         if left.adjacent_right != rid or right.adjacent_left != lid:
             raise MapError(f"{where}: lane pair ({lid}, {rid}) missing: lanelet {lid} must have adjacentRight={rid} and {rid} adjacentLeft={lid}")

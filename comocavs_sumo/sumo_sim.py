@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import libsumo
 import numpy as np
 
 from comocavs_sumo.config import ScenarioConfig
@@ -17,8 +18,6 @@ from comocavs_sumo.errors import SimulationError
 from comocavs_sumo.lanes import NO_LANE, paper_to_sumo_lane, sumo_to_paper_lane
 from comocavs_sumo.net_builder import CAV_TYPE, EDGE_IDS, SLOW_TYPE, NetFiles
 from comocavs_sumo.units import from_sumo_length, heading_to_sumo_angle, sumo_angle_to_heading, to_sumo_length
-
-import libsumo
 
 _ACTIVE: SumoSimulation | None = None
 """The live simulation of this process, if any."""

@@ -89,7 +89,7 @@ def test_sumo_vehicles_react_to_a_moved_cav(make_cosim, track):
 def test_moved_cav_tracks_bicycle_state_exactly(make_cosim):
     sim = make_cosim(n_cavs=2, n_slow=0)
     sim.reset(0)
-    for k in range(50):
+    for _ in range(50):
         sim.step(np.array([0.6, 0.8]), np.array([0.1, -0.05]))
         np.testing.assert_allclose(sim.sumo_cav_positions(), sim.snapshot.xy, atol=1e-6)
 

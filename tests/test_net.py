@@ -20,13 +20,13 @@ def fresh(tmp_path_factory):
 
 def test_committed_net_is_what_a_fresh_build_produces(fresh):
     committed = NetFiles(SUMO_NET_DIR)
-    for new, old in zip(fresh.files.all(), committed.all()):
+    for new, old in zip(fresh.files.all(), committed.all(), strict=True):
         assert new.read_bytes() == old.read_bytes(), f"{old} is stale: run `comocavs build-net` and commit"
 
 
 def test_build_is_byte_identical_twice(fresh, tmp_path):
     again = build_net(MAP_PATH, tmp_path)
-    for a, b in zip(fresh.files.all(), again.files.all()):
+    for a, b in zip(fresh.files.all(), again.files.all(), strict=True):
         assert a.read_bytes() == b.read_bytes()
 
 

@@ -41,5 +41,5 @@ class Controller(ABC):
     def act(self, snapshot: Snapshot) -> Commands:
         """Commands for all CAVs in ``snapshot`` at once."""
 
-    def on_respawn(self, cav_indices: np.ndarray, snapshot: Snapshot) -> None:
+    def on_respawn(self, cav_indices: np.ndarray, snapshot: Snapshot) -> None:  # noqa: B027 (optional hook)
         """Forget per-CAV state of re-spawned CAVs (default: nothing to forget)."""

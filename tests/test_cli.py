@@ -1,0 +1,115 @@
+"""The command line: real runs, and bad input -> one clear line, exit status 2, no traceback."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+
+COMOCAVS = [sys.executable, "-m", "comocavs_sumo.cli"]
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([*COMOCAVS, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_build_net_prints_lane_lengths(tmp_path):
+    res = run("build-net", "--out", str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    assert "lane 0 (left, outer): 14.202" in res.stdout
+    assert "lane 1 (right, inner): 13.259" in res.stdout
+    assert (tmp_path / "cpm_ring.net.xml").is_file()
+
+
+def test_simulate_rule_runs_and_writes_json(tmp_path):
+    out = tmp_path / "run.json"
+    res = run("simulate", "--controller", "rule", "--steps", "300", "--seed", "1", "--json", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert "collisions (onsets)" in res.stdout and "steps/s" in res.stdout
+    data = json.loads(out.read_text())
+    assert data["summary"]["steps"] == 300 and data["scenario"]["seed"] == 1
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def _bad_map(tmp_path: Path, mutate) -> Path:
+    text = MAP_PATH.read_text()
+    path = tmp_path / "map.xml"
+    path.write_text(mutate(text))
+    return path
+
+
+def _drop_first_left_bound(text: str) -> str:
+    return text.replace("<leftBound>", "<leftBoundX>", 1).replace("</leftBound>", "</leftBoundX>", 1)
+
+
+def _break_pair_4_3(text: str) -> str:
+    return text.replace('<adjacentRight drivingDir="same" ref="3"/>', '<adjacentRight drivingDir="same" ref="9"/>')
+
+
+def _bad_net_dir(tmp_path: Path, mutate) -> Path:
+    net = tmp_path / "net"
+    shutil.copytree(SUMO_NET_DIR, net, ignore=shutil.ignore_patterns("source"))
+    mutate(net)
+    return net
+
+
+def _truncate_net(net: Path) -> None:
+    (net / "cpm_ring.net.xml").write_text("<net")
+
+
+def _one_lane(net: Path) -> None:
+    f = net / "cpm_ring.net.xml"
+    lines = [ln for ln in f.read_text().splitlines() if 'id="ring_east_1"' not in ln]
+    f.write_text("\n".join(lines))
+
+
+def _write(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+# (case id, argument builder, text the single error line must contain)
+BAD_INPUT = [
+    ("missing map", lambda t: ["build-net", "--map", str(t / "nope.xml"), "--out", str(t)], "map file not found"),
+    ("broken map xml", lambda t: ["build-net", "--map", str(_bad_map(t, lambda s: s[: len(s) // 2])), "--out", str(t)], "not well-formed XML"),
+    ("lanelet without bounds", lambda t: ["build-net", "--map", str(_bad_map(t, _drop_first_left_bound)), "--out", str(t)], "has no <leftBound>"),
+    ("lane pair missing", lambda t: ["build-net", "--map", str(_bad_map(t, _break_pair_4_3)), "--out", str(t)], "lane pair (4, 3) missing"),
+    ("missing net dir", lambda t: ["simulate", "--steps", "5", "--net-dir", str(t / "none")], "SUMO net directory not found"),
+    ("malformed net", lambda t: ["simulate", "--steps", "5", "--net-dir", str(_bad_net_dir(t, _truncate_net))], "not well-formed XML"),
+    ("one-lane net", lambda t: ["simulate", "--steps", "5", "--net-dir", str(_bad_net_dir(t, _one_lane))], "expected 2"),
+    ("unknown controller", lambda t: ["simulate", "--controller", "nobody"], "invalid choice: 'nobody'"),
+    ("negative cavs", lambda t: ["simulate", "--n-cavs", "-1"], "-1 is negative"),
+    ("zero steps", lambda t: ["simulate", "--steps", "0"], "0 is not allowed"),
+    ("seed not an integer", lambda t: ["simulate", "--seed", "1.5"], "'1.5' is not an integer"),
+    ("too many vehicles", lambda t: ["simulate", "--n-cavs", "50", "--n-slow", "20"], "do not fit on the ring"),
+    ("missing config", lambda t: ["simulate", "--config", str(t / "none.yaml")], "config file not found"),
+    ("malformed yaml", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "n_cavs: [1, 2\n"))], "not valid YAML"),
+    ("dt zero", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "dt: 0\n"))], "dt = 0.0 is out of range"),
+    ("dt not a number", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "dt: fast\n"))], "dt = 'fast' is not a finite number"),
+    ("unknown key", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "cav:\n  lenght: 0.3\n"))], "unknown config key cav.lenght"),
+    ("slow faster than cavs", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "slow:\n  speed_max: 2.0\n"))], "slow.speed_max"),
+]
+
+
+@pytest.mark.parametrize("case, build_args, message", BAD_INPUT, ids=[c[0] for c in BAD_INPUT])
+def test_bad_input_is_one_clear_line(tmp_path, case, build_args, message):
+    res = run(*build_args(tmp_path))
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, res.stderr
+    assert message in lines[0]
+    assert "Traceback" not in res.stderr
+
+
+def test_failed_build_leaves_committed_files_alone(tmp_path):
+    before = {p.name: p.read_bytes() for p in SUMO_NET_DIR.glob("cpm_ring.*")}
+    res = run("build-net", "--map", str(_bad_map(tmp_path, lambda s: s[:1000])))
+    assert res.returncode == 2
+    assert {p.name: p.read_bytes() for p in SUMO_NET_DIR.glob("cpm_ring.*")} == before

@@ -1,0 +1,38 @@
+"""The classical driver on the real simulation: it overtakes slow traffic without colliding."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.simulate import run_simulation
+
+
+def test_rule_driver_default_scenario_is_collision_free_and_fast():
+    summary = run_simulation("rule", ScenarioConfig(seed=1), steps=600, progress=False)
+    assert summary.collisions == 0
+    assert summary.lane_changes > 0  # it overtakes the slow vehicles
+    assert summary.mean_cav_speed > 0.6  # well above the 0.2-0.4 m/s slow traffic
+
+
+def test_same_seed_same_numbers():
+    a = run_simulation("rule", ScenarioConfig(seed=2), steps=300, progress=False).to_dict()
+    b = run_simulation("rule", ScenarioConfig(seed=2), steps=300, progress=False).to_dict()
+    for key in ("wall_s", "reset_ms", "steps_per_s"):
+        a.pop(key), b.pop(key)
+    assert a == b
+
+
+def test_keeps_lane_centre_on_curves(make_cosim):
+    from comocavs_sumo.controllers import RuleController
+
+    sim = make_cosim(n_cavs=2, n_slow=0)
+    snap = sim.reset(0)
+    driver = RuleController(sim.track, sim.cfg)
+    driver.reset(snap)
+    errors = []
+    for _ in range(300):  # two laps at full speed
+        cmd = driver.act(sim.snapshot)
+        sim.step(cmd.speed, cmd.steering)
+        errors.append(sim.snapshot.offset - sim.track.lane_centre_offset[cmd.target_lane])
+    assert np.abs(np.array(errors[30:])).max() < 0.02  # margin to the solid line is 0.0215 m

@@ -1,0 +1,23 @@
+# The default scenario (the paper's evaluation setting), in lab metres and seconds.
+# Every key is optional; see comocavs_sumo/config.py for the meaning of each.
+scenario:
+  n_cavs: 6
+  n_slow: 3
+  dt: 0.1
+  seed: 0
+  cav:
+    length: 0.22
+    width: 0.107
+    lf: 0.075
+    lr: 0.075
+    v_min: 0.0
+    v_max: 1.0
+    steer_max: 0.5410520681182421   # 31 degrees
+    accel_limit: 5.0                # m/s^2, null disables
+    steer_rate_limit: 1.5707963267948966  # pi/2 rad/s, null disables
+  slow:
+    speed_min: 0.2
+    speed_max: 0.4
+    side_by_side_gap: 1.0
+  sumo:
+    lateral_resolution: null        # 0.05 turns SUMO's sublane model on
