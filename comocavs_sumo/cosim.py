@@ -24,6 +24,8 @@ from comocavs_sumo.placement import free_places, place_vehicles
 from comocavs_sumo.sumo_sim import SumoSimulation
 from comocavs_sumo.track import RingTrack, load_track
 
+JUNCTION_NUDGE = 0.01
+"""Lab metres a slow vehicle's start moves forward while its front would be on a junction (0.03 m long)."""
 RESPAWN_CLEARANCE = 0.5
 """A re-spawned CAV starts at least this far (m, centre to centre) from every other vehicle."""
 
@@ -109,9 +111,13 @@ class CoSimulation:
         self.sumo.start(seed)
         for k, vid in enumerate(self.slow_ids):
             lane = int(placement.slow_lane[k])
-            xy, _ = self.track.lane_pose(lane, placement.slow_lane_s[k])
+            lane_s = placement.slow_lane_s[k]
+            xy, heading = self.track.lane_pose(lane, lane_s)
+            while self.sumo.front_on_junction(xy[0], heading[0], self.cfg.slow.length):
+                lane_s += JUNCTION_NUDGE  # SUMO inserts vehicles on edges only: move just past the junction
+                xy, heading = self.track.lane_pose(lane, lane_s)
             speed = float(placement.slow_speed[k])
-            self.sumo.add_slow(vid, lane, xy[0], speed=speed, max_speed=speed)
+            self.sumo.add_slow(vid, lane, xy[0], float(heading[0]), speed=speed, max_speed=speed)
         for vid in self.cav_ids:
             self.sumo.add_cav(vid)
         self.state = self._cav_state_at(placement.cav_lane, placement.cav_lane_s, placement.cav_offset, placement.cav_heading_error)

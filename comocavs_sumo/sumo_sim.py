@@ -135,16 +135,21 @@ class SumoSimulation:
             libsumo.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i]])
         return route_id
 
-    def add_slow(self, vid: str, lane: int, centre_xy: np.ndarray, speed: float, max_speed: float) -> None:
+    def front_on_junction(self, centre_xy: np.ndarray, heading: float, length: float) -> bool:
+        """Whether a vehicle's front bumper would be on a junction's internal lane (SUMO cannot insert there)."""
+        front = centre_xy + 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
+        return self._road_position(front)[0] not in EDGE_IDS
+
+    def add_slow(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float, max_speed: float) -> None:
         """Insert a SUMO-driven vehicle in paper lane ``lane`` with its box centre at ``centre_xy``."""
         length = self.cfg.slow.length
-        heading_edge, pos, _ = self._road_position(centre_xy)
-        if heading_edge not in EDGE_IDS:
-            raise SimulationError(f"slow vehicle {vid} would start on junction {heading_edge}; choose another place")
-        front_pos = pos + to_sumo_length(length / 2.0)
+        front = centre_xy + 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
+        edge, pos, _ = self._road_position(front)
+        if edge not in EDGE_IDS:
+            raise SimulationError(f"slow vehicle {vid} would start with its front on junction {edge}; choose another place")
         libsumo.vehicle.add(
-            vid, self._route_from(heading_edge), typeID=SLOW_TYPE, depart="now",
-            departLane=str(int(paper_to_sumo_lane(lane))), departPos=f"{front_pos:.4f}", departSpeed=f"{to_sumo_length(speed):.4f}",
+            vid, self._route_from(edge), typeID=SLOW_TYPE, depart="now",
+            departLane=str(int(paper_to_sumo_lane(lane))), departPos=f"{pos:.4f}", departSpeed=f"{to_sumo_length(speed):.4f}",
         )
         libsumo.vehicle.setMaxSpeed(vid, to_sumo_length(max_speed))
         libsumo.vehicle.setLaneChangeMode(vid, 0)

@@ -9,7 +9,7 @@ from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cosim import CoSimulation
 from comocavs_sumo.errors import SimulationError
 from comocavs_sumo.lanes import NO_LANE
-from comocavs_sumo.placement import place_vehicles
+from comocavs_sumo.placement import Placement, place_vehicles
 
 
 def test_reset_places_every_vehicle_on_its_lane(make_cosim):
@@ -139,3 +139,29 @@ def test_cosim_close_is_idempotent():
     sim.reset(0)
     sim.close()
     sim.close()
+
+
+def test_slow_vehicle_placed_at_a_junction_is_inserted_just_past_it(make_cosim, track):
+    from unittest import mock
+
+    from comocavs_sumo import cosim as cosim_module
+
+    real = cosim_module.place_vehicles
+
+    def at_the_junctions(track_, cfg, rng):
+        p = real(track_, cfg, rng)
+        # Fronts exactly on the top and bottom junctions (the seam and half-way round).
+        s = np.array([-0.11, track.lane_lengths[1] / 2 - 0.11]) % track.lane_lengths[np.array([0, 1])]
+        return Placement(p.cav_lane, p.cav_lane_s, p.cav_offset, p.cav_heading_error, np.array([0, 1]), s, p.slow_speed)
+
+    sim = make_cosim(n_cavs=1, n_slow=2)
+    with mock.patch.object(cosim_module, "place_vehicles", at_the_junctions):
+        snap = sim.reset(0)
+    for lane, s in ((0, -0.11 % track.lane_lengths[0]), (1, track.lane_lengths[1] / 2 - 0.11)):
+        xy, heading = track.lane_pose(lane, s)
+        assert sim.sumo.front_on_junction(xy[0], heading[0], 0.22)  # the asked-for places are on junctions
+    assert set(sim.sumo.vehicle_ids()) == set(snap.ids)
+    assert snap.lane[1:].tolist() == [0, 1]
+    for _ in range(20):
+        snap = sim.step(np.zeros(1), np.zeros(1)).snapshot
+    assert set(sim.sumo.vehicle_ids()) == set(snap.ids)
