@@ -33,7 +33,3 @@ def lane_from_offset(lateral_offset: np.ndarray) -> np.ndarray:
     """Paper lane of points at a signed lateral offset from the dashed line (+left); 0 on the line counts as left."""
     return np.where(np.asarray(lateral_offset) >= 0.0, LEFT_LANE, RIGHT_LANE)
 
-
-def lane_sign(lane: int | np.ndarray) -> int | np.ndarray:
-    """+1 for the left lane (positive lateral offsets), -1 for the right lane."""
-    return 1 - 2 * np.asarray(lane)
