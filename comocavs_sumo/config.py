@@ -85,6 +85,30 @@ class SumoParams:
 
 
 @dataclass(frozen=True)
+class SumoDriverParams:
+    """How SUMO drives the CAVs in the ``sumo-lc2013`` / ``sumo-sl2015`` baselines (lab units).
+
+    Car following is SUMO's Krauss model (sigma 0) with the same speed limit (``cav.v_max``) and
+    dimensions as the bicycle-model CAVs, and headway and gaps like the ``rule`` driver's IDM; the
+    lane-change model's own parameters stay at SUMO's defaults.
+    """
+
+    accel: float = 1.5
+    decel: float = 2.0
+    emergency_decel: float = 5.0
+    tau: float = 0.5
+    """Car-following headway (s)."""
+    min_gap: float = 0.10
+    """Standstill bumper gap (m)."""
+    max_speed_lat: float = 0.2
+    """Largest lateral speed while changing lanes (m/s; SL2015)."""
+    lane_change_duration: float = 0.75
+    """Time a LC2013 lane change takes (s); SUMO's default (0) would jump across in one step."""
+    sl2015_lateral_resolution: float = 0.05
+    """Sublane resolution used for SL2015 when ``sumo.lateral_resolution`` is null (m)."""
+
+
+@dataclass(frozen=True)
 class ScenarioConfig:
     """Everything that fixes a scenario; ``seed`` fixes positions, lanes and speeds of all vehicles."""
 
@@ -96,6 +120,7 @@ class ScenarioConfig:
     slow: SlowTrafficParams = field(default_factory=SlowTrafficParams)
     spawn: SpawnParams = field(default_factory=SpawnParams)
     sumo: SumoParams = field(default_factory=SumoParams)
+    sumo_driver: SumoDriverParams = field(default_factory=SumoDriverParams)
 
     def __post_init__(self) -> None:
         validate_scenario(self)
@@ -144,6 +169,12 @@ def validate_scenario(cfg: ScenarioConfig) -> None:
     _require(c.v_min <= p.initial_speed <= c.v_max, "spawn.initial_speed", p.initial_speed, f"cav.v_min..cav.v_max ({c.v_min}..{c.v_max})")
     r = cfg.sumo.lateral_resolution
     _require(r is None or 0.005 <= r <= 0.15, "sumo.lateral_resolution", r, "0.005 to 0.15 m, or null")
+    d = cfg.sumo_driver
+    for name in ("accel", "decel", "emergency_decel", "tau", "max_speed_lat", "lane_change_duration"):
+        _require(getattr(d, name) > 0.0, f"sumo_driver.{name}", getattr(d, name), "> 0")
+    _require(d.min_gap >= 0.0, "sumo_driver.min_gap", d.min_gap, ">= 0")
+    r = d.sl2015_lateral_resolution
+    _require(0.005 <= r <= 0.15, "sumo_driver.sl2015_lateral_resolution", r, "0.005 to 0.15 m")
 
 
 def _coerce(value: Any, annotation: Any, name: str) -> Any:

@@ -17,11 +17,12 @@ import numpy as np
 from comocavs_sumo.bicycle import BicycleState, KinematicBicycle
 from comocavs_sumo.collisions import CollisionEvents, CollisionTracker, box_corners, pairwise_contacts
 from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.errors import ConfigError
 from comocavs_sumo.lanes import NO_LANE, lane_from_offset
-from comocavs_sumo.net_builder import NetFiles
+from comocavs_sumo.net_builder import CAV_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.placement import free_places, place_vehicles
-from comocavs_sumo.sumo_sim import SumoSimulation
+from comocavs_sumo.sumo_sim import SumoSimulation, VehicleReadback
 from comocavs_sumo.track import RingTrack, load_track
 
 JUNCTION_NUDGE = 0.01
@@ -57,6 +58,8 @@ class Snapshot:
     """Heading of the road (dashed line) at each vehicle."""
     road_curvature: np.ndarray
     """Signed curvature of the dashed line at each vehicle (1/m, + = left turn)."""
+    lateral_speed: np.ndarray
+    """Speed across the road, + towards the left (m/s)."""
     length: np.ndarray
     width: np.ndarray
     corners: np.ndarray
@@ -80,12 +83,28 @@ class StepResult:
 
 
 class CoSimulation:
-    """A SUMO simulation of the ring with ``n_cavs`` bicycle-model CAVs and ``n_slow`` SUMO vehicles."""
+    """A SUMO simulation of the ring with ``n_cavs`` bicycle-model CAVs and ``n_slow`` SUMO vehicles.
 
-    def __init__(self, cfg: ScenarioConfig, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH, track: RingTrack | None = None) -> None:
+    With ``cav_lane_change_model`` ("LC2013" or "SL2015") SUMO drives the CAVs too, with that
+    lane-change model (the SUMO baselines): :meth:`step` then ignores its commands, and
+    everything else (placement, snapshots, collision counting, re-spawns) stays the same.
+    """
+
+    def __init__(
+        self,
+        cfg: ScenarioConfig,
+        net_dir: Path = SUMO_NET_DIR,
+        map_path: Path = MAP_PATH,
+        track: RingTrack | None = None,
+        cav_lane_change_model: str | None = None,
+    ) -> None:
+        if cav_lane_change_model is not None and cav_lane_change_model not in SUMO_DRIVEN_CAV_TYPES:
+            raise ConfigError(f"unknown SUMO lane-change model {cav_lane_change_model!r}; allowed: {', '.join(SUMO_DRIVEN_CAV_TYPES)}")
         self.cfg = cfg
         self.track = track if track is not None else load_track(Path(map_path))
-        self.sumo = SumoSimulation(NetFiles(Path(net_dir)), cfg)
+        self.sumo_driven = cav_lane_change_model is not None
+        cav_type = SUMO_DRIVEN_CAV_TYPES[cav_lane_change_model] if self.sumo_driven else CAV_TYPE
+        self.sumo = SumoSimulation(NetFiles(Path(net_dir)), cfg, cav_type)
         self.bicycle = KinematicBicycle(cfg.cav, cfg.dt)
         self.cav_ids = [f"cav{i}" for i in range(cfg.n_cavs)]
         self.slow_ids = [f"slow{i}" for i in range(cfg.n_slow)]
@@ -96,6 +115,10 @@ class CoSimulation:
         self._index = {vid: i for i, vid in enumerate(self.ids)}
         self.tracker = CollisionTracker(cfg.n_cavs, n)
         self.state = BicycleState.zeros(cfg.n_cavs)
+        self._cav_lateral_speed = np.zeros(cfg.n_cavs)
+        """SUMO's lateral speed of SUMO-driven CAVs."""
+        self._slow: VehicleReadback | None = None
+        """SUMO's states of the slow vehicles after the last step."""
         self.rng = np.random.default_rng(cfg.seed)
         self.step_count = 0
         self.snapshot: Snapshot | None = None
@@ -111,19 +134,25 @@ class CoSimulation:
         self.sumo.start(seed)
         for k, vid in enumerate(self.slow_ids):
             lane = int(placement.slow_lane[k])
-            lane_s = placement.slow_lane_s[k]
-            xy, heading = self.track.lane_pose(lane, lane_s)
-            while self.sumo.front_on_junction(xy[0], heading[0], self.cfg.slow.length):
-                lane_s += JUNCTION_NUDGE  # SUMO inserts vehicles on edges only: move just past the junction
-                xy, heading = self.track.lane_pose(lane, lane_s)
+            xy, heading = self._insertion_pose(lane, placement.slow_lane_s[k], self.cfg.slow.length)
             speed = float(placement.slow_speed[k])
-            self.sumo.add_slow(vid, lane, xy[0], float(heading[0]), speed=speed, max_speed=speed)
-        for vid in self.cav_ids:
-            self.sumo.add_cav(vid)
-        self.state = self._cav_state_at(placement.cav_lane, placement.cav_lane_s, placement.cav_offset, placement.cav_heading_error)
-        self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
-        self.sumo.step()
-        self.sumo.subscribe(self.slow_ids)
+            self.sumo.add_slow(vid, lane, xy, heading, speed=speed, max_speed=speed)
+        if self.sumo_driven:
+            # SUMO inserts its vehicles on lane centres: the placement's offset and heading errors do not apply.
+            for k, vid in enumerate(self.cav_ids):
+                lane = int(placement.cav_lane[k])
+                xy, heading = self._insertion_pose(lane, placement.cav_lane_s[k], self.cfg.cav.length)
+                self.sumo.add_sumo_cav(vid, lane, xy, heading, speed=self.cfg.spawn.initial_speed)
+            self.sumo.step()
+            self.sumo.subscribe(list(self.ids))
+        else:
+            for vid in self.cav_ids:
+                self.sumo.add_cav(vid)
+            self.state = self._cav_state_at(placement.cav_lane, placement.cav_lane_s, placement.cav_offset, placement.cav_heading_error)
+            self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
+            self.sumo.step()
+            self.sumo.subscribe(self.slow_ids)
+        self._read_sumo()
         self.tracker = CollisionTracker(self.cfg.n_cavs, len(self.ids))
         self.step_count = 0
         self.snapshot, _ = self._observe()
@@ -140,11 +169,16 @@ class CoSimulation:
         self.close()
 
     # -- stepping ----------------------------------------------------------------------------
-    def step(self, speed_cmd: np.ndarray, steer_cmd: np.ndarray) -> StepResult:
-        """Advance by ``dt`` with one (speed m/s, steering rad) command per CAV; returns the new snapshot and collision onsets."""
-        self.state = self.bicycle.step(self.state, speed_cmd, steer_cmd)
-        self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
+    def step(self, speed_cmd: np.ndarray | None, steer_cmd: np.ndarray | None) -> StepResult:
+        """Advance by ``dt`` with one (speed m/s, steering rad) command per CAV; returns the new snapshot and collision onsets.
+
+        When SUMO drives the CAVs the commands are ignored (pass None).
+        """
+        if not self.sumo_driven:
+            self.state = self.bicycle.step(self.state, speed_cmd, steer_cmd)
+            self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
         self.sumo.step()
+        self._read_sumo()
         self.step_count += 1
         self.snapshot, events = self._observe()
         return StepResult(self.snapshot, events)
@@ -161,6 +195,7 @@ class CoSimulation:
             getattr(self.state, name)[cav_indices] = getattr(fresh, name)
         ids = [self.cav_ids[i] for i in cav_indices]
         self.sumo.move(ids, fresh.xy, fresh.psi, fresh.v)
+        self._cav_lateral_speed[cav_indices] = 0.0
         self.tracker.forget(cav_indices)
         # The snapshot shows the re-spawned poses now; SUMO shows them after the next step.
         self.snapshot, _ = self._observe(count_collisions=False)
@@ -184,6 +219,25 @@ class CoSimulation:
         return self.sumo.read_unsubscribed(self.cav_ids).xy
 
     # -- internals ---------------------------------------------------------------------------
+    def _insertion_pose(self, lane: int, lane_s: float, length: float) -> tuple[np.ndarray, float]:
+        """Box-centre pose on a lane centre where SUMO can insert a vehicle (its front not on a junction)."""
+        xy, heading = self.track.lane_pose(lane, lane_s)
+        while self.sumo.front_on_junction(xy[0], heading[0], length):
+            lane_s += JUNCTION_NUDGE  # SUMO inserts vehicles on edges only: move just past the junction
+            xy, heading = self.track.lane_pose(lane, lane_s)
+        return xy[0], float(heading[0])
+
+    def _read_sumo(self) -> None:
+        """Read SUMO's vehicles after a step: the slow ones, and the CAVs too when SUMO drives them."""
+        if not self.sumo_driven:
+            self._slow = self.sumo.read(self.slow_ids)
+            return
+        rb = self.sumo.read(list(self.ids))
+        n = self.cfg.n_cavs
+        self.state = BicycleState(rb.xy[:n, 0].copy(), rb.xy[:n, 1].copy(), rb.heading[:n].copy(), rb.speed[:n].copy(), np.zeros(n))
+        self._cav_lateral_speed = rb.lateral_speed[:n].copy()
+        self._slow = VehicleReadback(rb.xy[n:], rb.heading[n:], rb.speed[n:], rb.sumo_paper_lane[n:], rb.lateral_speed[n:])
+
     def _cav_state_at(self, lanes: np.ndarray, lane_s: np.ndarray, offset: np.ndarray, heading_error: np.ndarray) -> BicycleState:
         n = len(lanes)
         xy, heading = self.track.lane_pose(lanes, lane_s) if n else (np.zeros((0, 2)), np.zeros(0))
@@ -194,7 +248,7 @@ class CoSimulation:
 
     def _observe(self, count_collisions: bool = True) -> tuple[Snapshot, CollisionEvents]:
         n_cavs = self.cfg.n_cavs
-        slow = self.sumo.read(self.slow_ids)
+        slow = self._slow
         xy = np.concatenate([self.state.xy, slow.xy])
         heading = np.concatenate([self.state.psi, slow.heading])
         speed = np.concatenate([self.state.v, slow.speed])
@@ -208,6 +262,12 @@ class CoSimulation:
         lane = np.where(on_road, lane_from_offset(centre_offset), NO_LANE)
         seg, frac = proj.segment[:n], proj.fraction[:n]
         s_on_lane = np.stack([line.s_at(seg, frac) for line in self.track.lane_lines], axis=1)
+        road_heading = self.track.centre.heading_at(seg, frac)
+        if self.sumo_driven:
+            cav_lateral = self._cav_lateral_speed
+        else:
+            course = self.state.psi + self.bicycle.slip_angle(self.state.delta)
+            cav_lateral = self.state.v * np.sin(course - road_heading[:n_cavs])
         snap = Snapshot(
             step=self.step_count,
             time=self.step_count * self.cfg.dt,
@@ -221,8 +281,9 @@ class CoSimulation:
             offset=centre_offset,
             lane_s=np.where(centre_offset >= 0.0, s_on_lane[:, 0], s_on_lane[:, 1]),
             s_on_lane=s_on_lane,
-            road_heading=self.track.centre.heading_at(seg, frac),
+            road_heading=road_heading,
             road_curvature=self.track.centre.curvature_at(seg, frac),
+            lateral_speed=np.concatenate([cav_lateral, slow.lateral_speed]),
             length=self._length,
             width=self._width,
             corners=corners,

@@ -30,6 +30,8 @@ EDGE_IDS = ("ring_east", "ring_west")
 ROUTE_ID = "ring"
 CAV_TYPE = "cav"
 SLOW_TYPE = "slow"
+SUMO_DRIVEN_CAV_TYPES = {"LC2013": "cav_lc2013", "SL2015": "cav_sl2015"}
+"""vType of the CAVs when SUMO itself drives them, by SUMO lane-change model (the baselines)."""
 EDGE_SPEED_LIMIT = 2.0
 """Lab m/s: above every vehicle's own maximum, so each vehicle's vType/maxSpeed decides."""
 PRECISION = 4
@@ -98,6 +100,13 @@ class NetFiles:
             n_lanes = len(edge.findall("lane"))
             if n_lanes != 2:
                 raise NetError(f"SUMO net file {self.net}: edge {eid} has {n_lanes} lane(s); expected 2 (rebuild with `comocavs build-net`)")
+        try:
+            types = {t.get("id") for t in ET.parse(self.routes).getroot().iter("vType")}
+        except ET.ParseError as exc:
+            raise NetError(f"SUMO route file {self.routes} is not well-formed XML: {exc}") from None
+        missing_types = sorted({CAV_TYPE, SLOW_TYPE, *SUMO_DRIVEN_CAV_TYPES.values()} - types)
+        if missing_types:
+            raise NetError(f"SUMO route file {self.routes} lacks vType(s) {', '.join(missing_types)}; rebuild with `comocavs build-net`")
 
 
 def edge_split_vertices(ring: RingPolylines) -> tuple[int, int]:
@@ -140,7 +149,7 @@ def edges_xml(ring: RingPolylines) -> str:
 
 def vtype_xml(cfg: ScenarioConfig) -> list[str]:
     """vType definitions in SUMO units from the scenario defaults (the simulation re-applies the run's values)."""
-    c, s = cfg.cav, cfg.slow
+    c, s, d = cfg.cav, cfg.slow, cfg.sumo_driver
     L = to_sumo_length
     return [
         f'    <vType id="{CAV_TYPE}" length="{L(c.length):.4f}" width="{L(c.width):.4f}" minGap="{L(0.05):.4f}" '
@@ -152,6 +161,12 @@ def vtype_xml(cfg: ScenarioConfig) -> list[str]:
         f'emergencyDecel="{L(s.emergency_decel):.4f}" tau="{s.tau:.4f}" sigma="0" speedFactor="1" speedDev="0" '
         f'color="128,128,128" guiShape="passenger" maxSpeedLat="{L(0.1):.4f}" minGapLat="0" '
         f'lcStrategic="-1" lcSpeedGain="0" lcKeepRight="0" lcCooperative="-1" lcSublane="0"/>',
+    ] + [
+        f'    <vType id="{type_id}" laneChangeModel="{model}" length="{L(c.length):.4f}" width="{L(c.width):.4f}" '
+        f'minGap="{L(d.min_gap):.4f}" maxSpeed="{L(c.v_max):.4f}" accel="{L(d.accel):.4f}" decel="{L(d.decel):.4f}" '
+        f'emergencyDecel="{L(d.emergency_decel):.4f}" tau="{d.tau:.4f}" sigma="0" speedFactor="1" speedDev="0" '
+        f'color="255,128,0" guiShape="passenger" maxSpeedLat="{L(d.max_speed_lat):.4f}" minGapLat="0"/>'
+        for model, type_id in SUMO_DRIVEN_CAV_TYPES.items()
     ]
 
 

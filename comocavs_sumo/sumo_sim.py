@@ -16,7 +16,7 @@ import numpy as np
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.errors import SimulationError
 from comocavs_sumo.lanes import NO_LANE, paper_to_sumo_lane, sumo_to_paper_lane
-from comocavs_sumo.net_builder import CAV_TYPE, EDGE_IDS, SLOW_TYPE, NetFiles
+from comocavs_sumo.net_builder import CAV_TYPE, EDGE_IDS, SLOW_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
 from comocavs_sumo.units import from_sumo_length, heading_to_sumo_angle, sumo_angle_to_heading, to_sumo_length
 
 _ACTIVE: SumoSimulation | None = None
@@ -24,7 +24,8 @@ _ACTIVE: SumoSimulation | None = None
 
 MOVE_KEEP_ROUTE = 2
 """moveToXY keepRoute: exact x/y (incl. lateral offset and off-road), any edge of the net."""
-_VARS = (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE, libsumo.constants.VAR_SPEED, libsumo.constants.VAR_LANE_INDEX, libsumo.constants.VAR_ROAD_ID)
+_C = libsumo.constants
+_VARS = (_C.VAR_POSITION, _C.VAR_ANGLE, _C.VAR_SPEED, _C.VAR_LANE_INDEX, _C.VAR_ROAD_ID, _C.VAR_SPEED_LAT)
 
 
 @dataclass(frozen=True)
@@ -36,15 +37,25 @@ class VehicleReadback:
     speed: np.ndarray
     sumo_paper_lane: np.ndarray
     """Paper lane of the SUMO lane the vehicle is on, NO_LANE when off the road or on a junction."""
+    lateral_speed: np.ndarray
+    """Speed across the lane, + towards the left (0 for vehicles that SUMO does not move sideways)."""
 
 
 class SumoSimulation:
-    """A libsumo simulation of the ring net with the scenario's step length and collision options."""
+    """A libsumo simulation of the ring net with the scenario's step length and collision options.
 
-    def __init__(self, files: NetFiles, cfg: ScenarioConfig) -> None:
+    ``cav_type`` is the vType the CAVs are inserted with: ``CAV_TYPE`` for CAVs placed by
+    :meth:`move` every step, or one of ``SUMO_DRIVEN_CAV_TYPES`` for CAVs that SUMO drives itself.
+    """
+
+    def __init__(self, files: NetFiles, cfg: ScenarioConfig, cav_type: str = CAV_TYPE) -> None:
         files.check()
+        allowed = (CAV_TYPE, *SUMO_DRIVEN_CAV_TYPES.values())
+        if cav_type not in allowed:
+            raise SimulationError(f"unknown CAV vType {cav_type!r}; allowed: {', '.join(allowed)}")
         self.files = files
         self.cfg = cfg
+        self.cav_type = cav_type
         self._running = False
         self._lengths: dict[str, float] = {}
         self._subscribed: list[str] = []
@@ -64,9 +75,20 @@ class SumoSimulation:
             "--collision.check-junctions", "true",
             "--default.speeddev", "0",
         ]
-        if self.cfg.sumo.lateral_resolution is not None:
-            args += ["--lateral-resolution", f"{to_sumo_length(self.cfg.sumo.lateral_resolution):.4f}"]
+        resolution = self.lateral_resolution
+        if resolution is not None:
+            args += ["--lateral-resolution", f"{to_sumo_length(resolution):.4f}"]
+        if self.cav_type == SUMO_DRIVEN_CAV_TYPES["LC2013"]:
+            args += ["--lanechange.duration", repr(self.cfg.sumo_driver.lane_change_duration)]
         return args
+
+    @property
+    def lateral_resolution(self) -> float | None:
+        """Sublane resolution in use (lab m), or None when the sublane model is off; SL2015 always needs one."""
+        resolution = self.cfg.sumo.lateral_resolution
+        if resolution is None and self.cav_type == SUMO_DRIVEN_CAV_TYPES["SL2015"]:
+            resolution = self.cfg.sumo_driver.sl2015_lateral_resolution
+        return resolution
 
     def start(self, seed: int) -> None:
         """Start (or reload, which is much cheaper) the simulation with an empty ring at time 0."""
@@ -104,6 +126,17 @@ class SumoSimulation:
         vt.setDecel(SLOW_TYPE, L(s.decel))
         vt.setEmergencyDecel(SLOW_TYPE, L(s.emergency_decel))
         vt.setTau(SLOW_TYPE, s.tau)
+        if self.cav_type != CAV_TYPE:
+            d = self.cfg.sumo_driver
+            vt.setLength(self.cav_type, L(c.length))
+            vt.setWidth(self.cav_type, L(c.width))
+            vt.setMaxSpeed(self.cav_type, L(c.v_max))
+            vt.setMinGap(self.cav_type, L(d.min_gap))
+            vt.setAccel(self.cav_type, L(d.accel))
+            vt.setDecel(self.cav_type, L(d.decel))
+            vt.setEmergencyDecel(self.cav_type, L(d.emergency_decel))
+            vt.setTau(self.cav_type, d.tau)
+            vt.setMaxSpeedLat(self.cav_type, L(d.max_speed_lat))
 
     def close(self) -> None:
         global _ACTIVE
@@ -140,27 +173,38 @@ class SumoSimulation:
         front = centre_xy + 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
         return self._road_position(front)[0] not in EDGE_IDS
 
-    def add_slow(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float, max_speed: float) -> None:
-        """Insert a SUMO-driven vehicle in paper lane ``lane`` with its box centre at ``centre_xy``."""
-        length = self.cfg.slow.length
+    def _add_driven(self, vid: str, type_id: str, length: float, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
+        """Insert a vehicle that SUMO drives, in paper lane ``lane`` with its box centre at ``centre_xy``."""
         front = centre_xy + 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
         edge, pos, _ = self._road_position(front)
         if edge not in EDGE_IDS:
-            raise SimulationError(f"slow vehicle {vid} would start with its front on junction {edge}; choose another place")
+            raise SimulationError(f"vehicle {vid} would start with its front on junction {edge}; choose another place")
         libsumo.vehicle.add(
-            vid, self._route_from(edge), typeID=SLOW_TYPE, depart="now",
+            vid, self._route_from(edge), typeID=type_id, depart="now",
             departLane=str(int(paper_to_sumo_lane(lane))), departPos=f"{pos:.4f}", departSpeed=f"{to_sumo_length(speed):.4f}",
         )
-        libsumo.vehicle.setMaxSpeed(vid, to_sumo_length(max_speed))
-        libsumo.vehicle.setLaneChangeMode(vid, 0)
         self._lengths[vid] = length
 
-    def add_cav(self, vid: str, type_id: str = CAV_TYPE) -> None:
-        """Insert a vehicle that :meth:`move` places exactly (speed and lane-change logic of SUMO off)."""
-        libsumo.vehicle.add(vid, self._route_from(EDGE_IDS[0]), typeID=type_id, depart="now")
+    def add_slow(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float, max_speed: float) -> None:
+        """Insert a slow background vehicle that keeps its lane (lane-change mode 0) and ``max_speed``."""
+        self._add_driven(vid, SLOW_TYPE, self.cfg.slow.length, lane, centre_xy, heading, speed)
+        libsumo.vehicle.setMaxSpeed(vid, to_sumo_length(max_speed))
+        libsumo.vehicle.setLaneChangeMode(vid, 0)
+
+    def add_cav(self, vid: str) -> None:
+        """Insert a CAV that :meth:`move` places exactly (speed and lane-change logic of SUMO off)."""
+        if self.cav_type != CAV_TYPE:
+            raise SimulationError(f"add_cav is for moved CAVs; this simulation's CAVs are driven by SUMO ({self.cav_type}): use add_sumo_cav")
+        libsumo.vehicle.add(vid, self._route_from(EDGE_IDS[0]), typeID=CAV_TYPE, depart="now")
         libsumo.vehicle.setSpeedMode(vid, 0)
         libsumo.vehicle.setLaneChangeMode(vid, 0)
         self._lengths[vid] = self.cfg.cav.length
+
+    def add_sumo_cav(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
+        """Insert a CAV that SUMO drives with its own car-following and lane-change model (the baselines)."""
+        if self.cav_type == CAV_TYPE:
+            raise SimulationError("add_sumo_cav needs a simulation started with a SUMO-driven CAV vType")
+        self._add_driven(vid, self.cav_type, self.cfg.cav.length, lane, centre_xy, heading, speed)
 
     def remove(self, vid: str) -> None:
         libsumo.vehicle.remove(vid)
@@ -192,7 +236,8 @@ class SumoSimulation:
         results = libsumo.vehicle.getAllSubscriptionResults()
         n = len(ids)
         xy, angle, speed, lane = np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n, dtype=int)
-        P, A, S, LI, R = _VARS
+        lateral = np.empty(n)
+        P, A, S, LI, R, LS = _VARS
         for i, vid in enumerate(ids):
             r = results.get(vid)
             if r is None:
@@ -201,11 +246,12 @@ class SumoSimulation:
             angle[i] = r[A]
             speed[i] = r[S]
             lane[i] = -1 if r[R].startswith(":") or r[R] == "" else r[LI]
+            lateral[i] = r[LS]
         heading = sumo_angle_to_heading(angle)
         half = np.array([self._lengths[v] for v in ids]) / 2.0
         centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
         paper_lane = np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE)
-        return VehicleReadback(centre, heading, from_sumo_length(speed), paper_lane)
+        return VehicleReadback(centre, heading, from_sumo_length(speed), paper_lane, from_sumo_length(lateral))
 
     def read_unsubscribed(self, ids: list[str]) -> VehicleReadback:
         """Like :meth:`read` but with plain getters (slower; for checks outside the step path)."""
@@ -216,7 +262,8 @@ class SumoSimulation:
         lane = np.array([-1 if v.getRoadID(i).startswith(":") or v.getRoadID(i) == "" else v.getLaneIndex(i) for i in ids], dtype=int)
         half = np.array([self._lengths[i] for i in ids]) / 2.0
         centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
-        return VehicleReadback(centre, heading, speed, np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE))
+        lateral = from_sumo_length(np.array([v.getLateralSpeed(i) for i in ids], dtype=float))
+        return VehicleReadback(centre, heading, speed, np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE), lateral)
 
     def vehicle_ids(self) -> list[str]:
         return list(libsumo.vehicle.getIDList())

@@ -3,5 +3,7 @@
 <routes>
     <vType id="cav" length="2.2000" width="1.0700" minGap="0.5000" maxSpeed="20.0000" accel="100.0000" decel="100.0000" emergencyDecel="100.0000" sigma="0" color="0,128,255" guiShape="passenger" maxSpeedLat="10.0000" minGapLat="0" lcStrategic="-1" lcSpeedGain="0" lcKeepRight="0" lcCooperative="-1"/>
     <vType id="slow" length="2.2000" width="1.0700" minGap="0.5000" maxSpeed="4.0000" accel="5.0000" decel="10.0000" emergencyDecel="50.0000" tau="1.0000" sigma="0" speedFactor="1" speedDev="0" color="128,128,128" guiShape="passenger" maxSpeedLat="1.0000" minGapLat="0" lcStrategic="-1" lcSpeedGain="0" lcKeepRight="0" lcCooperative="-1" lcSublane="0"/>
+    <vType id="cav_lc2013" laneChangeModel="LC2013" length="2.2000" width="1.0700" minGap="1.0000" maxSpeed="10.0000" accel="15.0000" decel="20.0000" emergencyDecel="50.0000" tau="0.5000" sigma="0" speedFactor="1" speedDev="0" color="255,128,0" guiShape="passenger" maxSpeedLat="2.0000" minGapLat="0"/>
+    <vType id="cav_sl2015" laneChangeModel="SL2015" length="2.2000" width="1.0700" minGap="1.0000" maxSpeed="10.0000" accel="15.0000" decel="20.0000" emergencyDecel="50.0000" tau="0.5000" sigma="0" speedFactor="1" speedDev="0" color="255,128,0" guiShape="passenger" maxSpeedLat="2.0000" minGapLat="0"/>
     <route id="ring" edges="ring_east ring_west"/>
 </routes>

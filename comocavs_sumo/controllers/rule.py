@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.controllers.base import Commands, Controller
+from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.cosim import Snapshot
 from comocavs_sumo.lanes import LEFT_LANE, N_LANES, NO_LANE, RIGHT_LANE
 from comocavs_sumo.track import RingTrack
@@ -63,8 +63,8 @@ class RuleController(Controller):
 
     name = "rule"
 
-    def __init__(self, track: RingTrack, cfg: ScenarioConfig, params: RuleDriverParams | None = None) -> None:
-        super().__init__(track, cfg)
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None, params: RuleDriverParams | None = None) -> None:
+        super().__init__(track, cfg, options)
         self.p = params or RuleDriverParams()
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
         self.hold = np.zeros(cfg.n_cavs, dtype=int)

@@ -21,3 +21,11 @@ scenario:
     side_by_side_gap: 1.0
   sumo:
     lateral_resolution: null        # 0.05 turns SUMO's sublane model on
+  sumo_driver:                      # only for the sumo-lc2013 / sumo-sl2015 baselines
+    accel: 1.5
+    decel: 2.0
+    tau: 0.5                        # s
+    min_gap: 0.10
+    max_speed_lat: 0.2              # m/s (SL2015)
+    lane_change_duration: 0.75      # s (LC2013)
+    sl2015_lateral_resolution: 0.05 # used when sumo.lateral_resolution is null
