@@ -52,29 +52,164 @@ def _cmd_build_net(args: argparse.Namespace) -> int:
 def _scenario_from_args(args: argparse.Namespace):
     from comocavs_sumo.config import load_scenario
 
-    return load_scenario(args.config, n_cavs=args.n_cavs, n_slow=args.n_slow, seed=args.seed)
+    return load_scenario(args.config, n_cavs=args.n_cavs, n_slow=args.n_slow)
+
+
+def _options_from_args(args: argparse.Namespace):
+    from comocavs_sumo.controllers import ControllerOptions
+
+    return ControllerOptions(backbone=args.backbone, checkpoint=args.checkpoint, lane=args.lane)
+
+
+def _check_outputs(*paths: Path | None) -> None:
+    """Refuse unwritable outputs before a long run, not after it."""
+    from comocavs_sumo.io import check_output_path
+
+    for path in paths:
+        if path is not None:
+            check_output_path(path)
+
+
+def _check_seeds(seeds: list[int]) -> None:
+    if len(set(seeds)) != len(seeds):
+        raise ComocavsError(f"--seeds {' '.join(map(str, seeds))} repeats a seed; give each seed once")
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from comocavs_sumo.placement import check_capacity
-    from comocavs_sumo.simulate import run_simulation
-    from comocavs_sumo.track import load_track
+    from comocavs_sumo.evaluation import evaluate
 
+    _check_outputs(args.json)
     cfg = _scenario_from_args(args)
-    check_capacity(load_track(args.map), cfg)
-    summary = run_simulation(args.controller, cfg, args.steps, net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
-    print(summary.table())
+    seed = cfg.seed if args.seed is None else args.seed
+    result = evaluate(args.controller, cfg, [seed], args.steps, _options_from_args(args), net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
+    print(result.table())
     if args.json:
         from comocavs_sumo.io import write_json_atomic
 
-        write_json_atomic(args.json, {"summary": summary.to_dict(), "scenario": cfg.to_dict()})
+        write_json_atomic(args.json, result.to_dict())
         print(f"wrote {args.json}")
     return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from comocavs_sumo.evaluation import evaluate
+
+    _check_seeds(args.seeds)
+    _check_outputs(args.json, args.trace)
+    cfg = _scenario_from_args(args)
+    result = evaluate(
+        args.controller, cfg, args.seeds, args.steps, _options_from_args(args),
+        net_dir=args.net_dir, map_path=args.map, trace_path=args.trace, progress=not args.no_progress,
+    )
+    print(result.table())
+    if args.json:
+        from comocavs_sumo.io import write_json_atomic
+
+        write_json_atomic(args.json, result.to_dict())
+        print(f"wrote {args.json}")
+    if args.trace:
+        print(f"wrote {args.trace}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from comocavs_sumo.controllers import controller_class
+    from comocavs_sumo.evaluation import compare, comparison_markdown, comparison_text
+
+    _check_seeds(args.seeds)
+    _check_outputs(args.json, args.markdown, args.plot)
+    if len(set(args.controllers)) != len(args.controllers):
+        raise ComocavsError(f"--controllers {' '.join(args.controllers)} names a controller twice")
+    for name in args.controllers:
+        controller_class(name)  # unknown names fail before any run
+    if args.plot is not None:
+        from comocavs_sumo.render import check_picture_path
+
+        check_picture_path(args.plot, (".png",))
+    cfg = _scenario_from_args(args)
+    options = _options_from_args(args)
+    per_controller = {name: options if set(options.given()) <= controller_class(name).accepts else None for name in args.controllers}
+    results = compare(args.controllers, cfg, args.seeds, args.steps, per_controller, net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
+    print(comparison_text(results))
+    if args.json:
+        from comocavs_sumo.io import write_json_atomic
+
+        write_json_atomic(args.json, {"seeds": args.seeds, "steps": args.steps, "results": [r.to_dict() for r in results]})
+        print(f"wrote {args.json}")
+    if args.markdown:
+        from comocavs_sumo.io import write_text_atomic
+
+        write_text_atomic(args.markdown, comparison_markdown(results))
+        print(f"wrote {args.markdown}")
+    if args.plot:
+        from comocavs_sumo.render import save_comparison_plot
+
+        save_comparison_plot(results, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from comocavs_sumo.render import ANIMATION_SUFFIXES, IMAGE_SUFFIXES, check_picture_path, record_frames, save_animation, save_frame
+    from comocavs_sumo.track import load_track
+
+    out = check_picture_path(args.out, IMAGE_SUFFIXES + ANIMATION_SUFFIXES)
+    _check_outputs(out)
+    still = out.suffix.lower() in IMAGE_SUFFIXES
+    if args.frame is not None and not still:
+        raise ComocavsError(f"--frame picks the step of a .png; {out.name} is an animation (use --every to thin its frames)")
+    frame = args.steps if args.frame is None else args.frame
+    if frame > args.steps:
+        raise ComocavsError(f"--frame {frame} is after the last step; allowed: 1..--steps ({args.steps})")
+    wanted = [frame] if still else list(range(args.every, args.steps + 1, args.every))
+    if not wanted:
+        raise ComocavsError(f"--every {args.every} is larger than --steps {args.steps}: the animation would have no frames")
+    cfg = _scenario_from_args(args)
+    frames, result = record_frames(args.controller, cfg, args.seed, args.steps, wanted, _options_from_args(args),
+                                   net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
+    title = f"{result.controller}{f' ({result.backbone})' if result.backbone else ''}, seed {args.seed}"
+    track = load_track(args.map)
+    if still:
+        save_frame(track, frames[0], title, out)
+    else:
+        save_animation(track, frames, title, out, fps=args.fps)
+    print(result.table())
+    print(f"wrote {out} ({len(frames)} frame(s))")
+    return 0
+
+
+def _cmd_time_space(args: argparse.Namespace) -> int:
+    from comocavs_sumo.render import check_picture_path, save_time_space
+    from comocavs_sumo.trace import read_trace
+    from comocavs_sumo.track import load_track
+
+    out = check_picture_path(args.out, (".png",))
+    _check_outputs(out)
+    trace = read_trace(args.trace)
+    seed = int(trace.seed[0]) if args.seed is None and len(trace.seed) else args.seed
+    save_time_space(load_track(args.map), trace, 0 if seed is None else seed, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def _add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
+    """Scenario, net and controller-option flags shared by every command that runs the simulation."""
+    p.add_argument("--steps", type=_positive_int, default=steps, help="simulation steps per seed (default: %(default)s)")
+    p.add_argument("--n-cavs", type=_non_negative_int, default=None, help="number of CAVs (default: the config's, 6)")
+    p.add_argument("--n-slow", type=_non_negative_int, default=None, help="number of slow vehicles (default: the config's, 3)")
+    p.add_argument("--config", type=Path, default=None, help="scenario YAML (e.g. training/configs/scenario.yaml)")
+    p.add_argument("--backbone", default=None, help="gate backbone, for learned controllers")
+    p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
+    p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
+    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
+    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from comocavs_sumo.controllers import CONTROLLERS
 
+    names = sorted(CONTROLLERS)
     parser = _Parser(prog="comocavs", description="CoMoCAVs / CDGMP on a SUMO co-simulation of the CPM Lab ring.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -84,18 +219,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=SUMO_NET_DIR, help="output directory (default: %(default)s)")
     p.set_defaults(func=_cmd_build_net)
 
-    p = sub.add_parser("simulate", help="run a controller headless and print a summary")
-    p.add_argument("--controller", default="rule", choices=sorted(CONTROLLERS), help="who drives the CAVs (default: %(default)s)")
-    p.add_argument("--steps", type=_positive_int, default=2000, help="simulation steps (default: %(default)s)")
+    p = sub.add_parser("simulate", help="run a controller on one seed and print what happened")
+    p.add_argument("--controller", default="rule", choices=names, help="who drives the CAVs (default: %(default)s)")
     p.add_argument("--seed", type=_non_negative_int, default=None, help="scenario seed (default: the config's, 0)")
-    p.add_argument("--n-cavs", type=_non_negative_int, default=None, help="number of CAVs (default: the config's, 6)")
-    p.add_argument("--n-slow", type=_non_negative_int, default=None, help="number of slow vehicles (default: the config's, 3)")
-    p.add_argument("--config", type=Path, default=None, help="scenario YAML (e.g. training/configs/scenario.yaml)")
-    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
-    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
-    p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON (atomically)")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--json", type=Path, default=None, help="also write the result as JSON (atomically)")
+    _add_run_args(p)
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("evaluate", help="collisions, speed and lane changes of a controller over seeds (the paper's protocol)")
+    p.add_argument("--controller", required=True, choices=names, help="who drives the CAVs")
+    p.add_argument("--seeds", type=_non_negative_int, nargs="+", default=[0, 1, 2, 3, 4, 5], help="scenario seeds (default: 0 1 2 3 4 5)")
+    p.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
+    p.add_argument("--trace", type=Path, default=None, help="write one CSV row per vehicle per step (atomically)")
+    _add_run_args(p)
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("compare", help="several controllers on the same seeds, side by side")
+    p.add_argument("--controllers", required=True, nargs="+", choices=names, help="controllers to compare")
+    p.add_argument("--seeds", type=_non_negative_int, nargs="+", default=[0, 1, 2, 3, 4, 5], help="scenario seeds (default: 0 1 2 3 4 5)")
+    p.add_argument("--json", type=Path, default=None, help="write all results as JSON (atomically)")
+    p.add_argument("--markdown", type=Path, default=None, help="write the side-by-side table as Markdown (atomically)")
+    p.add_argument("--plot", type=Path, default=None, help="write bar charts of the comparison (.png)")
+    _add_run_args(p)
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("render", help="draw the ring from above: one frame (.png) or an animation (.gif, .mp4)")
+    p.add_argument("--controller", default="rule", choices=names, help="who drives the CAVs (default: %(default)s)")
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="scenario seed (default: %(default)s)")
+    p.add_argument("--out", type=Path, required=True, help="output file: .png, .gif or .mp4")
+    p.add_argument("--frame", type=_positive_int, default=None, help="the step a .png shows (default: the last)")
+    p.add_argument("--every", type=_positive_int, default=1, help="animate every N-th step (default: %(default)s)")
+    p.add_argument("--fps", type=_positive_int, default=10, help="animation frames per second (default: %(default)s)")
+    _add_run_args(p, steps=200)
+    p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("time-space", help="time-space diagram of a trace (arc length vs time per lane, coloured by speed)")
+    p.add_argument("--trace", type=Path, required=True, help="trace CSV written by `comocavs evaluate --trace`")
+    p.add_argument("--out", type=Path, required=True, help="output .png")
+    p.add_argument("--seed", type=_non_negative_int, default=None, help="which seed of the trace (default: the first)")
+    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
+    p.set_defaults(func=_cmd_time_space)
     return parser
 
 

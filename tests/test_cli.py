@@ -31,10 +31,49 @@ def test_simulate_rule_runs_and_writes_json(tmp_path):
     out = tmp_path / "run.json"
     res = run("simulate", "--controller", "rule", "--steps", "300", "--seed", "1", "--json", str(out), "--no-progress")
     assert res.returncode == 0, res.stderr
-    assert "collisions (onsets)" in res.stdout and "steps/s" in res.stdout
+    assert "collisions avg" in res.stdout and "steps/s" in res.stdout
     data = json.loads(out.read_text())
-    assert data["summary"]["steps"] == 300 and data["scenario"]["seed"] == 1
-    assert not list(tmp_path.glob("*.tmp"))
+    assert data["steps"] == 300 and data["seeds"] == [1]
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_evaluate_writes_json_and_trace(tmp_path):
+    out, trace = tmp_path / "eval.json", tmp_path / "trace.csv"
+    res = run("evaluate", "--controller", "sumo-lc2013", "--seeds", "0", "1", "--steps", "60", "--json", str(out), "--trace", str(trace), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert "sumo-lc2013: collisions avg" in res.stdout
+    data = json.loads(out.read_text())
+    assert data["controller"] == "sumo-lc2013" and data["seeds"] == [0, 1] and len(data["per_seed"]) == 2
+    assert len(trace.read_text().splitlines()) == 1 + 2 * 60 * 9
+
+
+def test_compare_writes_table_json_and_plot(tmp_path):
+    md, js, png = tmp_path / "cmp.md", tmp_path / "cmp.json", tmp_path / "cmp.png"
+    res = run("compare", "--controllers", "rule", "sumo-sl2015", "--seeds", "2", "--steps", "60",
+              "--markdown", str(md), "--json", str(js), "--plot", str(png), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    table = md.read_text()
+    assert "| rule |" in table and "| sumo-sl2015 |" in table and "collisions avg" in table
+    assert [r["controller"] for r in json.loads(js.read_text())["results"]] == ["rule", "sumo-sl2015"]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("suffix, magic", [(".png", b"\x89PNG"), (".gif", b"GIF8"), (".mp4", b"ftyp")])
+def test_render_writes_pictures(tmp_path, suffix, magic):
+    out = tmp_path / f"ring{suffix}"
+    res = run("render", "--controller", "rule", "--seed", "1", "--steps", "6", "--every", "2", *([] if suffix != ".png" else ["--frame", "3"]),
+              "--out", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert magic in out.read_bytes()[:16]
+    assert f"({1 if suffix == '.png' else 3} frame(s))" in res.stdout
+
+
+def test_time_space_from_trace(tmp_path):
+    trace, out = tmp_path / "trace.csv", tmp_path / "ts.png"
+    assert run("evaluate", "--controller", "rule", "--seeds", "4", "--steps", "50", "--trace", str(trace), "--no-progress").returncode == 0
+    res = run("time-space", "--trace", str(trace), "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert out.read_bytes()[:4] == b"\x89PNG"
 
 
 def _bad_map(tmp_path: Path, mutate) -> Path:
@@ -95,6 +134,23 @@ BAD_INPUT = [
     ("dt not a number", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "dt: fast\n"))], "dt = 'fast' is not a finite number"),
     ("unknown key", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "cav:\n  lenght: 0.3\n"))], "unknown config key cav.lenght"),
     ("slow faster than cavs", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "slow:\n  speed_max: 2.0\n"))], "slow.speed_max"),
+    ("bad sumo driver", lambda t: ["evaluate", "--controller", "sumo-lc2013", "--config", str(_write(t, "c.yaml", "sumo_driver:\n  tau: 0\n"))], "sumo_driver.tau"),
+    ("evaluate unknown controller", lambda t: ["evaluate", "--controller", "nobody"], "invalid choice: 'nobody'"),
+    ("evaluate seeds not integers", lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "x"], "'x' is not an integer"),
+    ("evaluate repeated seed", lambda t: ["evaluate", "--controller", "rule", "--seeds", "1", "1"], "repeats a seed"),
+    ("evaluate json in missing dir", lambda t: ["evaluate", "--controller", "rule", "--json", str(t / "no" / "r.json")], "output directory does not exist"),
+    ("evaluate trace is a dir", lambda t: ["evaluate", "--controller", "rule", "--trace", str(t)], "is a directory"),
+    ("option the controller lacks", lambda t: ["evaluate", "--controller", "rule", "--backbone", "mlp", "--steps", "5"], "takes no --backbone"),
+    ("lane out of range", lambda t: ["evaluate", "--controller", "rule", "--lane", "2"], "invalid choice: 2"),
+    ("compare unknown controller", lambda t: ["compare", "--controllers", "rule", "nobody"], "invalid choice: 'nobody'"),
+    ("compare twice", lambda t: ["compare", "--controllers", "rule", "rule"], "names a controller twice"),
+    ("compare plot not png", lambda t: ["compare", "--controllers", "rule", "--plot", str(t / "p.jpg")], "unknown picture type '.jpg'"),
+    ("render unknown type", lambda t: ["render", "--out", str(t / "r.bmp")], "unknown picture type '.bmp'"),
+    ("render frame after end", lambda t: ["render", "--out", str(t / "r.png"), "--steps", "10", "--frame", "11"], "after the last step"),
+    ("render frame of a gif", lambda t: ["render", "--out", str(t / "r.gif"), "--frame", "3"], "is an animation"),
+    ("render every too large", lambda t: ["render", "--out", str(t / "r.gif"), "--steps", "5", "--every", "6"], "no frames"),
+    ("time-space missing trace", lambda t: ["time-space", "--trace", str(t / "none.csv"), "--out", str(t / "o.png")], "trace file not found"),
+    ("time-space not a trace", lambda t: ["time-space", "--trace", str(_write(t, "x.csv", "a,b\n1,2\n")), "--out", str(t / "o.png")], "not a comocavs trace"),
 ]
 
 
@@ -106,6 +162,7 @@ def test_bad_input_is_one_clear_line(tmp_path, case, build_args, message):
     assert len(lines) == 1, res.stderr
     assert message in lines[0]
     assert "Traceback" not in res.stderr
+    assert not [p for p in tmp_path.rglob("*") if p.suffix in (".json", ".png", ".gif", ".mp4") or ".tmp" in p.name]  # nothing half-written
 
 
 def test_failed_build_leaves_committed_files_alone(tmp_path):

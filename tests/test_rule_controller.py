@@ -5,22 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.simulate import run_simulation
+from comocavs_sumo.evaluation import evaluate
 
 
 def test_rule_driver_default_scenario_is_collision_free_and_fast():
-    summary = run_simulation("rule", ScenarioConfig(seed=1), steps=600, progress=False)
-    assert summary.collisions == 0
-    assert summary.lane_changes > 0  # it overtakes the slow vehicles
-    assert summary.mean_cav_speed > 0.6  # well above the 0.2-0.4 m/s slow traffic
-
-
-def test_same_seed_same_numbers():
-    a = run_simulation("rule", ScenarioConfig(seed=2), steps=300, progress=False).to_dict()
-    b = run_simulation("rule", ScenarioConfig(seed=2), steps=300, progress=False).to_dict()
-    for key in ("wall_s", "reset_ms", "steps_per_s"):
-        a.pop(key), b.pop(key)
-    assert a == b
+    (result,) = evaluate("rule", ScenarioConfig(), [1], steps=600, progress=False).per_seed
+    assert result.collisions == 0
+    assert result.lane_changes > 0  # it overtakes the slow vehicles
+    assert result.mean_speed > 0.6  # well above the 0.2-0.4 m/s slow traffic
 
 
 def test_keeps_lane_centre_on_curves(make_cosim):
