@@ -27,7 +27,9 @@ net: $(STAMP)
 	$(BIN)/comocavs build-net
 
 demo: setup $(NET)
-	$(BIN)/comocavs simulate --controller rule --steps 2000 --seed 0
+	@mkdir -p results
+	$(BIN)/comocavs compare --controllers rule sumo-lc2013 sumo-sl2015 --seeds 0 1 --steps 2000 --markdown results/demo.md --plot results/demo.png
+	$(BIN)/comocavs render --controller rule --seed 1 --steps 300 --out results/demo_ring.png
 
 test: setup $(NET)
 	$(BIN)/python -m pytest

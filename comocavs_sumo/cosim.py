@@ -17,7 +17,7 @@ import numpy as np
 from comocavs_sumo.bicycle import BicycleState, KinematicBicycle
 from comocavs_sumo.collisions import CollisionEvents, CollisionTracker, box_corners, pairwise_contacts
 from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.errors import ConfigError
+from comocavs_sumo.errors import ConfigError, SimulationError
 from comocavs_sumo.lanes import NO_LANE, lane_from_offset
 from comocavs_sumo.net_builder import CAV_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
@@ -152,6 +152,9 @@ class CoSimulation:
             self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
             self.sumo.step()
             self.sumo.subscribe(self.slow_ids)
+        pending = self.sumo.pending_ids()
+        if pending:
+            raise SimulationError(f"SUMO did not insert {', '.join(pending)} at reset (seed {seed})")
         self._read_sumo()
         self.tracker = CollisionTracker(self.cfg.n_cavs, len(self.ids))
         self.step_count = 0

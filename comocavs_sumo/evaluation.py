@@ -189,6 +189,16 @@ class EvaluationResult:
     lateral_resolution_used: float | None
     per_seed: list[SeedResult] = field(default_factory=list)
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EvaluationResult:
+        """Rebuild a result from its JSON (e.g. to re-plot or re-tabulate without re-running)."""
+        from comocavs_sumo.config import from_dict
+
+        return cls(
+            data["controller"], data["backbone"], data["steps"], list(data["seeds"]), from_dict(ScenarioConfig, data["scenario"]),
+            data.get("lateral_resolution_used"), [SeedResult(**r) for r in data["per_seed"]],
+        )
+
     def summary(self) -> dict[str, Any]:
         col = np.array([r.collisions for r in self.per_seed], dtype=float)
         n_cavs = self.scenario.n_cavs

@@ -235,6 +235,8 @@ def save_comparison_plot(results: Sequence[EvaluationResult], out: Path) -> None
         )
         for ax, (title, values, err) in zip(axes, panels, strict=True):
             ax.bar(x, values, yerr=err, color=colours, capsize=4)
+            top = max(np.add(values, err if err is not None else 0.0).max(), 1e-9)
+            ax.set_ylim(0.0, max(1.15 * top, 1.0 if "collisions" in title else 0.0))
             ax.set_xticks(x, names, fontsize=8)
             ax.set_title(title)
             ax.grid(axis="y", alpha=0.3)

@@ -184,6 +184,9 @@ class SumoSimulation:
             departLane=str(int(paper_to_sumo_lane(lane))), departPos=f"{pos:.4f}", departSpeed=f"{to_sumo_length(speed):.4f}",
         )
         self._lengths[vid] = length
+        # SUMO would delay the insertion while its car-following finds the gap to a neighbour unsafe;
+        # placing the vehicle inserts it at exactly this pose on the next step, and SUMO drives it from then on.
+        self.move([vid], centre_xy.reshape(1, 2), np.array([heading]), np.array([speed]))
 
     def add_slow(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float, max_speed: float) -> None:
         """Insert a slow background vehicle that keeps its lane (lane-change mode 0) and ``max_speed``."""
@@ -264,6 +267,10 @@ class SumoSimulation:
         centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
         lateral = from_sumo_length(np.array([v.getLateralSpeed(i) for i in ids], dtype=float))
         return VehicleReadback(centre, heading, speed, np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE), lateral)
+
+    def pending_ids(self) -> list[str]:
+        """Vehicles added but not (yet) inserted into the network."""
+        return list(libsumo.simulation.getPendingVehicles())
 
     def vehicle_ids(self) -> list[str]:
         return list(libsumo.vehicle.getIDList())

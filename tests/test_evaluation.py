@@ -11,7 +11,7 @@ import pytest
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.controllers import CONTROLLERS, Commands, RuleController
 from comocavs_sumo.cosim import CoSimulation
-from comocavs_sumo.evaluation import HESITATION_WINDOW, TIMING_FIELDS, evaluate
+from comocavs_sumo.evaluation import HESITATION_WINDOW, TIMING_FIELDS, EvaluationResult, evaluate
 from comocavs_sumo.trace import TRACE_COLUMNS, read_trace
 
 PER_SEED_KEYS = {"seed", "collisions", "cav_cav", "cav_slow", "road_departures", "mean_speed", "lane_changes", "min_gap", "hesitations", "wall_s"}
@@ -130,6 +130,7 @@ def test_json_schema(tmp_path):
     assert SUMMARY_KEYS <= set(data["summary"])
     col = np.array([r["collisions"] for r in data["per_seed"]])
     assert data["summary"]["collisions_avg"] == col.mean() and data["summary"]["collisions_std"] == col.std(ddof=0)
+    assert EvaluationResult.from_dict(data).to_dict() == data
     lc = np.mean([r["lane_changes"] for r in data["per_seed"]])
     assert data["summary"]["lane_changes_per_cav_per_min"] == pytest.approx(lc / 6 / (100 * 0.1 / 60))
 
@@ -184,11 +185,12 @@ def test_sumo_lane_change_baselines_overtake_without_collisions(name, model):
     assert (result.lateral_resolution_used is not None) == (model == "SL2015")
 
 
-def test_every_controller_meets_the_same_traffic():
+@pytest.mark.parametrize("seed", [2, 3])  # on seed 2 SUMO's own insertion would delay three CAVs
+def test_every_controller_meets_the_same_traffic(seed):
     starts = {}
     for model in (None, "LC2013", "SL2015"):
         with CoSimulation(ScenarioConfig(), cav_lane_change_model=model) as sim:
-            snap = sim.reset(3)
+            snap = sim.reset(seed)
             starts[model] = snap
     ref = starts[None]
     for model in ("LC2013", "SL2015"):
