@@ -158,7 +158,8 @@ class CoSimulation:
         self._read_sumo()
         self.tracker = CollisionTracker(self.cfg.n_cavs, len(self.ids))
         self.step_count = 0
-        self.snapshot, _ = self._observe()
+        # Contacts at the start are not recorded here: a vehicle that starts in contact or off the road counts at step 1.
+        self.snapshot, _ = self._observe(count_collisions=False)
         self.last_reset_s = time.perf_counter() - t0
         return self.snapshot
 
@@ -187,13 +188,18 @@ class CoSimulation:
         return StepResult(self.snapshot, events)
 
     def respawn(self, cav_indices: np.ndarray) -> Snapshot:
-        """Move the given CAVs to free places on lane centres (seeded), at rest heading along the lane."""
+        """Move the given CAVs to free places (seeded) at ``spawn.initial_speed``, on lane centres heading along the lane,
+        give or take the ``spawn`` offset and heading errors (only SUMO-driven CAVs start exactly on the centre)."""
         cav_indices = np.asarray(cav_indices, dtype=int)
         if len(cav_indices) == 0:
             return self.snapshot
         keep = np.setdiff1d(np.arange(len(self.ids)), cav_indices)
         lanes, lane_s = free_places(self.track, self.snapshot.xy[keep], len(cav_indices), RESPAWN_CLEARANCE, self.rng)
-        fresh = self._cav_state_at(lanes, lane_s, np.zeros(len(lanes)), np.zeros(len(lanes)))
+        sp, k = self.cfg.spawn, len(lanes)
+        # Random numbers are drawn only when errors are enabled, so runs without them keep their exact sequence.
+        offset = self.rng.uniform(-sp.max_offset_error, sp.max_offset_error, k) if sp.max_offset_error > 0 and not self.sumo_driven else np.zeros(k)
+        heading_error = self.rng.uniform(-sp.max_heading_error, sp.max_heading_error, k) if sp.max_heading_error > 0 and not self.sumo_driven else np.zeros(k)
+        fresh = self._cav_state_at(lanes, lane_s, offset, heading_error)
         for name in ("x", "y", "psi", "v", "delta"):
             getattr(self.state, name)[cav_indices] = getattr(fresh, name)
         ids = [self.cav_ids[i] for i in cav_indices]

@@ -1,0 +1,231 @@
+"""The low-level (expert) training environment: every CAV of one SUMO simulation is an agent.
+
+All CAVs share one policy and one fixed target lane (the expert's). Each agent has its own
+episode: a CAV that collides or leaves the road ends its episode (terminated) and is re-spawned
+at a free place with small offset and heading errors; an episode is truncated after
+``max_steps``. Every ``resample_every`` steps the whole scenario is re-drawn (new seed), which
+truncates every agent's episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from comocavs_sumo.collisions import CollisionEvents
+from comocavs_sumo.config import ScenarioConfig, SpawnParams, VehicleParams, from_dict, load_yaml
+from comocavs_sumo.cosim import CoSimulation, Snapshot
+from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
+from comocavs_sumo.envs.rewards import REWARD_TERMS, ExpertRewardWeights, expert_reward_terms
+from comocavs_sumo.errors import ConfigError
+from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE
+from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+
+OBSERVATION_BOUND = 10.0
+"""Observations are clipped to +-this (they are normalised to about +-1)."""
+
+
+def _expert_scenario() -> ScenarioConfig:
+    # Start errors small enough that a box at a lane centre stays on the road (0.0215 m margin per side).
+    return ScenarioConfig(n_cavs=8, n_slow=2, spawn=SpawnParams(max_offset_error=0.012, max_heading_error=0.08))
+
+
+@dataclass(frozen=True)
+class ExpertEnvConfig:
+    """Everything that defines the expert environment (YAML key ``env`` of training/configs/expert.yaml)."""
+
+    lane: int = LEFT_LANE
+    """The expert's target lane (paper numbering)."""
+    max_steps: int = 512
+    resample_every: int = 2048
+    """Simulation steps between re-drawn scenarios (new seed for all vehicles)."""
+    scenario: ScenarioConfig = field(default_factory=_expert_scenario)
+    observation: ExpertObservationParams = field(default_factory=ExpertObservationParams)
+    rewards: ExpertRewardWeights = field(default_factory=ExpertRewardWeights)
+
+    def __post_init__(self) -> None:
+        if self.lane not in (LEFT_LANE, RIGHT_LANE):
+            raise ConfigError(f"lane = {self.lane!r} is not a lane; allowed: {LEFT_LANE} (left) or {RIGHT_LANE} (right)")
+        if self.max_steps < 1:
+            raise ConfigError(f"max_steps = {self.max_steps} is out of range; allowed: an integer >= 1")
+        if self.resample_every < 1:
+            raise ConfigError(f"resample_every = {self.resample_every} is out of range; allowed: an integer >= 1")
+        if self.scenario.n_cavs < 1:
+            raise ConfigError("scenario.n_cavs = 0: the expert environment needs at least one CAV (agent)")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: Any) -> ExpertEnvConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def load_expert_env_config(path: Path | None, **overrides: Any) -> ExpertEnvConfig:
+    """The ``env`` section of a YAML file (or the defaults), then overrides such as ``lane``."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        data = dict(load_yaml(path).get("env") or {})
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return from_dict(ExpertEnvConfig, data, prefix="env.")
+
+
+def action_to_commands(actions: np.ndarray, cav: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """Actions in [-1, 1]^2 -> (speed in [v_min, v_max], steering in [-steer_max, steer_max])."""
+    a = np.clip(np.asarray(actions, dtype=float).reshape(-1, 2), -1.0, 1.0)
+    speed = cav.v_min + 0.5 * (a[:, 0] + 1.0) * (cav.v_max - cav.v_min)
+    return speed, a[:, 1] * cav.steer_max
+
+
+def commands_to_action(speed: np.ndarray, steering: np.ndarray, cav: VehicleParams) -> np.ndarray:
+    """The inverse of :func:`action_to_commands` (clipped to the action box)."""
+    a0 = 2.0 * (np.asarray(speed) - cav.v_min) / (cav.v_max - cav.v_min) - 1.0
+    return np.clip(np.stack([a0, np.asarray(steering) / cav.steer_max], axis=1), -1.0, 1.0)
+
+
+@dataclass
+class MultiAgentStep:
+    """One step of all agents (arrays of shape (n_agents, ...))."""
+
+    observations: np.ndarray
+    """Next observations; for agents whose episode ended, the first observation of their new episode."""
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    terminal_observations: np.ndarray
+    """Last observation of each agent's episode (meaningful where terminated | truncated)."""
+    terms: dict[str, np.ndarray]
+    """Weighted reward terms per agent."""
+    snapshot: Snapshot
+    events: CollisionEvents
+
+
+class MultiAgentExpertEnv:
+    """All CAVs of one simulation as agents of one shared expert policy (see module docstring)."""
+
+    render_mode = None
+
+    def __init__(self, cfg: ExpertEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+        self.cfg = cfg
+        self.sim = CoSimulation(cfg.scenario, net_dir=net_dir, map_path=map_path)
+        self.track = self.sim.track
+        self.observer = ExpertObservationBuilder(self.track, cfg.scenario, cfg.observation)
+        self.n_agents = cfg.scenario.n_cavs
+        self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.target_lane = np.full(self.n_agents, cfg.lane, dtype=int)
+        self._seed = int(seed)
+        self._episode = 0
+        self.agent_steps = np.zeros(self.n_agents, dtype=int)
+        self.sim_steps = 0
+        self._prev_target_s = np.zeros(self.n_agents)
+        self._prev_steering = np.zeros(self.n_agents)
+        self.snapshot: Snapshot | None = None
+
+    # -- helpers ---------------------------------------------------------------------------
+    def observe(self, snap: Snapshot) -> np.ndarray:
+        return np.clip(self.observer.build(snap, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+
+    def _remember(self, snap: Snapshot, agents: np.ndarray | slice = slice(None)) -> None:
+        rows = np.arange(self.n_agents)[agents]
+        self._prev_target_s[rows] = snap.s_on_lane[rows, self.target_lane[rows]]
+        self._prev_steering[rows] = snap.steering[rows]
+
+    # -- API -------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start a new scenario (seeded); every agent starts a new episode."""
+        if seed is not None:
+            self._seed, self._episode = int(seed), 0
+        snap = self.sim.reset(self._seed + 1_000_003 * self._episode)
+        self._episode += 1
+        self.agent_steps[:] = 0
+        self.sim_steps = 0
+        self.snapshot = snap
+        self._remember(snap)
+        return self.observe(snap)
+
+    def step(self, actions: np.ndarray) -> MultiAgentStep:
+        """Apply one action per agent; ended episodes restart at once (re-spawn or a new scenario)."""
+        speed, steering = action_to_commands(actions, self.cfg.scenario.cav)
+        return self.step_commands(speed, steering)
+
+    def step_commands(self, speed: np.ndarray, steering: np.ndarray) -> MultiAgentStep:
+        result = self.sim.step(speed, steering)
+        snap, events = result.snapshot, result.events
+        self.sim_steps += 1
+        self.agent_steps += 1
+        terms = expert_reward_terms(
+            snap, events, self.target_lane, self._prev_target_s, self._prev_steering, self.track, self.cfg.scenario, self.cfg.rewards
+        )
+        rewards = np.sum([terms[k] for k in REWARD_TERMS], axis=0)
+        terminated = np.zeros(self.n_agents, dtype=bool)
+        terminated[events.involved_cavs()] = True
+        obs = self.observe(snap)
+        terminal = obs.copy()
+        if self.sim_steps >= self.cfg.resample_every:
+            truncated = ~terminated
+            obs = self.reset()
+        else:
+            truncated = (self.agent_steps >= self.cfg.max_steps) & ~terminated
+            done = np.flatnonzero(terminated | truncated)
+            if len(done):
+                snap = self.sim.respawn(done)
+                self.agent_steps[done] = 0
+                obs = self.observe(snap)
+            self.snapshot = snap
+            self._remember(snap)
+        return MultiAgentStep(obs, rewards.astype(np.float32), terminated, truncated, terminal, terms, snap, events)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+class SingleAgentExpertEnv(gym.Env):
+    """A single-agent gymnasium view: CAV 0 follows the actions, the other CAVs are driven by the ``rule`` driver.
+
+    Registered as ``comocavs/Expert-v0``. For training use the multi-agent VecEnv instead, in
+    which every CAV is an agent.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, cfg: ExpertEnvConfig | None = None, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+        from comocavs_sumo.controllers import RuleController
+
+        self.cfg = cfg or ExpertEnvConfig()
+        self.env = MultiAgentExpertEnv(self.cfg, net_dir=net_dir, map_path=map_path)
+        self.observation_space = self.env.observation_space
+        self.action_space = self.env.action_space
+        self.others = RuleController(self.env.track, self.cfg.scenario)
+        self._steps = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        episode_seed = int(self.np_random.integers(0, 2**31 - 1)) if seed is None else int(seed)
+        obs = self.env.reset(episode_seed)
+        self.others.reset(self.env.snapshot)
+        self._steps = 0
+        return obs[0], {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        cmd = self.others.act(self.env.snapshot)
+        speed, steering = action_to_commands(action, self.cfg.scenario.cav)
+        cmd_speed, cmd_steering = cmd.speed.copy(), cmd.steering.copy()
+        cmd_speed[0], cmd_steering[0] = speed[0], steering[0]
+        out = self.env.step_commands(cmd_speed, cmd_steering)
+        self._steps += 1
+        respawned = np.flatnonzero(out.terminated | out.truncated)
+        if len(respawned):
+            self.others.on_respawn(respawned, self.env.snapshot)
+        terminated = bool(out.terminated[0])
+        truncated = bool(out.truncated[0]) or (not terminated and self._steps >= self.cfg.max_steps)
+        info = {"reward_terms": {k: float(v[0]) for k, v in out.terms.items()}}
+        obs = out.terminal_observations[0] if (terminated or truncated) else out.observations[0]
+        return obs, float(out.rewards[0]), terminated, truncated, info
+
+    def close(self) -> None:
+        self.env.close()

@@ -1,0 +1,101 @@
+"""The paper's low-level reward table, one weighted term each, vectorised over CAVs.
+
+Forward progress is measured along the target lane's centre line (arc length gained per step),
+so circling or parking earns nothing; "high velocity" counts only speed along the road.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from comocavs_sumo.collisions import CollisionEvents
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.track import RingTrack
+from comocavs_sumo.units import wrap_angle
+
+
+@dataclass(frozen=True)
+class ExpertRewardWeights:
+    """Weights of the low-level reward terms (penalties are subtracted)."""
+
+    road_boundary_collision: float = 20.0
+    """Fixed penalty when a CAV corner crosses a solid boundary."""
+    agent_collision: float = 20.0
+    """Fixed penalty when a CAV touches another vehicle."""
+    too_close: float = 1.0
+    """Proportional to how deep another vehicle is inside the ego's safety ellipse (summed)."""
+    lane_centre_deviation: float = 0.5
+    """Proportional to the distance from the centre line of the lane the CAV is in (per half lane)."""
+    reference_deviation: float = 1.0
+    """Proportional to the distance from the target lane's centre line (per lane width)."""
+    steering_rate: float = 0.2
+    """Proportional to the steering change per step (per largest change the rate limit allows)."""
+    forward_progress: float = 1.0
+    """Proportional to arc length gained along the target lane per step (per v_max * dt)."""
+    velocity: float = 0.2
+    """Proportional to speed along the road (per v_max)."""
+    close_longitudinal: float = 0.35
+    """Half-length (m) of the safety ellipse along the ego's heading."""
+    close_lateral: float = 0.13
+    """Half-width (m) of the safety ellipse across the ego (below the 0.15 m lane spacing)."""
+
+
+REWARD_TERMS = (
+    "road_boundary_collision", "agent_collision", "too_close", "lane_centre_deviation",
+    "reference_deviation", "steering_rate", "forward_progress", "velocity",
+)
+
+
+def expert_reward_terms(
+    snap: Snapshot,
+    events: CollisionEvents,
+    target_lane: np.ndarray,
+    prev_target_s: np.ndarray,
+    prev_steering: np.ndarray,
+    track: RingTrack,
+    cfg: ScenarioConfig,
+    w: ExpertRewardWeights,
+) -> dict[str, np.ndarray]:
+    """Signed, weighted reward terms per CAV (their sum is the reward); ``prev_target_s`` is the last step's target-lane arc length."""
+    n = snap.n_cavs
+    rows = np.arange(n)
+    target = np.asarray(target_lane, dtype=int)
+    departed = np.zeros(n, dtype=bool)
+    departed[[i for i in events.road_departures if i < n]] = True
+    touched = np.zeros(n, dtype=bool)
+    for pair in events.cav_cav:
+        touched[list(pair)] = True
+    for i, _ in events.cav_slow:
+        touched[i] = True
+    # Safety ellipse: other vehicles' centres in the ego frame.
+    d = snap.xy[None, :, :] - snap.xy[:n, None, :]
+    c, s = np.cos(snap.heading[:n])[:, None], np.sin(snap.heading[:n])[:, None]
+    lon, lat = c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]
+    r = np.hypot(lon / w.close_longitudinal, lat / w.close_lateral)
+    r[rows, rows] = np.inf
+    closeness = np.maximum(0.0, 1.0 - r).sum(axis=1)
+    offset = snap.offset[:n]
+    centres = track.lane_centre_offset
+    lane_dev = np.min(np.abs(offset[:, None] - centres[None, :]), axis=1) / (0.5 * track.lane_width)
+    ref_dev = np.abs(offset - centres[target]) / track.lane_width
+    max_steer_step = cfg.cav.steer_max * 2.0 if cfg.cav.steer_rate_limit is None else cfg.cav.steer_rate_limit * cfg.dt
+    steer_rate = np.abs(snap.steering - prev_steering) / max_steer_step
+    target_s = snap.s_on_lane[rows, target]
+    lane_len = track.lane_lengths[target]
+    gained = np.mod(target_s - prev_target_s + 0.5 * lane_len, lane_len) - 0.5 * lane_len
+    step_scale = cfg.cav.v_max * cfg.dt
+    along = snap.speed[:n] * np.cos(wrap_angle(snap.heading[:n] - snap.road_heading[:n]))
+    return {
+        "road_boundary_collision": -w.road_boundary_collision * departed,
+        "agent_collision": -w.agent_collision * touched,
+        "too_close": -w.too_close * closeness,
+        "lane_centre_deviation": -w.lane_centre_deviation * lane_dev,
+        "reference_deviation": -w.reference_deviation * ref_dev,
+        "steering_rate": -w.steering_rate * steer_rate,
+        "forward_progress": w.forward_progress * gained / step_scale,
+        "velocity": w.velocity * np.maximum(along, 0.0) / cfg.cav.v_max,
+    }
+

@@ -1,0 +1,252 @@
+"""SB3 VecEnv over multi-agent co-simulations: each sub-environment is one CAV of one simulation.
+
+libsumo holds one simulation per process, so each simulation lives in its own worker process
+(``n_workers`` of them); ``n_workers=0`` runs a single simulation in this process (tests,
+debugging). Agents' episodes end and restart independently inside their simulation, so the
+VecEnv never resets a worker after the first reset.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, VecEnvStepReturn
+
+from comocavs_sumo.errors import ComocavsError
+from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+
+WORKER_SEED_STRIDE = 7919
+"""Worker k's scenarios are seeded with seed + k * this (distinct, reproducible)."""
+
+
+@dataclass(frozen=True)
+class MultiAgentEnvFactory:
+    """Picklable recipe for a multi-agent environment (built inside the worker process)."""
+
+    kind: str
+    """"expert" (later: "gate")."""
+    config: Any
+    net_dir: Path = SUMO_NET_DIR
+    map_path: Path = MAP_PATH
+
+    def __call__(self, seed: int):
+        if self.kind == "expert":
+            from comocavs_sumo.envs.expert_env import MultiAgentExpertEnv
+
+            return MultiAgentExpertEnv(self.config, seed=seed, net_dir=self.net_dir, map_path=self.map_path)
+        raise ComocavsError(f"unknown environment kind {self.kind!r}; allowed: expert")
+
+
+def _worker(remote, parent_remote, factory: MultiAgentEnvFactory, seed: int) -> None:
+    parent_remote.close()
+    import torch
+
+    torch.set_num_threads(1)
+    env = None
+    try:
+        env = factory(seed)
+        while True:
+            cmd, data = remote.recv()
+            if cmd == "step":
+                out = env.step(data)
+                remote.send(("ok", (out.observations, out.rewards, out.terminated, out.truncated, out.terminal_observations, out.terms)))
+            elif cmd == "reset":
+                remote.send(("ok", env.reset(data)))
+            elif cmd == "spaces":
+                remote.send(("ok", (env.observation_space, env.action_space, env.n_agents)))
+            elif cmd == "get_attr":
+                remote.send(("ok", getattr(env, data)))
+            elif cmd == "close":
+                remote.send(("ok", None))
+                break
+    except (EOFError, KeyboardInterrupt):
+        pass
+    except Exception as exc:  # report to the parent instead of dying silently
+        try:
+            remote.send(("error", f"{type(exc).__name__}: {exc}"))
+        except (BrokenPipeError, OSError):
+            pass
+    finally:
+        if env is not None:
+            env.close()
+        remote.close()
+
+
+class _InProcess:
+    """The worker protocol answered in this process (n_workers = 0)."""
+
+    def __init__(self, factory: MultiAgentEnvFactory, seed: int) -> None:
+        self.env = factory(seed)
+        self._reply: tuple[str, Any] | None = None
+
+    def send(self, msg: tuple[str, Any]) -> None:
+        cmd, data = msg
+        if cmd == "step":
+            out = self.env.step(data)
+            self._reply = ("ok", (out.observations, out.rewards, out.terminated, out.truncated, out.terminal_observations, out.terms))
+        elif cmd == "reset":
+            self._reply = ("ok", self.env.reset(data))
+        elif cmd == "spaces":
+            self._reply = ("ok", (self.env.observation_space, self.env.action_space, self.env.n_agents))
+        elif cmd == "get_attr":
+            self._reply = ("ok", getattr(self.env, data))
+        elif cmd == "close":
+            self.env.close()
+            self._reply = ("ok", None)
+
+    def recv(self) -> tuple[str, Any]:
+        reply, self._reply = self._reply, None
+        return reply
+
+    def close(self) -> None:
+        pass
+
+
+class CoSimVecEnv(VecEnv):
+    """``n_workers`` simulations x ``n_agents`` CAVs each = ``num_envs`` sub-environments (see module docstring)."""
+
+    def __init__(self, factory: MultiAgentEnvFactory, n_workers: int = 1, seed: int = 0, start_method: str = "forkserver") -> None:
+        if n_workers < 0:
+            raise ComocavsError(f"n_workers = {n_workers} is out of range; allowed: 0 (in this process) or more worker processes")
+        self.factory = factory
+        self.closed = False
+        self.n_workers = n_workers
+        self._seed = int(seed)
+        self._remotes: list[Any] = []
+        self._processes: list[mp.Process] = []
+        if n_workers == 0:
+            self._remotes = [_InProcess(factory, self._seed)]
+        else:
+            ctx = mp.get_context(start_method)
+            for k in range(n_workers):
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(target=_worker, args=(child, parent, factory, self._worker_seed(k)), daemon=True)
+                proc.start()
+                child.close()
+                self._remotes.append(parent)
+                self._processes.append(proc)
+        obs_space, act_space, n_agents = self._call_all("spaces")[0]
+        self.n_agents = n_agents
+        super().__init__(len(self._remotes) * n_agents, obs_space, act_space)
+        self._actions: np.ndarray | None = None
+        self._returns = np.zeros(self.num_envs)
+        self._lengths = np.zeros(self.num_envs, dtype=int)
+        self._t0 = time.time()
+        self.term_sums: dict[str, float] = {}
+        self.term_steps = 0
+        self.event_counts = {"collisions": 0, "departures": 0, "episodes": 0}
+
+    def _worker_seed(self, k: int) -> int:
+        return self._seed + k * WORKER_SEED_STRIDE
+
+    def _call_all(self, cmd: str, data: Sequence[Any] | None = None) -> list[Any]:
+        for k, remote in enumerate(self._remotes):
+            remote.send((cmd, None if data is None else data[k]))
+        return [self._receive(k) for k in range(len(self._remotes))]
+
+    def _receive(self, k: int) -> Any:
+        try:
+            status, payload = self._remotes[k].recv()
+        except (EOFError, OSError):
+            code = self._processes[k].exitcode if self._processes else None
+            raise ComocavsError(f"simulation worker {k} died (exit code {code})") from None
+        if status == "error":
+            raise ComocavsError(f"simulation worker {k} failed: {payload}")
+        return payload
+
+    # -- VecEnv API -------------------------------------------------------------------------
+    def reset(self) -> VecEnvObs:
+        obs = self._call_all("reset", [self._worker_seed(k) for k in range(len(self._remotes))])
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        return np.concatenate(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions).reshape(len(self._remotes), self.n_agents, -1)
+        for k, remote in enumerate(self._remotes):
+            remote.send(("step", self._actions[k]))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        parts = [self._receive(k) for k in range(len(self._remotes))]
+        obs = np.concatenate([p[0] for p in parts])
+        rewards = np.concatenate([p[1] for p in parts])
+        terminated = np.concatenate([p[2] for p in parts])
+        truncated = np.concatenate([p[3] for p in parts])
+        terminal = np.concatenate([p[4] for p in parts])
+        for name in parts[0][5]:
+            self.term_sums[name] = self.term_sums.get(name, 0.0) + float(sum(p[5][name].sum() for p in parts))
+        self.term_steps += self.num_envs
+        dones = terminated | truncated
+        self._returns += rewards
+        self._lengths += 1
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(dones):
+            infos[i] = {
+                "terminal_observation": terminal[i],
+                "TimeLimit.truncated": bool(truncated[i]),
+                "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i]), "t": round(time.time() - self._t0, 6)},
+            }
+            self._returns[i], self._lengths[i] = 0.0, 0
+        collided = np.concatenate([p[5].get("agent_collision", np.zeros(self.n_agents)) for p in parts]) < 0
+        departed = np.concatenate([p[5].get("road_boundary_collision", np.zeros(self.n_agents)) for p in parts]) < 0
+        self.event_counts["collisions"] += int(collided.sum())
+        self.event_counts["departures"] += int(departed.sum())
+        self.event_counts["episodes"] += int(dones.sum())
+        return obs, rewards, dones, infos
+
+    def pop_statistics(self) -> dict[str, float]:
+        """Mean reward terms per transition and event rates since the last call (for TensorBoard)."""
+        steps = max(self.term_steps, 1)
+        out = {f"reward_terms/{k}": v / steps for k, v in self.term_sums.items()}
+        out["rates/collisions_per_1k_steps"] = 1e3 * self.event_counts["collisions"] / steps
+        out["rates/departures_per_1k_steps"] = 1e3 * self.event_counts["departures"] / steps
+        self.term_sums = {}
+        self.term_steps = 0
+        self.event_counts = {k: 0 for k in self.event_counts}
+        return out
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        for k, remote in enumerate(self._remotes):
+            try:
+                remote.send(("close", None))
+                remote.recv()
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+            remote.close()
+            if self._processes:
+                self._processes[k].join(timeout=10)
+                if self._processes[k].is_alive():
+                    self._processes[k].terminate()
+        self.closed = True
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        values = self._call_all("get_attr", [attr_name] * len(self._remotes))
+        per_env = [values[i // self.n_agents] for i in range(self.num_envs)]
+        return [per_env[i] for i in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        raise ComocavsError("CoSimVecEnv sub-environments share one simulation per worker; set_attr is not supported")
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        raise ComocavsError("CoSimVecEnv does not forward env_method calls")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        if seed is not None:
+            self._seed = int(seed)
+        return [self._worker_seed(k) for k in range(len(self._remotes)) for _ in range(self.n_agents)]
+
+
+def make_expert_vec_env(cfg: Any, n_workers: int, seed: int, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> CoSimVecEnv:
+    return CoSimVecEnv(MultiAgentEnvFactory("expert", cfg, net_dir, map_path), n_workers=n_workers, seed=seed)
+
