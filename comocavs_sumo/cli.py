@@ -49,10 +49,16 @@ def _cmd_build_net(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenario_from_args(args: argparse.Namespace):
+def _scenario_from_args(args: argparse.Namespace, controllers: list[str] | None = None):
+    """The scenario from --config and the count flags; a controller's own defaults (e.g. experts: no slow vehicles) apply when unset."""
     from comocavs_sumo.config import load_scenario
+    from comocavs_sumo.controllers import controller_class
 
-    return load_scenario(args.config, n_cavs=args.n_cavs, n_slow=args.n_slow)
+    overrides: dict = {}
+    for name in controllers or []:
+        overrides.update(controller_class(name).scenario_defaults)
+    given = {"n_cavs": args.n_cavs, "n_slow": args.n_slow}
+    return load_scenario(args.config, **{**overrides, **{k: v for k, v in given.items() if v is not None}})
 
 
 def _options_from_args(args: argparse.Namespace):
@@ -79,7 +85,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from comocavs_sumo.evaluation import evaluate
 
     _check_outputs(args.json)
-    cfg = _scenario_from_args(args)
+    cfg = _scenario_from_args(args, [args.controller])
     seed = cfg.seed if args.seed is None else args.seed
     result = evaluate(args.controller, cfg, [seed], args.steps, _options_from_args(args), net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
     print(result.table())
@@ -96,7 +102,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     _check_seeds(args.seeds)
     _check_outputs(args.json, args.trace)
-    cfg = _scenario_from_args(args)
+    cfg = _scenario_from_args(args, [args.controller])
     result = evaluate(
         args.controller, cfg, args.seeds, args.steps, _options_from_args(args),
         net_dir=args.net_dir, map_path=args.map, trace_path=args.trace, progress=not args.no_progress,
@@ -164,7 +170,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     wanted = [frame] if still else list(range(args.every, args.steps + 1, args.every))
     if not wanted:
         raise ComocavsError(f"--every {args.every} is larger than --steps {args.steps}: the animation would have no frames")
-    cfg = _scenario_from_args(args)
+    cfg = _scenario_from_args(args, [args.controller])
     frames, result = record_frames(args.controller, cfg, args.seed, args.steps, wanted, _options_from_args(args),
                                    net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
     title = f"{result.controller}{f' ({result.backbone})' if result.backbone else ''}, seed {args.seed}"
@@ -189,6 +195,28 @@ def _cmd_time_space(args: argparse.Namespace) -> int:
     seed = int(trace.seed[0]) if args.seed is None and len(trace.seed) else args.seed
     save_time_space(load_track(args.map), trace, 0 if seed is None else seed, out)
     print(f"wrote {out}")
+    return 0
+
+
+def _cmd_train_expert(args: argparse.Namespace) -> int:
+    import shlex
+
+    from comocavs_sumo.training import CHECKPOINT_DIR, load_expert_training_config, train_expert
+
+    cfg = load_expert_training_config(args.config, preset=args.preset)
+    env = cfg.env.replace(lane=args.lane)
+    cfg = type(cfg)(env=env, ppo=cfg.ppo if args.workers is None else type(cfg.ppo)(**{**cfg.ppo.__dict__, "n_workers": args.workers}),
+                    seed=cfg.seed if args.seed is None else args.seed)
+    out = args.out if args.out is not None else CHECKPOINT_DIR / f"expert_lane{args.lane}"
+    if args.resume and not (out / "checkpoints" / "latest.zip").is_file():
+        raise ComocavsError(f"--resume: no checkpoint to resume from in {out / 'checkpoints'}")
+    if not args.resume and (out / "model.zip").exists() and not args.overwrite:
+        raise ComocavsError(f"{out / 'model.zip'} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR")
+    command = "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    report = train_expert(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
+                          command=command, net_dir=args.net_dir, map_path=args.map)
+    print(f"trained the lane-{args.lane} expert: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
+          f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
     return 0
 
 
@@ -252,6 +280,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=_positive_int, default=10, help="animation frames per second (default: %(default)s)")
     _add_run_args(p, steps=200)
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("train-expert", help="train the low-level expert of one lane with SB3 PPO")
+    p.add_argument("--lane", type=int, choices=(0, 1), required=True, help="the expert's target lane")
+    p.add_argument("--config", type=Path, default=Path("training/configs/expert.yaml"), help="training YAML (default: %(default)s)")
+    p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
+    p.add_argument("--total-steps", type=_positive_int, default=None, help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)")
+    p.add_argument("--seed", type=_non_negative_int, default=None, help="training seed (default: the config's)")
+    p.add_argument("--workers", type=_non_negative_int, default=None, help="SUMO worker processes (default: the config's ppo.n_workers)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: training/checkpoints/expert_lane<L>)")
+    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoints/latest.zip")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
+    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
+    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_cmd_train_expert)
 
     p = sub.add_parser("time-space", help="time-space diagram of a trace (arc length vs time per lane, coloured by speed)")
     p.add_argument("--trace", type=Path, required=True, help="trace CSV written by `comocavs evaluate --trace`")

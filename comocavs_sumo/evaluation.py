@@ -30,6 +30,10 @@ from comocavs_sumo.track import RingTrack, load_track
 
 HESITATION_WINDOW = 3
 """A lane decision reverted within this many steps counts as a hesitation."""
+REACHED_TOLERANCE = 0.02
+"""A CAV has reached its target lane once its centre stays within this distance (m) of the lane's centre line."""
+REACH_DEADLINE_S = 3.0
+"""``reach_rate`` counts lane changes completed within this time (s)."""
 
 StepObserver = Callable[[int, Snapshot, Commands, CollisionEvents], None]
 """Called after every step with (seed, snapshot before re-spawns, the step's commands, its collision onsets)."""
@@ -78,6 +82,12 @@ class SeedResult:
     hesitations: int = 0
     """Lane decisions reverted within HESITATION_WINDOW steps."""
     respawns: int = 0
+    lateral_rms: float | None = None
+    """RMS distance (m) from the target lane's centre line once a CAV has reached it; None if none did."""
+    lane_reach_s: float | None = None
+    """Mean time (s) from a start on the other lane until the CAV stays within REACHED_TOLERANCE of the target centre line."""
+    reach_rate: float | None = None
+    """Share of starts on the other lane that reach the target lane within REACH_DEADLINE_S; None if there were none."""
     decide_ms: float = 0.0
     """Mean wall time of the controller's decision per step, for all CAVs together."""
     wall_s: float = 0.0
@@ -92,7 +102,8 @@ TIMING_FIELDS = ("decide_ms", "wall_s", "steps_per_s", "reset_ms")
 class _EpisodeMetrics:
     """Accumulates a SeedResult step by step."""
 
-    def __init__(self, seed: int, steps: int, snap: Snapshot, lane_lengths: np.ndarray) -> None:
+    def __init__(self, seed: int, steps: int, snap: Snapshot, lane_lengths: np.ndarray, lane_centre_offset: np.ndarray, dt: float) -> None:
+        self.dt = dt
         self.result = SeedResult(seed, steps)
         self.lane_lengths = lane_lengths
         n = snap.n_cavs
@@ -103,9 +114,20 @@ class _EpisodeMetrics:
         self.change_from = np.full(n, NO_LANE)
         self.speed_sum = 0.0
         self.min_gap = np.inf
+        self.lane_centre_offset = lane_centre_offset
+        self.deviation: list[np.ndarray] = []
+        self.targets: list[np.ndarray] = []
+        self.lanes: list[np.ndarray] = []
+        self.breaks: list[np.ndarray] = []
+        """Per step: which CAVs were re-spawned after it (their life ends there)."""
 
     def update(self, step: int, snap: Snapshot, events: CollisionEvents, target_lane: np.ndarray) -> None:
         r, n = self.result, self.n
+        target = np.asarray(target_lane, dtype=int)
+        self.deviation.append(snap.offset[:n] - self.lane_centre_offset[target])
+        self.targets.append(target.copy())
+        self.lanes.append(snap.lane[:n].copy())
+        self.breaks.append(np.zeros(n, dtype=bool))
         r.cav_cav += len(events.cav_cav)
         r.cav_slow += len(events.cav_slow)
         r.road_departures += len(events.road_departures)
@@ -125,15 +147,45 @@ class _EpisodeMetrics:
     def on_respawn(self, cav_indices: np.ndarray, snap: Snapshot) -> None:
         """A re-spawn is neither a lane change nor a lane decision."""
         self.result.respawns += len(cav_indices)
+        if self.breaks:
+            self.breaks[-1][cav_indices] = True
         self.prev_lane[cav_indices] = snap.lane[cav_indices]
         self.prev_target[cav_indices] = NO_LANE
         self.change_from[cav_indices] = NO_LANE
+
+    def _tracking(self) -> tuple[float | None, float | None, float | None]:
+        """Lane-reaching and lane-keeping figures over every CAV life segment with one target lane."""
+        if not self.deviation or self.n == 0:
+            return None, None, None
+        dev, target, lane, breaks = (np.array(x) for x in (self.deviation, self.targets, self.lanes, self.breaks))
+        settled: list[np.ndarray] = []
+        reach_times: list[float] = []
+        reached_in_time = attempts = 0
+        steps = len(dev)
+        for i in range(self.n):
+            cut = np.flatnonzero(breaks[:-1, i] | (target[1:, i] != target[:-1, i])) + 1
+            for a, b in zip(np.r_[0, cut], np.r_[cut, steps], strict=True):
+                far = np.flatnonzero(np.abs(dev[a:b, i]) >= REACHED_TOLERANCE)
+                reach = 0 if len(far) == 0 else far[-1] + 1  # first index from which the CAV stays close
+                reached = reach < b - a
+                if reached:
+                    settled.append(dev[a + reach : b, i])
+                if lane[a, i] != target[a, i]:  # a start on the other lane
+                    t_reach = reach * self.dt
+                    if reached:
+                        reach_times.append(t_reach)
+                    if reached or (b - a) * self.dt >= REACH_DEADLINE_S:
+                        attempts += 1
+                        reached_in_time += int(reached and t_reach <= REACH_DEADLINE_S)
+        rms = float(np.sqrt(np.mean(np.concatenate(settled) ** 2))) if settled else None
+        return rms, (float(np.mean(reach_times)) if reach_times else None), (reached_in_time / attempts if attempts else None)
 
     def finish(self, wall_s: float, decide_s: float, reset_s: float) -> SeedResult:
         r = self.result
         r.collisions = r.cav_cav + r.cav_slow + r.road_departures
         r.mean_speed = self.speed_sum / r.steps
         r.min_gap = None if not np.isfinite(self.min_gap) else self.min_gap
+        r.lateral_rms, r.lane_reach_s, r.reach_rate = self._tracking()
         r.wall_s = wall_s
         r.steps_per_s = r.steps / wall_s if wall_s > 0 else float("nan")
         r.decide_ms = 1e3 * decide_s / r.steps
@@ -152,7 +204,7 @@ def run_episode(
     """Run ``steps`` steps of the scenario of ``seed``; colliding CAVs are re-spawned."""
     snap = sim.reset(seed)
     controller.reset(snap)
-    metrics = _EpisodeMetrics(seed, steps, snap, sim.track.lane_lengths)
+    metrics = _EpisodeMetrics(seed, steps, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, sim.cfg.dt)
     decide_s = 0.0
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -215,6 +267,9 @@ class EvaluationResult:
             "lane_changes_per_cav_per_min": float(np.mean([r.lane_changes for r in self.per_seed])) / max(n_cavs, 1) / minutes,
             "min_gap": min(gaps) if gaps else None,
             "hesitations_avg": float(np.mean([r.hesitations for r in self.per_seed])),
+            "lateral_rms": _mean_or_none([r.lateral_rms for r in self.per_seed]),
+            "lane_reach_s": _mean_or_none([r.lane_reach_s for r in self.per_seed]),
+            "reach_rate": _mean_or_none([r.reach_rate for r in self.per_seed]),
             "decide_ms": float(np.mean([r.decide_ms for r in self.per_seed])),
             "steps_per_s": float(np.mean([r.steps_per_s for r in self.per_seed])),
         }
@@ -250,7 +305,16 @@ class EvaluationResult:
             f"over {len(self.per_seed)} seed(s) x {self.steps} steps; mean speed {s['mean_speed']:.3f} m/s; "
             f"{s['lane_changes_per_cav_per_min']:.2f} lane changes per CAV per min"
         )
+        if s["lateral_rms"] is not None:
+            reach = "-" if s["lane_reach_s"] is None else f"{s['lane_reach_s']:.2f} s"
+            rate = "-" if s["reach_rate"] is None else f"{100 * s['reach_rate']:.0f} %"
+            lines.append(f"tracking: lateral RMS {s['lateral_rms']:.4f} m on the target lane; lane reached in {reach} on average, {rate} within {REACH_DEADLINE_S:.0f} s")
         return "\n".join(lines)
+
+
+def _mean_or_none(values: Sequence[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if known else None
 
 
 def _fmt_gap(gap: float | None) -> str:

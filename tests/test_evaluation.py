@@ -207,7 +207,7 @@ def test_hesitation_counts_a_reverted_decision():
 
     with CoSimulation(ScenarioConfig(n_cavs=1, n_slow=0)) as sim:
         snap = sim.reset(0)
-        metrics = _EpisodeMetrics(0, 10, snap, sim.track.lane_lengths)
+        metrics = _EpisodeMetrics(0, 10, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, 0.1)
         from comocavs_sumo.collisions import CollisionEvents
 
         for step, lane in enumerate([0, 1, 0, 0, 0, 0, 1, 1, 1, 1, 1, 0], start=1):  # 1->0 after 1 step: hesitation; 0->1->0 after 5: not

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.controllers.expert import ExpertController
 from comocavs_sumo.controllers.rule import RuleController, RuleDriverParams
 from comocavs_sumo.controllers.sumo_lane_change import Lc2013Controller, Sl2015Controller, SumoLaneChangeController
 from comocavs_sumo.errors import ComocavsError
 from comocavs_sumo.track import RingTrack
 
-CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (RuleController, Lc2013Controller, Sl2015Controller)}
+CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (RuleController, Lc2013Controller, Sl2015Controller, ExpertController)}
 
 
 def controller_class(name: str) -> type[Controller]:
@@ -35,6 +36,7 @@ __all__ = [
     "Commands",
     "Controller",
     "ControllerOptions",
+    "ExpertController",
     "Lc2013Controller",
     "RuleController",
     "RuleDriverParams",

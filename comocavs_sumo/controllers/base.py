@@ -52,6 +52,8 @@ class Controller(ABC):
     """Which ControllerOptions fields this controller uses; giving any other is an error."""
     sumo_lane_change_model: str | None = None
     """When set ("LC2013" or "SL2015"), SUMO itself drives the CAVs and :meth:`act` only reports."""
+    scenario_defaults: dict[str, int] = {}
+    """Scenario values this controller is evaluated with unless the user sets them (e.g. experts: no slow vehicles)."""
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         self.track = track

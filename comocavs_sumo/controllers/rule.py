@@ -62,6 +62,8 @@ class RuleController(Controller):
     """The ``rule`` baseline."""
 
     name = "rule"
+    accepts = frozenset({"lane"})
+    """``--lane L`` keeps every CAV on lane L (a pure lane tracker, to compare with the lane-L expert)."""
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None, params: RuleDriverParams | None = None) -> None:
         super().__init__(track, cfg, options)
@@ -72,10 +74,12 @@ class RuleController(Controller):
     def reset(self, snapshot: Snapshot) -> None:
         lane = snapshot.lane[: snapshot.n_cavs]
         self.target_lane = np.where(lane == NO_LANE, np.where(snapshot.offset[: snapshot.n_cavs] >= 0, LEFT_LANE, RIGHT_LANE), lane)
+        if self.options.lane is not None:
+            self.target_lane[:] = self.options.lane
         self.hold = np.zeros(snapshot.n_cavs, dtype=int)
 
     def on_respawn(self, cav_indices: np.ndarray, snapshot: Snapshot) -> None:
-        self.target_lane[cav_indices] = snapshot.lane[cav_indices]
+        self.target_lane[cav_indices] = snapshot.lane[cav_indices] if self.options.lane is None else self.options.lane
         self.hold[cav_indices] = 0
 
     def lane_gaps(self, snap: Snapshot) -> _LaneGaps:
@@ -122,7 +126,8 @@ class RuleController(Controller):
         n = snap.n_cavs
         rows = np.arange(n)
         gaps = self.lane_gaps(snap)
-        self._choose_lanes(snap, gaps)
+        if self.options.lane is None:
+            self._choose_lanes(snap, gaps)
         v = snap.speed[:n]
         # IDM against the closest leader in the lanes the CAV is in or moving to.
         own = np.where(snap.lane[:n] == NO_LANE, self.target_lane, snap.lane[:n])

@@ -1,0 +1,81 @@
+"""Policy checkpoints: an SB3 ``.zip`` plus a ``.json`` beside it that says what the policy is.
+
+The JSON records the project version, the kind of policy ("expert", ...), its lane, the
+observation schema and the configs; loading checks them, so a checkpoint of the wrong kind or
+observation size is a clear error instead of a silent mismatch. Both files are written
+atomically, the zip first, so a JSON always describes a complete zip.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from comocavs_sumo import __version__
+from comocavs_sumo.errors import ComocavsError
+from comocavs_sumo.io import atomic_path, write_json_atomic
+
+CHECKPOINT_SUFFIX = ".zip"
+
+
+def metadata_path(model_path: Path) -> Path:
+    return Path(model_path).with_suffix(".json")
+
+
+def save_checkpoint(model: Any, path: Path, metadata: dict[str, Any]) -> None:
+    """Save an SB3 model to ``path`` (.zip) and its metadata (.json), each atomically."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        model.save(tmp)
+    write_json_atomic(metadata_path(path), {"version": __version__, **metadata})
+
+
+def read_metadata(path: Path) -> dict[str, Any]:
+    """The metadata of checkpoint ``path``; missing, unreadable or foreign files are ComocavsErrors."""
+    path = Path(path)
+    if path.is_dir():
+        raise ComocavsError(f"checkpoint {path} is a directory; give the policy's .zip file")
+    if not path.is_file():
+        raise ComocavsError(f"checkpoint not found: {path}")
+    if not zipfile.is_zipfile(path):
+        raise ComocavsError(f"checkpoint {path} is not a valid SB3 .zip (truncated or corrupt)")
+    meta = metadata_path(path)
+    if not meta.is_file():
+        raise ComocavsError(f"checkpoint {path} has no metadata file {meta.name} beside it; was it written by comocavs?")
+    try:
+        data = json.loads(meta.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ComocavsError(f"checkpoint metadata {meta} cannot be read: {exc}") from None
+    if not isinstance(data, dict) or "kind" not in data:
+        raise ComocavsError(f"checkpoint metadata {meta} is not comocavs metadata (no 'kind')")
+    return data
+
+
+def check_metadata(path: Path, data: dict[str, Any], kind: str, observation_size: int, lane: int | None = None) -> None:
+    """Raise unless the checkpoint is a ``kind`` policy for this observation size (and lane)."""
+    if data.get("kind") != kind:
+        raise ComocavsError(f"checkpoint {path} holds a {data.get('kind')!r} policy; expected a {kind!r} policy")
+    if data.get("observation_size") != observation_size:
+        raise ComocavsError(
+            f"checkpoint {path} expects observations of size {data.get('observation_size')}; this environment's are {observation_size} "
+            "(observation settings differ)"
+        )
+    if lane is not None and data.get("lane") != lane:
+        raise ComocavsError(f"checkpoint {path} is the lane-{data.get('lane')} expert; expected lane {lane}")
+
+
+def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None):
+    """Load a checked SB3 PPO model for inference on the CPU."""
+    from stable_baselines3 import PPO
+
+    data = read_metadata(path)
+    check_metadata(path, data, kind, observation_size, lane)
+    try:
+        model = PPO.load(path, device="cpu")
+    except Exception as exc:  # SB3 raises many types for a damaged zip
+        raise ComocavsError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from None
+    if model.observation_space.shape != (observation_size,):
+        raise ComocavsError(f"checkpoint {path} has observation shape {model.observation_space.shape}; expected ({observation_size},)")
+    return model

@@ -1,0 +1,134 @@
+"""The expert environment on the real simulation: spaces, schema, rewards, the SB3 VecEnv, gymnasium checks."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.envs import EXPERT_ENV_ID
+from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv, action_to_commands, commands_to_action
+from comocavs_sumo.envs.observations import ExpertObservationParams
+from comocavs_sumo.envs.rewards import REWARD_TERMS, ExpertRewardWeights
+from comocavs_sumo.envs.vec_env import make_expert_vec_env
+from comocavs_sumo.errors import ConfigError
+
+
+def test_default_schema_is_the_papers_57():
+    schema = ExpertObservationParams().schema()
+    assert schema.size == 57
+    slices = schema.slices()
+    assert slices["ego_reference_path"] == slice(5, 17) and slices["neighbours"] == slice(21, 57)
+    assert ExpertObservationParams(neighbours=2, reference_points=4).schema().size == 21 - 4 + 24
+
+
+def test_reward_weights_cover_the_papers_table():
+    names = {f for f in ExpertRewardWeights.__dataclass_fields__}
+    assert set(REWARD_TERMS) <= names and len(REWARD_TERMS) == 8
+
+
+def test_actions_map_to_the_command_ranges():
+    cav = ScenarioConfig().cav
+    speed, steer = action_to_commands(np.array([[-1, -1], [1, 1], [0, 0], [5, -5]]), cav)
+    assert np.allclose(speed, [cav.v_min, cav.v_max, 0.5 * (cav.v_min + cav.v_max), cav.v_max])
+    assert np.allclose(steer, [-cav.steer_max, cav.steer_max, 0.0, -cav.steer_max])
+    assert np.allclose(commands_to_action(speed[:3], steer[:3], cav), [[-1, -1], [1, 1], [0, 0]])
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ConfigError, match="lane = 2"):
+        ExpertEnvConfig(lane=2)
+    with pytest.raises(ConfigError, match="max_steps"):
+        ExpertEnvConfig(max_steps=0)
+
+
+@pytest.fixture
+def env():
+    e = MultiAgentExpertEnv(ExpertEnvConfig(lane=1), seed=3)
+    yield e
+    e.close()
+
+
+def test_observations_rewards_and_respawns(env):
+    obs = env.reset()
+    assert obs.shape == (8, 57) and obs.dtype == np.float32 and np.all(np.isfinite(obs))
+    assert np.abs(obs).max() < 3.0  # normalised
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(100):
+        out = env.step(rng.uniform(-1, 1, (8, 2)))
+        assert out.observations.shape == (8, 57) and out.rewards.shape == (8,)
+        assert np.allclose(out.rewards, np.sum([out.terms[k] for k in REWARD_TERMS], axis=0), atol=1e-5)
+        assert not np.any(out.terminated & out.truncated)
+        # a collision or departure ends exactly that agent's episode, with the fixed penalty
+        assert np.array_equal(out.terminated, (out.terms["road_boundary_collision"] < 0) | (out.terms["agent_collision"] < 0))
+        ended += int(out.terminated.sum())
+    assert ended > 0  # random steering leaves the road
+    assert len(env.sim.sumo.vehicle_ids()) == 8 + 2  # re-spawned, never lost or duplicated
+
+
+def test_progress_pays_only_along_the_lane(env):
+    env.reset()
+    parked = env.step(np.tile([-1.0, 0.0], (8, 1)))  # v = 0
+    for _ in range(3):
+        parked = env.step(np.tile([-1.0, 0.0], (8, 1)))
+    assert np.allclose(parked.terms["forward_progress"], 0.0, atol=1e-6)
+    assert np.allclose(parked.terms["velocity"], 0.0, atol=1e-6)
+    # Circling on the spot at full lock: much less progress than driving along.
+    circling = [env.step(np.tile([0.0, 1.0], (8, 1))).terms["forward_progress"].mean() for _ in range(30)]
+    assert np.mean(circling) < 0.5 * env.cfg.rewards.forward_progress
+
+
+def test_truncation_after_max_steps():
+    e = MultiAgentExpertEnv(ExpertEnvConfig(lane=0, max_steps=5, scenario=ScenarioConfig(n_cavs=2, n_slow=0)), seed=1)
+    try:
+        e.reset()
+        length = np.zeros(2, dtype=int)
+        truncations = 0
+        for _ in range(20):
+            out = e.step(np.tile([-0.6, 0.0], (2, 1)))  # slow and straight: some agents last the full 5 steps
+            length += 1
+            assert np.all(length <= 5)
+            assert np.all(out.truncated == ((length == 5) & ~out.terminated))
+            truncations += int(out.truncated.sum())
+            length[out.terminated | out.truncated] = 0
+        assert truncations > 0
+    finally:
+        e.close()
+
+
+def test_single_agent_view_passes_gymnasium_and_sb3_checks():
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make(EXPERT_ENV_ID, cfg=ExpertEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=1)))
+    try:
+        gym_check(env.unwrapped, skip_render_check=True)
+        sb3_check(env.unwrapped, warn=True)
+        obs, _ = env.reset(seed=5)
+        obs2, _ = env.reset(seed=5)
+        assert np.array_equal(obs, obs2)  # seeded resets repeat
+    finally:
+        env.close()
+
+
+def test_vec_env_one_simulation_per_worker_process():
+    cfg = ExpertEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=1))
+    venv = make_expert_vec_env(cfg, n_workers=2, seed=0)
+    try:
+        assert venv.num_envs == 6
+        obs = venv.reset()
+        assert obs.shape == (6, 57)
+        assert not np.array_equal(obs[:3], obs[3:])  # two different simulations
+        seen_done = False
+        for _ in range(60):
+            obs, rewards, dones, infos = venv.step(np.random.default_rng(1).uniform(-1, 1, (6, 2)))
+            for i in np.flatnonzero(dones):
+                seen_done = True
+                assert infos[i]["terminal_observation"].shape == (57,) and "episode" in infos[i]
+        assert seen_done
+        stats = venv.pop_statistics()
+        assert "reward_terms/forward_progress" in stats and stats["rates/departures_per_1k_steps"] >= 0
+    finally:
+        venv.close()

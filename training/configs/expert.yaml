@@ -1,0 +1,47 @@
+# Low-level expert training (comocavs train-expert --lane {0,1}). Lab metres, seconds, radians.
+# Top level = the paper's hyper-parameters (Table "Key hyper-parameters"), mapped to SB3 PPO:
+#   frames_per_batch = n_steps x sub-environments (n_workers x env.scenario.n_cavs = 2 x 8 = 16 -> n_steps 256)
+#   num_epochs -> n_epochs, minibatch_size -> batch_size, lr -> linear decay to lr_min,
+#   clip_epsilon -> clip_range, lambda -> gae_lambda, entropy_epsilon -> ent_coef, max_steps -> env.max_steps.
+seed: 0
+ppo:
+  n_iters: 200
+  frames_per_batch: 4096
+  num_epochs: 70
+  minibatch_size: 512
+  lr: 1.0e-4
+  lr_min: 1.0e-5
+  max_grad_norm: 1.0
+  clip_epsilon: 0.1
+  gamma: 0.99
+  gae_lambda: 0.9
+  entropy_epsilon: 0.1
+  net_arch: [128, 128]
+  log_std_init: -0.5
+  n_workers: 2
+  checkpoint_every: 10
+env:
+  lane: 0                    # overridden by --lane
+  max_steps: 512
+  resample_every: 2048       # simulation steps between re-drawn scenarios
+  scenario:
+    n_cavs: 8                # every CAV is an agent of the shared policy
+    n_slow: 2                # slow vehicles teach car following in the lane
+    spawn:
+      max_offset_error: 0.012  # start errors; small enough that a box at a lane centre stays on the road
+      max_heading_error: 0.08
+  observation:
+    reference_points: 6
+    reference_spacing: 0.1
+    neighbours: 3
+    neighbour_reference_points: 3
+    sensing_range: 2.0
+  rewards:
+    road_boundary_collision: 20.0
+    agent_collision: 20.0
+    too_close: 1.0
+    lane_centre_deviation: 0.5
+    reference_deviation: 1.0
+    steering_rate: 0.2
+    forward_progress: 1.0
+    velocity: 0.2
