@@ -1,0 +1,123 @@
+"""Real SB3 PPO training of an expert, tiny: checkpoints, metadata checks, resume, the expert controller."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from comocavs_sumo.checkpoints import load_policy, read_metadata
+from comocavs_sumo.errors import ComocavsError
+
+TINY = """
+seed: 3
+ppo: {n_iters: 2, frames_per_batch: 64, num_epochs: 2, minibatch_size: 32, n_workers: 1, checkpoint_every: 1, net_arch: [16, 16]}
+env:
+  max_steps: 50
+  scenario: {n_cavs: 2, n_slow: 1}
+"""
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("train")
+    config = root / "tiny.yaml"
+    config.write_text(TINY)
+    out = root / "lane1"
+    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    return config, out
+
+
+def test_training_writes_model_metadata_logs_and_summary(trained):
+    _, out = trained
+    meta = read_metadata(out / "model.zip")
+    assert meta["kind"] == "expert" and meta["lane"] == 1 and meta["observation_size"] == 57
+    assert meta["num_timesteps"] == 128 and meta["seed"] == 3
+    assert meta["config"]["ppo"]["frames_per_batch"] == 64 and "train-expert" in meta["command"]
+    assert sum(meta["observation_schema"].values()) == 57
+    assert (out / "checkpoints" / "latest.zip").is_file()
+    assert list((out / "tb").rglob("events.out.tfevents*"))
+    curve = (out / "training_curve.csv").read_text().splitlines()
+    assert len(curve) == 1 + 2 and "reward_terms/forward_progress" in curve[0]
+    assert "| transitions |" in (out / "TRAINING.md").read_text()
+    assert not [p for p in out.rglob("*") if ".tmp" in p.name]
+
+
+def test_resume_continues_the_step_counter(trained, tmp_path):
+    config, out = trained
+    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out), "--resume", "--total-steps", "192", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert read_metadata(out / "model.zip")["num_timesteps"] == 192
+    assert load_policy(out / "model.zip", "expert", 57, lane=1).num_timesteps == 192
+
+
+def test_expert_controller_evaluates_the_checkpoint(trained, tmp_path):
+    _, out = trained
+    res = cli("evaluate", "--controller", "expert", "--lane", "1", "--checkpoint", str(out / "model.zip"), "--seeds", "0",
+              "--steps", "30", "--json", str(tmp_path / "e.json"), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    data = json.loads((tmp_path / "e.json").read_text())
+    assert data["scenario"]["n_slow"] == 0  # experts are evaluated without slow vehicles unless asked
+    assert {"lateral_rms", "lane_reach_s", "reach_rate"} <= set(data["per_seed"][0])
+
+
+@pytest.mark.parametrize("case", ["wrong lane", "missing", "corrupt", "no metadata", "wrong kind", "wrong size"])
+def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
+    _, out = trained
+    model = out / "model.zip"
+    if case == "wrong lane":
+        path, lane, message = model, 0, "is the lane-1 expert; expected lane 0"
+    elif case == "missing":
+        path, lane, message = tmp_path / "none.zip", 1, "checkpoint not found"
+    else:
+        path, lane = tmp_path / "bad.zip", 1
+        meta = json.loads(model.with_suffix(".json").read_text())
+        if case == "corrupt":
+            path.write_bytes(model.read_bytes()[:200])
+            message = "not a valid SB3 .zip"
+        else:
+            path.write_bytes(model.read_bytes())
+            message = {"no metadata": "no metadata file", "wrong kind": "holds a 'gate' policy", "wrong size": "expects observations of size 33"}[case]
+        if case in ("corrupt", "wrong kind", "wrong size"):
+            meta["kind"] = "gate" if case == "wrong kind" else meta["kind"]
+            meta["observation_size"] = 33 if case == "wrong size" else meta["observation_size"]
+            path.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(ComocavsError, match=message.replace("(", r"\(")):
+        load_policy(path, "expert", 57, lane=lane)
+    res = cli("evaluate", "--controller", "expert", "--lane", str(lane), "--checkpoint", str(path), "--steps", "5", "--seeds", "0")
+    assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_train_refuses_to_overwrite_or_resume_nothing(trained, tmp_path):
+    config, out = trained
+    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out))
+    assert res.returncode == 2 and "exists; pass --resume" in res.stderr
+    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(tmp_path / "new"), "--resume")
+    assert res.returncode == 2 and "no checkpoint to resume from" in res.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("ppo: {minibatch_size: 100}\n")
+    res = cli("train-expert", "--lane", "0", "--config", str(bad), "--out", str(tmp_path / "x"))
+    assert res.returncode == 2 and "must divide ppo.frames_per_batch" in res.stderr
+
+
+def test_policy_inference_is_deterministic(trained):
+    from comocavs_sumo.config import ScenarioConfig
+    from comocavs_sumo.controllers.expert import ExpertPolicy
+    from comocavs_sumo.cosim import CoSimulation
+
+    _, out = trained
+    with CoSimulation(ScenarioConfig(n_slow=0)) as sim:
+        snap = sim.reset(0)
+        policy = ExpertPolicy(out / "model.zip", 1, sim.track, sim.cfg)
+        a = policy.commands(snap, np.ones(6, dtype=int))
+        b = policy.commands(snap, np.ones(6, dtype=int))
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
