@@ -220,6 +220,20 @@ def _cmd_train_expert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from comocavs_sumo.bench import bench_table, run_bench
+
+    _check_outputs(args.json)
+    result = run_bench(quick=args.quick, progress=None if args.no_progress else lambda msg: print(f"bench: {msg} ...", file=sys.stderr))
+    print(bench_table(result))
+    if args.json:
+        from comocavs_sumo.io import write_json_atomic
+
+        write_json_atomic(args.json, result)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def _add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     """Scenario, net and controller-option flags shared by every command that runs the simulation."""
     p.add_argument("--steps", type=_positive_int, default=steps, help="simulation steps per seed (default: %(default)s)")
@@ -295,6 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_train_expert)
+
+    p = sub.add_parser("bench", help="environment throughput against the bare SUMO loop, scaling, latency, memory")
+    p.add_argument("--quick", action="store_true", help="short repeats (under a minute)")
+    p.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
+    p.add_argument("--no-progress", action="store_true", help="do not report which part is running")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("time-space", help="time-space diagram of a trace (arc length vs time per lane, coloured by speed)")
     p.add_argument("--trace", type=Path, required=True, help="trace CSV written by `comocavs evaluate --trace`")

@@ -99,12 +99,15 @@ def load_expert_training_config(path: Path | None, preset: str | None = None) ->
     if preset is not None:
         if preset not in presets:
             raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {', '.join(sorted(presets)) or '(none)'}")
-        for section, values in presets[preset].items():
-            if isinstance(values, dict) and isinstance(data.get(section), dict):
-                data[section] = {**data[section], **values}
-            else:
-                data[section] = values
+        data = _deep_merge(data, presets[preset])
     return from_dict(ExpertTrainingConfig, data)
+
+
+def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in (over or {}).items():
+        merged[key] = _deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
+    return merged
 
 
 def linear_schedule(start: float, end: float):

@@ -45,3 +45,23 @@ env:
     steering_rate: 0.2
     forward_progress: 1.0
     velocity: 0.2
+# Presets (`--preset NAME`) are merged over the settings above.
+presets:
+  tuned:
+    # What ships (see training/checkpoints/README.md for the evidence). Against the paper preset:
+    # no entropy bonus, 10 epochs at a higher rate, tracking and collision terms weighted up,
+    # and 500 iterations (2.05 M transitions) instead of 200.
+    ppo:
+      n_iters: 500
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+    env:
+      rewards:
+        road_boundary_collision: 50.0
+        agent_collision: 50.0
+        reference_deviation: 4.0
+        lane_centre_deviation: 1.0

@@ -1,0 +1,24 @@
+"""`comocavs bench --quick` runs and writes a well-formed JSON (no timing thresholds here)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+
+def test_quick_bench_writes_well_formed_json(tmp_path):
+    out = tmp_path / "bench.json"
+    res = subprocess.run([sys.executable, "-m", "comocavs_sumo.cli", "bench", "--quick", "--json", str(out), "--no-progress"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert "ratio_core" in res.stdout and "scaling" in res.stdout
+    data = json.loads(out.read_text())
+    for key in ("bare_steps_per_s", "core_steps_per_s", "ratio_core", "ratio_expert_env", "reset_ms", "expert_env_sim_steps_per_s"):
+        assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
+    assert set(data["expert_env_agent_steps_per_s"]) == {"in_process", "vec_1_workers", "vec_2_workers"}
+    runs = data["scaling"]["runs"]
+    assert {(r["n_cavs"], r["n_slow"]) for r in runs} == {(c, s) for c in (2, 4, 8, 16) for s in (0, 3, 8)}
+    assert data["scaling"]["growth"]["verdict"] in ("linear or better", "worse than linear")
+    assert data["peak_rss_kib"]["worker"] > 0 and data["machine"]["cpus"] >= 1
