@@ -132,3 +132,26 @@ def test_vec_env_one_simulation_per_worker_process():
         assert "reward_terms/forward_progress" in stats and stats["rates/departures_per_1k_steps"] >= 0
     finally:
         venv.close()
+
+
+def test_vec_env_restarts_a_killed_worker():
+    import os
+    import signal
+
+    cfg = ExpertEnvConfig(scenario=ScenarioConfig(n_cavs=2, n_slow=0))
+    venv = make_expert_vec_env(cfg, n_workers=2, seed=0)
+    try:
+        venv.reset()
+        actions = np.zeros((4, 2))
+        venv.step(actions)
+        os.kill(venv._processes[1].pid, signal.SIGKILL)
+        venv._processes[1].join(timeout=10)
+        obs, rewards, dones, infos = venv.step(actions)  # the dead worker is replaced, its agents' episodes end
+        assert venv.restarts == 1
+        assert obs.shape == (4, 57) and np.all(dones[2:]) and all("terminal_observation" in infos[i] for i in (2, 3))
+        for _ in range(5):
+            obs, rewards, dones, infos = venv.step(actions)  # and training goes on
+        assert venv.restarts == 1 and venv._processes[1].is_alive()
+        assert venv.pop_statistics()["workers/restarts"] == 1.0
+    finally:
+        venv.close()

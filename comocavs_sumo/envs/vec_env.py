@@ -8,6 +8,7 @@ VecEnv never resets a worker after the first reset.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing as mp
 import time
 from collections.abc import Sequence
@@ -20,6 +21,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, Vec
 
 from comocavs_sumo.errors import ComocavsError
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+
+logger = logging.getLogger(__name__)
 
 WORKER_SEED_STRIDE = 7919
 """Worker k's scenarios are seeded with seed + k * this (distinct, reproducible)."""
@@ -123,13 +126,10 @@ class CoSimVecEnv(VecEnv):
         if n_workers == 0:
             self._remotes = [_InProcess(factory, self._seed)]
         else:
-            ctx = mp.get_context(start_method)
+            self._ctx = mp.get_context(start_method)
             for k in range(n_workers):
-                parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(child, parent, factory, self._worker_seed(k)), daemon=True)
-                proc.start()
-                child.close()
-                self._remotes.append(parent)
+                remote, proc = self._spawn(self._worker_seed(k))
+                self._remotes.append(remote)
                 self._processes.append(proc)
         obs_space, act_space, n_agents = self._call_all("spaces")[0]
         self.n_agents = n_agents
@@ -141,9 +141,32 @@ class CoSimVecEnv(VecEnv):
         self.term_sums: dict[str, float] = {}
         self.term_steps = 0
         self.event_counts = {"collisions": 0, "departures": 0, "episodes": 0}
+        self.restarts = 0
+        """Worker processes replaced after they died or raised."""
 
     def _worker_seed(self, k: int) -> int:
         return self._seed + k * WORKER_SEED_STRIDE
+
+    def _spawn(self, seed: int) -> tuple[Any, mp.Process]:
+        parent, child = self._ctx.Pipe()
+        proc = self._ctx.Process(target=_worker, args=(child, parent, self.factory, seed), daemon=True)
+        proc.start()
+        child.close()
+        return parent, proc
+
+    def _restart(self, k: int, reason: str) -> np.ndarray:
+        """Replace worker ``k`` by a fresh simulation (new seed) and return its first observations."""
+        self.restarts += 1
+        logger.warning("simulation worker %d failed (%s); restarting it with a fresh simulation (restart %d)", k, reason, self.restarts)
+        old = self._processes[k]
+        if old.is_alive():
+            old.terminate()
+        old.join(timeout=10)
+        self._remotes[k].close()
+        seed = self._worker_seed(k) + 1_000_003 * self.restarts
+        self._remotes[k], self._processes[k] = self._spawn(seed)
+        self._remotes[k].send(("reset", seed))
+        return self._receive(k)
 
     def _call_all(self, cmd: str, data: Sequence[Any] | None = None) -> list[Any]:
         for k, remote in enumerate(self._remotes):
@@ -170,17 +193,31 @@ class CoSimVecEnv(VecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions).reshape(len(self._remotes), self.n_agents, -1)
         for k, remote in enumerate(self._remotes):
-            remote.send(("step", self._actions[k]))
+            try:
+                remote.send(("step", self._actions[k]))
+            except (BrokenPipeError, OSError):
+                pass  # a dead worker: step_wait notices and restarts it
 
     def step_wait(self) -> VecEnvStepReturn:
-        parts = [self._receive(k) for k in range(len(self._remotes))]
+        parts = []
+        for k in range(len(self._remotes)):
+            try:
+                parts.append(self._receive(k))
+            except ComocavsError as exc:
+                if not self._processes:  # in-process: nothing to restart
+                    raise
+                # The worker's agents end their episodes here (truncated) and restart in a fresh simulation.
+                obs_k = self._restart(k, str(exc))
+                n = self.n_agents
+                parts.append((obs_k, np.zeros(n, np.float32), np.zeros(n, bool), np.ones(n, bool), obs_k, {}))
         obs = np.concatenate([p[0] for p in parts])
         rewards = np.concatenate([p[1] for p in parts])
         terminated = np.concatenate([p[2] for p in parts])
         truncated = np.concatenate([p[3] for p in parts])
         terminal = np.concatenate([p[4] for p in parts])
-        for name in parts[0][5]:
-            self.term_sums[name] = self.term_sums.get(name, 0.0) + float(sum(p[5][name].sum() for p in parts))
+        for part in parts:
+            for name, values in part[5].items():
+                self.term_sums[name] = self.term_sums.get(name, 0.0) + float(values.sum())
         self.term_steps += self.num_envs
         dones = terminated | truncated
         self._returns += rewards
@@ -206,6 +243,7 @@ class CoSimVecEnv(VecEnv):
         out = {f"reward_terms/{k}": v / steps for k, v in self.term_sums.items()}
         out["rates/collisions_per_1k_steps"] = 1e3 * self.event_counts["collisions"] / steps
         out["rates/departures_per_1k_steps"] = 1e3 * self.event_counts["departures"] / steps
+        out["workers/restarts"] = float(self.restarts)
         self.term_sums = {}
         self.term_steps = 0
         self.event_counts = {k: 0 for k in self.event_counts}

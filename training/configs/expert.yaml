@@ -48,7 +48,7 @@ env:
 # Presets (`--preset NAME`) are merged over the settings above.
 presets:
   tuned:
-    # What ships (see training/checkpoints/README.md for the evidence). Against the paper preset:
+    # See training/checkpoints/README.md for the evidence. Against the paper preset:
     # no entropy bonus, 10 epochs at a higher rate, tracking and collision terms weighted up,
     # and 500 iterations (2.05 M transitions) instead of 200.
     ppo:
@@ -60,6 +60,24 @@ presets:
       gae_lambda: 0.95
       entropy_epsilon: 0.0
     env:
+      rewards:
+        road_boundary_collision: 50.0
+        agent_collision: 50.0
+        reference_deviation: 4.0
+        lane_centre_deviation: 1.0
+  tuned_restarts:
+    # `tuned` plus four times as many scenario re-draws (every 512 steps): more starts from rest
+    # in crowded places, where `tuned` still left the road or touched a neighbour while merging.
+    ppo:
+      n_iters: 500
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+    env:
+      resample_every: 512
       rewards:
         road_boundary_collision: 50.0
         agent_collision: 50.0
