@@ -59,6 +59,7 @@ class SumoSimulation:
         self._running = False
         self._lengths: dict[str, float] = {}
         self._subscribed: list[str] = []
+        self._half_cache: dict[tuple[str, ...], np.ndarray] = {}
 
     # -- lifecycle -------------------------------------------------------------------------
     def _args(self, seed: int) -> list[str]:
@@ -108,6 +109,7 @@ class SumoSimulation:
         self._running = True
         _ACTIVE = self
         self._lengths = {}
+        self._half_cache = {}
         self._subscribed = []
         self._apply_vtypes()
 
@@ -184,6 +186,7 @@ class SumoSimulation:
             departLane=str(int(paper_to_sumo_lane(lane))), departPos=f"{pos:.4f}", departSpeed=f"{to_sumo_length(speed):.4f}",
         )
         self._lengths[vid] = length
+        self._half_cache = {}
         # SUMO would delay the insertion while its car-following finds the gap to a neighbour unsafe;
         # placing the vehicle inserts it at exactly this pose on the next step, and SUMO drives it from then on.
         self.move([vid], centre_xy.reshape(1, 2), np.array([heading]), np.array([speed]))
@@ -202,6 +205,7 @@ class SumoSimulation:
         libsumo.vehicle.setSpeedMode(vid, 0)
         libsumo.vehicle.setLaneChangeMode(vid, 0)
         self._lengths[vid] = self.cfg.cav.length
+        self._half_cache = {}
 
     def add_sumo_cav(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
         """Insert a CAV that SUMO drives with its own car-following and lane-change model (the baselines)."""
@@ -212,18 +216,27 @@ class SumoSimulation:
     def remove(self, vid: str) -> None:
         libsumo.vehicle.remove(vid)
         self._lengths.pop(vid, None)
+        self._half_cache = {}
+
+    def _half_lengths(self, ids: list[str]) -> np.ndarray:
+        """Half vehicle lengths of ``ids`` (cached per id list: this runs every step)."""
+        key = tuple(ids)
+        half = self._half_cache.get(key)
+        if half is None:
+            half = self._half_cache[key] = np.array([self._lengths[v] for v in ids]) / 2.0
+        return half
 
     def move(self, ids: list[str], xy: np.ndarray, heading: np.ndarray, speed: np.ndarray) -> None:
         """Place vehicles (box centres, lab units) for the next step with moveToXY, telling SUMO their speed."""
-        half = np.array([self._lengths[v] for v in ids]) / 2.0
-        front = xy + half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
-        fx, fy = to_sumo_length(front).T
-        angle = heading_to_sumo_angle(heading)
-        v = to_sumo_length(speed)
+        half = self._half_lengths(ids)
+        fx = to_sumo_length(xy[:, 0] + half * np.cos(heading)).tolist()
+        fy = to_sumo_length(xy[:, 1] + half * np.sin(heading)).tolist()
+        angle = heading_to_sumo_angle(heading).tolist()
+        v = to_sumo_length(speed).tolist()
         move, prev = libsumo.vehicle.moveToXY, libsumo.vehicle.setPreviousSpeed
         for i, vid in enumerate(ids):
-            move(vid, "", -1, float(fx[i]), float(fy[i]), float(angle[i]), MOVE_KEEP_ROUTE)
-            prev(vid, float(v[i]))
+            move(vid, "", -1, fx[i], fy[i], angle[i], MOVE_KEEP_ROUTE)
+            prev(vid, v[i])
 
     def step(self) -> None:
         libsumo.simulationStep()
@@ -251,8 +264,10 @@ class SumoSimulation:
             lane[i] = -1 if r[R].startswith(":") or r[R] == "" else r[LI]
             lateral[i] = r[LS]
         heading = sumo_angle_to_heading(angle)
-        half = np.array([self._lengths[v] for v in ids]) / 2.0
-        centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        half = self._half_lengths(ids)
+        centre = from_sumo_length(xy)
+        centre[:, 0] -= half * np.cos(heading)
+        centre[:, 1] -= half * np.sin(heading)
         paper_lane = np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE)
         return VehicleReadback(centre, heading, from_sumo_length(speed), paper_lane, from_sumo_length(lateral))
 

@@ -50,7 +50,10 @@ class LoopLine:
     def at(self, s: np.ndarray) -> np.ndarray:
         """Points at arc lengths ``s`` (any shape, wrapped onto the loop) -> shape + (2,)."""
         s = np.mod(s, self.length)
-        return np.stack([np.interp(s, self._s_closed, self._x_closed), np.interp(s, self._s_closed, self._y_closed)], axis=-1)
+        out = np.empty(np.shape(s) + (2,))
+        out[..., 0] = np.interp(s, self._s_closed, self._x_closed)
+        out[..., 1] = np.interp(s, self._s_closed, self._y_closed)
+        return out
 
     def curvature_at_s(self, s: np.ndarray) -> np.ndarray:
         """Signed curvature (1/m) at arc lengths ``s`` (wrapped onto the loop)."""
@@ -181,9 +184,15 @@ class RingTrack:
         lane_s = np.atleast_1d(np.asarray(lane_s, dtype=float))
         lane = np.broadcast_to(np.asarray(lane), lane_s.shape)
         s = lane_s[:, None] + np.asarray(distances, dtype=float)[None, :]
-        left = self.lane_lines[LEFT_LANE].at(s)
-        right = self.lane_lines[RIGHT_LANE].at(s)
-        return np.where((lane == LEFT_LANE)[:, None, None], left, right)
+        left = lane == LEFT_LANE
+        if left.all():
+            return self.lane_lines[LEFT_LANE].at(s)
+        if not left.any():
+            return self.lane_lines[RIGHT_LANE].at(s)
+        out = np.empty(s.shape + (2,))
+        out[left] = self.lane_lines[LEFT_LANE].at(s[left])
+        out[~left] = self.lane_lines[RIGHT_LANE].at(s[~left])
+        return out
 
     def lane_pose(self, lane: np.ndarray | int, lane_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centre-line point (N, 2) and heading (N,) of paper lane ``lane`` at arc length ``lane_s``."""

@@ -76,11 +76,14 @@ NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "distance"
 
 def _to_ego(points: np.ndarray, origin: np.ndarray, heading: np.ndarray) -> np.ndarray:
     """Points (n, ..., 2) in the frame of each ego (origin (n, 2), heading (n,))."""
-    c, s = np.cos(heading), np.sin(heading)
     shape = (len(origin),) + (1,) * (points.ndim - 2)
-    d = points - origin.reshape(shape + (2,))
-    c, s = c.reshape(shape), s.reshape(shape)
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+    c, s = np.cos(heading).reshape(shape), np.sin(heading).reshape(shape)
+    dx = points[..., 0] - origin[:, 0].reshape(shape)
+    dy = points[..., 1] - origin[:, 1].reshape(shape)
+    out = np.empty(points.shape)
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = c * dy - s * dx
+    return out
 
 
 def lane_code(lane: np.ndarray) -> np.ndarray:
