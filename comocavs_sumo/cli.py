@@ -105,7 +105,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     cfg = _scenario_from_args(args, [args.controller])
     result = evaluate(
         args.controller, cfg, args.seeds, args.steps, _options_from_args(args),
-        net_dir=args.net_dir, map_path=args.map, trace_path=args.trace, progress=not args.no_progress,
+        net_dir=args.net_dir, map_path=args.map, trace_path=args.trace, progress=not args.no_progress, workers=args.workers,
     )
     print(result.table())
     if args.json:
@@ -135,7 +135,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     cfg = _scenario_from_args(args)
     options = _options_from_args(args)
     per_controller = {name: options if set(options.given()) <= controller_class(name).accepts else None for name in args.controllers}
-    results = compare(args.controllers, cfg, args.seeds, args.steps, per_controller, net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
+    results = compare(args.controllers, cfg, args.seeds, args.steps, per_controller, net_dir=args.net_dir, map_path=args.map,
+                      progress=not args.no_progress, workers=args.workers)
     print(comparison_text(results))
     if args.json:
         from comocavs_sumo.io import write_json_atomic
@@ -273,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_non_negative_int, nargs="+", default=[0, 1, 2, 3, 4, 5], help="scenario seeds (default: 0 1 2 3 4 5)")
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
     p.add_argument("--trace", type=Path, default=None, help="write one CSV row per vehicle per step (atomically)")
+    p.add_argument("--workers", type=_positive_int, default=1, help="run seeds in this many processes (same numbers; default: %(default)s)")
     _add_run_args(p)
     p.set_defaults(func=_cmd_evaluate)
 
@@ -282,6 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, default=None, help="write all results as JSON (atomically)")
     p.add_argument("--markdown", type=Path, default=None, help="write the side-by-side table as Markdown (atomically)")
     p.add_argument("--plot", type=Path, default=None, help="write bar charts of the comparison (.png)")
+    p.add_argument("--workers", type=_positive_int, default=1, help="run seeds in this many processes (same numbers; default: %(default)s)")
     _add_run_args(p)
     p.set_defaults(func=_cmd_compare)
 

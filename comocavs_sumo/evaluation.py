@@ -22,6 +22,7 @@ from comocavs_sumo.collisions import CollisionEvents
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.controllers import Commands, Controller, ControllerOptions, make_controller
 from comocavs_sumo.cosim import CoSimulation, Snapshot
+from comocavs_sumo.errors import ComocavsError
 from comocavs_sumo.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.placement import check_capacity
@@ -333,13 +334,25 @@ def evaluate(
     observer: StepObserver | None = None,
     progress: bool = True,
     track: RingTrack | None = None,
+    workers: int = 1,
 ) -> EvaluationResult:
-    """Run ``controller_name`` on every seed for ``steps`` steps; optionally write a trace CSV (atomically)."""
+    """Run ``controller_name`` on every seed for ``steps`` steps; optionally write a trace CSV (atomically).
+
+    With ``workers`` > 1 the seeds run in that many processes (one SUMO each); the numbers and
+    the trace are identical to a one-process run.
+    """
+    if workers < 1:
+        raise ComocavsError(f"workers = {workers} is out of range; allowed: an integer >= 1")
     track = track if track is not None else load_track(Path(map_path))
     check_capacity(track, cfg)
     controller = make_controller(controller_name, track, cfg, options)
     sim = CoSimulation(cfg, net_dir=net_dir, map_path=map_path, track=track, cav_lane_change_model=controller.sumo_lane_change_model)
     result = EvaluationResult(controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution)
+    if workers > 1 and len(result.seeds) > 1:
+        if observer is not None:
+            raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")
+        result.per_seed = _evaluate_in_processes(controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers)
+        return result
     try:
         with tqdm(total=len(seeds) * steps, desc=f"evaluate {controller_name}", unit="step", disable=not progress, leave=False) as bar:
             with TraceWriter(trace_path) if trace_path is not None else _NoTrace() as trace:
@@ -355,6 +368,41 @@ def evaluate(
     finally:
         sim.close()
     return result
+
+
+def _evaluate_one_seed(
+    controller_name: str, cfg: ScenarioConfig, seed: int, steps: int, options: ControllerOptions | None,
+    net_dir: Path, map_path: Path, trace_path: Path | None,
+) -> SeedResult:
+    """One seed in a worker process (module level, so that it pickles)."""
+    return evaluate(controller_name, cfg, [seed], steps, options, net_dir=net_dir, map_path=map_path, trace_path=trace_path, progress=False).per_seed[0]
+
+
+def _evaluate_in_processes(
+    controller_name: str, cfg: ScenarioConfig, seeds: list[int], steps: int, options: ControllerOptions | None,
+    net_dir: Path, map_path: Path, trace_path: Path | None, progress: bool, workers: int,
+) -> list[SeedResult]:
+    import multiprocessing as mp
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from comocavs_sumo.trace import merge_traces
+
+    with tempfile.TemporaryDirectory(dir=None if trace_path is None else Path(trace_path).parent, prefix=".trace-parts-") as tmp:
+        parts = [None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds]
+        with ProcessPoolExecutor(max_workers=min(workers, len(seeds)), mp_context=mp.get_context("forkserver")) as pool:
+            futures = [
+                pool.submit(_evaluate_one_seed, controller_name, cfg, seed, steps, options, net_dir, map_path, part)
+                for seed, part in zip(seeds, parts, strict=True)
+            ]
+            with tqdm(total=len(seeds) * steps, desc=f"evaluate {controller_name} ({workers} processes)", unit="step", disable=not progress, leave=False) as bar:
+                for future in as_completed(futures):
+                    future.result()
+                    bar.update(steps)
+            per_seed = [f.result() for f in futures]
+        if trace_path is not None:
+            merge_traces(parts, Path(trace_path))
+    return per_seed
 
 
 class _NoTrace:
@@ -377,11 +425,12 @@ def compare(
     net_dir: Path = SUMO_NET_DIR,
     map_path: Path = MAP_PATH,
     progress: bool = True,
+    workers: int = 1,
 ) -> list[EvaluationResult]:
     """Evaluate several controllers on the same seeds (the same traffic), one after the other."""
     options = options or {}
     return [
-        evaluate(name, cfg, seeds, steps, options.get(name), net_dir=net_dir, map_path=map_path, progress=progress)
+        evaluate(name, cfg, seeds, steps, options.get(name), net_dir=net_dir, map_path=map_path, progress=progress, workers=workers)
         for name in controller_names
     ]
 

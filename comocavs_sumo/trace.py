@@ -102,3 +102,14 @@ def read_trace(path: Path) -> Trace:
     except ValueError as exc:
         raise ComocavsError(f"{path} has a malformed row: {exc}") from None
     return Trace(**data)
+
+
+def merge_traces(parts: list[Path], out: Path) -> None:
+    """Concatenate per-seed trace files (same header) into ``out``, atomically, in the given order."""
+    with atomic_path(out) as tmp, open(tmp, "w", newline="") as dst:
+        dst.write(",".join(TRACE_COLUMNS) + "\n")
+        for part in parts:
+            with open(part, newline="") as src:
+                next(src)
+                for line in src:
+                    dst.write(line)

@@ -214,3 +214,19 @@ def test_hesitation_counts_a_reverted_decision():
             metrics.update(step, snap, CollisionEvents(), np.array([lane]))
         assert HESITATION_WINDOW == 3
         assert metrics.result.hesitations == 1
+
+
+def test_worker_processes_give_identical_numbers_and_traces(tmp_path):
+    runs = []
+    for workers in (1, 2):
+        trace = tmp_path / f"t{workers}.csv"
+        data = evaluate("rule", ScenarioConfig(), [0, 3, 5], steps=150, trace_path=trace, progress=False, workers=workers).to_dict()
+        for r in data["per_seed"]:
+            for key in TIMING_FIELDS:
+                r.pop(key)
+        for key in ("decide_ms", "steps_per_s"):
+            data["summary"].pop(key)
+        runs.append((data, trace.read_bytes()))
+    assert runs[0][0] == runs[1][0]
+    assert runs[0][1] == runs[1][1]
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no trace parts left behind
