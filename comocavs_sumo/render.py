@@ -276,3 +276,39 @@ def record_frames(
 
     result = evaluate(controller_name, cfg, [seed], steps, options, net_dir=net_dir, map_path=map_path, observer=observe, progress=progress)
     return frames, result
+
+
+def save_training_curve(curve_csv: Path, out: Path, title: str) -> None:
+    """Learning curve of a training run (PNG): mean episode return and collision / departure rates per transition."""
+    import csv
+
+    with open(curve_csv, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ComocavsError(f"{curve_csv} holds no training iterations")
+    steps = np.array([float(r["timesteps"]) for r in rows]) / 1e6
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), dpi=110)
+    try:
+        def smooth(values: list[float], window: int = 10) -> np.ndarray:
+            v = np.array(values, dtype=float)
+            return np.array([np.nanmean(v[max(0, k - window + 1) : k + 1]) for k in range(len(v))])
+
+        ret = [float(r["ep_rew_mean"]) for r in rows]
+        axes[0].plot(steps, ret, color="tab:blue", alpha=0.25)
+        axes[0].plot(steps, smooth(ret), color="tab:blue")
+        axes[0].set_title("mean episode return (faint: per iteration, bold: mean of 10)")
+        events = (("rates/departures_per_1k_steps", "road departures", "tab:red"), ("rates/collisions_per_1k_steps", "collisions with vehicles", "tab:orange"))
+        for key, label, colour in events:
+            axes[1].plot(steps, smooth([float(r[key]) for r in rows]), label=label, color=colour)
+        axes[1].set_yscale("symlog", linthresh=1.0)
+        axes[1].set_title("events per 1,000 transitions (mean of 10 iterations)")
+        axes[1].legend()
+        for ax in axes:
+            ax.set_xlabel("transitions (millions)")
+            ax.grid(alpha=0.3)
+        fig.suptitle(title)
+        fig.tight_layout()
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)

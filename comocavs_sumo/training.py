@@ -245,6 +245,12 @@ def train_expert(
 
             check_metadata(latest, read_metadata(latest), "expert", obs_size, cfg.env.lane)
             model = PPO.load(latest, env=venv, device="cpu", tensorboard_log=str(out_dir / "tb"))
+            if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
+                trained_envs = cfg.ppo.frames_per_batch // model.n_steps
+                raise ConfigError(
+                    f"{latest} was trained with {trained_envs} sub-environments ({model.n_steps} steps each per iteration); "
+                    f"this run has {venv.num_envs}: resume with the same --workers (sub-environments = workers x env.scenario.n_cavs)"
+                )
         else:
             curve_path.unlink(missing_ok=True)
             model = _ppo(cfg, venv, out_dir / "tb")
@@ -269,6 +275,9 @@ def train_expert(
     steps_per_s = (model.num_timesteps - start_steps) / wall if wall > 0 else float("nan")
     report = TrainingReport(out_dir, out_dir / MODEL_FILE, int(model.num_timesteps), wall, steps_per_s, stats.rows)
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command))
+    from comocavs_sumo.render import save_training_curve
+
+    save_training_curve(curve_path, out_dir / "training_curve.png", f"expert for lane {cfg.env.lane} ({report.num_timesteps} transitions)")
     return report
 
 
@@ -284,7 +293,7 @@ def training_summary(cfg: ExpertTrainingConfig, report: TrainingReport, command:
         f"- transitions: {report.num_timesteps}",
         f"- wall time (this run): {report.wall_s:.0f} s, {report.env_steps_per_s:.0f} transitions/s incl. PPO updates",
         f"- workers: {cfg.ppo.n_workers}, CAVs per simulation: {cfg.env.scenario.n_cavs}, slow vehicles: {cfg.env.scenario.n_slow}",
-        "- config: `model.json` (key `config`); TensorBoard logs: `tb/`; per-iteration curve: `training_curve.csv`",
+        "- config: `model.json` (key `config`); TensorBoard logs: `tb/`; per-iteration curve: `training_curve.csv` and `training_curve.png`",
         "",
         "| transitions | mean episode return | collisions /1k steps | departures /1k steps | env steps/s |",
         "|---:|---:|---:|---:|---:|",

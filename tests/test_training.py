@@ -49,6 +49,7 @@ def test_training_writes_model_metadata_logs_and_summary(trained):
     curve = (out / "training_curve.csv").read_text().splitlines()
     assert len(curve) == 1 + 2 and "reward_terms/forward_progress" in curve[0]
     assert "| transitions |" in (out / "TRAINING.md").read_text()
+    assert (out / "training_curve.png").read_bytes()[:4] == b"\x89PNG"
     assert not [p for p in out.rglob("*") if ".tmp" in p.name]
 
 
@@ -95,6 +96,12 @@ def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
         load_policy(path, "expert", 57, lane=lane)
     res = cli("evaluate", "--controller", "expert", "--lane", str(lane), "--checkpoint", str(path), "--steps", "5", "--seeds", "0")
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_resume_refuses_a_different_number_of_workers(trained):
+    config, out = trained
+    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out), "--resume", "--workers", "2", "--total-steps", "256")
+    assert res.returncode == 2 and "resume with the same --workers" in res.stderr, res.stderr
 
 
 def test_train_refuses_to_overwrite_or_resume_nothing(trained, tmp_path):

@@ -83,3 +83,22 @@ presets:
         agent_collision: 50.0
         reference_deviation: 4.0
         lane_centre_deviation: 1.0
+  tuned_starts:
+    # `tuned_restarts` with episodes of 128 steps and re-draws every 256 steps: about four times
+    # more starts from rest, where the lane-0 expert still left the road while merging outwards.
+    ppo:
+      n_iters: 500
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+    env:
+      max_steps: 128
+      resample_every: 256
+      rewards:
+        road_boundary_collision: 50.0
+        agent_collision: 50.0
+        reference_deviation: 4.0
+        lane_centre_deviation: 1.0
