@@ -124,6 +124,7 @@ def test_vec_env_one_simulation_per_worker_process():
         seen_done = False
         for _ in range(60):
             obs, rewards, dones, infos = venv.step(np.random.default_rng(1).uniform(-1, 1, (6, 2)))
+            assert all(abs(sum(info["reward_terms"].values()) - r) < 1e-4 for info, r in zip(infos, rewards, strict=True))
             for i in np.flatnonzero(dones):
                 seen_done = True
                 assert infos[i]["terminal_observation"].shape == (57,) and "episode" in infos[i]

@@ -222,9 +222,14 @@ class CoSimVecEnv(VecEnv):
         dones = terminated | truncated
         self._returns += rewards
         self._lengths += 1
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        # Per-agent reward breakdown (the weighted terms; their sum is the reward).
+        names = next((list(p[5]) for p in parts if p[5]), [])
+        columns = [np.concatenate([p[5][name] if name in p[5] else np.zeros(self.n_agents) for p in parts]).tolist() for name in names]
+        infos: list[dict[str, Any]] = [{"reward_terms": dict(zip(names, row, strict=True))} for row in zip(*columns, strict=True)]
+        if not infos:
+            infos = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(dones):
-            infos[i] = {
+            infos[i] |= {
                 "terminal_observation": terminal[i],
                 "TimeLimit.truncated": bool(truncated[i]),
                 "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i]), "t": round(time.time() - self._t0, 6)},
