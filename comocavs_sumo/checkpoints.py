@@ -24,12 +24,46 @@ def metadata_path(model_path: Path) -> Path:
     return Path(model_path).with_suffix(".json")
 
 
+def rng_path(model_path: Path) -> Path:
+    return Path(model_path).with_suffix(".rng.pt")
+
+
 def save_checkpoint(model: Any, path: Path, metadata: dict[str, Any]) -> None:
-    """Save an SB3 model to ``path`` (.zip) and its metadata (.json), each atomically."""
+    """Save an SB3 model to ``path`` (.zip), the RNG states (.rng.pt) and its metadata (.json), each atomically.
+
+    The zip holds the policy, the optimizer state, the step counter and the schedule's progress.
+    """
+    import random
+
+    import numpy as np
+    import torch
+
     path = Path(path)
     with atomic_path(path) as tmp:
         model.save(tmp)
+    with atomic_path(rng_path(path)) as tmp:
+        torch.save({"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}, tmp)
     write_json_atomic(metadata_path(path), {"version": __version__, **metadata})
+
+
+def restore_rng_state(model_path: Path) -> bool:
+    """Restore the RNG states saved beside a checkpoint (when present); returns whether it did."""
+    import random
+
+    import numpy as np
+    import torch
+
+    path = rng_path(model_path)
+    if not path.is_file():
+        return False
+    try:
+        state = torch.load(path, weights_only=False)
+        torch.set_rng_state(state["torch"])
+        np.random.set_state(state["numpy"])
+        random.setstate(state["python"])
+    except Exception as exc:  # a damaged file must not stop a resume; say so
+        raise ComocavsError(f"RNG state {path} cannot be read ({type(exc).__name__}: {exc}); delete it to resume without it") from None
+    return True
 
 
 def read_metadata(path: Path) -> dict[str, Any]:
@@ -53,8 +87,10 @@ def read_metadata(path: Path) -> dict[str, Any]:
     return data
 
 
-def check_metadata(path: Path, data: dict[str, Any], kind: str, observation_size: int, lane: int | None = None) -> None:
-    """Raise unless the checkpoint is a ``kind`` policy for this observation size (and lane)."""
+def check_metadata(
+    path: Path, data: dict[str, Any], kind: str, observation_size: int, lane: int | None = None, schema: dict[str, int] | None = None
+) -> None:
+    """Raise unless the checkpoint is a ``kind`` policy for this observation size, schema (and lane)."""
     if data.get("kind") != kind:
         raise ComocavsError(f"checkpoint {path} holds a {data.get('kind')!r} policy; expected a {kind!r} policy")
     if data.get("observation_size") != observation_size:
@@ -64,6 +100,8 @@ def check_metadata(path: Path, data: dict[str, Any], kind: str, observation_size
         )
     if lane is not None and data.get("lane") != lane:
         raise ComocavsError(f"checkpoint {path} is the lane-{data.get('lane')} expert; expected lane {lane}")
+    if schema is not None and data.get("observation_schema") != schema:
+        raise ComocavsError(f"checkpoint {path} has observation fields {data.get('observation_schema')}; this environment's are {schema}")
 
 
 def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None):

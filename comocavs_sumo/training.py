@@ -23,7 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from tqdm import tqdm
 
-from comocavs_sumo.checkpoints import read_metadata, save_checkpoint
+from comocavs_sumo.checkpoints import read_metadata, restore_rng_state, save_checkpoint
 from comocavs_sumo.config import from_dict, load_yaml
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig
 from comocavs_sumo.envs.vec_env import CoSimVecEnv, make_expert_vec_env
@@ -243,8 +243,9 @@ def train_expert(
         if resume:
             from comocavs_sumo.checkpoints import check_metadata
 
-            check_metadata(latest, read_metadata(latest), "expert", obs_size, cfg.env.lane)
+            check_metadata(latest, read_metadata(latest), "expert", obs_size, cfg.env.lane, schema=cfg.env.observation.schema().to_dict())
             model = PPO.load(latest, env=venv, device="cpu", tensorboard_log=str(out_dir / "tb"))
+            restore_rng_state(latest)
             if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
                 trained_envs = cfg.ppo.frames_per_batch // model.n_steps
                 raise ConfigError(

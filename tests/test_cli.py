@@ -150,6 +150,14 @@ BAD_INPUT = [
     ("render frame of a gif", lambda t: ["render", "--out", str(t / "r.gif"), "--frame", "3"], "is an animation"),
     ("render every too large", lambda t: ["render", "--out", str(t / "r.gif"), "--steps", "5", "--every", "6"], "no frames"),
     ("time-space missing trace", lambda t: ["time-space", "--trace", str(t / "none.csv"), "--out", str(t / "o.png")], "trace file not found"),
+    ("train missing config", lambda t: ["train-expert", "--lane", "0", "--config", str(t / "none.yaml"), "--out", str(t / "o")], "config file not found"),
+    ("train lane out of range", lambda t: ["train-expert", "--lane", "2"], "invalid choice: 2"),
+    ("train unknown preset", lambda t: ["train-expert", "--lane", "0", "--preset", "fastest", "--out", str(t / "o")], "preset 'fastest' is not in"),
+    ("train unknown key", lambda t: ["train-expert", "--lane", "0", "--config", str(_write(t, "e.yaml", "ppo:\n  n_iter: 3\n")), "--out", str(t / "o")],
+     "unknown config key ppo.n_iter"),
+    ("train zero steps", lambda t: ["train-expert", "--lane", "0", "--total-steps", "0"], "0 is not allowed"),
+    ("bench json in missing dir", lambda t: ["bench", "--quick", "--json", str(t / "no" / "b.json")], "output directory does not exist"),
+    ("expert without lane", lambda t: ["evaluate", "--controller", "expert", "--steps", "5"], "needs --lane 0 or --lane 1"),
     ("time-space not a trace", lambda t: ["time-space", "--trace", str(_write(t, "x.csv", "a,b\n1,2\n")), "--out", str(t / "o.png")], "not a comocavs trace"),
 ]
 

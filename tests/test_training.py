@@ -128,3 +128,53 @@ def test_policy_inference_is_deterministic(trained):
         a = policy.commands(snap, np.ones(6, dtype=int))
         b = policy.commands(snap, np.ones(6, dtype=int))
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def _curve_without_timings(path: Path) -> list[dict]:
+    import csv
+
+    with open(path, newline="") as fh:
+        return [{k: v for k, v in row.items() if not k.startswith("time/")} for row in csv.DictReader(fh)]
+
+
+def test_training_with_a_fixed_seed_is_reproducible(trained, tmp_path):
+    import torch
+
+    config, _ = trained
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        res = cli("train-expert", "--lane", "0", "--config", str(config), "--out", str(out), "--workers", "1", "--no-progress")
+        assert res.returncode == 0, res.stderr
+        outs.append(out)
+    assert _curve_without_timings(outs[0] / "training_curve.csv") == _curve_without_timings(outs[1] / "training_curve.csv")
+    a, b = (load_policy(o / "model.zip", "expert", 57, lane=0).policy.state_dict() for o in outs)
+    assert all(torch.equal(a[name], b[name]) for name in a)
+
+
+def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
+    import os
+    import signal
+    import time
+
+    config = tmp_path / "long.yaml"
+    config.write_text(TINY.replace("n_iters: 2", "n_iters: 60").replace("checkpoint_every: 1", "checkpoint_every: 3"))
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", "train-expert", "--lane", "0", "--config", str(config), "--out", str(out),
+                             "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    latest = out / "checkpoints" / "latest.json"
+    deadline = time.time() + 240
+    while time.time() < deadline and not (latest.is_file() and json.loads(latest.read_text())["num_timesteps"] >= 6 * 64):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the trainer and its SUMO worker
+    proc.wait()
+    saved = json.loads(latest.read_text())["num_timesteps"]
+    assert saved >= 6 * 64 and saved % (3 * 64) == 0
+    assert not (out / "model.zip").exists()  # killed before the end
+    res = cli("train-expert", "--lane", "0", "--config", str(config), "--out", str(out), "--resume", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert read_metadata(out / "model.zip")["num_timesteps"] == 60 * 64
+    rows = _curve_without_timings(out / "training_curve.csv")
+    resumed = [int(r["timesteps"]) for r in rows]
+    assert saved + 64 in resumed and resumed[-1] == 60 * 64  # the counter continues from the checkpoint
+    assert load_policy(out / "model.zip", "expert", 57, lane=0).num_timesteps == 60 * 64
