@@ -91,6 +91,9 @@ def check_metadata(
     path: Path, data: dict[str, Any], kind: str, observation_size: int, lane: int | None = None, schema: dict[str, int] | None = None
 ) -> None:
     """Raise unless the checkpoint is a ``kind`` policy for this observation size, schema (and lane)."""
+    written_by = str(data.get("version", "0"))
+    if _version_tuple(written_by) > _version_tuple(__version__):
+        raise ComocavsError(f"checkpoint {path} was written by comocavs {written_by}, newer than this comocavs {__version__}; upgrade to load it")
     if data.get("kind") != kind:
         raise ComocavsError(f"checkpoint {path} holds a {data.get('kind')!r} policy; expected a {kind!r} policy")
     if data.get("observation_size") != observation_size:
@@ -102,6 +105,14 @@ def check_metadata(
         raise ComocavsError(f"checkpoint {path} is the lane-{data.get('lane')} expert; expected lane {lane}")
     if schema is not None and data.get("observation_schema") != schema:
         raise ComocavsError(f"checkpoint {path} has observation fields {data.get('observation_schema')}; this environment's are {schema}")
+
+
+def _version_tuple(version: str) -> tuple[int, ...]:
+    parts = []
+    for piece in version.split("."):
+        digits = "".join(ch for ch in piece if ch.isdigit())
+        parts.append(int(digits) if digits else 0)
+    return tuple(parts)
 
 
 def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None):

@@ -71,7 +71,7 @@ def test_expert_controller_evaluates_the_checkpoint(trained, tmp_path):
     assert {"lateral_rms", "lane_reach_s", "reach_rate"} <= set(data["per_seed"][0])
 
 
-@pytest.mark.parametrize("case", ["wrong lane", "missing", "corrupt", "no metadata", "wrong kind", "wrong size"])
+@pytest.mark.parametrize("case", ["wrong lane", "missing", "corrupt", "no metadata", "wrong kind", "wrong size", "newer version"])
 def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
     _, out = trained
     model = out / "model.zip"
@@ -87,7 +87,11 @@ def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
             message = "not a valid SB3 .zip"
         else:
             path.write_bytes(model.read_bytes())
-            message = {"no metadata": "no metadata file", "wrong kind": "holds a 'gate' policy", "wrong size": "expects observations of size 33"}[case]
+            message = {"no metadata": "no metadata file", "wrong kind": "holds a 'gate' policy", "wrong size": "expects observations of size 33",
+                       "newer version": "newer than this comocavs"}[case]
+        if case == "newer version":
+            meta["version"] = "99.0.0"
+            path.with_suffix(".json").write_text(json.dumps(meta))
         if case in ("corrupt", "wrong kind", "wrong size"):
             meta["kind"] = "gate" if case == "wrong kind" else meta["kind"]
             meta["observation_size"] = 33 if case == "wrong size" else meta["observation_size"]
