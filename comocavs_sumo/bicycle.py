@@ -34,7 +34,9 @@ class BicycleState:
 
     @property
     def xy(self) -> np.ndarray:
-        return np.stack([self.x, self.y], axis=1)
+        out = np.empty((len(self.x), 2))
+        out[:, 0], out[:, 1] = self.x, self.y
+        return out
 
     def copy(self) -> BicycleState:
         return BicycleState(self.x.copy(), self.y.copy(), self.psi.copy(), self.v.copy(), self.delta.copy())

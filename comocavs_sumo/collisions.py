@@ -16,14 +16,15 @@ _CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
 
 def box_corners(xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:
     """Corners (N, 4, 2) of boxes centred at ``xy`` (N, 2) with the given heading, length and width."""
-    c, s = np.cos(heading), np.sin(heading)
-    hl = 0.5 * np.asarray(length, dtype=float) * np.ones_like(c)
-    hw = 0.5 * np.asarray(width, dtype=float) * np.ones_like(c)
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    hl = np.broadcast_to(0.5 * np.asarray(length, dtype=float), c.shape[:1])
+    hw = np.broadcast_to(0.5 * np.asarray(width, dtype=float), c.shape[:1])
     lon = _CORNER_SIGNS[None, :, 0] * hl[:, None]
     lat = _CORNER_SIGNS[None, :, 1] * hw[:, None]
-    x = xy[:, 0, None] + lon * c[:, None] - lat * s[:, None]
-    y = xy[:, 1, None] + lon * s[:, None] + lat * c[:, None]
-    return np.stack([x, y], axis=-1)
+    out = np.empty((len(c), 4, 2))
+    out[..., 0] = xy[:, 0, None] + lon * c - lat * s
+    out[..., 1] = xy[:, 1, None] + lon * s + lat * c
+    return out
 
 
 def boxes_overlap(ca: np.ndarray, ha: np.ndarray, cb: np.ndarray, hb: np.ndarray) -> np.ndarray:
@@ -32,12 +33,11 @@ def boxes_overlap(ca: np.ndarray, ha: np.ndarray, cb: np.ndarray, hb: np.ndarray
     Boxes that only touch (zero penetration) do not overlap.
     """
     # The four candidate axes: each box's longitudinal and lateral direction.
-    axes = np.stack([
-        np.stack([np.cos(ha), np.sin(ha)], axis=-1),
-        np.stack([-np.sin(ha), np.cos(ha)], axis=-1),
-        np.stack([np.cos(hb), np.sin(hb)], axis=-1),
-        np.stack([-np.sin(hb), np.cos(hb)], axis=-1),
-    ], axis=1)  # (P, 4, 2)
+    axes = np.empty((len(ha), 4, 2))  # (P, axis, xy)
+    for k, h in ((0, ha), (2, hb)):
+        c, s = np.cos(h), np.sin(h)
+        axes[:, k, 0], axes[:, k, 1] = c, s
+        axes[:, k + 1, 0], axes[:, k + 1, 1] = -s, c
     pa = np.einsum("pkd,pcd->pkc", axes, ca)  # (P, axis, corner)
     pb = np.einsum("pkd,pcd->pkc", axes, cb)
     separated = (pa.max(axis=2) <= pb.min(axis=2)) | (pb.max(axis=2) <= pa.min(axis=2))
@@ -108,9 +108,9 @@ class CollisionTracker:
             (events.cav_cav if j[k] < self.n_cavs else events.cav_slow).append((int(i[k]), int(j[k])))
         events.road_departures = [int(k) for k in np.flatnonzero(departure)]
         in_contact = off_road.copy()
-        np.logical_or.at(in_contact, i[contact], True)
+        in_contact[i[contact]] = True
         cav_j = j[contact]
-        np.logical_or.at(in_contact, cav_j[cav_j < self.n_cavs], True)
+        in_contact[cav_j[cav_j < self.n_cavs]] = True
         events.in_contact = in_contact
         return events
 

@@ -270,7 +270,9 @@ class CoSimulation:
         on_road = np.abs(centre_offset) <= half
         lane = np.where(on_road, lane_from_offset(centre_offset), NO_LANE)
         seg, frac = proj.segment[:n], proj.fraction[:n]
-        s_on_lane = np.stack([line.s_at(seg, frac) for line in self.track.lane_lines], axis=1)
+        s_on_lane = np.empty((n, 2))
+        for k, line in enumerate(self.track.lane_lines):
+            s_on_lane[:, k] = line.s_at(seg, frac)
         road_heading = self.track.centre.heading_at(seg, frac)
         if self.sumo_driven:
             cav_lateral = self._cav_lateral_speed

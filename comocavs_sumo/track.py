@@ -19,6 +19,8 @@ from comocavs_sumo.units import wrap_angle
 
 LANE_WIDTH = 0.15
 """Lab metres, every lane of the CPM Lab map."""
+_ADJACENT = np.array([-1, 0])
+"""The two segments that touch a vertex: the one before it and the one starting at it."""
 
 
 class LoopLine:
@@ -155,7 +157,7 @@ class RingTrack:
         dx = p[:, None, 0] - self._a[None, :, 0]
         dy = p[:, None, 1] - self._a[None, :, 1]
         nearest = np.argmin(dx * dx + dy * dy, axis=1)
-        k = np.stack([nearest - 1, nearest], axis=1) % self._n
+        k = (nearest[:, None] + _ADJACENT) % self._n
         qx = p[:, 0, None] - self._a[k, 0]
         qy = p[:, 1, None] - self._a[k, 1]
         vx, vy = self._v[k, 0], self._v[k, 1]
