@@ -200,14 +200,18 @@ def _cmd_time_space(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_expert(args: argparse.Namespace) -> int:
+    import dataclasses
     import shlex
 
     from comocavs_sumo.training import CHECKPOINT_DIR, load_expert_training_config, train_expert
 
     cfg = load_expert_training_config(args.config, preset=args.preset)
-    env = cfg.env.replace(lane=args.lane)
-    cfg = type(cfg)(env=env, ppo=cfg.ppo if args.workers is None else type(cfg.ppo)(**{**cfg.ppo.__dict__, "n_workers": args.workers}),
-                    seed=cfg.seed if args.seed is None else args.seed)
+    cfg = dataclasses.replace(
+        cfg,
+        env=cfg.env.replace(lane=args.lane),
+        ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
+        seed=cfg.seed if args.seed is None else args.seed,
+    )
     out = args.out if args.out is not None else CHECKPOINT_DIR / f"expert_lane{args.lane}"
     if args.resume and not (out / "checkpoints" / "latest.zip").is_file():
         raise ComocavsError(f"--resume: no checkpoint to resume from in {out / 'checkpoints'}")

@@ -46,6 +46,23 @@ class MultiAgentEnvFactory:
         raise ComocavsError(f"unknown environment kind {self.kind!r}; allowed: expert")
 
 
+def _handle(env: Any, cmd: str, data: Any) -> Any:
+    """Answer one request of the worker protocol (the same in a worker process and in-process)."""
+    if cmd == "step":
+        out = env.step(data)
+        return out.observations, out.rewards, out.terminated, out.truncated, out.terminal_observations, out.terms
+    if cmd == "reset":
+        return env.reset(data)
+    if cmd == "spaces":
+        return env.observation_space, env.action_space, env.n_agents
+    if cmd == "get_attr":
+        return getattr(env, data)
+    if cmd == "close":
+        env.close()
+        return None
+    raise ComocavsError(f"unknown worker command {cmd!r}")
+
+
 def _worker(remote, parent_remote, factory: MultiAgentEnvFactory, seed: int) -> None:
     parent_remote.close()
     import torch
@@ -56,17 +73,10 @@ def _worker(remote, parent_remote, factory: MultiAgentEnvFactory, seed: int) -> 
         env = factory(seed)
         while True:
             cmd, data = remote.recv()
-            if cmd == "step":
-                out = env.step(data)
-                remote.send(("ok", (out.observations, out.rewards, out.terminated, out.truncated, out.terminal_observations, out.terms)))
-            elif cmd == "reset":
-                remote.send(("ok", env.reset(data)))
-            elif cmd == "spaces":
-                remote.send(("ok", (env.observation_space, env.action_space, env.n_agents)))
-            elif cmd == "get_attr":
-                remote.send(("ok", getattr(env, data)))
-            elif cmd == "close":
-                remote.send(("ok", None))
+            reply = _handle(env, cmd, data)
+            remote.send(("ok", reply))
+            if cmd == "close":
+                env = None
                 break
     except (EOFError, KeyboardInterrupt):
         pass
@@ -90,18 +100,7 @@ class _InProcess:
 
     def send(self, msg: tuple[str, Any]) -> None:
         cmd, data = msg
-        if cmd == "step":
-            out = self.env.step(data)
-            self._reply = ("ok", (out.observations, out.rewards, out.terminated, out.truncated, out.terminal_observations, out.terms))
-        elif cmd == "reset":
-            self._reply = ("ok", self.env.reset(data))
-        elif cmd == "spaces":
-            self._reply = ("ok", (self.env.observation_space, self.env.action_space, self.env.n_agents))
-        elif cmd == "get_attr":
-            self._reply = ("ok", getattr(self.env, data))
-        elif cmd == "close":
-            self.env.close()
-            self._reply = ("ok", None)
+        self._reply = ("ok", _handle(self.env, cmd, data))
 
     def recv(self) -> tuple[str, Any]:
         reply, self._reply = self._reply, None
