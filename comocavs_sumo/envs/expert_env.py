@@ -19,15 +19,13 @@ import numpy as np
 
 from comocavs_sumo.collisions import CollisionEvents
 from comocavs_sumo.config import ScenarioConfig, SpawnParams, VehicleParams, from_dict, load_yaml
-from comocavs_sumo.cosim import CoSimulation, Snapshot
+from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
-from comocavs_sumo.envs.rewards import REWARD_TERMS, ExpertRewardWeights, expert_reward_terms
+from comocavs_sumo.envs.rewards import ExpertRewardWeights, expert_reward_terms
 from comocavs_sumo.errors import ConfigError
 from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
-
-OBSERVATION_BOUND = 10.0
-"""Observations are clipped to +-this (they are normalised to about +-1)."""
 
 
 def _expert_scenario() -> ScenarioConfig:
@@ -87,101 +85,34 @@ def commands_to_action(speed: np.ndarray, steering: np.ndarray, cav: VehiclePara
     return np.clip(np.stack([a0, np.asarray(steering) / cav.steer_max], axis=1), -1.0, 1.0)
 
 
-@dataclass
-class MultiAgentStep:
-    """One step of all agents (arrays of shape (n_agents, ...))."""
-
-    observations: np.ndarray
-    """Next observations; for agents whose episode ended, the first observation of their new episode."""
-    rewards: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    terminal_observations: np.ndarray
-    """Last observation of each agent's episode (meaningful where terminated | truncated)."""
-    terms: dict[str, np.ndarray]
-    """Weighted reward terms per agent."""
-    snapshot: Snapshot
-    events: CollisionEvents
-
-
-class MultiAgentExpertEnv:
+class MultiAgentExpertEnv(MultiAgentCoSimEnv):
     """All CAVs of one simulation as agents of one shared expert policy (see module docstring)."""
 
-    render_mode = None
-
     def __init__(self, cfg: ExpertEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
         self.cfg = cfg
-        self.sim = CoSimulation(cfg.scenario, net_dir=net_dir, map_path=map_path)
-        self.track = self.sim.track
         self.observer = ExpertObservationBuilder(self.track, cfg.scenario, cfg.observation)
-        self.n_agents = cfg.scenario.n_cavs
         self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.target_lane = np.full(self.n_agents, cfg.lane, dtype=int)
-        self._seed = int(seed)
-        self._episode = 0
-        self.agent_steps = np.zeros(self.n_agents, dtype=int)
-        self.sim_steps = 0
         self._prev_target_s = np.zeros(self.n_agents)
         self._prev_steering = np.zeros(self.n_agents)
-        self.snapshot: Snapshot | None = None
 
-    # -- helpers ---------------------------------------------------------------------------
     def observe(self, snap: Snapshot) -> np.ndarray:
         return np.clip(self.observer.build(snap, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
 
-    def _remember(self, snap: Snapshot, agents: np.ndarray | slice = slice(None)) -> None:
-        rows = np.arange(self.n_agents)[agents]
-        self._prev_target_s[rows] = snap.s_on_lane[rows, self.target_lane[rows]]
-        self._prev_steering[rows] = snap.steering[rows]
+    def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return action_to_commands(actions, self.cfg.scenario.cav)
 
-    # -- API -------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> np.ndarray:
-        """Start a new scenario (seeded); every agent starts a new episode."""
-        if seed is not None:
-            self._seed, self._episode = int(seed), 0
-        snap = self.sim.reset(self._seed + 1_000_003 * self._episode)
-        self._episode += 1
-        self.agent_steps[:] = 0
-        self.sim_steps = 0
-        self.snapshot = snap
-        self._remember(snap)
-        return self.observe(snap)
-
-    def step(self, actions: np.ndarray) -> MultiAgentStep:
-        """Apply one action per agent; ended episodes restart at once (re-spawn or a new scenario)."""
-        speed, steering = action_to_commands(actions, self.cfg.scenario.cav)
-        return self.step_commands(speed, steering)
-
-    def step_commands(self, speed: np.ndarray, steering: np.ndarray) -> MultiAgentStep:
-        result = self.sim.step(speed, steering)
-        snap, events = result.snapshot, result.events
-        self.sim_steps += 1
-        self.agent_steps += 1
-        terms = expert_reward_terms(
+    def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
+        return expert_reward_terms(
             snap, events, self.target_lane, self._prev_target_s, self._prev_steering, self.track, self.cfg.scenario, self.cfg.rewards
         )
-        rewards = np.sum([terms[k] for k in REWARD_TERMS], axis=0)
-        terminated = np.zeros(self.n_agents, dtype=bool)
-        terminated[events.involved_cavs()] = True
-        obs = self.observe(snap)
-        terminal = obs.copy()
-        if self.sim_steps >= self.cfg.resample_every:
-            truncated = ~terminated
-            obs = self.reset()
-        else:
-            truncated = (self.agent_steps >= self.cfg.max_steps) & ~terminated
-            done = np.flatnonzero(terminated | truncated)
-            if len(done):
-                snap = self.sim.respawn(done)
-                self.agent_steps[done] = 0
-                obs = self.observe(snap)
-            self.snapshot = snap
-            self._remember(snap)
-        return MultiAgentStep(obs, rewards.astype(np.float32), terminated, truncated, terminal, terms, snap, events)
 
-    def close(self) -> None:
-        self.sim.close()
+    def remember(self, snap: Snapshot) -> None:
+        rows = np.arange(self.n_agents)
+        self._prev_target_s[:] = snap.s_on_lane[rows, self.target_lane]
+        self._prev_steering[:] = snap.steering
 
 
 class SingleAgentExpertEnv(gym.Env):

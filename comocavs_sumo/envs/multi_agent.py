@@ -1,0 +1,129 @@
+"""The episode logic shared by the multi-agent training environments (experts and gate).
+
+Every CAV of one SUMO simulation is an agent. A CAV that collides or leaves the road ends its
+episode (terminated) and is re-spawned at a free place; an episode is truncated after
+``max_steps``; every ``resample_every`` steps the whole scenario is re-drawn (new seed), which
+truncates every agent's episode. Subclasses say how actions become commands, what an agent
+observes and how it is rewarded.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from comocavs_sumo.collisions import CollisionEvents
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.cosim import CoSimulation, Snapshot
+from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+
+OBSERVATION_BOUND = 10.0
+"""Observations are clipped to +-this (they are normalised to about +-1)."""
+
+
+@dataclass
+class MultiAgentStep:
+    """One step of all agents (arrays of shape (n_agents, ...))."""
+
+    observations: np.ndarray
+    """Next observations; for agents whose episode ended, the first observation of their new episode."""
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    terminal_observations: np.ndarray
+    """Last observation of each agent's episode (meaningful where terminated | truncated)."""
+    terms: dict[str, np.ndarray]
+    """Weighted reward terms per agent."""
+    snapshot: Snapshot
+    events: CollisionEvents
+
+
+class MultiAgentCoSimEnv(ABC):
+    """All CAVs of one simulation as agents of one shared policy (see module docstring)."""
+
+    render_mode = None
+
+    def __init__(
+        self, scenario: ScenarioConfig, max_steps: int, resample_every: int, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
+    ) -> None:
+        self.scenario = scenario
+        self.max_steps = max_steps
+        self.resample_every = resample_every
+        self.sim = CoSimulation(scenario, net_dir=net_dir, map_path=map_path)
+        self.track = self.sim.track
+        self.n_agents = scenario.n_cavs
+        self._seed = int(seed)
+        self._episode = 0
+        self.agent_steps = np.zeros(self.n_agents, dtype=int)
+        self.sim_steps = 0
+        self.snapshot: Snapshot | None = None
+
+    # -- what subclasses define ------------------------------------------------------------------
+    @abstractmethod
+    def observe(self, snap: Snapshot) -> np.ndarray:
+        """Observations (n_agents, size) of ``snap``."""
+
+    @abstractmethod
+    def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(speed, steering) of every CAV for this step's actions."""
+
+    @abstractmethod
+    def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
+        """Weighted reward terms per agent after a step (their sum is the reward)."""
+
+    def remember(self, snap: Snapshot) -> None:  # noqa: B027 (optional hook)
+        """Keep what the next step's rewards compare against (called after every reset, step and re-spawn)."""
+
+    def on_new_episodes(self, agents: np.ndarray, snap: Snapshot) -> None:  # noqa: B027 (optional hook)
+        """Agents ``agents`` start new episodes in ``snap`` (after a reset or a re-spawn)."""
+
+    # -- API -------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start a new scenario (seeded); every agent starts a new episode."""
+        if seed is not None:
+            self._seed, self._episode = int(seed), 0
+        snap = self.sim.reset(self._seed + 1_000_003 * self._episode)
+        self._episode += 1
+        self.agent_steps[:] = 0
+        self.sim_steps = 0
+        self.snapshot = snap
+        self.on_new_episodes(np.arange(self.n_agents), snap)
+        self.remember(snap)
+        return self.observe(snap)
+
+    def step(self, actions: np.ndarray) -> MultiAgentStep:
+        """Apply one action per agent; ended episodes restart at once (re-spawn or a new scenario)."""
+        speed, steering = self.commands(actions)
+        return self.step_commands(speed, steering)
+
+    def step_commands(self, speed: np.ndarray, steering: np.ndarray) -> MultiAgentStep:
+        result = self.sim.step(speed, steering)
+        snap, events = result.snapshot, result.events
+        self.sim_steps += 1
+        self.agent_steps += 1
+        terms = self.reward_terms(snap, events)
+        rewards = np.sum(list(terms.values()), axis=0)
+        terminated = np.zeros(self.n_agents, dtype=bool)
+        terminated[events.involved_cavs()] = True
+        obs = self.observe(snap)
+        terminal = obs.copy()
+        if self.sim_steps >= self.resample_every:
+            truncated = ~terminated
+            obs = self.reset()
+        else:
+            truncated = (self.agent_steps >= self.max_steps) & ~terminated
+            done = np.flatnonzero(terminated | truncated)
+            if len(done):
+                snap = self.sim.respawn(done)
+                self.agent_steps[done] = 0
+                self.on_new_episodes(done, snap)
+                obs = self.observe(snap)
+            self.snapshot = snap
+            self.remember(snap)
+        return MultiAgentStep(obs, rewards.astype(np.float32), terminated, truncated, terminal, terms, snap, events)
+
+    def close(self) -> None:
+        self.sim.close()
