@@ -38,18 +38,26 @@ class ExpertPolicy:
         self.builder = ExpertObservationBuilder(track, cfg, obs_params)
         self.model = load_policy(path, EXPERT_KIND, self.builder.size, lane)
 
-    def commands(self, snap: Snapshot, target_lane: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Speed and steering for the CAVs ``rows`` (all by default), whose reference paths follow ``target_lane``."""
+    def observations(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
+        """Low-level observations of every CAV, whose reference paths follow ``target_lane``."""
+        from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
+
+        return np.clip(self.builder.build(snap, target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+
+    def predict(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Speed and steering for a batch of low-level observations (one network call, no gradients)."""
         import torch
 
-        from comocavs_sumo.envs.expert_env import OBSERVATION_BOUND, action_to_commands
+        from comocavs_sumo.envs.expert_env import action_to_commands
 
-        obs = np.clip(self.builder.build(snap, target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
-        if rows is not None:
-            obs = obs[rows]
         with torch.no_grad():
-            actions, _ = self.model.policy.predict(obs, deterministic=True)
+            actions, _ = self.model.policy.predict(observations, deterministic=True)
         return action_to_commands(actions, self.cfg.cav)
+
+    def commands(self, snap: Snapshot, target_lane: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Speed and steering for the CAVs ``rows`` (all by default), whose reference paths follow ``target_lane``."""
+        obs = self.observations(snap, target_lane)
+        return self.predict(obs if rows is None else obs[rows])
 
 
 class ExpertController(Controller):

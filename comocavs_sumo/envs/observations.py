@@ -167,3 +167,73 @@ class ExpertObservationBuilder:
         )
         out[:, :m] = np.where(seen[..., None], feats, out[:, :m])
         return out
+
+
+@dataclass(frozen=True)
+class GateObservationParams:
+    """Sizes and scales of the high-level (gate) observation; the defaults give the paper's length 33."""
+
+    neighbours: int = 4
+    sensing_range: float = 3.0
+    """Vehicles farther than this (m, centre to centre) are not observed; also the position scale."""
+
+    def schema(self) -> ObservationSchema:
+        return ObservationSchema((
+            ("ego_ring_phase", 2),
+            ("ego_heading_error", 1),
+            ("ego_speed", 1),
+            ("ego_lane", 1),
+            ("neighbours", len(GATE_NEIGHBOUR_FIELDS) * self.neighbours),
+        ))
+
+
+GATE_NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "distance", "is_ahead")
+"""Per-neighbour fields of the gate observation (the entity tokens of the gate's backbones)."""
+
+
+class GateObservationBuilder:
+    """Builds the (n_cavs, 33) high-level observations of all CAVs of a snapshot at once."""
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, params: GateObservationParams | None = None) -> None:
+        self.track = track
+        self.cfg = cfg
+        self.p = params or GateObservationParams()
+        self.schema = self.p.schema()
+        self.size = self.schema.size
+
+    def build(self, snap: Snapshot) -> np.ndarray:
+        p, t = self.p, self.track
+        n, v = snap.n_cavs, snap.n_vehicles
+        obs = np.zeros((n, self.size), dtype=np.float32)
+        sl = self.schema.slices()
+        phase = 2.0 * np.pi * snap.s[:n] / t.length
+        obs[:, sl["ego_ring_phase"]] = np.stack([np.cos(phase), np.sin(phase)], axis=1)
+        obs[:, sl["ego_heading_error"]] = (wrap_angle(snap.heading[:n] - snap.road_heading[:n]) / np.pi)[:, None]
+        obs[:, sl["ego_speed"]] = (snap.speed[:n] / self.cfg.cav.v_max)[:, None]
+        obs[:, sl["ego_lane"]] = lane_code(snap.lane[:n])[:, None]
+        k = p.neighbours
+        per = len(GATE_NEIGHBOUR_FIELDS)
+        out = np.zeros((n, k, per))
+        out[:, :, GATE_NEIGHBOUR_FIELDS.index("distance")] = 1.0  # "nobody there"
+        m = min(k, v - 1)
+        if m > 0:
+            dist = np.hypot(*(snap.xy[None, :, :] - snap.xy[:n, None, :]).transpose(2, 0, 1))
+            dist[np.arange(n), np.arange(n)] = np.inf
+            nearest = np.argsort(dist, axis=1, kind="stable")[:, :m]
+            d = np.take_along_axis(dist, nearest, axis=1)
+            rel = _to_ego(snap.xy[nearest], snap.xy[:n], snap.heading[:n])
+            ahead = np.mod(snap.s[nearest] - snap.s[:n, None], t.length) < 0.5 * t.length
+            feats = np.concatenate(
+                [
+                    rel / p.sensing_range,
+                    (wrap_angle(snap.heading[nearest] - snap.heading[:n, None]) / np.pi)[..., None],
+                    (snap.speed[nearest] / self.cfg.cav.v_max)[..., None],
+                    lane_code(snap.lane[nearest])[..., None],
+                    (d / p.sensing_range)[..., None],
+                    ahead[..., None].astype(float),
+                ],
+                axis=2,
+            )
+            out[:, :m] = np.where((d <= p.sensing_range)[..., None], feats, out[:, :m])
+        obs[:, sl["neighbours"]] = out.reshape(n, -1)
+        return obs

@@ -99,3 +99,56 @@ def expert_reward_terms(
         "velocity": w.velocity * np.maximum(along, 0.0) / cfg.cav.v_max,
     }
 
+
+
+@dataclass(frozen=True)
+class GateRewardWeights:
+    """Weights of the paper's high-level reward table."""
+
+    agent_collision: float = 10.0
+    """Fixed penalty when a CAV touches another vehicle or leaves the road."""
+    lane_change: float = 0.5
+    """Fixed penalty for every change of the target lane."""
+    risky_lane: float = 1.0
+    """Proportional penalty: a slower vehicle ahead in the target lane closer than the safety threshold (more when closer)."""
+    safe_lane: float = 0.1
+    """Fixed reward for a step on a target lane without such a vehicle."""
+
+
+GATE_REWARD_TERMS = ("agent_collision", "lane_change", "risky_lane", "safe_lane")
+
+
+def slower_leader_gap(snap: Snapshot, lanes: np.ndarray, track: RingTrack) -> np.ndarray:
+    """Bumper gap (m) from each CAV to the nearest slower vehicle ahead in lane ``lanes[i]``; inf when there is none."""
+    n = snap.n_cavs
+    gaps = np.full(n, np.inf)
+    half = 0.5 * snap.length
+    for lane in (0, 1):
+        rows = np.flatnonzero(lanes == lane)
+        if len(rows) == 0:
+            continue
+        s = snap.s_on_lane[:, lane]
+        ahead = np.mod(s[None, :] - s[rows, None], track.lane_lengths[lane]) - half[rows, None] - half[None, :]
+        valid = (snap.lane[None, :] == lane) & (snap.speed[None, :] < snap.speed[rows, None]) & (np.arange(snap.n_vehicles)[None, :] != rows[:, None])
+        valid &= ahead < 0.5 * track.lane_lengths[lane]
+        gaps[rows] = np.where(valid, ahead, np.inf).min(axis=1)
+    return gaps
+
+
+def gate_reward_terms(
+    snap: Snapshot, events: CollisionEvents, target_lane: np.ndarray, changed: np.ndarray, safety_threshold: float,
+    track: RingTrack, w: GateRewardWeights,
+) -> dict[str, np.ndarray]:
+    """Signed, weighted high-level reward terms per CAV (their sum is the reward)."""
+    n = snap.n_cavs
+    hit = np.zeros(n, dtype=bool)
+    hit[events.involved_cavs()] = True
+    gap = slower_leader_gap(snap, np.asarray(target_lane, dtype=int), track)
+    risky = gap < safety_threshold
+    closeness = np.where(risky, (safety_threshold - np.maximum(gap, 0.0)) / safety_threshold, 0.0)
+    return {
+        "agent_collision": -w.agent_collision * hit,
+        "lane_change": -w.lane_change * np.asarray(changed, dtype=bool),
+        "risky_lane": -w.risky_lane * closeness,
+        "safe_lane": w.safe_lane * ~risky,
+    }

@@ -1,0 +1,105 @@
+"""The high-level (gate) training environment: every CAV chooses its target lane at every step.
+
+The chosen lane sets the CAV's reference path to that lane's centre line; the frozen expert of
+that lane turns the low-level observation into the step's speed and steering. Each expert runs
+once per step over the batch of CAVs that chose its lane, without gradients. Episodes work as in
+:mod:`comocavs_sumo.envs.multi_agent`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from comocavs_sumo.collisions import CollisionEvents
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
+from comocavs_sumo.envs.observations import GateObservationBuilder, GateObservationParams
+from comocavs_sumo.envs.rewards import GateRewardWeights, gate_reward_terms
+from comocavs_sumo.errors import ComocavsError, ConfigError
+from comocavs_sumo.lanes import LEFT_LANE, N_LANES, NO_LANE, lane_from_offset
+from comocavs_sumo.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
+
+
+@dataclass(frozen=True)
+class GateEnvConfig:
+    """Everything that defines the gate environment."""
+
+    max_steps: int = 512
+    resample_every: int = 2048
+    safety_threshold: float = 1.0
+    """A slower vehicle ahead in the target lane closer than this (m) makes the lane risky."""
+    experts_dir: str = "training/checkpoints"
+    """Folder with ``expert_lane0/model.zip`` and ``expert_lane1/model.zip`` (relative paths are from the repository root)."""
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    observation: GateObservationParams = field(default_factory=GateObservationParams)
+    rewards: GateRewardWeights = field(default_factory=GateRewardWeights)
+
+    def __post_init__(self) -> None:
+        if self.safety_threshold <= 0:
+            raise ConfigError(f"safety_threshold = {self.safety_threshold} is out of range; allowed: > 0 m")
+        if self.max_steps < 1 or self.resample_every < 1:
+            raise ConfigError("max_steps and resample_every must be integers >= 1")
+        if self.scenario.n_cavs < 1:
+            raise ConfigError("scenario.n_cavs = 0: the gate environment needs at least one CAV (agent)")
+
+    def experts_path(self) -> Path:
+        path = Path(self.experts_dir)
+        return path if path.is_absolute() else REPO_ROOT / path
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def load_experts(cfg: GateEnvConfig, track, scenario: ScenarioConfig) -> list:
+    """The frozen lane experts, in lane order; their observation settings must agree."""
+    from comocavs_sumo.controllers.expert import ExpertPolicy
+
+    experts = [ExpertPolicy(cfg.experts_path() / f"expert_lane{lane}" / "model.zip", lane, track, scenario) for lane in range(N_LANES)]
+    if experts[0].builder.p != experts[1].builder.p:
+        raise ComocavsError(f"the experts in {cfg.experts_path()} were trained with different observation settings; retrain one")
+    return experts
+
+
+class MultiAgentGateEnv(MultiAgentCoSimEnv):
+    """Every CAV of one simulation is an agent of the shared gate policy: Discrete(2) = target lane."""
+
+    def __init__(self, cfg: GateEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
+        self.cfg = cfg
+        self.experts = load_experts(cfg, self.track, cfg.scenario)
+        self.observer = GateObservationBuilder(self.track, cfg.scenario, cfg.observation)
+        self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
+        self.action_space = gym.spaces.Discrete(N_LANES)
+        self.target_lane = np.full(self.n_agents, LEFT_LANE, dtype=int)
+        self.changed = np.zeros(self.n_agents, dtype=bool)
+
+    def observe(self, snap: Snapshot) -> np.ndarray:
+        return np.clip(self.observer.build(snap), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+
+    def on_new_episodes(self, agents: np.ndarray, snap: Snapshot) -> None:
+        lane = snap.lane[agents]
+        self.target_lane[agents] = np.where(lane == NO_LANE, lane_from_offset(snap.offset[agents]), lane)
+
+    def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        chosen = np.asarray(actions).reshape(-1).astype(int)
+        if chosen.shape != (self.n_agents,) or np.any((chosen < 0) | (chosen >= N_LANES)):
+            raise ComocavsError(f"gate actions must be {self.n_agents} lanes in 0..{N_LANES - 1}, got {actions!r}")
+        self.changed = chosen != self.target_lane
+        self.target_lane = chosen
+        obs = self.experts[0].observations(self.snapshot, self.target_lane)
+        speed, steering = np.zeros(self.n_agents), np.zeros(self.n_agents)
+        for lane, expert in enumerate(self.experts):
+            rows = np.flatnonzero(self.target_lane == lane)
+            if len(rows):
+                speed[rows], steering[rows] = expert.predict(obs[rows])
+        return speed, steering
+
+    def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
+        return gate_reward_terms(snap, events, self.target_lane, self.changed, self.cfg.safety_threshold, self.track, self.cfg.rewards)
