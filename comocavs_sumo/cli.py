@@ -239,6 +239,46 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_gate(args: argparse.Namespace) -> int:
+    import dataclasses
+    import shlex
+
+    from comocavs_sumo.training import CHECKPOINT_DIR, load_gate_training_config, train_gate
+
+    cfg = load_gate_training_config(args.config, preset=args.preset)
+    env = cfg.env
+    if args.safety_threshold is not None:
+        env = dataclasses.replace(env, safety_threshold=args.safety_threshold)
+    if args.experts is not None:
+        env = dataclasses.replace(env, experts_dir=str(args.experts.resolve()))
+    cfg = dataclasses.replace(
+        cfg, env=env, backbone=args.backbone or cfg.backbone,
+        ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
+        seed=cfg.seed if args.seed is None else args.seed,
+    )
+    out = args.out if args.out is not None else CHECKPOINT_DIR / f"gate_{cfg.backbone}_t{cfg.env.safety_threshold:g}"
+    if args.resume and not (out / "checkpoints" / "latest.zip").is_file():
+        raise ComocavsError(f"--resume: no checkpoint to resume from in {out / 'checkpoints'}")
+    if not args.resume and (out / "model.zip").exists() and not args.overwrite:
+        raise ComocavsError(f"{out / 'model.zip'} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR")
+    command = "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    report = train_gate(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
+                        command=command, net_dir=args.net_dir, map_path=args.map)
+    print(f"trained the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m): {report.num_timesteps} transitions in "
+          f"{report.wall_s:.0f} s ({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
+    return 0
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: a number > 0")
+    return value
+
+
 def _add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     """Scenario, net and controller-option flags shared by every command that runs the simulation."""
     p.add_argument("--steps", type=_positive_int, default=steps, help="simulation steps per seed (default: %(default)s)")
@@ -316,6 +356,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_train_expert)
+
+    from comocavs_sumo.backbones import BACKBONES
+
+    p = sub.add_parser("train-gate", help="train the high-level gate (lane decisions over the frozen experts) with SB3 PPO")
+    p.add_argument("--backbone", choices=sorted(BACKBONES), default=None, help="feature extractor (default: the config's, transformer)")
+    p.add_argument("--safety-threshold", type=_positive_float, default=None, help="risky-lane distance in m (default: the config's, 1.0)")
+    p.add_argument("--experts", type=Path, default=None, help="folder with expert_lane0/ and expert_lane1/ (default: training/checkpoints)")
+    p.add_argument("--config", type=Path, default=Path("training/configs/gate.yaml"), help="training YAML (default: %(default)s)")
+    p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
+    p.add_argument("--total-steps", type=_positive_int, default=None, help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)")
+    p.add_argument("--seed", type=_non_negative_int, default=None, help="training seed (default: the config's)")
+    p.add_argument("--workers", type=_non_negative_int, default=None, help="SUMO worker processes (default: the config's ppo.n_workers)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: training/checkpoints/gate_<backbone>_t<threshold>)")
+    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoints/latest.zip")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
+    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
+    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_cmd_train_gate)
 
     p = sub.add_parser("bench", help="environment throughput against the bare SUMO loop, scaling, latency, memory")
     p.add_argument("--quick", action="store_true", help="short repeats (under a minute)")

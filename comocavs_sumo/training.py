@@ -26,7 +26,8 @@ from tqdm import tqdm
 from comocavs_sumo.checkpoints import read_metadata, restore_rng_state, save_checkpoint
 from comocavs_sumo.config import from_dict, load_yaml
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig
-from comocavs_sumo.envs.vec_env import CoSimVecEnv, make_expert_vec_env
+from comocavs_sumo.envs.gate_env import GateEnvConfig
+from comocavs_sumo.envs.vec_env import CoSimVecEnv, MultiAgentEnvFactory
 from comocavs_sumo.errors import ConfigError
 from comocavs_sumo.io import write_text_atomic
 from comocavs_sumo.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
@@ -90,17 +91,49 @@ class ExpertTrainingConfig:
         return dataclasses.asdict(self)
 
 
+@dataclass(frozen=True)
+class GateTrainingConfig:
+    """``training/configs/gate.yaml``: the gate environment, PPO, the backbone and the seed."""
+
+    env: GateEnvConfig = field(default_factory=GateEnvConfig)
+    ppo: PPOParams = field(default_factory=PPOParams)
+    seed: int = 0
+    backbone: str = "transformer"
+    features_dim: int = 64
+
+    def __post_init__(self) -> None:
+        from comocavs_sumo.backbones import BACKBONES
+
+        if self.backbone not in BACKBONES:
+            raise ConfigError(f"backbone = {self.backbone!r} is unknown; allowed: {', '.join(BACKBONES)}")
+        if self.features_dim < 1:
+            raise ConfigError(f"features_dim = {self.features_dim} is out of range; allowed: an integer >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
 def load_expert_training_config(path: Path | None, preset: str | None = None) -> ExpertTrainingConfig:
+    return load_training_config(ExpertTrainingConfig, path, preset)
+
+
+def load_gate_training_config(path: Path | None, preset: str | None = None) -> GateTrainingConfig:
+    return load_training_config(GateTrainingConfig, path, preset)
+
+
+def load_training_config(cls: type, path: Path | None, preset: str | None = None) -> Any:
     """Read the YAML (optionally a named preset under ``presets:``, merged over the top level)."""
     if path is None:
-        return ExpertTrainingConfig()
+        if preset is not None:
+            raise ConfigError(f"preset {preset!r} needs a --config file that defines it")
+        return cls()
     data = dict(load_yaml(path))
     presets = data.pop("presets", {}) or {}
     if preset is not None:
         if preset not in presets:
             raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {', '.join(sorted(presets)) or '(none)'}")
         data = _deep_merge(data, presets[preset])
-    return from_dict(ExpertTrainingConfig, data)
+    return from_dict(cls, data)
 
 
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -196,7 +229,7 @@ class TrainingReport:
     curve: list[dict[str, float]]
 
 
-def _ppo(cfg: ExpertTrainingConfig, venv: CoSimVecEnv, tb_dir: Path) -> PPO:
+def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any]) -> PPO:
     p = cfg.ppo
     if p.frames_per_batch % venv.num_envs:
         raise ConfigError(
@@ -208,8 +241,7 @@ def _ppo(cfg: ExpertTrainingConfig, venv: CoSimVecEnv, tb_dir: Path) -> PPO:
         n_steps=p.frames_per_batch // venv.num_envs, batch_size=p.minibatch_size, n_epochs=p.num_epochs,
         learning_rate=linear_schedule(p.lr, p.lr_min), gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_epsilon,
         ent_coef=p.entropy_epsilon, max_grad_norm=p.max_grad_norm, seed=cfg.seed, device="cpu", verbose=0,
-        tensorboard_log=str(tb_dir),
-        policy_kwargs={"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": p.log_std_init},
+        tensorboard_log=str(tb_dir), policy_kwargs=policy_kwargs,
     )
 
 
@@ -224,6 +256,41 @@ def train_expert(
     map_path: Path = MAP_PATH,
 ) -> TrainingReport:
     """Train (or resume) the expert of ``cfg.env.lane``; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs and a CSV curve."""
+    p = cfg.ppo
+    return _train(
+        "expert", cfg, MultiAgentEnvFactory("expert", cfg.env, net_dir, map_path), cfg.env.observation.schema().to_dict(),
+        {"lane": cfg.env.lane}, {"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": p.log_std_init},
+        f"expert for lane {cfg.env.lane}", out_dir, total_steps, resume, progress, command, lane=cfg.env.lane,
+    )
+
+
+def train_gate(
+    cfg: GateTrainingConfig,
+    out_dir: Path,
+    total_steps: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
+    net_dir: Path = SUMO_NET_DIR,
+    map_path: Path = MAP_PATH,
+) -> TrainingReport:
+    """Train (or resume) a gate with ``cfg.backbone`` over the frozen experts in ``cfg.env.experts_dir``."""
+    from comocavs_sumo.backbones import backbone_class
+
+    policy_kwargs = {
+        "features_extractor_class": backbone_class(cfg.backbone), "features_extractor_kwargs": {"features_dim": cfg.features_dim},
+        "net_arch": {"pi": list(cfg.ppo.net_arch), "vf": list(cfg.ppo.net_arch)},
+    }
+    extra = {"backbone": cfg.backbone, "safety_threshold": cfg.env.safety_threshold}
+    title = f"gate ({cfg.backbone}, safety threshold {cfg.env.safety_threshold} m)"
+    return _train("gate", cfg, MultiAgentEnvFactory("gate", cfg.env, net_dir, map_path), cfg.env.observation.schema().to_dict(),
+                  extra, policy_kwargs, title, out_dir, total_steps, resume, progress, command)
+
+
+def _train(
+    kind: str, cfg: Any, factory: MultiAgentEnvFactory, schema: dict[str, int], extra_metadata: dict[str, Any], policy_kwargs: dict[str, Any],
+    title: str, out_dir: Path, total_steps: int | None, resume: bool, progress: bool, command: str, lane: int | None = None,
+) -> TrainingReport:
     import torch
 
     torch.set_num_threads(1)
@@ -232,18 +299,18 @@ def train_expert(
     (out_dir / "checkpoints").mkdir(exist_ok=True)
     latest = out_dir / "checkpoints" / LATEST_FILE
     total = total_steps if total_steps is not None else cfg.ppo.n_iters * cfg.ppo.frames_per_batch
-    venv = make_expert_vec_env(cfg.env, cfg.ppo.n_workers, cfg.seed, net_dir=net_dir, map_path=map_path)
+    venv = CoSimVecEnv(factory, n_workers=cfg.ppo.n_workers, seed=cfg.seed)
     obs_size = int(venv.observation_space.shape[0])
     metadata = {
-        "kind": "expert", "lane": cfg.env.lane, "observation_size": obs_size,
-        "observation_schema": cfg.env.observation.schema().to_dict(), "config": cfg.to_dict(), "command": command, "seed": cfg.seed,
+        "kind": kind, **extra_metadata, "observation_size": obs_size,
+        "observation_schema": schema, "config": cfg.to_dict(), "command": command, "seed": cfg.seed,
     }
     curve_path = out_dir / "training_curve.csv"
     try:
         if resume:
             from comocavs_sumo.checkpoints import check_metadata
 
-            check_metadata(latest, read_metadata(latest), "expert", obs_size, cfg.env.lane, schema=cfg.env.observation.schema().to_dict())
+            check_metadata(latest, read_metadata(latest), kind, obs_size, lane, schema=schema)
             model = PPO.load(latest, env=venv, device="cpu", tensorboard_log=str(out_dir / "tb"))
             restore_rng_state(latest)
             if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
@@ -254,11 +321,11 @@ def train_expert(
                 )
         else:
             curve_path.unlink(missing_ok=True)
-            model = _ppo(cfg, venv, out_dir / "tb")
+            model = _ppo(cfg, venv, out_dir / "tb", policy_kwargs)
         remaining = max(total - model.num_timesteps, 0)
         stats = _Statistics(venv, curve_path)
         callbacks = CallbackList([
-            _Progress(total, f"train expert lane {cfg.env.lane}", progress),
+            _Progress(total, f"train {title}", progress),
             stats,
             _PeriodicCheckpoint(latest, cfg.ppo.checkpoint_every, metadata),
         ])
@@ -275,19 +342,19 @@ def train_expert(
         venv.close()
     steps_per_s = (model.num_timesteps - start_steps) / wall if wall > 0 else float("nan")
     report = TrainingReport(out_dir, out_dir / MODEL_FILE, int(model.num_timesteps), wall, steps_per_s, stats.rows)
-    write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command))
+    write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, title))
     from comocavs_sumo.render import save_training_curve
 
-    save_training_curve(curve_path, out_dir / "training_curve.png", f"expert for lane {cfg.env.lane} ({report.num_timesteps} transitions)")
+    save_training_curve(curve_path, out_dir / "training_curve.png", f"{title} ({report.num_timesteps} transitions)")
     return report
 
 
-def training_summary(cfg: ExpertTrainingConfig, report: TrainingReport, command: str) -> str:
+def training_summary(cfg: Any, report: TrainingReport, command: str, title: str) -> str:
     """The record that ships beside a trained policy: command, seed, config, time, learning curve."""
     rows = report.curve
     picks = sorted({0, len(rows) // 4, len(rows) // 2, (3 * len(rows)) // 4, len(rows) - 1}) if rows else []
     lines = [
-        f"# Expert for lane {cfg.env.lane}",
+        f"# {title[0].upper()}{title[1:]}",
         "",
         f"- command: `{command}`",
         f"- seed: {cfg.seed}",

@@ -182,3 +182,33 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     resumed = [int(r["timesteps"]) for r in rows]
     assert saved + 64 in resumed and resumed[-1] == 60 * 64  # the counter continues from the checkpoint
     assert load_policy(out / "model.zip", "expert", 57, lane=0).num_timesteps == 60 * 64
+
+
+TINY_GATE = """
+seed: 1
+backbone: lstm
+ppo: {n_iters: 2, frames_per_batch: 32, num_epochs: 2, minibatch_size: 16, n_workers: 1, checkpoint_every: 1, net_arch: [16]}
+env:
+  max_steps: 40
+  scenario: {n_cavs: 2, n_slow: 1}
+"""
+
+
+def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
+    config = tmp_path / "gate.yaml"
+    config.write_text(TINY_GATE)
+    out = tmp_path / "gate"
+    res = cli("train-gate", "--backbone", "transformer", "--safety-threshold", "1.5", "--config", str(config), "--out", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    meta = read_metadata(out / "model.zip")
+    assert meta["kind"] == "gate" and meta["backbone"] == "transformer" and meta["safety_threshold"] == 1.5
+    assert meta["observation_size"] == 33 and meta["num_timesteps"] == 64
+    model = load_policy(out / "model.zip", "gate", 33)
+    assert type(model.policy.features_extractor).__name__ == "TransformerBackbone"
+    with pytest.raises(ComocavsError, match="holds a 'gate' policy; expected a 'expert' policy"):
+        load_policy(out / "model.zip", "expert", 57)
+    assert (out / "training_curve.png").is_file() and "Gate (transformer" in (out / "TRAINING.md").read_text()
+    res = cli("train-gate", "--backbone", "cnn", "--config", str(config), "--out", str(tmp_path / "x"))
+    assert res.returncode == 2 and "invalid choice: 'cnn'" in res.stderr
+    res = cli("train-gate", "--safety-threshold", "-1", "--config", str(config), "--out", str(tmp_path / "x"))
+    assert res.returncode == 2 and "allowed: a number > 0" in res.stderr

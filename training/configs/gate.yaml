@@ -1,0 +1,37 @@
+# High-level gate training (comocavs train-gate --backbone {mlp,lstm,transformer} [--safety-threshold X]).
+# Top level = the paper's hyper-parameters, mapped to SB3 PPO as in expert.yaml:
+#   frames_per_batch = n_steps x sub-environments (n_workers x env.scenario.n_cavs = 2 x 8 = 16 -> n_steps 256).
+seed: 0
+backbone: transformer
+features_dim: 64
+ppo:
+  n_iters: 200
+  frames_per_batch: 4096
+  num_epochs: 70
+  minibatch_size: 512
+  lr: 1.0e-4
+  lr_min: 1.0e-5
+  max_grad_norm: 1.0
+  clip_epsilon: 0.1
+  gamma: 0.99
+  gae_lambda: 0.9
+  entropy_epsilon: 0.1
+  net_arch: [64]               # policy and value heads on top of the backbone's 64 features
+  n_workers: 2
+  checkpoint_every: 10
+env:
+  max_steps: 512
+  resample_every: 2048
+  safety_threshold: 1.0        # m; overridden by --safety-threshold
+  experts_dir: training/checkpoints
+  scenario:
+    n_cavs: 8                  # every CAV is an agent of the shared gate
+    n_slow: 3
+  observation:
+    neighbours: 4
+    sensing_range: 3.0
+  rewards:
+    agent_collision: 10.0
+    lane_change: 0.5
+    risky_lane: 1.0
+    safe_lane: 0.1
