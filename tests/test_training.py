@@ -208,6 +208,15 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
     with pytest.raises(ComocavsError, match="holds a 'gate' policy; expected a 'expert' policy"):
         load_policy(out / "model.zip", "expert", 57)
     assert (out / "training_curve.png").is_file() and "Gate (transformer" in (out / "TRAINING.md").read_text()
+    ev = tmp_path / "cdgmp.json"
+    res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(out / "model.zip"), "--seeds", "0", "--steps", "40", "--json", str(ev), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    data = json.loads(ev.read_text())
+    assert data["controller"] == "cdgmp" and data["backbone"] == "transformer" and data["per_seed"][0]["decide_ms"] > 0
+    res = cli("evaluate", "--controller", "cdgmp", "--backbone", "mlp", "--checkpoint", str(out / "model.zip"), "--steps", "5")
+    assert res.returncode == 2 and "is a 'transformer' gate; --backbone asked for 'mlp'" in res.stderr
+    res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(tmp_path / "lane_expert.zip"), "--steps", "5")
+    assert res.returncode == 2 and "checkpoint not found" in res.stderr
     res = cli("train-gate", "--backbone", "cnn", "--config", str(config), "--out", str(tmp_path / "x"))
     assert res.returncode == 2 and "invalid choice: 'cnn'" in res.stderr
     res = cli("train-gate", "--safety-threshold", "-1", "--config", str(config), "--out", str(tmp_path / "x"))

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.controllers.cdgmp import CdgmpController
 from comocavs_sumo.controllers.expert import ExpertController
 from comocavs_sumo.controllers.rule import RuleController, RuleDriverParams
 from comocavs_sumo.controllers.sumo_lane_change import Lc2013Controller, Sl2015Controller, SumoLaneChangeController
 from comocavs_sumo.errors import ComocavsError
 from comocavs_sumo.track import RingTrack
 
-CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (RuleController, Lc2013Controller, Sl2015Controller, ExpertController)}
+CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (RuleController, Lc2013Controller, Sl2015Controller, ExpertController, CdgmpController)}
 
 
 def controller_class(name: str) -> type[Controller]:
@@ -33,6 +34,7 @@ def make_controller(name: str, track: RingTrack, cfg: ScenarioConfig, options: C
 
 __all__ = [
     "CONTROLLERS",
+    "CdgmpController",
     "Commands",
     "Controller",
     "ControllerOptions",

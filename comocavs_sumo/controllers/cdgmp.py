@@ -1,0 +1,79 @@
+"""CDGMP: the trained gate picks every CAV's target lane at every step; that lane's expert drives."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from comocavs_sumo.checkpoints import load_policy, read_metadata
+from comocavs_sumo.config import ScenarioConfig, from_dict
+from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.errors import ComocavsError
+from comocavs_sumo.lanes import NO_LANE, lane_from_offset
+from comocavs_sumo.track import RingTrack
+
+GATE_KIND = "gate"
+DEFAULT_BACKBONE = "transformer"
+DEFAULT_THRESHOLD = 1.0
+
+
+def default_gate_path(backbone: str, safety_threshold: float = DEFAULT_THRESHOLD) -> Path:
+    """Where `comocavs train-gate` writes a gate by default (and where `cdgmp` looks for it)."""
+    from comocavs_sumo.training import CHECKPOINT_DIR, MODEL_FILE
+
+    return CHECKPOINT_DIR / f"gate_{backbone}_t{safety_threshold:g}" / MODEL_FILE
+
+
+class CdgmpController(Controller):
+    """``cdgmp [--backbone B] [--checkpoint PATH]``: gate + experts, decisions revisable at every step."""
+
+    name = "cdgmp"
+    accepts = frozenset({"backbone", "checkpoint"})
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
+        from comocavs_sumo.envs.gate_env import GateEnvConfig, load_experts
+        from comocavs_sumo.envs.observations import GateObservationBuilder
+
+        super().__init__(track, cfg, options)
+        path = Path(self.options.checkpoint or default_gate_path(self.options.backbone or DEFAULT_BACKBONE))
+        meta = read_metadata(path)
+        if self.options.backbone is not None and meta.get("backbone") != self.options.backbone:
+            raise ComocavsError(f"checkpoint {path} is a {meta.get('backbone')!r} gate; --backbone asked for {self.options.backbone!r}")
+        try:
+            env_cfg = from_dict(GateEnvConfig, {k: v for k, v in meta["config"]["env"].items() if k != "scenario"})
+        except (KeyError, TypeError):
+            raise ComocavsError(f"checkpoint metadata of {path} has no gate env settings") from None
+        self.gate_backbone = meta.get("backbone")
+        self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
+        self.gate = load_policy(path, GATE_KIND, self.observer.size)
+        self.experts = load_experts(env_cfg, track, cfg)
+        self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
+
+    @property
+    def backbone(self) -> str | None:
+        return self.gate_backbone
+
+    def reset(self, snapshot: Snapshot) -> None:
+        n = snapshot.n_cavs
+        lane = snapshot.lane[:n]
+        self.target_lane = np.where(lane == NO_LANE, lane_from_offset(snapshot.offset[:n]), lane).astype(int)
+
+    def act(self, snapshot: Snapshot) -> Commands:
+        import torch
+
+        from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
+
+        obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        with torch.no_grad():
+            decisions, _ = self.gate.policy.predict(obs, deterministic=True)
+        self.target_lane = np.asarray(decisions, dtype=int).reshape(-1)
+        low = self.experts[0].observations(snapshot, self.target_lane)
+        n = snapshot.n_cavs
+        speed, steering = np.zeros(n), np.zeros(n)
+        for lane, expert in enumerate(self.experts):
+            rows = np.flatnonzero(self.target_lane == lane)
+            if len(rows):
+                speed[rows], steering[rows] = expert.predict(low[rows])
+        return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())
