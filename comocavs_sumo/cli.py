@@ -199,6 +199,31 @@ def _cmd_time_space(args: argparse.Namespace) -> int:
     return 0
 
 
+def _training_out(args: argparse.Namespace, default: Path) -> Path:
+    """The output folder of a training command; refuses to resume nothing or to overwrite silently."""
+    out = args.out if args.out is not None else default
+    if args.resume and not (out / "checkpoints" / "latest.zip").is_file():
+        raise ComocavsError(f"--resume: no checkpoint to resume from in {out / 'checkpoints'}")
+    if not args.resume and (out / "model.zip").exists() and not args.overwrite:
+        raise ComocavsError(f"{out / 'model.zip'} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR")
+    return out
+
+
+def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str) -> None:
+    """Flags shared by the training commands."""
+    p.add_argument("--config", type=Path, default=Path(config), help="training YAML (default: %(default)s)")
+    p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
+    p.add_argument("--total-steps", type=_positive_int, default=None, help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)")
+    p.add_argument("--seed", type=_non_negative_int, default=None, help="training seed (default: the config's)")
+    p.add_argument("--workers", type=_non_negative_int, default=None, help="SUMO worker processes (default: the config's ppo.n_workers)")
+    p.add_argument("--out", type=Path, default=None, help=f"output directory (default: {out_default})")
+    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoints/latest.zip")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
+    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
+    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
 def _cmd_train_expert(args: argparse.Namespace) -> int:
     import dataclasses
     import shlex
@@ -212,11 +237,7 @@ def _cmd_train_expert(args: argparse.Namespace) -> int:
         ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
         seed=cfg.seed if args.seed is None else args.seed,
     )
-    out = args.out if args.out is not None else CHECKPOINT_DIR / f"expert_lane{args.lane}"
-    if args.resume and not (out / "checkpoints" / "latest.zip").is_file():
-        raise ComocavsError(f"--resume: no checkpoint to resume from in {out / 'checkpoints'}")
-    if not args.resume and (out / "model.zip").exists() and not args.overwrite:
-        raise ComocavsError(f"{out / 'model.zip'} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR")
+    out = _training_out(args, CHECKPOINT_DIR / f"expert_lane{args.lane}")
     command = "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     report = train_expert(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
                           command=command, net_dir=args.net_dir, map_path=args.map)
@@ -256,11 +277,7 @@ def _cmd_train_gate(args: argparse.Namespace) -> int:
         ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
         seed=cfg.seed if args.seed is None else args.seed,
     )
-    out = args.out if args.out is not None else CHECKPOINT_DIR / f"gate_{cfg.backbone}_t{cfg.env.safety_threshold:g}"
-    if args.resume and not (out / "checkpoints" / "latest.zip").is_file():
-        raise ComocavsError(f"--resume: no checkpoint to resume from in {out / 'checkpoints'}")
-    if not args.resume and (out / "model.zip").exists() and not args.overwrite:
-        raise ComocavsError(f"{out / 'model.zip'} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR")
+    out = _training_out(args, CHECKPOINT_DIR / f"gate_{cfg.backbone}_t{cfg.env.safety_threshold:g}")
     command = "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     report = train_gate(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
                         command=command, net_dir=args.net_dir, map_path=args.map)
@@ -344,17 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train-expert", help="train the low-level expert of one lane with SB3 PPO")
     p.add_argument("--lane", type=int, choices=(0, 1), required=True, help="the expert's target lane")
-    p.add_argument("--config", type=Path, default=Path("training/configs/expert.yaml"), help="training YAML (default: %(default)s)")
-    p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
-    p.add_argument("--total-steps", type=_positive_int, default=None, help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)")
-    p.add_argument("--seed", type=_non_negative_int, default=None, help="training seed (default: the config's)")
-    p.add_argument("--workers", type=_non_negative_int, default=None, help="SUMO worker processes (default: the config's ppo.n_workers)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default: training/checkpoints/expert_lane<L>)")
-    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoints/latest.zip")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
-    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
-    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    _add_training_args(p, "training/configs/expert.yaml", "training/checkpoints/expert_lane<L>")
     p.set_defaults(func=_cmd_train_expert)
 
     from comocavs_sumo.backbones import BACKBONES
@@ -363,17 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backbone", choices=sorted(BACKBONES), default=None, help="feature extractor (default: the config's, transformer)")
     p.add_argument("--safety-threshold", type=_positive_float, default=None, help="risky-lane distance in m (default: the config's, 1.0)")
     p.add_argument("--experts", type=Path, default=None, help="folder with expert_lane0/ and expert_lane1/ (default: training/checkpoints)")
-    p.add_argument("--config", type=Path, default=Path("training/configs/gate.yaml"), help="training YAML (default: %(default)s)")
-    p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
-    p.add_argument("--total-steps", type=_positive_int, default=None, help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)")
-    p.add_argument("--seed", type=_non_negative_int, default=None, help="training seed (default: the config's)")
-    p.add_argument("--workers", type=_non_negative_int, default=None, help="SUMO worker processes (default: the config's ppo.n_workers)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default: training/checkpoints/gate_<backbone>_t<threshold>)")
-    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoints/latest.zip")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
-    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
-    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    _add_training_args(p, "training/configs/gate.yaml", "training/checkpoints/gate_<backbone>_t<threshold>")
     p.set_defaults(func=_cmd_train_gate)
 
     p = sub.add_parser("bench", help="environment throughput against the bare SUMO loop, scaling, latency, memory")
