@@ -224,23 +224,33 @@ def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
-def _cmd_train_expert(args: argparse.Namespace) -> int:
+def _with_training_overrides(cfg, args: argparse.Namespace, **changes):
+    """A training config with the shared CLI overrides (--workers, --seed) and command-specific ``changes``."""
     import dataclasses
+
+    return dataclasses.replace(
+        cfg, **changes,
+        ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
+        seed=cfg.seed if args.seed is None else args.seed,
+    )
+
+
+def _command_line() -> str:
+    """The command as typed, recorded beside trained policies."""
     import shlex
+
+    return "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _cmd_train_expert(args: argparse.Namespace) -> int:
 
     from comocavs_sumo.training import CHECKPOINT_DIR, load_expert_training_config, train_expert
 
     cfg = load_expert_training_config(args.config, preset=args.preset)
-    cfg = dataclasses.replace(
-        cfg,
-        env=cfg.env.replace(lane=args.lane),
-        ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
-        seed=cfg.seed if args.seed is None else args.seed,
-    )
+    cfg = _with_training_overrides(cfg, args, env=cfg.env.replace(lane=args.lane))
     out = _training_out(args, CHECKPOINT_DIR / f"expert_lane{args.lane}")
-    command = "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     report = train_expert(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
-                          command=command, net_dir=args.net_dir, map_path=args.map)
+                          command=_command_line(), net_dir=args.net_dir, map_path=args.map)
     print(f"trained the lane-{args.lane} expert: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
           f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
     return 0
@@ -262,7 +272,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_train_gate(args: argparse.Namespace) -> int:
     import dataclasses
-    import shlex
 
     from comocavs_sumo.training import CHECKPOINT_DIR, load_gate_training_config, train_gate
 
@@ -272,15 +281,10 @@ def _cmd_train_gate(args: argparse.Namespace) -> int:
         env = dataclasses.replace(env, safety_threshold=args.safety_threshold)
     if args.experts is not None:
         env = dataclasses.replace(env, experts_dir=str(args.experts.resolve()))
-    cfg = dataclasses.replace(
-        cfg, env=env, backbone=args.backbone or cfg.backbone,
-        ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
-        seed=cfg.seed if args.seed is None else args.seed,
-    )
+    cfg = _with_training_overrides(cfg, args, env=env, backbone=args.backbone or cfg.backbone)
     out = _training_out(args, CHECKPOINT_DIR / f"gate_{cfg.backbone}_t{cfg.env.safety_threshold:g}")
-    command = "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     report = train_gate(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
-                        command=command, net_dir=args.net_dir, map_path=args.map)
+                        command=_command_line(), net_dir=args.net_dir, map_path=args.map)
     print(f"trained the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m): {report.num_timesteps} transitions in "
           f"{report.wall_s:.0f} s ({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
     return 0
