@@ -66,8 +66,8 @@ def restore_rng_state(model_path: Path) -> bool:
     return True
 
 
-def read_metadata(path: Path) -> dict[str, Any]:
-    """The metadata of checkpoint ``path``; missing, unreadable or foreign files are ComocavsErrors."""
+def read_metadata(path: Path, kind: str | None = None) -> dict[str, Any]:
+    """The metadata of checkpoint ``path``; missing, unreadable or foreign files (or another ``kind``) are ComocavsErrors."""
     path = Path(path)
     if path.is_dir():
         raise ComocavsError(f"checkpoint {path} is a directory; give the policy's .zip file")
@@ -84,7 +84,14 @@ def read_metadata(path: Path) -> dict[str, Any]:
         raise ComocavsError(f"checkpoint metadata {meta} cannot be read: {exc}") from None
     if not isinstance(data, dict) or "kind" not in data:
         raise ComocavsError(f"checkpoint metadata {meta} is not comocavs metadata (no 'kind')")
+    if kind is not None:
+        _check_kind(path, data, kind)
     return data
+
+
+def _check_kind(path: Path, data: dict[str, Any], kind: str) -> None:
+    if data.get("kind") != kind:
+        raise ComocavsError(f"checkpoint {path} holds a {data.get('kind')!r} policy; expected a {kind!r} policy")
 
 
 def check_metadata(
@@ -94,8 +101,7 @@ def check_metadata(
     written_by = str(data.get("version", "0"))
     if _version_tuple(written_by) > _version_tuple(__version__):
         raise ComocavsError(f"checkpoint {path} was written by comocavs {written_by}, newer than this comocavs {__version__}; upgrade to load it")
-    if data.get("kind") != kind:
-        raise ComocavsError(f"checkpoint {path} holds a {data.get('kind')!r} policy; expected a {kind!r} policy")
+    _check_kind(path, data, kind)
     if data.get("observation_size") != observation_size:
         raise ComocavsError(
             f"checkpoint {path} expects observations of size {data.get('observation_size')}; this environment's are {observation_size} "

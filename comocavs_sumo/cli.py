@@ -290,6 +290,22 @@ def _cmd_train_gate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_monolithic(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from comocavs_sumo.training import CHECKPOINT_DIR, load_monolithic_training_config, train_monolithic
+
+    cfg = load_monolithic_training_config(args.config, preset=args.preset)
+    env = cfg.env if args.safety_threshold is None else dataclasses.replace(cfg.env, safety_threshold=args.safety_threshold)
+    cfg = _with_training_overrides(cfg, args, env=env)
+    out = _training_out(args, CHECKPOINT_DIR / "monolithic")
+    report = train_monolithic(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
+                              command=_command_line(), net_dir=args.net_dir, map_path=args.map)
+    print(f"trained the monolithic policy: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
+          f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
+    return 0
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -376,6 +392,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--experts", type=Path, default=None, help="folder with expert_lane0/ and expert_lane1/ (default: training/checkpoints)")
     _add_training_args(p, "training/configs/gate.yaml", "training/checkpoints/gate_<backbone>_t<threshold>")
     p.set_defaults(func=_cmd_train_gate)
+
+    p = sub.add_parser("train-monolithic", help="train the monolithic baseline (one policy, continuous speed and steering, no gate) with SB3 PPO")
+    p.add_argument("--safety-threshold", type=_positive_float, default=None, help="risky-lane distance in m (default: the config's, 1.0)")
+    _add_training_args(p, "training/configs/monolithic.yaml", "training/checkpoints/monolithic")
+    p.set_defaults(func=_cmd_train_monolithic)
 
     p = sub.add_parser("bench", help="environment throughput against the bare SUMO loop, scaling, latency, memory")
     p.add_argument("--quick", action="store_true", help="short repeats (under a minute)")

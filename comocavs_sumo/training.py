@@ -27,6 +27,7 @@ from comocavs_sumo.checkpoints import read_metadata, restore_rng_state, save_che
 from comocavs_sumo.config import from_dict, load_yaml
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig
 from comocavs_sumo.envs.gate_env import GateEnvConfig
+from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig
 from comocavs_sumo.envs.vec_env import CoSimVecEnv, MultiAgentEnvFactory
 from comocavs_sumo.errors import ConfigError
 from comocavs_sumo.io import write_text_atomic
@@ -113,12 +114,28 @@ class GateTrainingConfig:
         return dataclasses.asdict(self)
 
 
+@dataclass(frozen=True)
+class MonolithicTrainingConfig:
+    """``training/configs/monolithic.yaml``: the monolithic environment, PPO and the seed."""
+
+    env: MonolithicEnvConfig = field(default_factory=MonolithicEnvConfig)
+    ppo: PPOParams = field(default_factory=PPOParams)
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
 def load_expert_training_config(path: Path | None, preset: str | None = None) -> ExpertTrainingConfig:
     return load_training_config(ExpertTrainingConfig, path, preset)
 
 
 def load_gate_training_config(path: Path | None, preset: str | None = None) -> GateTrainingConfig:
     return load_training_config(GateTrainingConfig, path, preset)
+
+
+def load_monolithic_training_config(path: Path | None, preset: str | None = None) -> MonolithicTrainingConfig:
+    return load_training_config(MonolithicTrainingConfig, path, preset)
 
 
 def load_training_config(cls: type, path: Path | None, preset: str | None = None) -> Any:
@@ -245,6 +262,11 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any
     )
 
 
+def _continuous_policy_kwargs(p: PPOParams) -> dict[str, Any]:
+    """Separate policy and value MLPs and the initial log-std of the Gaussian (speed, steering) actions."""
+    return {"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": p.log_std_init}
+
+
 def train_expert(
     cfg: ExpertTrainingConfig,
     out_dir: Path,
@@ -256,10 +278,9 @@ def train_expert(
     map_path: Path = MAP_PATH,
 ) -> TrainingReport:
     """Train (or resume) the expert of ``cfg.env.lane``; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs and a CSV curve."""
-    p = cfg.ppo
     return _train(
         "expert", cfg, MultiAgentEnvFactory("expert", cfg.env, net_dir, map_path), cfg.env.observation.schema().to_dict(),
-        {"lane": cfg.env.lane}, {"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": p.log_std_init},
+        {"lane": cfg.env.lane}, _continuous_policy_kwargs(cfg.ppo),
         f"expert for lane {cfg.env.lane}", out_dir, total_steps, resume, progress, command, lane=cfg.env.lane,
     )
 
@@ -285,6 +306,23 @@ def train_gate(
     title = f"gate ({cfg.backbone}, safety threshold {cfg.env.safety_threshold} m)"
     return _train("gate", cfg, MultiAgentEnvFactory("gate", cfg.env, net_dir, map_path), cfg.env.observation.schema().to_dict(),
                   extra, policy_kwargs, title, out_dir, total_steps, resume, progress, command)
+
+
+def train_monolithic(
+    cfg: MonolithicTrainingConfig,
+    out_dir: Path,
+    total_steps: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
+    net_dir: Path = SUMO_NET_DIR,
+    map_path: Path = MAP_PATH,
+) -> TrainingReport:
+    """Train (or resume) the monolithic baseline: one policy from both observations to (speed, steering)."""
+    return _train(
+        "monolithic", cfg, MultiAgentEnvFactory("monolithic", cfg.env, net_dir, map_path), cfg.env.schema().to_dict(),
+        {"safety_threshold": cfg.env.safety_threshold}, _continuous_policy_kwargs(cfg.ppo), "monolithic policy", out_dir, total_steps, resume, progress, command,
+    )
 
 
 def _train(

@@ -221,3 +221,56 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
     assert res.returncode == 2 and "invalid choice: 'cnn'" in res.stderr
     res = cli("train-gate", "--safety-threshold", "-1", "--config", str(config), "--out", str(tmp_path / "x"))
     assert res.returncode == 2 and "allowed: a number > 0" in res.stderr
+
+
+TINY_MONOLITHIC = """
+seed: 2
+ppo: {n_iters: 2, frames_per_batch: 32, num_epochs: 2, minibatch_size: 16, n_workers: 1, checkpoint_every: 1, net_arch: [16]}
+env:
+  max_steps: 40
+  scenario: {n_cavs: 2, n_slow: 1}
+"""
+
+
+def test_train_monolithic_writes_a_checked_checkpoint_the_controller_drives_with(tmp_path):
+    config = tmp_path / "monolithic.yaml"
+    config.write_text(TINY_MONOLITHIC)
+    out = tmp_path / "mono"
+    res = cli("train-monolithic", "--config", str(config), "--out", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    meta = read_metadata(out / "model.zip")
+    assert meta["kind"] == "monolithic" and meta["observation_size"] == 57 + 57 + 33 and meta["num_timesteps"] == 64
+    assert list(meta["observation_schema"])[0] == "lane0_ego_ring_phase" and list(meta["observation_schema"])[-1] == "gate_neighbours"
+    assert "Monolithic policy" in (out / "TRAINING.md").read_text()
+    ev = tmp_path / "mono.json"
+    res = cli("evaluate", "--controller", "monolithic", "--checkpoint", str(out / "model.zip"), "--seeds", "0", "--steps", "40",
+              "--json", str(ev), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    data = json.loads(ev.read_text())
+    assert data["controller"] == "monolithic" and data["per_seed"][0]["decide_ms"] > 0
+    res = cli("evaluate", "--controller", "monolithic", "--backbone", "mlp", "--checkpoint", str(out / "model.zip"), "--steps", "5")
+    assert res.returncode == 2 and "takes no --backbone" in res.stderr
+    res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(out / "model.zip"), "--steps", "5")
+    assert res.returncode == 2 and "holds a 'monolithic' policy" in res.stderr, res.stderr
+
+
+def test_monolithic_rewards_take_the_lane_the_cav_is_in_as_its_target():
+    from comocavs_sumo.config import ScenarioConfig
+    from comocavs_sumo.envs.monolithic_env import LANE_CHOICE_TERMS, MonolithicEnvConfig, MultiAgentMonolithicEnv, current_lanes
+    from comocavs_sumo.envs.rewards import REWARD_TERMS
+
+    env = MultiAgentMonolithicEnv(MonolithicEnvConfig(scenario=ScenarioConfig(n_cavs=4, n_slow=2)), seed=5)
+    try:
+        obs = env.reset()
+        assert obs.shape == (4, 147) and env.action_space.shape == (2,)
+        lanes = current_lanes(env.snapshot)
+        out = env.step(np.tile([[0.6, 0.0]], (4, 1)))
+        assert set(out.terms) == set(REWARD_TERMS) | set(LANE_CHOICE_TERMS)
+        assert np.allclose(out.rewards, np.sum(list(out.terms.values()), axis=0))
+        changed = current_lanes(out.snapshot) != lanes
+        assert np.array_equal(out.terms["lane_change"] != 0, changed)
+        # Driving straight ahead along the lane it is in costs (almost) no reference deviation.
+        assert np.all(out.terms["reference_deviation"] > -0.5)
+        assert np.all(out.terms["forward_progress"] > 0)
+    finally:
+        env.close()

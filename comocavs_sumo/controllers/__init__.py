@@ -6,12 +6,16 @@ from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.controllers.cdgmp import CdgmpController
 from comocavs_sumo.controllers.expert import ExpertController
+from comocavs_sumo.controllers.monolithic import MonolithicController
 from comocavs_sumo.controllers.rule import RuleController, RuleDriverParams
 from comocavs_sumo.controllers.sumo_lane_change import Lc2013Controller, Sl2015Controller, SumoLaneChangeController
 from comocavs_sumo.errors import ComocavsError
 from comocavs_sumo.track import RingTrack
 
-CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (RuleController, Lc2013Controller, Sl2015Controller, ExpertController, CdgmpController)}
+CONTROLLERS: dict[str, type[Controller]] = {
+    cls.name: cls
+    for cls in (RuleController, Lc2013Controller, Sl2015Controller, ExpertController, CdgmpController, MonolithicController)
+}
 
 
 def controller_class(name: str) -> type[Controller]:
@@ -40,6 +44,7 @@ __all__ = [
     "ControllerOptions",
     "ExpertController",
     "Lc2013Controller",
+    "MonolithicController",
     "RuleController",
     "RuleDriverParams",
     "Sl2015Controller",

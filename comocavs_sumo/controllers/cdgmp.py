@@ -38,7 +38,7 @@ class CdgmpController(Controller):
 
         super().__init__(track, cfg, options)
         path = Path(self.options.checkpoint or default_gate_path(self.options.backbone or DEFAULT_BACKBONE))
-        meta = read_metadata(path)
+        meta = read_metadata(path, GATE_KIND)
         if self.options.backbone is not None and meta.get("backbone") != self.options.backbone:
             raise ComocavsError(f"checkpoint {path} is a {meta.get('backbone')!r} gate; --backbone asked for {self.options.backbone!r}")
         try:

@@ -28,7 +28,7 @@ class ExpertPolicy:
     def __init__(self, path: Path, lane: int, track: RingTrack, cfg: ScenarioConfig) -> None:
         from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
 
-        meta = read_metadata(path)
+        meta = read_metadata(path, EXPERT_KIND)
         try:
             obs_params = from_dict(ExpertObservationParams, meta["config"]["env"]["observation"])
         except (KeyError, TypeError):

@@ -11,7 +11,7 @@ import numpy as np
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.lanes import NO_LANE
+from comocavs_sumo.lanes import N_LANES, NO_LANE
 from comocavs_sumo.track import RingTrack
 from comocavs_sumo.units import wrap_angle
 
@@ -237,3 +237,31 @@ class GateObservationBuilder:
             out[:, :m] = np.where((d <= p.sensing_range)[..., None], feats, out[:, :m])
         obs[:, sl["neighbours"]] = out.reshape(n, -1)
         return obs
+
+
+def monolithic_schema(expert: ExpertObservationParams, gate: GateObservationParams) -> ObservationSchema:
+    """Fields of :class:`MonolithicObservationBuilder`'s observation, prefixed by the part they come from."""
+    fields = [(f"lane{lane}_{name}", k) for lane in range(N_LANES) for name, k in expert.schema().fields]
+    fields += [(f"gate_{name}", k) for name, k in gate.schema().fields]
+    return ObservationSchema(tuple(fields))
+
+
+class MonolithicObservationBuilder:
+    """The monolithic policy's observation: the low-level one towards lane 0, then towards lane 1, then the high-level one.
+
+    With the default settings its length is 57 + 57 + 33 = 147.
+    """
+
+    def __init__(
+        self, track: RingTrack, cfg: ScenarioConfig, expert_params: ExpertObservationParams | None = None,
+        gate_params: GateObservationParams | None = None,
+    ) -> None:
+        self.low = ExpertObservationBuilder(track, cfg, expert_params)
+        self.high = GateObservationBuilder(track, cfg, gate_params)
+        self.schema = monolithic_schema(self.low.p, self.high.p)
+        self.size = self.schema.size
+
+    def build(self, snap: Snapshot) -> np.ndarray:
+        n = snap.n_cavs
+        towards = [self.low.build(snap, np.full(n, lane, dtype=int)) for lane in range(N_LANES)]
+        return np.concatenate([*towards, self.high.build(snap)], axis=1)

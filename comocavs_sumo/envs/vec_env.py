@@ -33,7 +33,7 @@ class MultiAgentEnvFactory:
     """Picklable recipe for a multi-agent environment (built inside the worker process)."""
 
     kind: str
-    """"expert" or "gate"."""
+    """"expert", "gate" or "monolithic"."""
     config: Any
     net_dir: Path = SUMO_NET_DIR
     map_path: Path = MAP_PATH
@@ -47,7 +47,11 @@ class MultiAgentEnvFactory:
             from comocavs_sumo.envs.gate_env import MultiAgentGateEnv
 
             return MultiAgentGateEnv(self.config, seed=seed, net_dir=self.net_dir, map_path=self.map_path)
-        raise ComocavsError(f"unknown environment kind {self.kind!r}; allowed: expert, gate")
+        if self.kind == "monolithic":
+            from comocavs_sumo.envs.monolithic_env import MultiAgentMonolithicEnv
+
+            return MultiAgentMonolithicEnv(self.config, seed=seed, net_dir=self.net_dir, map_path=self.map_path)
+        raise ComocavsError(f"unknown environment kind {self.kind!r}; allowed: expert, gate, monolithic")
 
 
 def _handle(env: Any, cmd: str, data: Any) -> Any:

@@ -1,0 +1,115 @@
+"""The monolithic baseline's training environment: one policy, continuous (speed, steering), no gate.
+
+It tests the paper's claim that splitting lane decisions (gate) from motion control (experts)
+helps. The single policy sees both levels' observations: the low-level one towards each lane
+(reference paths of lane 0 and of lane 1) and the high-level one (the traffic around it). It is
+rewarded with the low-level terms, taking the lane the CAV is in as its target, plus the gate's
+lane-change, risky-lane and safe-lane terms, so it is asked for the same behaviour as CDGMP.
+Episodes work as in :mod:`comocavs_sumo.envs.multi_agent`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from comocavs_sumo.collisions import CollisionEvents
+from comocavs_sumo.config import ScenarioConfig, SpawnParams
+from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.envs.expert_env import action_to_commands
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
+from comocavs_sumo.envs.observations import (
+    ExpertObservationParams,
+    GateObservationParams,
+    MonolithicObservationBuilder,
+    ObservationSchema,
+    monolithic_schema,
+)
+from comocavs_sumo.envs.rewards import ExpertRewardWeights, GateRewardWeights, expert_reward_terms, gate_reward_terms
+from comocavs_sumo.errors import ConfigError
+from comocavs_sumo.lanes import NO_LANE, lane_from_offset
+from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+
+LANE_CHOICE_TERMS = ("lane_change", "risky_lane", "safe_lane")
+"""The gate's reward terms the monolithic policy also earns (collisions are in the low-level terms)."""
+
+
+def _monolithic_scenario() -> ScenarioConfig:
+    return ScenarioConfig(n_cavs=8, n_slow=3, spawn=SpawnParams(max_offset_error=0.012, max_heading_error=0.08))
+
+
+@dataclass(frozen=True)
+class MonolithicEnvConfig:
+    """Everything that defines the monolithic environment (key ``env`` of training/configs/monolithic.yaml)."""
+
+    max_steps: int = 512
+    resample_every: int = 2048
+    safety_threshold: float = 1.0
+    """As for the gate: a slower vehicle ahead in the CAV's lane closer than this (m) makes the lane risky."""
+    scenario: ScenarioConfig = field(default_factory=_monolithic_scenario)
+    expert_observation: ExpertObservationParams = field(default_factory=ExpertObservationParams)
+    gate_observation: GateObservationParams = field(default_factory=GateObservationParams)
+    rewards: ExpertRewardWeights = field(default_factory=ExpertRewardWeights)
+    lane_rewards: GateRewardWeights = field(default_factory=GateRewardWeights)
+    """Only its lane_change, risky_lane and safe_lane weights are used."""
+
+    def __post_init__(self) -> None:
+        if self.safety_threshold <= 0:
+            raise ConfigError(f"safety_threshold = {self.safety_threshold} is out of range; allowed: > 0 m")
+        if self.max_steps < 1 or self.resample_every < 1:
+            raise ConfigError("max_steps and resample_every must be integers >= 1")
+        if self.scenario.n_cavs < 1:
+            raise ConfigError("scenario.n_cavs = 0: the monolithic environment needs at least one CAV (agent)")
+
+    def schema(self) -> ObservationSchema:
+        return monolithic_schema(self.expert_observation, self.gate_observation)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def current_lanes(snap: Snapshot) -> np.ndarray:
+    """The lane each CAV is in; a CAV on the lane line counts for the side its centre is on."""
+    n = snap.n_cavs
+    lane = snap.lane[:n]
+    return np.where(lane == NO_LANE, lane_from_offset(snap.offset[:n]), lane).astype(int)
+
+
+class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
+    """All CAVs of one simulation as agents of one monolithic policy: Box(2) = (speed, steering) in [-1, 1]."""
+
+    def __init__(self, cfg: MonolithicEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
+        self.cfg = cfg
+        self.observer = MonolithicObservationBuilder(self.track, cfg.scenario, cfg.expert_observation, cfg.gate_observation)
+        self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._prev_lane = np.zeros(self.n_agents, dtype=int)
+        self._prev_s_on_lane = np.zeros((self.n_agents, 2))
+        self._prev_steering = np.zeros(self.n_agents)
+
+    def observe(self, snap: Snapshot) -> np.ndarray:
+        return np.clip(self.observer.build(snap), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+
+    def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return action_to_commands(actions, self.cfg.scenario.cav)
+
+    def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
+        lane = current_lanes(snap)
+        rows = np.arange(self.n_agents)
+        terms = expert_reward_terms(
+            snap, events, lane, self._prev_s_on_lane[rows, lane], self._prev_steering, self.track, self.cfg.scenario, self.cfg.rewards
+        )
+        lane_terms = gate_reward_terms(snap, events, lane, lane != self._prev_lane, self.cfg.safety_threshold, self.track, self.cfg.lane_rewards)
+        terms.update({k: lane_terms[k] for k in LANE_CHOICE_TERMS})
+        return terms
+
+    def remember(self, snap: Snapshot) -> None:
+        self._prev_lane[:] = current_lanes(snap)
+        self._prev_s_on_lane[:] = snap.s_on_lane[: self.n_agents]
+        self._prev_steering[:] = snap.steering
