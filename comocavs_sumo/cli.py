@@ -306,6 +306,32 @@ def _cmd_train_monolithic(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tables(args: argparse.Namespace) -> int:
+    from comocavs_sumo.config import load_scenario
+    from comocavs_sumo.io import write_json_atomic, write_text_atomic
+    from comocavs_sumo.render import save_tables_plot
+    from comocavs_sumo.tables import check_table_checkpoints, make_tables, tables_markdown
+
+    _check_seeds(args.seeds)
+    if args.out_dir.exists() and not args.out_dir.is_dir():
+        raise ComocavsError(f"--out-dir {args.out_dir} is a file; give a folder")
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {suffix: args.out_dir / f"tables.{suffix}" for suffix in ("md", "json", "png")}
+    _check_outputs(*paths.values())
+    check_table_checkpoints(args.checkpoints)
+    cfg = load_scenario(args.config)
+    tables = make_tables(cfg, args.seeds, args.steps, workers=args.workers, checkpoints_dir=args.checkpoints, net_dir=args.net_dir,
+                         map_path=args.map, progress=not args.no_progress,
+                         announce=None if args.no_progress else lambda key: print(f"tables: evaluating {key} ...", file=sys.stderr))
+    markdown = tables_markdown(tables, _command_line())
+    print(markdown)
+    write_text_atomic(paths["md"], markdown)
+    write_json_atomic(paths["json"], tables.to_dict())
+    save_tables_plot(tables, paths["png"])
+    print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -397,6 +423,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--safety-threshold", type=_positive_float, default=None, help="risky-lane distance in m (default: the config's, 1.0)")
     _add_training_args(p, "training/configs/monolithic.yaml", "training/checkpoints/monolithic")
     p.set_defaults(func=_cmd_train_monolithic)
+
+    p = sub.add_parser("tables", help="the paper's two result tables (by gate backbone, by safety threshold) with the baselines, re-measured")
+    p.add_argument("--seeds", type=_non_negative_int, nargs="+", default=[0, 1, 2, 3, 4, 5], help="scenario seeds (default: 0 1 2 3 4 5)")
+    p.add_argument("--steps", type=_positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
+    p.add_argument("--workers", type=_positive_int, default=2, help="run seeds in this many processes (same numbers; default: %(default)s)")
+    p.add_argument("--config", type=Path, default=None, help="scenario YAML (default: the built-in default scenario)")
+    p.add_argument("--checkpoints", type=Path, default=None, help="folder with gate_<backbone>_t<threshold>/ and monolithic/ (default: training/checkpoints)")
+    p.add_argument("--out-dir", type=Path, default=Path("training/reports"), help="where tables.md, tables.json and tables.png go (default: %(default)s)")
+    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
+    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=_cmd_tables)
 
     p = sub.add_parser("bench", help="environment throughput against the bare SUMO loop, scaling, latency, memory")
     p.add_argument("--quick", action="store_true", help="short repeats (under a minute)")

@@ -30,6 +30,7 @@ from comocavs_sumo.evaluation import EvaluationResult, evaluate  # noqa: E402
 from comocavs_sumo.io import atomic_path  # noqa: E402
 from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE  # noqa: E402
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR  # noqa: E402
+from comocavs_sumo.tables import Tables  # noqa: E402
 from comocavs_sumo.trace import Trace  # noqa: E402
 from comocavs_sumo.track import RingTrack  # noqa: E402
 
@@ -244,6 +245,37 @@ def save_comparison_plot(results: Sequence[EvaluationResult], out: Path) -> None
                 ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
         r0 = results[0]
         fig.suptitle(f"seeds {', '.join(map(str, r0.seeds))}, {r0.steps} steps, {r0.scenario.n_cavs} CAVs, {r0.scenario.n_slow} slow vehicles")
+        fig.tight_layout()
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
+
+
+def save_tables_plot(tables: Tables, out: Path) -> None:
+    """Both result tables as bars (collisions avg +- std per row), the paper's averages as black marks (PNG)."""
+    fig, axes = plt.subplots(1, 2, figsize=(14, 4.6), dpi=110)
+    try:
+        for ax, (title, rows) in zip(axes, (("by gate backbone (threshold 1.0 m)", tables.by_backbone),
+                                            ("by safety threshold (Transformer gate)", tables.by_threshold)), strict=True):
+            summaries = [tables.results[r.key].summary() for r in rows]
+            x = np.arange(len(rows))
+            avg = np.array([s["collisions_avg"] for s in summaries])
+            std = np.array([s["collisions_std"] for s in summaries])
+            colours = ["tab:blue" if r.paper else "tab:gray" for r in rows]
+            ax.bar(x, avg, yerr=std, color=colours, capsize=4, label="this project")
+            paper = [(xi, r.paper[0]) for xi, r in zip(x, rows, strict=True) if r.paper]
+            if paper:
+                ax.scatter(*zip(*paper, strict=True), marker="_", s=600, color="black", linewidths=2.5, label="paper (avg)", zorder=3)
+            for xi, v in zip(x, avg, strict=True):
+                ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
+            ax.set_xticks(x, [r.label.replace("CDGMP, ", "CDGMP\n") for r in rows], fontsize=8)
+            ax.set_ylabel(f"collisions per {tables.steps} steps")
+            ax.set_title(title)
+            ax.set_ylim(0.0, max(1.15 * float(np.max(avg + std)), 9.0))
+            ax.grid(axis="y", alpha=0.3)
+            ax.legend(fontsize=8, loc="upper right")
+        fig.suptitle(f"seeds {', '.join(map(str, tables.seeds))}, {tables.steps} steps each")
         fig.tight_layout()
         with atomic_path(out) as tmp:
             fig.savefig(tmp, format="png")
