@@ -378,6 +378,14 @@ def _evaluate_one_seed(
     return evaluate(controller_name, cfg, [seed], steps, options, net_dir=net_dir, map_path=map_path, trace_path=trace_path, progress=False).per_seed[0]
 
 
+def _single_threaded_worker() -> None:
+    """One torch thread per worker process: with several processes on few cores, torch's own threads
+    spin against each other and made a policy's decision 10-20 times slower (measured)."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def _evaluate_in_processes(
     controller_name: str, cfg: ScenarioConfig, seeds: list[int], steps: int, options: ControllerOptions | None,
     net_dir: Path, map_path: Path, trace_path: Path | None, progress: bool, workers: int,
@@ -390,7 +398,9 @@ def _evaluate_in_processes(
 
     with tempfile.TemporaryDirectory(dir=None if trace_path is None else Path(trace_path).parent, prefix=".trace-parts-") as tmp:
         parts = [None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds]
-        with ProcessPoolExecutor(max_workers=min(workers, len(seeds)), mp_context=mp.get_context("forkserver")) as pool:
+        with ProcessPoolExecutor(
+            max_workers=min(workers, len(seeds)), mp_context=mp.get_context("forkserver"), initializer=_single_threaded_worker
+        ) as pool:
             futures = [
                 pool.submit(_evaluate_one_seed, controller_name, cfg, seed, steps, options, net_dir, map_path, part)
                 for seed, part in zip(seeds, parts, strict=True)

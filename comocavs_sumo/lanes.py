@@ -33,3 +33,10 @@ def lane_from_offset(lateral_offset: np.ndarray) -> np.ndarray:
     """Paper lane of points at a signed lateral offset from the dashed line (+left); 0 on the line counts as left."""
     return np.where(np.asarray(lateral_offset) >= 0.0, LEFT_LANE, RIGHT_LANE)
 
+
+
+def current_lanes(snap) -> np.ndarray:
+    """The lane each CAV of a snapshot is in; a CAV off the road counts for the side its centre is on."""
+    n = snap.n_cavs
+    lane = snap.lane[:n]
+    return np.where(lane == NO_LANE, lane_from_offset(snap.offset[:n]), lane).astype(int)

@@ -256,8 +256,9 @@ def test_train_monolithic_writes_a_checked_checkpoint_the_controller_drives_with
 
 def test_monolithic_rewards_take_the_lane_the_cav_is_in_as_its_target():
     from comocavs_sumo.config import ScenarioConfig
-    from comocavs_sumo.envs.monolithic_env import LANE_CHOICE_TERMS, MonolithicEnvConfig, MultiAgentMonolithicEnv, current_lanes
+    from comocavs_sumo.envs.monolithic_env import LANE_CHOICE_TERMS, MonolithicEnvConfig, MultiAgentMonolithicEnv
     from comocavs_sumo.envs.rewards import REWARD_TERMS
+    from comocavs_sumo.lanes import current_lanes
 
     env = MultiAgentMonolithicEnv(MonolithicEnvConfig(scenario=ScenarioConfig(n_cavs=4, n_slow=2)), seed=5)
     try:

@@ -11,7 +11,8 @@ from comocavs_sumo.config import ScenarioConfig, from_dict
 from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.cosim import Snapshot
 from comocavs_sumo.errors import ComocavsError
-from comocavs_sumo.lanes import NO_LANE, lane_from_offset
+from comocavs_sumo.lanes import current_lanes
+from comocavs_sumo.shield import SafetyShield
 from comocavs_sumo.track import RingTrack
 
 GATE_KIND = "gate"
@@ -27,13 +28,16 @@ def default_gate_path(backbone: str, safety_threshold: float = DEFAULT_THRESHOLD
 
 
 class CdgmpController(Controller):
-    """``cdgmp [--backbone B] [--checkpoint PATH]``: gate + experts, decisions revisable at every step."""
+    """``cdgmp [--backbone B] [--checkpoint PATH]``: gate + experts, decisions revisable at every step.
+
+    The safety shield is on or off as the gate was trained (``env.shield`` in its metadata).
+    """
 
     name = "cdgmp"
     accepts = frozenset({"backbone", "checkpoint"})
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
-        from comocavs_sumo.envs.gate_env import GateEnvConfig, load_experts
+        from comocavs_sumo.envs.gate_env import ExpertDriver, GateEnvConfig, load_experts
         from comocavs_sumo.envs.observations import GateObservationBuilder
 
         super().__init__(track, cfg, options)
@@ -48,7 +52,8 @@ class CdgmpController(Controller):
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
         self.gate = load_policy(path, GATE_KIND, self.observer.size)
-        self.experts = load_experts(env_cfg, track, cfg)
+        self.shielded = env_cfg.shield.enabled
+        self.driver = ExpertDriver(load_experts(env_cfg, track, cfg), SafetyShield(track, cfg, env_cfg.shield))
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
 
     @property
@@ -56,9 +61,10 @@ class CdgmpController(Controller):
         return self.gate_backbone
 
     def reset(self, snapshot: Snapshot) -> None:
-        n = snapshot.n_cavs
-        lane = snapshot.lane[:n]
-        self.target_lane = np.where(lane == NO_LANE, lane_from_offset(snapshot.offset[:n]), lane).astype(int)
+        self.target_lane = current_lanes(snapshot)
+
+    def on_respawn(self, cav_indices: np.ndarray, snapshot: Snapshot) -> None:
+        self.target_lane[cav_indices] = current_lanes(snapshot)[cav_indices]
 
     def act(self, snapshot: Snapshot) -> Commands:
         import torch
@@ -68,12 +74,5 @@ class CdgmpController(Controller):
         obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
         with torch.no_grad():
             decisions, _ = self.gate.policy.predict(obs, deterministic=True)
-        self.target_lane = np.asarray(decisions, dtype=int).reshape(-1)
-        low = self.experts[0].observations(snapshot, self.target_lane)
-        n = snapshot.n_cavs
-        speed, steering = np.zeros(n), np.zeros(n)
-        for lane, expert in enumerate(self.experts):
-            rows = np.flatnonzero(self.target_lane == lane)
-            if len(rows):
-                speed[rows], steering[rows] = expert.predict(low[rows])
+        self.target_lane, speed, steering = self.driver.drive(snapshot, self.target_lane, np.asarray(decisions, dtype=int).reshape(-1))
         return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())

@@ -11,6 +11,8 @@ from comocavs_sumo.config import ScenarioConfig, from_dict
 from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.cosim import Snapshot
 from comocavs_sumo.errors import ComocavsError
+from comocavs_sumo.lanes import current_lanes
+from comocavs_sumo.shield import SafetyShield
 from comocavs_sumo.track import RingTrack
 
 MONOLITHIC_KIND = "monolithic"
@@ -24,7 +26,10 @@ def default_monolithic_path() -> Path:
 
 
 class MonolithicController(Controller):
-    """``monolithic [--checkpoint PATH]``: no gate, no experts; the reported target lane is the lane a CAV is in."""
+    """``monolithic [--checkpoint PATH]``: no gate, no experts; the reported target lane is the lane a CAV is in.
+
+    The shield's speed cap is on or off as the policy was trained (``env.shield`` in its metadata).
+    """
 
     name = "monolithic"
     accepts = frozenset({"checkpoint"})
@@ -42,6 +47,7 @@ class MonolithicController(Controller):
             raise ComocavsError(f"checkpoint metadata of {path} has no monolithic env settings") from None
         self.observer = MonolithicObservationBuilder(track, cfg, env_cfg.expert_observation, env_cfg.gate_observation)
         self.policy = load_policy(path, MONOLITHIC_KIND, self.observer.size)
+        self.shield = SafetyShield(track, cfg, env_cfg.shield)
 
     def reset(self, snapshot: Snapshot) -> None:
         pass
@@ -50,11 +56,11 @@ class MonolithicController(Controller):
         import torch
 
         from comocavs_sumo.envs.expert_env import action_to_commands
-        from comocavs_sumo.envs.monolithic_env import current_lanes
+        from comocavs_sumo.envs.monolithic_env import shielded_speed
         from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
 
         obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
         with torch.no_grad():
             actions, _ = self.policy.policy.predict(obs, deterministic=True)
         speed, steering = action_to_commands(actions, self.cfg.cav)
-        return Commands(speed=speed, steering=steering, target_lane=current_lanes(snapshot))
+        return Commands(speed=shielded_speed(self.shield, snapshot, speed), steering=steering, target_lane=current_lanes(snapshot))

@@ -1,24 +1,20 @@
 """A classical reference driver: pure-pursuit lane tracking, IDM car following, threshold lane changes.
 
-Vectorised over all CAVs. Gaps are measured along each lane's own centre line; a vehicle
-occupies a lane when its box overlaps that lane's half of the road, so a vehicle changing lanes
-is a leader in both.
+Vectorised over all CAVs; gaps as in :mod:`comocavs_sumo.gaps`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.controllers.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.lanes import LEFT_LANE, N_LANES, NO_LANE, RIGHT_LANE
+from comocavs_sumo.gaps import LaneGaps, lane_gaps
+from comocavs_sumo.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
 from comocavs_sumo.track import RingTrack
-
-NO_VEHICLE_GAP = 1e3
-"""Gap (m) reported when a lane holds no other vehicle."""
 
 
 @dataclass(frozen=True)
@@ -50,14 +46,6 @@ class RuleDriverParams:
     """A vehicle occupies a lane once its box reaches this far (m) over the lane line."""
 
 
-@dataclass
-class _LaneGaps:
-    front_gap: np.ndarray = field(default_factory=lambda: np.zeros((0, N_LANES)))
-    front_speed: np.ndarray = field(default_factory=lambda: np.zeros((0, N_LANES)))
-    rear_gap: np.ndarray = field(default_factory=lambda: np.zeros((0, N_LANES)))
-    rear_speed: np.ndarray = field(default_factory=lambda: np.zeros((0, N_LANES)))
-
-
 class RuleController(Controller):
     """The ``rule`` baseline."""
 
@@ -82,32 +70,10 @@ class RuleController(Controller):
         self.target_lane[cav_indices] = snapshot.lane[cav_indices] if self.options.lane is None else self.options.lane
         self.hold[cav_indices] = 0
 
-    def lane_gaps(self, snap: Snapshot) -> _LaneGaps:
-        """Bumper gaps and speeds of the nearest vehicle ahead and behind each CAV, per lane."""
-        n = snap.n_cavs
-        half_w = 0.5 * snap.width
-        m = self.p.occupancy_margin
-        occupies = np.stack([snap.offset + half_w > m, snap.offset - half_w < -m], axis=1)  # (V, lanes)
-        occupies &= (np.abs(snap.offset) < self.track.half_width + half_w)[:, None]
-        gaps = _LaneGaps(*(np.full((n, N_LANES), v) for v in (NO_VEHICLE_GAP, 0.0, NO_VEHICLE_GAP, 0.0)))
-        half_len = 0.5 * snap.length
-        for lane in (LEFT_LANE, RIGHT_LANE):
-            L = self.track.lane_lengths[lane]
-            s = snap.s_on_lane[:, lane]
-            ahead = np.mod(s[None, :] - s[:n, None], L)  # (cav, vehicle) distance forward
-            reach = half_len[:n, None] + half_len[None, :]
-            valid = occupies[None, :, lane] & (np.arange(len(s))[None, :] != np.arange(n)[:, None])
-            front = np.where(valid, ahead - reach, NO_VEHICLE_GAP)
-            rear = np.where(valid, (L - ahead) - reach, NO_VEHICLE_GAP)
-            jf, jr = np.argmin(front, axis=1), np.argmin(rear, axis=1)
-            rows = np.arange(n)
-            gaps.front_gap[:, lane] = front[rows, jf]
-            gaps.front_speed[:, lane] = np.where(front[rows, jf] < NO_VEHICLE_GAP, snap.speed[jf], self.p.desired_speed)
-            gaps.rear_gap[:, lane] = rear[rows, jr]
-            gaps.rear_speed[:, lane] = np.where(rear[rows, jr] < NO_VEHICLE_GAP, snap.speed[jr], 0.0)
-        return gaps
+    def lane_gaps(self, snap: Snapshot) -> LaneGaps:
+        return lane_gaps(snap, self.track, self.p.occupancy_margin, self.p.desired_speed)
 
-    def _choose_lanes(self, snap: Snapshot, gaps: _LaneGaps) -> None:
+    def _choose_lanes(self, snap: Snapshot, gaps: LaneGaps) -> None:
         p = self.p
         n = snap.n_cavs
         rows = np.arange(n)

@@ -2,8 +2,9 @@
 
 The chosen lane sets the CAV's reference path to that lane's centre line; the frozen expert of
 that lane turns the low-level observation into the step's speed and steering. Each expert runs
-once per step over the batch of CAVs that chose its lane, without gradients. Episodes work as in
-:mod:`comocavs_sumo.envs.multi_agent`.
+once per step over the batch of CAVs that chose its lane, without gradients. The safety shield
+(:mod:`comocavs_sumo.shield`, on unless ``shield.enabled: false``) checks lane changes and caps
+speeds, in training as in evaluation. Episodes work as in :mod:`comocavs_sumo.envs.multi_agent`.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
 from comocavs_sumo.envs.observations import GateObservationBuilder, GateObservationParams
 from comocavs_sumo.envs.rewards import GateRewardWeights, gate_reward_terms
 from comocavs_sumo.errors import ComocavsError, ConfigError
-from comocavs_sumo.lanes import LEFT_LANE, N_LANES, NO_LANE, lane_from_offset
+from comocavs_sumo.lanes import LEFT_LANE, N_LANES, current_lanes
 from comocavs_sumo.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
+from comocavs_sumo.shield import SafetyShield, ShieldParams
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,7 @@ class GateEnvConfig:
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     observation: GateObservationParams = field(default_factory=GateObservationParams)
     rewards: GateRewardWeights = field(default_factory=GateRewardWeights)
+    shield: ShieldParams = field(default_factory=ShieldParams)
 
     def __post_init__(self) -> None:
         if self.safety_threshold <= 0:
@@ -67,13 +70,36 @@ def load_experts(cfg: GateEnvConfig, track, scenario: ScenarioConfig) -> list:
     return experts
 
 
+class ExpertDriver:
+    """What a gate decision sets in motion: the shield's lane check, the chosen lanes' experts, the speed cap."""
+
+    def __init__(self, experts: list, shield: SafetyShield) -> None:
+        self.experts = experts
+        self.shield = shield
+
+    def drive(self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
+        gaps = self.shield.gaps(snap) if self.shield.enabled else None
+        target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else np.asarray(chosen, dtype=int)
+        obs = self.experts[0].observations(snap, target)
+        n = snap.n_cavs
+        speed, steering = np.zeros(n), np.zeros(n)
+        for lane, expert in enumerate(self.experts):
+            rows = np.flatnonzero(target == lane)
+            if len(rows):
+                speed[rows], steering[rows] = expert.predict(obs[rows])
+        if gaps is not None:
+            speed = self.shield.speed(snap, gaps, target, speed)
+        return target, speed, steering
+
+
 class MultiAgentGateEnv(MultiAgentCoSimEnv):
     """Every CAV of one simulation is an agent of the shared gate policy: Discrete(2) = target lane."""
 
     def __init__(self, cfg: GateEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
         super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
         self.cfg = cfg
-        self.experts = load_experts(cfg, self.track, cfg.scenario)
+        self.driver = ExpertDriver(load_experts(cfg, self.track, cfg.scenario), SafetyShield(self.track, cfg.scenario, cfg.shield))
         self.observer = GateObservationBuilder(self.track, cfg.scenario, cfg.observation)
         self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
         self.action_space = gym.spaces.Discrete(N_LANES)
@@ -84,21 +110,15 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
         return np.clip(self.observer.build(snap), -OBSERVATION_BOUND, OBSERVATION_BOUND)
 
     def on_new_episodes(self, agents: np.ndarray, snap: Snapshot) -> None:
-        lane = snap.lane[agents]
-        self.target_lane[agents] = np.where(lane == NO_LANE, lane_from_offset(snap.offset[agents]), lane)
+        self.target_lane[agents] = current_lanes(snap)[agents]
 
     def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         chosen = np.asarray(actions).reshape(-1).astype(int)
         if chosen.shape != (self.n_agents,) or np.any((chosen < 0) | (chosen >= N_LANES)):
             raise ComocavsError(f"gate actions must be {self.n_agents} lanes in 0..{N_LANES - 1}, got {actions!r}")
-        self.changed = chosen != self.target_lane
-        self.target_lane = chosen
-        obs = self.experts[0].observations(self.snapshot, self.target_lane)
-        speed, steering = np.zeros(self.n_agents), np.zeros(self.n_agents)
-        for lane, expert in enumerate(self.experts):
-            rows = np.flatnonzero(self.target_lane == lane)
-            if len(rows):
-                speed[rows], steering[rows] = expert.predict(obs[rows])
+        target, speed, steering = self.driver.drive(self.snapshot, self.target_lane, chosen)
+        self.changed = target != self.target_lane
+        self.target_lane = target
         return speed, steering
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:

@@ -32,8 +32,9 @@ from comocavs_sumo.envs.observations import (
 )
 from comocavs_sumo.envs.rewards import ExpertRewardWeights, GateRewardWeights, expert_reward_terms, gate_reward_terms
 from comocavs_sumo.errors import ConfigError
-from comocavs_sumo.lanes import NO_LANE, lane_from_offset
+from comocavs_sumo.lanes import current_lanes
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.shield import SafetyShield, ShieldParams
 
 LANE_CHOICE_TERMS = ("lane_change", "risky_lane", "safe_lane")
 """The gate's reward terms the monolithic policy also earns (collisions are in the low-level terms)."""
@@ -57,6 +58,8 @@ class MonolithicEnvConfig:
     rewards: ExpertRewardWeights = field(default_factory=ExpertRewardWeights)
     lane_rewards: GateRewardWeights = field(default_factory=GateRewardWeights)
     """Only its lane_change, risky_lane and safe_lane weights are used."""
+    shield: ShieldParams = field(default_factory=ShieldParams)
+    """The same safety shield as CDGMP's; with no lane decisions to check, only its speed cap applies."""
 
     def __post_init__(self) -> None:
         if self.safety_threshold <= 0:
@@ -73,11 +76,9 @@ class MonolithicEnvConfig:
         return dataclasses.asdict(self)
 
 
-def current_lanes(snap: Snapshot) -> np.ndarray:
-    """The lane each CAV is in; a CAV on the lane line counts for the side its centre is on."""
-    n = snap.n_cavs
-    lane = snap.lane[:n]
-    return np.where(lane == NO_LANE, lane_from_offset(snap.offset[:n]), lane).astype(int)
+def shielded_speed(shield: SafetyShield, snap: Snapshot, speed: np.ndarray) -> np.ndarray:
+    """The monolithic policy's speeds under the shield's cap (its target lane is the lane it is in)."""
+    return shield.speed(snap, shield.gaps(snap), current_lanes(snap), speed) if shield.enabled else speed
 
 
 class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
@@ -87,6 +88,7 @@ class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
         super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
         self.cfg = cfg
         self.observer = MonolithicObservationBuilder(self.track, cfg.scenario, cfg.expert_observation, cfg.gate_observation)
+        self.shield = SafetyShield(self.track, cfg.scenario, cfg.shield)
         self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._prev_lane = np.zeros(self.n_agents, dtype=int)
@@ -97,7 +99,8 @@ class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
         return np.clip(self.observer.build(snap), -OBSERVATION_BOUND, OBSERVATION_BOUND)
 
     def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return action_to_commands(actions, self.cfg.scenario.cav)
+        speed, steering = action_to_commands(actions, self.cfg.scenario.cav)
+        return shielded_speed(self.shield, self.snapshot, speed), steering
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
         lane = current_lanes(snap)
