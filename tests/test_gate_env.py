@@ -35,7 +35,7 @@ def test_decisions_drive_through_the_experts_batched(env, monkeypatch):
     obs = env.reset()
     assert obs.shape == (6, 33) and np.all(np.isfinite(obs)) and env.action_space.n == 2
     calls = []
-    for expert in env.experts:
+    for expert in env.driver.experts:
         original = expert.predict
         monkeypatch.setattr(expert, "predict", lambda o, original=original, lane=expert.lane: calls.append((lane, len(o))) or original(o))
     start_lanes = env.target_lane.copy()
@@ -44,8 +44,43 @@ def test_decisions_drive_through_the_experts_batched(env, monkeypatch):
     assert sorted(calls) == sorted((lane, int(np.sum(start_lanes == lane))) for lane in (0, 1) if np.any(start_lanes == lane))
     assert set(keep.terms) == set(GATE_REWARD_TERMS)
     assert np.allclose(keep.rewards, np.sum([keep.terms[k] for k in GATE_REWARD_TERMS], axis=0), atol=1e-6)
-    flipped = env.step(1 - env.target_lane)
-    assert np.all(flipped.terms["lane_change"] == -env.cfg.rewards.lane_change)
+    before = env.target_lane.copy()
+    flipped = env.step(1 - before)
+    # The shield keeps a CAV's lane where the other lane has no room; only real changes are penalised.
+    changed = env.target_lane != before
+    assert np.all(flipped.terms["lane_change"][changed] == -env.cfg.rewards.lane_change)
+    assert np.all(flipped.terms["lane_change"][~changed] == 0)
+    assert np.all(env.target_lane[~changed] == before[~changed])
+
+
+def test_without_the_shield_every_decision_is_carried_out():
+    from comocavs_sumo.shield import ShieldParams
+
+    env = MultiAgentGateEnv(GateEnvConfig(shield=ShieldParams(enabled=False)), seed=1)
+    try:
+        env.reset()
+        for _ in range(5):
+            before = env.target_lane.copy()
+            out = env.step(1 - before)
+            going = ~(out.terminated | out.truncated)  # a re-spawned CAV starts again on the lane it is put on
+            assert np.array_equal(env.target_lane[going], 1 - before[going])
+            assert np.all(out.terms["lane_change"] == -env.cfg.rewards.lane_change)
+    finally:
+        env.close()
+
+
+def test_with_the_shield_no_cav_runs_into_traffic_whatever_the_gate_says():
+    env = MultiAgentGateEnv(GateEnvConfig(), seed=3)
+    rng = np.random.default_rng(0)
+    try:
+        env.reset()
+        hits = 0
+        for _ in range(300):
+            out = env.step(rng.integers(0, 2, env.n_agents))  # a gate that flips coins
+            hits += len(out.events.cav_cav) + len(out.events.cav_slow)
+        assert hits == 0
+    finally:
+        env.close()
 
 
 def test_cavs_follow_the_chosen_lane(env):

@@ -1,0 +1,87 @@
+"""The safety shield on hand-placed traffic (pure math on snapshots) and in closed loop with real SUMO."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.errors import ConfigError
+from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE
+from comocavs_sumo.paths import MAP_PATH
+from comocavs_sumo.shield import SafetyShield, ShieldParams
+from comocavs_sumo.track import load_track
+
+TRACK = load_track(MAP_PATH)
+CFG = ScenarioConfig(n_cavs=2, n_slow=1)
+
+
+def placed(lanes: list[int], s: list[float], speeds: list[float], n_cavs: int = 2) -> Snapshot:
+    """A snapshot with vehicles on lane centres at lane arc lengths ``s`` (only what the shield reads is filled in)."""
+    lanes_a = np.array(lanes)
+    s_own = np.array(s, dtype=float)
+    centre_offset = TRACK.lane_centre_offset[lanes_a]
+    # Both lanes' arc lengths of the same foot point scale with the lane lengths.
+    frac = s_own / TRACK.lane_lengths[lanes_a]
+    s_on_lane = frac[:, None] * TRACK.lane_lengths[None, :]
+    v = len(lanes)
+    zeros = np.zeros(v)
+    return Snapshot(
+        step=0, time=0.0, n_cavs=n_cavs, ids=tuple(f"v{i}" for i in range(v)), xy=np.zeros((v, 2)), heading=zeros, speed=np.array(speeds, dtype=float),
+        lane=lanes_a, s=frac * TRACK.length, offset=centre_offset, lane_s=s_own, s_on_lane=s_on_lane, road_heading=zeros, road_curvature=zeros,
+        lateral_speed=zeros, length=np.full(v, CFG.cav.length), width=np.full(v, CFG.cav.width), corners=np.zeros((v, 4, 2)),
+        steering=np.zeros(n_cavs),
+    )
+
+
+def test_speed_cap_brakes_behind_a_slow_leader_and_leaves_free_road_alone():
+    shield = SafetyShield(TRACK, CFG)
+    # CAV 0 at 1 m/s is 0.15 m (bumpers) behind a slow vehicle at 0.2 m/s; CAV 1 is alone on the other lane.
+    snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [2.0, 6.0, 2.0 + CFG.cav.length + 0.15], [1.0, 1.0, 0.2])
+    gaps = shield.gaps(snap)
+    assert gaps.front_gap[0, LEFT_LANE] == pytest.approx(0.15, abs=1e-6)
+    capped = shield.speed(snap, gaps, np.array([LEFT_LANE, RIGHT_LANE]), np.array([1.0, 1.0]))
+    assert capped[0] < 0.45 and capped[1] == 1.0
+    # Its target lane is watched too: heading for the left lane, CAV 1 slows for the slow vehicle there.
+    snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [9.0, 2.0, 2.0 + CFG.cav.length + 0.15], [1.0, 1.0, 0.2])
+    capped = shield.speed(snap, shield.gaps(snap), np.array([LEFT_LANE, LEFT_LANE]), np.array([1.0, 1.0]))
+    assert capped[0] == 1.0 and capped[1] < 0.45
+    # Touching: the cap is the leader's speed or less, never negative.
+    snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [2.0, 6.0, 2.0 + CFG.cav.length], [1.0, 1.0, 0.2])
+    capped = shield.speed(snap, shield.gaps(snap), np.array([LEFT_LANE, RIGHT_LANE]), np.array([1.0, 1.0]))
+    assert 0.0 <= capped[0] <= 0.2
+
+
+def test_lane_check_refuses_a_change_beside_a_vehicle_and_allows_a_free_lane():
+    shield = SafetyShield(TRACK, CFG)
+    # CAV 0 on the left lane with a vehicle right beside it on the right lane; CAV 1 on the right lane, nobody on its left.
+    snap = placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, 2.0 * TRACK.lane_lengths[RIGHT_LANE] / TRACK.lane_lengths[LEFT_LANE]], [0.8, 0.8, 0.3])
+    gaps = shield.gaps(snap)
+    current = np.array([LEFT_LANE, RIGHT_LANE])
+    chosen = np.array([RIGHT_LANE, LEFT_LANE])
+    assert shield.lanes(snap, gaps, current, chosen).tolist() == [LEFT_LANE, LEFT_LANE]
+    # Staying is always allowed.
+    assert shield.lanes(snap, gaps, current, current).tolist() == current.tolist()
+    # A fast vehicle closing from behind in the new lane needs more room than a slow one.
+    ego_on_right = 2.0 * TRACK.lane_lengths[RIGHT_LANE] / TRACK.lane_lengths[LEFT_LANE]
+    far_enough_slow = placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, ego_on_right - CFG.cav.length - 0.25], [0.5, 0.8, 0.3])
+    assert shield.lanes(far_enough_slow, shield.gaps(far_enough_slow), current, chosen)[0] == RIGHT_LANE
+    closing_fast = dataclasses.replace(far_enough_slow, speed=np.array([0.5, 0.8, 1.0]))
+    assert shield.lanes(closing_fast, shield.gaps(closing_fast), current, chosen)[0] == LEFT_LANE
+
+
+def test_disabled_shield_passes_everything_through():
+    shield = SafetyShield(TRACK, CFG, ShieldParams(enabled=False))
+    snap = placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, 2.05], [0.8, 0.8, 0.3])
+    gaps = shield.gaps(snap)
+    assert shield.lanes(snap, gaps, np.array([0, 1]), np.array([1, 0])).tolist() == [1, 0]
+    assert shield.speed(snap, gaps, np.array([1, 0]), np.array([1.0, 0.7])).tolist() == [1.0, 0.7]
+
+
+@pytest.mark.parametrize("field, value", [("headway", 0.0), ("decel", -1.0), ("min_gap", -0.1)])
+def test_bad_shield_settings_are_config_errors(field, value):
+    with pytest.raises(ConfigError, match=f"shield.{field} = {value} is out of range"):
+        ShieldParams(**{field: value})
