@@ -71,7 +71,7 @@ class CdgmpController(Controller):
 
         from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
 
-        obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        obs = np.clip(self.observer.build(snapshot, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
         with torch.no_grad():
             decisions, _ = self.gate.policy.predict(obs, deterministic=True)
         self.target_lane, speed, steering = self.driver.drive(snapshot, self.target_lane, np.asarray(decisions, dtype=int).reshape(-1))

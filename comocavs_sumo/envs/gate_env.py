@@ -107,7 +107,7 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
         self.changed = np.zeros(self.n_agents, dtype=bool)
 
     def observe(self, snap: Snapshot) -> np.ndarray:
-        return np.clip(self.observer.build(snap), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        return np.clip(self.observer.build(snap, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
 
     def on_new_episodes(self, agents: np.ndarray, snap: Snapshot) -> None:
         self.target_lane[agents] = current_lanes(snap)[agents]

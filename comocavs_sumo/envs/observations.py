@@ -11,7 +11,7 @@ import numpy as np
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.lanes import N_LANES, NO_LANE
+from comocavs_sumo.lanes import N_LANES, NO_LANE, current_lanes
 from comocavs_sumo.track import RingTrack
 from comocavs_sumo.units import wrap_angle
 
@@ -182,7 +182,7 @@ class GateObservationParams:
             ("ego_ring_phase", 2),
             ("ego_heading_error", 1),
             ("ego_speed", 1),
-            ("ego_lane", 1),
+            ("ego_target_lane", 1),
             ("neighbours", len(GATE_NEIGHBOUR_FIELDS) * self.neighbours),
         ))
 
@@ -201,7 +201,13 @@ class GateObservationBuilder:
         self.schema = self.p.schema()
         self.size = self.schema.size
 
-    def build(self, snap: Snapshot) -> np.ndarray:
+    def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
+        """Observations of every CAV; ``target_lane`` is each CAV's current target lane (the gate's last decision).
+
+        The ego's lane is the target lane, not the lane its box is in: the rewards (lane change,
+        risky or safe lane) depend on it, so without it the observation would not say what the
+        last decision was, and a lane change in progress would look like the lane it leaves.
+        """
         p, t = self.p, self.track
         n, v = snap.n_cavs, snap.n_vehicles
         obs = np.zeros((n, self.size), dtype=np.float32)
@@ -210,7 +216,7 @@ class GateObservationBuilder:
         obs[:, sl["ego_ring_phase"]] = np.stack([np.cos(phase), np.sin(phase)], axis=1)
         obs[:, sl["ego_heading_error"]] = (wrap_angle(snap.heading[:n] - snap.road_heading[:n]) / np.pi)[:, None]
         obs[:, sl["ego_speed"]] = (snap.speed[:n] / self.cfg.cav.v_max)[:, None]
-        obs[:, sl["ego_lane"]] = lane_code(snap.lane[:n])[:, None]
+        obs[:, sl["ego_target_lane"]] = lane_code(np.asarray(target_lane, dtype=int))[:, None]
         k = p.neighbours
         per = len(GATE_NEIGHBOUR_FIELDS)
         out = np.zeros((n, k, per))
@@ -264,4 +270,4 @@ class MonolithicObservationBuilder:
     def build(self, snap: Snapshot) -> np.ndarray:
         n = snap.n_cavs
         towards = [self.low.build(snap, np.full(n, lane, dtype=int)) for lane in range(N_LANES)]
-        return np.concatenate([*towards, self.high.build(snap)], axis=1)
+        return np.concatenate([*towards, self.high.build(snap, current_lanes(snap))], axis=1)
