@@ -91,16 +91,28 @@ def _core_rate(sim: CoSimulation, steps: int, warmup: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def _expert_env_rate(steps: int, warmup: int, seed: int = 0) -> tuple[float, float]:
-    """(simulation steps/s, agent transitions/s) of the expert environment with random actions, in this process."""
-    from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
+def _env_config(kind: str) -> Any:
+    """The training environment ``kind`` on the default scenario (6 CAVs, 3 slow vehicles)."""
+    from comocavs_sumo.envs.expert_env import ExpertEnvConfig
+    from comocavs_sumo.envs.gate_env import GateEnvConfig
 
-    cfg = ExpertEnvConfig(scenario=ScenarioConfig())
-    env = MultiAgentExpertEnv(cfg, seed=seed)
+    return {"expert": ExpertEnvConfig, "gate": GateEnvConfig}[kind](scenario=ScenarioConfig())
+
+
+def _random_actions(space: Any, rng: np.random.Generator, count: int, n_agents: int) -> np.ndarray:
+    if hasattr(space, "n"):
+        return rng.integers(0, space.n, (count, n_agents))
+    return rng.uniform(-1, 1, (count, n_agents, *space.shape))
+
+
+def _env_rate(kind: str, steps: int, warmup: int, seed: int = 0) -> tuple[float, float]:
+    """(simulation steps/s, agent transitions/s) of a training environment with random actions, in this process."""
+    from comocavs_sumo.envs.vec_env import MultiAgentEnvFactory
+
+    env = MultiAgentEnvFactory(kind, _env_config(kind))(seed)
     try:
         env.reset()
-        rng = np.random.default_rng(seed)
-        actions = rng.uniform(-1, 1, (warmup + steps, env.n_agents, 2))
+        actions = _random_actions(env.action_space, np.random.default_rng(seed), warmup + steps, env.n_agents)
         for k in range(warmup):
             env.step(actions[k])
         t0 = time.perf_counter()
@@ -112,44 +124,52 @@ def _expert_env_rate(steps: int, warmup: int, seed: int = 0) -> tuple[float, flo
         env.close()
 
 
-def _vec_env_rate(n_workers: int, steps: int, warmup: int) -> tuple[float, int]:
+def _vec_env_rate(kind: str, n_workers: int, steps: int, warmup: int) -> tuple[float, int]:
     """(agent transitions/s, peak RSS in KiB of a worker) of the SB3 VecEnv with random actions."""
-    from comocavs_sumo.envs.expert_env import ExpertEnvConfig
-    from comocavs_sumo.envs.vec_env import make_expert_vec_env
+    from comocavs_sumo.envs.vec_env import CoSimVecEnv, MultiAgentEnvFactory
 
-    venv = make_expert_vec_env(ExpertEnvConfig(scenario=ScenarioConfig()), n_workers=n_workers, seed=0)
+    venv = CoSimVecEnv(MultiAgentEnvFactory(kind, _env_config(kind)), n_workers=n_workers, seed=0)
     try:
         venv.reset()
-        rng = np.random.default_rng(0)
-        for _ in range(warmup):
-            venv.step(rng.uniform(-1, 1, (venv.num_envs, 2)))
+        actions = _random_actions(venv.action_space, np.random.default_rng(0), warmup + steps, venv.num_envs)
+        for k in range(warmup):
+            venv.step(actions[k])
         t0 = time.perf_counter()
-        for _ in range(steps):
-            venv.step(rng.uniform(-1, 1, (venv.num_envs, 2)))
+        for k in range(warmup, warmup + steps):
+            venv.step(actions[k])
         rate = steps * venv.num_envs / (time.perf_counter() - t0)
     finally:
         venv.close()
     return rate, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
 
 
-def _decide_ms(repeats: int = 200) -> dict[str, float | None]:
-    """Expert inference time per step for all CAVs (the shipped checkpoint, if present)."""
-    from comocavs_sumo.controllers.expert import ExpertPolicy, default_expert_path
+DECIDING_CONTROLLERS = ("expert", "cdgmp", "monolithic")
+"""Learned controllers whose decision time per step is measured, when their shipped checkpoints exist."""
 
-    path = default_expert_path(0)
-    if not path.is_file():
-        return {"expert": None}
+
+def _decide_ms(repeats: int = 200) -> dict[str, float | None]:
+    """Wall time (ms) of one decision for all CAVs (``Controller.act``), per learned controller; None without its checkpoint."""
+    from comocavs_sumo.controllers import ControllerOptions, make_controller
+    from comocavs_sumo.errors import ComocavsError
+
     cfg = ScenarioConfig()
+    out: dict[str, float | None] = {}
     with CoSimulation(cfg) as sim:
         snap = sim.reset(0)
-        policy = ExpertPolicy(path, 0, sim.track, cfg)
-        target = np.zeros(cfg.n_cavs, dtype=int)
-        for _ in range(10):
-            policy.commands(snap, target)
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            policy.commands(snap, target)
-        return {"expert": 1e3 * (time.perf_counter() - t0) / repeats}
+        for name in DECIDING_CONTROLLERS:
+            try:
+                controller = make_controller(name, sim.track, cfg, ControllerOptions(lane=0) if name == "expert" else None)
+            except ComocavsError:  # checkpoint not shipped (yet)
+                out[name] = None
+                continue
+            controller.reset(snap)
+            for _ in range(10):
+                controller.act(snap)
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                controller.act(snap)
+            out[name] = 1e3 * (time.perf_counter() - t0) / repeats
+    return out
 
 
 def _growth(n_vehicles: np.ndarray, cost: np.ndarray) -> dict[str, Any]:
@@ -177,20 +197,20 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
             sim.reset(k)
             resets.append(sim.last_reset_s)
         out["reset_ms"] = 1e3 * float(np.median(resets))
-    say("expert environment")
-    rates = [_expert_env_rate(plan.steps, plan.warmup) for _ in range(plan.repeats)]
-    env_sim_rate = float(np.median([r[0] for r in rates]))
-    out["expert_env_agent_steps_per_s"] = {"in_process": float(np.median([r[1] for r in rates]))}
-    out["expert_env_sim_steps_per_s"] = env_sim_rate
     rss = {}
-    for workers in (1, 2):
-        say(f"expert VecEnv, {workers} worker(s)")
-        rate, peak = _vec_env_rate(workers, plan.vec_steps, plan.warmup)
-        out["expert_env_agent_steps_per_s"][f"vec_{workers}_workers"] = rate
-        rss[f"vec_{workers}_workers"] = peak
-    out["gate_env_agent_steps_per_s"] = None  # the gate environment does not exist yet
+    for kind in ("expert", "gate"):
+        say(f"{kind} environment")
+        rates = [_env_rate(kind, plan.steps, plan.warmup) for _ in range(plan.repeats)]
+        out[f"{kind}_env_sim_steps_per_s"] = float(np.median([r[0] for r in rates]))
+        out[f"{kind}_env_agent_steps_per_s"] = {"in_process": float(np.median([r[1] for r in rates]))}
+        for workers in (1, 2):
+            say(f"{kind} VecEnv, {workers} worker(s)")
+            rate, peak = _vec_env_rate(kind, workers, plan.vec_steps, plan.warmup)
+            out[f"{kind}_env_agent_steps_per_s"][f"vec_{workers}_workers"] = rate
+            rss[f"{kind}_vec_{workers}_workers"] = peak
     out["ratio_core"] = out["core_steps_per_s"] / out["bare_steps_per_s"]
-    out["ratio_expert_env"] = env_sim_rate / out["bare_steps_per_s"]
+    out["ratio_expert_env"] = out["expert_env_sim_steps_per_s"] / out["bare_steps_per_s"]
+    out["ratio_gate_env"] = out["gate_env_sim_steps_per_s"] / out["bare_steps_per_s"]
     say("decision latency")
     out["decide_ms"] = _decide_ms()
     say("scaling")
@@ -217,10 +237,14 @@ def bench_table(result: dict[str, Any]) -> str:
         ("co-simulation core", f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f})"),
         ("expert env, in process", f"{result['expert_env_sim_steps_per_s']:.0f} sim steps/s = "
                                    f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env {result['ratio_expert_env']:.2f})"),
-        ("expert VecEnv, 1 worker", f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} transitions/s"),
-        ("expert VecEnv, 2 workers", f"{result['expert_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        ("expert VecEnv, 1 / 2 workers", f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
+                                         f"{result['expert_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        ("gate env, in process", f"{result['gate_env_sim_steps_per_s']:.0f} sim steps/s = "
+                                 f"{result['gate_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_gate_env {result['ratio_gate_env']:.2f})"),
+        ("gate VecEnv, 1 / 2 workers", f"{result['gate_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
+                                       f"{result['gate_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
         ("reset", f"{result['reset_ms']:.1f} ms"),
-        ("expert decision, all CAVs", "-" if result["decide_ms"]["expert"] is None else f"{result['decide_ms']['expert']:.2f} ms/step"),
+        *((f"{name} decision, all CAVs", "-" if ms is None else f"{ms:.2f} ms/step") for name, ms in result["decide_ms"].items()),
         ("peak RSS", f"this process {result['peak_rss_kib']['this_process'] / 1024:.0f} MiB, a worker {result['peak_rss_kib']['worker'] / 1024:.0f} MiB"),
         ("cost growth", f"log-log slope {result['scaling']['growth']['loglog_slope']:.2f} ({result['scaling']['growth']['verdict']})"),
     ]

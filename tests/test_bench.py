@@ -15,9 +15,14 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "ratio_core" in res.stdout and "scaling" in res.stdout
     data = json.loads(out.read_text())
-    for key in ("bare_steps_per_s", "core_steps_per_s", "ratio_core", "ratio_expert_env", "reset_ms", "expert_env_sim_steps_per_s"):
+    for key in ("bare_steps_per_s", "core_steps_per_s", "ratio_core", "ratio_expert_env", "ratio_gate_env", "reset_ms",
+                "expert_env_sim_steps_per_s", "gate_env_sim_steps_per_s"):
         assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
-    assert set(data["expert_env_agent_steps_per_s"]) == {"in_process", "vec_1_workers", "vec_2_workers"}
+    for kind in ("expert", "gate"):
+        assert set(data[f"{kind}_env_agent_steps_per_s"]) == {"in_process", "vec_1_workers", "vec_2_workers"}
+    # The shipped expert always; the gate and monolithic policies once their checkpoints ship (None before).
+    assert set(data["decide_ms"]) == {"expert", "cdgmp", "monolithic"} and data["decide_ms"]["expert"] > 0
+    assert all(v is None or v > 0 for v in data["decide_ms"].values())
     runs = data["scaling"]["runs"]
     assert {(r["n_cavs"], r["n_slow"]) for r in runs} == {(c, s) for c in (2, 4, 8, 16) for s in (0, 3, 8)}
     assert data["scaling"]["growth"]["verdict"] in ("linear or better", "worse than linear")
