@@ -7,6 +7,8 @@ decisions away from the policies:
 - **Speed cap** (every step): a CAV's commanded speed is capped by Krauss' safe speed behind the
   nearest vehicle ahead in any lane its box occupies or its target lane; it can always stop
   behind a leader that brakes at ``decel``. Free road leaves the command untouched.
+- **Lane-change speed** (every step): while a CAV is far from its target lane's centre line it
+  moves at no more than ``lane_change_speed``.
 - **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
   when the new lane has ``min_front_gap`` free ahead and, behind, ``min_rear_gap`` plus the
   closing speed times ``rear_time_gap``; otherwise the CAV keeps its current target lane. The
@@ -46,12 +48,18 @@ class ShieldParams:
     """... and min_rear_gap + closing speed x this time (s) behind."""
     occupancy_margin: float = 0.01
     """A vehicle occupies a lane once its box reaches this far (m) over the lane line."""
+    lane_change_speed: float | None = 0.6
+    """Speed cap (m/s) while a CAV is more than ``lane_change_tolerance`` from its target lane's centre
+    line; None turns it off. The experts learned to merge from low speeds; at full speed they overshoot."""
+    lane_change_tolerance: float = 0.03
 
     def __post_init__(self) -> None:
         for name in ("headway", "decel"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: > 0")
-        for name in ("min_gap", "min_front_gap", "min_rear_gap", "rear_time_gap", "occupancy_margin"):
+        if self.lane_change_speed is not None and not self.lane_change_speed > 0:
+            raise ConfigError(f"shield.lane_change_speed = {self.lane_change_speed} is out of range; allowed: > 0 m/s, or null (off)")
+        for name in ("min_gap", "min_front_gap", "min_rear_gap", "rear_time_gap", "occupancy_margin", "lane_change_tolerance"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: >= 0")
 
@@ -100,5 +108,9 @@ class SafetyShield:
         v_lead = np.where(np.isfinite(gaps.front_speed[rows, leader]), gaps.front_speed[rows, leader], 0.0)
         v = snap.speed[:n]
         v_safe = v_lead + (g - v_lead * p.headway) / ((v_lead + v) / (2.0 * p.decel) + p.headway)
-        return np.minimum(np.asarray(speed, dtype=float), np.maximum(v_safe, 0.0))
+        capped = np.minimum(np.asarray(speed, dtype=float), np.maximum(v_safe, 0.0))
+        if p.lane_change_speed is not None:
+            away = np.abs(offset - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)]) > p.lane_change_tolerance
+            capped = np.where(away, np.minimum(capped, p.lane_change_speed), capped)
+        return capped
 

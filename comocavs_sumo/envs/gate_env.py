@@ -122,4 +122,6 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
         return speed, steering
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
-        return gate_reward_terms(snap, events, self.target_lane, self.changed, self.cfg.safety_threshold, self.track, self.cfg.rewards)
+        return gate_reward_terms(
+            snap, events, self.target_lane, self.changed, self.cfg.safety_threshold, self.track, self.cfg.rewards, self.cfg.scenario.cav.v_max
+        )

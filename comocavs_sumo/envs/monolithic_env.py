@@ -108,7 +108,9 @@ class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
         terms = expert_reward_terms(
             snap, events, lane, self._prev_s_on_lane[rows, lane], self._prev_steering, self.track, self.cfg.scenario, self.cfg.rewards
         )
-        lane_terms = gate_reward_terms(snap, events, lane, lane != self._prev_lane, self.cfg.safety_threshold, self.track, self.cfg.lane_rewards)
+        lane_terms = gate_reward_terms(
+            snap, events, lane, lane != self._prev_lane, self.cfg.safety_threshold, self.track, self.cfg.lane_rewards, self.cfg.scenario.cav.v_max
+        )
         terms.update({k: lane_terms[k] for k in LANE_CHOICE_TERMS})
         return terms
 

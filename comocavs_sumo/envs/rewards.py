@@ -49,6 +49,12 @@ REWARD_TERMS = (
 )
 
 
+def along_road_speed(snap: Snapshot) -> np.ndarray:
+    """Each CAV's speed along the road direction (negative when driving against it)."""
+    n = snap.n_cavs
+    return snap.speed[:n] * np.cos(wrap_angle(snap.heading[:n] - snap.road_heading[:n]))
+
+
 def expert_reward_terms(
     snap: Snapshot,
     events: CollisionEvents,
@@ -87,7 +93,7 @@ def expert_reward_terms(
     lane_len = track.lane_lengths[target]
     gained = np.mod(target_s - prev_target_s + 0.5 * lane_len, lane_len) - 0.5 * lane_len
     step_scale = cfg.cav.v_max * cfg.dt
-    along = snap.speed[:n] * np.cos(wrap_angle(snap.heading[:n] - snap.road_heading[:n]))
+    along = along_road_speed(snap)
     return {
         "road_boundary_collision": -w.road_boundary_collision * departed,
         "agent_collision": -w.agent_collision * touched,
@@ -113,9 +119,12 @@ class GateRewardWeights:
     """Proportional penalty: a slower vehicle ahead in the target lane closer than the safety threshold (more when closer)."""
     safe_lane: float = 0.1
     """Fixed reward for a step on a target lane without such a vehicle."""
+    speed: float = 0.0
+    """Proportional to the CAV's speed along the road (per v_max). Not in the paper's table (0 there):
+    the shield never lets a CAV run into a slow leader, so staying behind one costs only time."""
 
 
-GATE_REWARD_TERMS = ("agent_collision", "lane_change", "risky_lane", "safe_lane")
+GATE_REWARD_TERMS = ("agent_collision", "lane_change", "risky_lane", "safe_lane", "speed")
 
 
 def slower_leader_gap(snap: Snapshot, lanes: np.ndarray, track: RingTrack) -> np.ndarray:
@@ -137,7 +146,7 @@ def slower_leader_gap(snap: Snapshot, lanes: np.ndarray, track: RingTrack) -> np
 
 def gate_reward_terms(
     snap: Snapshot, events: CollisionEvents, target_lane: np.ndarray, changed: np.ndarray, safety_threshold: float,
-    track: RingTrack, w: GateRewardWeights,
+    track: RingTrack, w: GateRewardWeights, v_max: float,
 ) -> dict[str, np.ndarray]:
     """Signed, weighted high-level reward terms per CAV (their sum is the reward)."""
     n = snap.n_cavs
@@ -151,4 +160,5 @@ def gate_reward_terms(
         "lane_change": -w.lane_change * np.asarray(changed, dtype=bool),
         "risky_lane": -w.risky_lane * closeness,
         "safe_lane": w.safe_lane * ~risky,
+        "speed": w.speed * np.maximum(along_road_speed(snap), 0.0) / v_max,
     }

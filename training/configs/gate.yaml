@@ -35,13 +35,27 @@ env:
     lane_change: 0.5
     risky_lane: 1.0
     safe_lane: 0.1
+    speed: 0.0                 # not in the paper's table; see the `fast` preset
 # Presets (`--preset NAME`) are merged over the settings above.
 presets:
   fast:
     # The paper's 70 epochs make a PPO update take ~25 s per iteration on 2 CPU cores (about
     # 90 min per gate); 10 epochs at a higher rate, a small entropy bonus (the paper's 0.1 is as
-    # large as the whole safe-lane reward for a two-way choice) and 100 iterations (409,600
-    # transitions). See training/checkpoints/README.md for the evidence.
+    # large as the whole safe-lane reward for a two-way choice), 100 iterations (409,600
+    # transitions) and a reward for speed along the road. See training/checkpoints/README.md.
+    ppo:
+      n_iters: 100
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.01
+    env:
+      rewards:
+        speed: 0.2
+  fast_paper_reward:
+    # `fast` with the paper's reward table only (no speed term), for comparison.
     ppo:
       n_iters: 100
       num_epochs: 10
