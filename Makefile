@@ -28,9 +28,8 @@ net: $(STAMP)
 
 demo: setup $(NET)
 	@mkdir -p results
-	$(BIN)/comocavs compare --controllers rule sumo-lc2013 sumo-sl2015 --seeds 0 1 --steps 2000 --markdown results/demo.md --plot results/demo.png
-	$(BIN)/comocavs render --controller rule --seed 1 --steps 300 --out results/demo_ring.png
-	$(BIN)/comocavs evaluate --controller expert --lane 0 --seeds 0 1 --steps 2000 --workers 2
+	$(BIN)/comocavs compare --controllers cdgmp sumo-lc2013 --seeds 0 1 2 3 4 5 --steps 2000 --workers 2 --markdown results/demo.md --plot results/demo.png
+	$(BIN)/comocavs render --controller cdgmp --seed 1 --steps 300 --every 3 --out results/demo_cdgmp.gif
 
 test: setup $(NET)
 	$(BIN)/python -m pytest

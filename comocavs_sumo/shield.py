@@ -11,8 +11,9 @@ decisions away from the policies:
   moves at no more than ``lane_change_speed``.
 - **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
   when the new lane has ``min_front_gap`` free ahead and, behind, ``min_rear_gap`` plus the
-  closing speed times ``rear_time_gap``; otherwise the CAV keeps its current target lane. The
-  gate decides again at the next step.
+  closing speed times ``rear_time_gap``, and the road ahead bends no more than
+  ``max_change_curvature``; otherwise the CAV keeps its current target lane. The gate decides
+  again at the next step.
 
 Everything is vectorised over CAVs; ``enabled: false`` turns both off (the paper's setting).
 """
@@ -52,6 +53,11 @@ class ShieldParams:
     """Speed cap (m/s) while a CAV is more than ``lane_change_tolerance`` from its target lane's centre
     line; None turns it off. The experts learned to merge from low speeds; at full speed they overshoot."""
     lane_change_tolerance: float = 0.03
+    max_change_curvature: float | None = 1.0
+    """No lane change starts where the road within ``curvature_preview`` ahead bends more sharply than this
+    (1/m); None turns it off. Merging outwards in the ring's tightest bends, the experts left the road."""
+    curvature_preview: float = 0.6
+    """Road length (m) ahead checked for bends (about what a lane change needs at ``lane_change_speed``)."""
 
     def __post_init__(self) -> None:
         for name in ("headway", "decel"):
@@ -59,7 +65,10 @@ class ShieldParams:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: > 0")
         if self.lane_change_speed is not None and not self.lane_change_speed > 0:
             raise ConfigError(f"shield.lane_change_speed = {self.lane_change_speed} is out of range; allowed: > 0 m/s, or null (off)")
-        for name in ("min_gap", "min_front_gap", "min_rear_gap", "rear_time_gap", "occupancy_margin", "lane_change_tolerance"):
+        if self.max_change_curvature is not None and not self.max_change_curvature > 0:
+            raise ConfigError(f"shield.max_change_curvature = {self.max_change_curvature} is out of range; allowed: > 0 1/m, or null (off)")
+        for name in ("min_gap", "min_front_gap", "min_rear_gap", "rear_time_gap", "occupancy_margin", "lane_change_tolerance",
+                     "curvature_preview"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: >= 0")
 
@@ -71,6 +80,7 @@ class SafetyShield:
         self.track = track
         self.cfg = cfg
         self.p = params or ShieldParams()
+        self._preview = np.linspace(0.0, self.p.curvature_preview, 7)
 
     @property
     def enabled(self) -> bool:
@@ -89,6 +99,9 @@ class SafetyShield:
         safe = (gaps.front_gap[rows, chosen] >= self.p.min_front_gap) & (
             gaps.rear_gap[rows, chosen] >= self.p.min_rear_gap + closing * self.p.rear_time_gap
         )
+        if self.p.max_change_curvature is not None:
+            ahead = snap.s[: snap.n_cavs, None] + self._preview[None, :]
+            safe &= np.abs(self.track.centre.curvature_at_s(ahead)).max(axis=1) <= self.p.max_change_curvature
         return np.where((chosen == current) | safe, chosen, current)
 
     def speed(self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray) -> np.ndarray:

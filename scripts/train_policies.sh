@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Re-train every policy that ships in training/checkpoints/, with the commands that made them.
+# Each run writes to $RUNS/<name>/ (default runs/); copy model.zip/.json, TRAINING.md,
+# training_curve.* and tb/ into training/checkpoints/<name>/ to ship a new one.
+# Wall times on the 2-core development machine: experts ~11 min each, gates ~9 min each,
+# the monolithic policy ~40 min (alone; runs in parallel share the cores).
+#   bash scripts/train_policies.sh [experts] [gates] [monolithic]   (default: all three)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+C=${COMOCAVS:-.venv/bin/comocavs}
+RUNS=${RUNS:-runs}
+parts=("$@")
+[ ${#parts[@]} -eq 0 ] && parts=(experts gates monolithic)
+for part in "${parts[@]}"; do
+  case $part in
+    experts)
+      for lane in 0 1; do
+        $C train-expert --lane $lane --preset tuned_starts --out "$RUNS/expert_lane$lane"
+      done ;;
+    gates)
+      # The gates drive the shipped experts (training/checkpoints/expert_lane*), as they did when trained.
+      for spec in "transformer 1" "lstm 1" "mlp 1" "transformer 2" "transformer 1.5" "transformer 0.5"; do
+        set -- $spec
+        $C train-gate --backbone "$1" --safety-threshold "$2" --preset fast --out "$RUNS/gate_$1_t$2"
+      done ;;
+    monolithic)
+      $C train-monolithic --out "$RUNS/monolithic" ;;
+    *)
+      echo "unknown part '$part'; allowed: experts, gates, monolithic" >&2; exit 2 ;;
+  esac
+done
