@@ -69,8 +69,10 @@ def test_without_the_shield_every_decision_is_carried_out():
         env.close()
 
 
-def test_with_the_shield_no_cav_runs_into_traffic_whatever_the_gate_says():
-    env = MultiAgentGateEnv(GateEnvConfig(), seed=3)
+def _coin_flip_contacts(shield_on: bool) -> int:
+    from comocavs_sumo.shield import ShieldParams
+
+    env = MultiAgentGateEnv(GateEnvConfig(shield=ShieldParams(enabled=shield_on)), seed=3)
     rng = np.random.default_rng(0)
     try:
         env.reset()
@@ -78,9 +80,14 @@ def test_with_the_shield_no_cav_runs_into_traffic_whatever_the_gate_says():
         for _ in range(300):
             out = env.step(rng.integers(0, 2, env.n_agents))  # a gate that flips coins
             hits += len(out.events.cav_cav) + len(out.events.cav_slow)
-        assert hits == 0
+        return hits
     finally:
         env.close()
+
+
+def test_with_the_shield_no_cav_runs_into_traffic_whatever_the_gate_says():
+    assert _coin_flip_contacts(shield_on=False) > 5  # the same gate without the shield does
+    assert _coin_flip_contacts(shield_on=True) == 0
 
 
 def test_cavs_follow_the_chosen_lane(env):
