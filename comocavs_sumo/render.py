@@ -322,8 +322,13 @@ def save_training_curve(curve_csv: Path, out: Path, title: str) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), dpi=110)
     try:
         def smooth(values: list[float], window: int = 10) -> np.ndarray:
+            """Trailing mean over the last ``window`` iterations, skipping NaN (no finished episode yet)."""
             v = np.array(values, dtype=float)
-            return np.array([np.nanmean(v[max(0, k - window + 1) : k + 1]) for k in range(len(v))])
+            ok = np.isfinite(v)
+            sums, counts = np.cumsum(np.where(ok, v, 0.0)), np.cumsum(ok)
+            lag = lambda a: np.concatenate([np.zeros(window), a[:-window]]) if len(a) > window else np.zeros(len(a))  # noqa: E731
+            n = counts - lag(counts)
+            return np.where(n > 0, (sums - lag(sums)) / np.maximum(n, 1), np.nan)
 
         ret = [float(r["ep_rew_mean"]) for r in rows]
         axes[0].plot(steps, ret, color="tab:blue", alpha=0.25)
