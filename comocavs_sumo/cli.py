@@ -309,14 +309,15 @@ def _cmd_train_monolithic(args: argparse.Namespace) -> int:
 def _cmd_tables(args: argparse.Namespace) -> int:
     from comocavs_sumo.config import load_scenario
     from comocavs_sumo.io import write_json_atomic, write_text_atomic
-    from comocavs_sumo.render import save_tables_plot
-    from comocavs_sumo.tables import check_table_checkpoints, make_tables, tables_markdown
+    from comocavs_sumo.render import save_reward_curves, save_tables_plot
+    from comocavs_sumo.tables import check_table_checkpoints, make_tables, tables_markdown, training_runs
 
     _check_seeds(args.seeds)
     if args.out_dir.exists() and not args.out_dir.is_dir():
         raise ComocavsError(f"--out-dir {args.out_dir} is a file; give a folder")
     args.out_dir.mkdir(parents=True, exist_ok=True)
     paths = {suffix: args.out_dir / f"tables.{suffix}" for suffix in ("md", "json", "png")}
+    paths["curves"] = args.out_dir / "gate_training_rewards.png"
     _check_outputs(*paths.values())
     check_table_checkpoints(args.checkpoints)
     cfg = load_scenario(args.config)
@@ -328,6 +329,7 @@ def _cmd_tables(args: argparse.Namespace) -> int:
     write_text_atomic(paths["md"], markdown)
     write_json_atomic(paths["json"], tables.to_dict())
     save_tables_plot(tables, paths["png"])
+    save_reward_curves(training_runs(args.checkpoints), paths["curves"])
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return 0
 
@@ -430,7 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int, default=2, help="run seeds in this many processes (same numbers; default: %(default)s)")
     p.add_argument("--config", type=Path, default=None, help="scenario YAML (default: the built-in default scenario)")
     p.add_argument("--checkpoints", type=Path, default=None, help="folder with gate_<backbone>_t<threshold>/ and monolithic/ (default: training/checkpoints)")
-    p.add_argument("--out-dir", type=Path, default=Path("training/reports"), help="where tables.md, tables.json and tables.png go (default: %(default)s)")
+    p.add_argument("--out-dir", type=Path, default=Path("training/reports"), help="where tables.md/.json/.png and gate_training_rewards.png go (default: %(default)s)")
     p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
     p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")

@@ -283,6 +283,46 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
         plt.close(fig)
 
 
+def read_tensorboard_scalars(run_dir: Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, values) of one scalar from the TensorBoard event files under ``run_dir`` (all files, by step)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    files = sorted(Path(run_dir).rglob("events.out.tfevents.*"))
+    if not files:
+        raise ComocavsError(f"no TensorBoard logs under {run_dir}")
+    points: dict[int, float] = {}
+    for f in files:
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        acc.Reload()
+        if tag in acc.Tags()["scalars"]:
+            points.update({e.step: e.value for e in acc.Scalars(tag)})
+    if not points:
+        raise ComocavsError(f"the TensorBoard logs under {run_dir} have no scalar {tag!r}")
+    steps = np.array(sorted(points))
+    return steps, np.array([points[k] for k in steps])
+
+
+def save_reward_curves(groups: dict[str, dict[str, Path]], out: Path, tag: str = "rollout/ep_rew_mean") -> None:
+    """One panel per group, one line per run: ``tag`` from each run's TensorBoard logs against transitions (PNG)."""
+    fig, axes = plt.subplots(1, len(groups), figsize=(6.5 * len(groups), 4.2), dpi=110, squeeze=False)
+    try:
+        for ax, (title, runs) in zip(axes[0], groups.items(), strict=True):
+            for label, run_dir in runs.items():
+                steps, values = read_tensorboard_scalars(run_dir, tag)
+                ax.plot(steps / 1e6, values, label=label)
+            ax.set_title(title)
+            ax.set_xlabel("transitions (millions)")
+            ax.set_ylabel(tag)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.suptitle("training reward (from the TensorBoard logs)")
+        fig.tight_layout()
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
+
+
 def record_frames(
     controller_name: str,
     cfg: ScenarioConfig,

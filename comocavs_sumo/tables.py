@@ -70,6 +70,19 @@ def _gate_checkpoints(checkpoints_dir: Path | None) -> dict[str, tuple[Path, str
     return out
 
 
+def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Path]]:
+    """The gates' training folders (with their TensorBoard logs), grouped as in the two tables."""
+    gates = _gate_checkpoints(checkpoints_dir)
+    return {
+        "by gate backbone (threshold 1.0 m)": {
+            b: gates[gate_key(b, TABLE_BACKBONE_THRESHOLD)][0].parent for b in PAPER_BY_BACKBONE
+        },
+        "by safety threshold (Transformer gate)": {
+            f"{t:g} m": gates[gate_key("transformer", t)][0].parent for t in PAPER_BY_THRESHOLD
+        },
+    }
+
+
 def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
     """Fail before any run when a gate or the monolithic policy is missing, naming the commands that make them."""
     from comocavs_sumo.controllers.monolithic import default_monolithic_path

@@ -64,7 +64,7 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
         result = data["results"][r["key"]]
         assert r["summary"] == result["summary"] and len(result["per_seed"]) == 2
     assert data["results"]["cdgmp/lstm/t1"]["backbone"] == "lstm"
-    assert (out / "tables.png").stat().st_size > 10_000
+    assert (out / "tables.png").stat().st_size > 10_000 and (out / "gate_training_rewards.png").stat().st_size > 10_000
     assert not list(out.glob("*.tmp*"))
 
 
