@@ -16,7 +16,7 @@ TINY_GATE = """
 seed: 1
 ppo: {n_iters: 1, frames_per_batch: 32, num_epochs: 1, minibatch_size: 16, n_workers: 1, checkpoint_every: 1, net_arch: [16]}
 env:
-  max_steps: 40
+  max_steps: 8
   scenario: {n_cavs: 2, n_slow: 1}
 """
 TINY_MONOLITHIC = TINY_GATE.replace("net_arch: [16]", "net_arch: [16, 16]")
