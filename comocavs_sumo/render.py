@@ -269,7 +269,7 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
                 ax.scatter(*zip(*paper, strict=True), marker="_", s=600, color="black", linewidths=2.5, label="paper (avg)", zorder=3)
             for xi, v in zip(x, avg, strict=True):
                 ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
-            ax.set_xticks(x, [r.label.replace("CDGMP, ", "CDGMP\n") for r in rows], fontsize=8)
+            ax.set_xticks(x, [r.label.replace("CDGMP, threshold ", "CDGMP\n").replace("CDGMP, ", "CDGMP\n") for r in rows], fontsize=8)
             ax.set_ylabel(f"collisions per {tables.steps} steps")
             ax.set_title(title)
             ax.set_ylim(0.0, max(1.15 * float(np.max(avg + std)), 9.0))
