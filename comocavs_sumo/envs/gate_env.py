@@ -20,10 +20,10 @@ import numpy as np
 from comocavs_sumo.collisions import CollisionEvents
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, check_episode_settings
 from comocavs_sumo.envs.observations import GateObservationBuilder, GateObservationParams
 from comocavs_sumo.envs.rewards import GateRewardWeights, gate_reward_terms
-from comocavs_sumo.errors import ComocavsError, ConfigError
+from comocavs_sumo.errors import ComocavsError
 from comocavs_sumo.lanes import LEFT_LANE, N_LANES, current_lanes
 from comocavs_sumo.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
 from comocavs_sumo.shield import SafetyShield, ShieldParams
@@ -45,12 +45,7 @@ class GateEnvConfig:
     shield: ShieldParams = field(default_factory=ShieldParams)
 
     def __post_init__(self) -> None:
-        if self.safety_threshold <= 0:
-            raise ConfigError(f"safety_threshold = {self.safety_threshold} is out of range; allowed: > 0 m")
-        if self.max_steps < 1 or self.resample_every < 1:
-            raise ConfigError("max_steps and resample_every must be integers >= 1")
-        if self.scenario.n_cavs < 1:
-            raise ConfigError("scenario.n_cavs = 0: the gate environment needs at least one CAV (agent)")
+        check_episode_settings("gate", self.max_steps, self.resample_every, self.scenario.n_cavs, self.safety_threshold)
 
     def experts_path(self) -> Path:
         path = Path(self.experts_dir)

@@ -22,7 +22,7 @@ from comocavs_sumo.collisions import CollisionEvents
 from comocavs_sumo.config import ScenarioConfig, SpawnParams
 from comocavs_sumo.cosim import Snapshot
 from comocavs_sumo.envs.expert_env import action_to_commands
-from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, check_episode_settings
 from comocavs_sumo.envs.observations import (
     ExpertObservationParams,
     GateObservationParams,
@@ -31,7 +31,6 @@ from comocavs_sumo.envs.observations import (
     monolithic_schema,
 )
 from comocavs_sumo.envs.rewards import ExpertRewardWeights, GateRewardWeights, expert_reward_terms, gate_reward_terms
-from comocavs_sumo.errors import ConfigError
 from comocavs_sumo.lanes import current_lanes
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.shield import SafetyShield, ShieldParams
@@ -62,12 +61,7 @@ class MonolithicEnvConfig:
     """The same safety shield as CDGMP's; with no lane decisions to check, only its speed cap applies."""
 
     def __post_init__(self) -> None:
-        if self.safety_threshold <= 0:
-            raise ConfigError(f"safety_threshold = {self.safety_threshold} is out of range; allowed: > 0 m")
-        if self.max_steps < 1 or self.resample_every < 1:
-            raise ConfigError("max_steps and resample_every must be integers >= 1")
-        if self.scenario.n_cavs < 1:
-            raise ConfigError("scenario.n_cavs = 0: the monolithic environment needs at least one CAV (agent)")
+        check_episode_settings("monolithic", self.max_steps, self.resample_every, self.scenario.n_cavs, self.safety_threshold)
 
     def schema(self) -> ObservationSchema:
         return monolithic_schema(self.expert_observation, self.gate_observation)

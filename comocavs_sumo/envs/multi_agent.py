@@ -18,10 +18,21 @@ import numpy as np
 from comocavs_sumo.collisions import CollisionEvents
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cosim import CoSimulation, Snapshot
+from comocavs_sumo.errors import ConfigError
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
 
 OBSERVATION_BOUND = 10.0
 """Observations are clipped to +-this (they are normalised to about +-1)."""
+
+
+def check_episode_settings(env_name: str, max_steps: int, resample_every: int, n_cavs: int, safety_threshold: float | None = None) -> None:
+    """The checks every multi-agent env config shares (raise ConfigError naming the bad value)."""
+    if safety_threshold is not None and safety_threshold <= 0:
+        raise ConfigError(f"safety_threshold = {safety_threshold} is out of range; allowed: > 0 m")
+    if max_steps < 1 or resample_every < 1:
+        raise ConfigError("max_steps and resample_every must be integers >= 1")
+    if n_cavs < 1:
+        raise ConfigError(f"scenario.n_cavs = 0: the {env_name} environment needs at least one CAV (agent)")
 
 
 @dataclass
