@@ -52,7 +52,6 @@ class CdgmpController(Controller):
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
         self.gate = load_policy(path, GATE_KIND, self.observer.size)
-        self.shielded = env_cfg.shield.enabled
         self.driver = ExpertDriver(load_experts(env_cfg, track, cfg), SafetyShield(track, cfg, env_cfg.shield))
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
 
