@@ -242,18 +242,22 @@ def _command_line() -> str:
     return "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
-def _cmd_train_expert(args: argparse.Namespace) -> int:
+def _run_training(train, cfg, args: argparse.Namespace, out: Path, what: str) -> int:
+    """Run a training function with the shared CLI arguments and report what it wrote."""
+    report = train(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
+                   command=_command_line(), net_dir=args.net_dir, map_path=args.map)
+    print(f"trained {what}: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
+          f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
+    return 0
 
+
+def _cmd_train_expert(args: argparse.Namespace) -> int:
     from comocavs_sumo.training import CHECKPOINT_DIR, load_expert_training_config, train_expert
 
     cfg = load_expert_training_config(args.config, preset=args.preset)
     cfg = _with_training_overrides(cfg, args, env=cfg.env.replace(lane=args.lane))
     out = _training_out(args, CHECKPOINT_DIR / f"expert_lane{args.lane}")
-    report = train_expert(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
-                          command=_command_line(), net_dir=args.net_dir, map_path=args.map)
-    print(f"trained the lane-{args.lane} expert: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
-          f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
-    return 0
+    return _run_training(train_expert, cfg, args, out, f"the lane-{args.lane} expert")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -283,11 +287,7 @@ def _cmd_train_gate(args: argparse.Namespace) -> int:
         env = dataclasses.replace(env, experts_dir=str(args.experts.resolve()))
     cfg = _with_training_overrides(cfg, args, env=env, backbone=args.backbone or cfg.backbone)
     out = _training_out(args, CHECKPOINT_DIR / f"gate_{cfg.backbone}_t{cfg.env.safety_threshold:g}")
-    report = train_gate(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
-                        command=_command_line(), net_dir=args.net_dir, map_path=args.map)
-    print(f"trained the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m): {report.num_timesteps} transitions in "
-          f"{report.wall_s:.0f} s ({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
-    return 0
+    return _run_training(train_gate, cfg, args, out, f"the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m)")
 
 
 def _cmd_train_monolithic(args: argparse.Namespace) -> int:
@@ -299,11 +299,7 @@ def _cmd_train_monolithic(args: argparse.Namespace) -> int:
     env = cfg.env if args.safety_threshold is None else dataclasses.replace(cfg.env, safety_threshold=args.safety_threshold)
     cfg = _with_training_overrides(cfg, args, env=env)
     out = _training_out(args, CHECKPOINT_DIR / "monolithic")
-    report = train_monolithic(cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
-                              command=_command_line(), net_dir=args.net_dir, map_path=args.map)
-    print(f"trained the monolithic policy: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
-          f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
-    return 0
+    return _run_training(train_monolithic, cfg, args, out, "the monolithic policy")
 
 
 def _cmd_tables(args: argparse.Namespace) -> int:
