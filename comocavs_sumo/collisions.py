@@ -6,25 +6,57 @@ pair of vehicles and per CAV for road departures.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 _CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
 """(longitudinal, lateral) signs of the four corners, in order around the box."""
 
 
+@njit(cache=True)
+def corners_into(out: np.ndarray, xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> None:
+    for i in range(len(heading)):
+        c, s = math.cos(heading[i]), math.sin(heading[i])
+        hl, hw = 0.5 * length[i], 0.5 * width[i]
+        for k in range(4):
+            lon, lat = _CORNER_SIGNS[k, 0] * hl, _CORNER_SIGNS[k, 1] * hw
+            out[i, k, 0] = xy[i, 0] + lon * c - lat * s
+            out[i, k, 1] = xy[i, 1] + lon * s + lat * c
+
+
 def box_corners(xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:
     """Corners (N, 4, 2) of boxes centred at ``xy`` (N, 2) with the given heading, length and width."""
-    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
-    hl = np.broadcast_to(0.5 * np.asarray(length, dtype=float), c.shape[:1])
-    hw = np.broadcast_to(0.5 * np.asarray(width, dtype=float), c.shape[:1])
-    lon = _CORNER_SIGNS[None, :, 0] * hl[:, None]
-    lat = _CORNER_SIGNS[None, :, 1] * hw[:, None]
-    out = np.empty((len(c), 4, 2))
-    out[..., 0] = xy[:, 0, None] + lon * c - lat * s
-    out[..., 1] = xy[:, 1, None] + lon * s + lat * c
+    heading = np.ascontiguousarray(heading, dtype=float)
+    n = len(heading)
+    length, width = (np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), (n,))) for a in (length, width))
+    out = np.empty((n, 4, 2))
+    corners_into(out, np.ascontiguousarray(xy, dtype=float), heading, length, width)
     return out
+
+
+@njit(cache=True)
+def _separated_along(ax: float, ay: float, ca: np.ndarray, cb: np.ndarray) -> bool:
+    """Whether the corners ``ca`` and ``cb`` (4, 2) project onto disjoint intervals of axis (ax, ay); touching counts as disjoint."""
+    min_a, max_a, min_b, max_b = np.inf, -np.inf, np.inf, -np.inf
+    for k in range(4):
+        pa = ax * ca[k, 0] + ay * ca[k, 1]
+        pb = ax * cb[k, 0] + ay * cb[k, 1]
+        min_a, max_a = min(min_a, pa), max(max_a, pa)
+        min_b, max_b = min(min_b, pb), max(max_b, pb)
+    return max_a <= min_b or max_b <= min_a
+
+
+@njit(cache=True)
+def box_pair_overlaps(ca: np.ndarray, ha: float, cb: np.ndarray, hb: float) -> bool:
+    """Separating axis test of two boxes (corners (4, 2), headings): the candidate axes are each box's two directions."""
+    for h in (ha, hb):
+        c, s = math.cos(h), math.sin(h)
+        if _separated_along(c, s, ca, cb) or _separated_along(-s, c, ca, cb):
+            return False
+    return True
 
 
 def boxes_overlap(ca: np.ndarray, ha: np.ndarray, cb: np.ndarray, hb: np.ndarray) -> np.ndarray:
@@ -32,16 +64,7 @@ def boxes_overlap(ca: np.ndarray, ha: np.ndarray, cb: np.ndarray, hb: np.ndarray
 
     Boxes that only touch (zero penetration) do not overlap.
     """
-    # The four candidate axes: each box's longitudinal and lateral direction.
-    axes = np.empty((len(ha), 4, 2))  # (P, axis, xy)
-    for k, h in ((0, ha), (2, hb)):
-        c, s = np.cos(h), np.sin(h)
-        axes[:, k, 0], axes[:, k, 1] = c, s
-        axes[:, k + 1, 0], axes[:, k + 1, 1] = -s, c
-    pa = np.einsum("pkd,pcd->pkc", axes, ca)  # (P, axis, corner)
-    pb = np.einsum("pkd,pcd->pkc", axes, cb)
-    separated = (pa.max(axis=2) <= pb.min(axis=2)) | (pb.max(axis=2) <= pa.min(axis=2))
-    return ~separated.any(axis=1)
+    return np.array([box_pair_overlaps(ca[p], float(ha[p]), cb[p], float(hb[p])) for p in range(len(ha))], dtype=bool)
 
 
 def candidate_pairs(n_cavs: int, n_vehicles: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,20 +74,25 @@ def candidate_pairs(n_cavs: int, n_vehicles: int) -> tuple[np.ndarray, np.ndarra
     return i[keep], j[keep]
 
 
+@njit(cache=True)
+def contacts_into(
+    contact: np.ndarray, xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray, corners: np.ndarray, i: np.ndarray, j: np.ndarray
+) -> None:
+    """Contact per candidate pair (i[p], j[p]) into ``contact``; a cheap circle test skips the SAT for far-apart pairs."""
+    for p in range(len(i)):
+        a, b = i[p], j[p]
+        dx, dy = xy[a, 0] - xy[b, 0], xy[a, 1] - xy[b, 1]
+        reach = 0.5 * math.hypot(length[a], width[a]) + 0.5 * math.hypot(length[b], width[b])
+        contact[p] = dx * dx + dy * dy < reach * reach and box_pair_overlaps(corners[a], heading[a], corners[b], heading[b])
+
+
 def pairwise_contacts(
     xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray, corners: np.ndarray, pairs: tuple[np.ndarray, np.ndarray]
 ) -> np.ndarray:
-    """Boolean contact per candidate pair; a cheap circle test skips the SAT for far-apart pairs."""
+    """Boolean contact per candidate pair (see :func:`contacts_into`)."""
     i, j = pairs
-    contact = np.zeros(len(i), dtype=bool)
-    if len(i) == 0:
-        return contact
-    radius = 0.5 * np.hypot(length, width)
-    d = xy[i] - xy[j]
-    near = np.flatnonzero(d[:, 0] ** 2 + d[:, 1] ** 2 < (radius[i] + radius[j]) ** 2)
-    if len(near):
-        ii, jj = i[near], j[near]
-        contact[near] = boxes_overlap(corners[ii], heading[ii], corners[jj], heading[jj])
+    contact = np.empty(len(i), dtype=bool)
+    contacts_into(contact, xy, heading, np.asarray(length, dtype=float), np.asarray(width, dtype=float), corners, i, j)
     return contact
 
 
@@ -102,16 +130,18 @@ class CollisionTracker:
         departure = off_road & ~self._prev_off_road
         self._prev_contact = contact
         self._prev_off_road = off_road
-        events = CollisionEvents()
+        events = CollisionEvents(in_contact=off_road.copy())
+        if not contact.any():  # the usual step: nothing touches
+            if departure.any():
+                events.road_departures = [int(k) for k in np.flatnonzero(departure)]
+            return events
         i, j = self.pairs
         for k in np.flatnonzero(onset):
             (events.cav_cav if j[k] < self.n_cavs else events.cav_slow).append((int(i[k]), int(j[k])))
         events.road_departures = [int(k) for k in np.flatnonzero(departure)]
-        in_contact = off_road.copy()
-        in_contact[i[contact]] = True
+        events.in_contact[i[contact]] = True
         cav_j = j[contact]
-        in_contact[cav_j[cav_j < self.n_cavs]] = True
-        events.in_contact = in_contact
+        events.in_contact[cav_j[cav_j < self.n_cavs]] = True
         return events
 
     def forget(self, cav_indices: np.ndarray) -> None:

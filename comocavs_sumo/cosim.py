@@ -8,22 +8,24 @@ Vehicle order in every array: CAVs ``0..n_cavs-1`` first, then the slow vehicles
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
-from comocavs_sumo.bicycle import BicycleState, KinematicBicycle
-from comocavs_sumo.collisions import CollisionEvents, CollisionTracker, box_corners, pairwise_contacts
+from comocavs_sumo.bicycle import BicycleState, KinematicBicycle, slip_angle
+from comocavs_sumo.collisions import CollisionEvents, CollisionTracker, contacts_into, corners_into
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.errors import ConfigError, SimulationError
-from comocavs_sumo.lanes import NO_LANE, lane_from_offset
+from comocavs_sumo.lanes import N_LANES, NO_LANE, lane_at_offset
 from comocavs_sumo.net_builder import CAV_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.placement import free_places, place_vehicles
 from comocavs_sumo.sumo_sim import SumoSimulation, VehicleReadback
-from comocavs_sumo.track import RingTrack, load_track
+from comocavs_sumo.track import RingTrack, load_track, road_frame_into
 
 JUNCTION_NUDGE = 0.01
 """Lab metres a slow vehicle's start moves forward while its front would be on a junction (0.03 m long)."""
@@ -76,6 +78,82 @@ class Snapshot:
         return np.arange(self.n_vehicles) < self.n_cavs
 
 
+_REAL_ROWS = ("s", "road_heading", "road_curvature", "fraction", "offset", "heading", "speed", "lane_s", "lateral_speed")
+"""Rows of the float block :func:`_snapshot_kernel` fills: road quantities of every centre and CAV corner, then per-vehicle states."""
+_S, _ROAD_HEADING, _ROAD_CURVATURE, _FRACTION, _OFFSET, _HEADING, _SPEED, _LANE_S, _LATERAL = range(len(_REAL_ROWS))
+_SEGMENT, _LANE = 0, 1
+"""Rows of the integer block."""
+
+
+class _SnapshotArrays:
+    """Output arrays of :func:`_snapshot_kernel` for ``n`` vehicles (the first ``n_cavs`` CAVs) and ``n_pairs`` candidate pairs.
+
+    The road quantities cover every vehicle's centre, then the 4 corners of each CAV (``points``
+    in all); a few blocks instead of one array per quantity keep the compiled call cheap.
+    """
+
+    __slots__ = ("n", "xy", "corners", "s_on_lane", "real", "ints", "flags")
+
+    def __init__(self, n: int, n_cavs: int, n_pairs: int) -> None:
+        points = n + 4 * n_cavs
+        self.n = n
+        self.xy, self.corners, self.s_on_lane = np.empty((n, 2)), np.empty((n, 4, 2)), np.empty((points, N_LANES))
+        self.real = np.empty((len(_REAL_ROWS), points))
+        self.ints = np.empty((2, points), dtype=np.int64)
+        self.flags = np.empty(n_cavs + n_pairs, dtype=bool)
+        """Road departure of each CAV, then contact of each candidate pair."""
+
+    def outputs(self) -> tuple[np.ndarray, ...]:
+        return self.xy, self.corners, self.s_on_lane, self.real, self.ints, self.flags
+
+    def row(self, name: str) -> np.ndarray:
+        """Per-vehicle values of a float row (a view)."""
+        return self.real[_REAL_ROWS.index(name), : self.n]
+
+
+@njit(cache=True)
+def _snapshot_kernel(
+    cav: np.ndarray, cav_sumo_lateral: np.ndarray, sumo_driven: bool, lr_ratio: float,
+    slow_xy: np.ndarray, slow_heading: np.ndarray, slow_speed: np.ndarray, slow_lateral: np.ndarray,
+    dims: np.ndarray, line: tuple, lanes: tuple, half_width: float, pairs: np.ndarray,
+    xy: np.ndarray, corners: np.ndarray, s_on_lane: np.ndarray, real: np.ndarray, ints: np.ndarray, flags: np.ndarray,
+) -> None:
+    """Compiled snapshot of every vehicle (CAVs first): box corners, one projection of every centre and CAV corner,
+    lanes, lateral speeds, road departures (a CAV corner beyond a solid boundary) and contacts per candidate pair.
+
+    ``cav`` is the CAVs' bicycle state (5, n_cavs) = x, y, psi, v, delta; ``dims`` (2, n) the
+    lengths and widths; ``pairs`` (2, P) the candidate pairs.
+    """
+    n_cavs = cav.shape[1]
+    n = n_cavs + len(slow_heading)
+    heading, speed, lateral = real[_HEADING, :n], real[_SPEED, :n], real[_LATERAL, :n]
+    for i in range(n_cavs):
+        xy[i, 0], xy[i, 1], heading[i], speed[i] = cav[0, i], cav[1, i], cav[2, i], cav[3, i]
+    for k in range(n - n_cavs):
+        i = n_cavs + k
+        xy[i, 0], xy[i, 1], heading[i], speed[i], lateral[i] = slow_xy[k, 0], slow_xy[k, 1], slow_heading[k], slow_speed[k], slow_lateral[k]
+    corners_into(corners, xy, heading, dims[0], dims[1])
+    points = np.empty((n + 4 * n_cavs, 2))
+    points[:n] = xy
+    points[n:] = corners[:n_cavs].reshape(-1, 2)
+    offset, road_heading = real[_OFFSET], real[_ROAD_HEADING]
+    road_frame_into(points, line, lanes, real[_S], s_on_lane, road_heading, real[_ROAD_CURVATURE], ints[_SEGMENT], real[_FRACTION], offset)
+    for i in range(n):
+        side = lane_at_offset(offset[i])
+        ints[_LANE, i] = NO_LANE if abs(offset[i]) > half_width else side
+        real[_LANE_S, i] = s_on_lane[i, side]
+    for i in range(n_cavs):
+        if sumo_driven:
+            lateral[i] = cav_sumo_lateral[i]
+        else:
+            course = cav[2, i] + slip_angle(lr_ratio, cav[4, i])
+            lateral[i] = cav[3, i] * math.sin(course - road_heading[i])
+        flags[i] = False
+        for k in range(4):
+            flags[i] |= abs(offset[n + 4 * i + k]) > half_width
+    contacts_into(flags[n_cavs:], xy, heading, dims[0], dims[1], corners, pairs[0], pairs[1])
+
+
 @dataclass(frozen=True)
 class StepResult:
     snapshot: Snapshot
@@ -114,6 +192,9 @@ class CoSimulation:
         self._width = np.array([cfg.cav.width] * cfg.n_cavs + [cfg.slow.width] * cfg.n_slow)
         self._index = {vid: i for i, vid in enumerate(self.ids)}
         self.tracker = CollisionTracker(cfg.n_cavs, n)
+        self._kernel_tables = self.track.kernel_tables()
+        self._dims = np.stack([self._length, self._width])
+        self._pairs = np.stack(self.tracker.pairs)
         self.state = BicycleState.zeros(cfg.n_cavs)
         self._cav_lateral_speed = np.zeros(cfg.n_cavs)
         """SUMO's lateral speed of SUMO-driven CAVs."""
@@ -256,56 +337,38 @@ class CoSimulation:
         return BicycleState(xy[:, 0].copy(), xy[:, 1].copy(), heading + heading_error, v, np.zeros(n))
 
     def _observe(self, count_collisions: bool = True) -> tuple[Snapshot, CollisionEvents]:
-        n_cavs = self.cfg.n_cavs
-        slow = self._slow
-        xy = np.concatenate([self.state.xy, slow.xy])
-        heading = np.concatenate([self.state.psi, slow.heading])
-        speed = np.concatenate([self.state.v, slow.speed])
-        corners = box_corners(xy, heading, self._length, self._width)
-        # One projection for every centre and every CAV corner.
-        proj = self.track.project(np.concatenate([xy, corners[:n_cavs].reshape(-1, 2)]))
-        n = len(self.ids)
-        centre_offset = proj.offset[:n]
-        half = self.track.half_width
-        on_road = np.abs(centre_offset) <= half
-        lane = np.where(on_road, lane_from_offset(centre_offset), NO_LANE)
-        seg, frac = proj.segment[:n], proj.fraction[:n]
-        s_on_lane = np.empty((n, 2))
-        for k, line in enumerate(self.track.lane_lines):
-            s_on_lane[:, k] = line.s_at(seg, frac)
-        road_heading = self.track.centre.heading_at(seg, frac)
-        if self.sumo_driven:
-            cav_lateral = self._cav_lateral_speed
-        else:
-            course = self.state.psi + self.bicycle.slip_angle(self.state.delta)
-            cav_lateral = self.state.v * np.sin(course - road_heading[:n_cavs])
+        n_cavs, n = self.cfg.n_cavs, len(self.ids)
+        st, slow = self.state, self._slow
+        g = _SnapshotArrays(n, n_cavs, self._pairs.shape[1])
+        _snapshot_kernel(
+            st.as_block(), self._cav_lateral_speed, self.sumo_driven, self.bicycle.lr_ratio, slow.xy, slow.heading, slow.speed, slow.lateral_speed,
+            self._dims, *self._kernel_tables, self.track.half_width, self._pairs, *g.outputs(),
+        )
+        row = g.row
         snap = Snapshot(
             step=self.step_count,
             time=self.step_count * self.cfg.dt,
             n_cavs=n_cavs,
             ids=self.ids,
-            xy=xy,
-            heading=heading,
-            speed=speed,
-            lane=lane,
-            s=proj.s[:n],
-            offset=centre_offset,
-            lane_s=np.where(centre_offset >= 0.0, s_on_lane[:, 0], s_on_lane[:, 1]),
-            s_on_lane=s_on_lane,
-            road_heading=road_heading,
-            road_curvature=self.track.centre.curvature_at(seg, frac),
-            lateral_speed=np.concatenate([cav_lateral, slow.lateral_speed]),
+            xy=g.xy,
+            heading=row("heading"),
+            speed=row("speed"),
+            lane=g.ints[_LANE, :n],
+            s=row("s"),
+            offset=row("offset"),
+            lane_s=row("lane_s"),
+            s_on_lane=g.s_on_lane[:n],
+            road_heading=row("road_heading"),
+            road_curvature=row("road_curvature"),
+            lateral_speed=row("lateral_speed"),
             length=self._length,
             width=self._width,
-            corners=corners,
-            steering=self.state.delta.copy(),
+            corners=g.corners,
+            steering=st.delta.copy(),
         )
         if not count_collisions:
             return snap, CollisionEvents()
-        corner_offset = proj.offset[n:].reshape(n_cavs, 4)
-        off_road = np.any(np.abs(corner_offset) > half, axis=1)
-        contact = pairwise_contacts(xy, heading, self._length, self._width, corners, self.tracker.pairs)
-        return snap, self.tracker.update(contact, off_road)
+        return snap, self.tracker.update(g.flags[n_cavs:], g.flags[:n_cavs])
 
     def sumo_contacts(self) -> set[tuple[int, int]]:
         """SUMO's own collision reports of the last step as sorted index pairs (a cross-check)."""

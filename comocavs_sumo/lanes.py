@@ -8,6 +8,7 @@ edge from the right, so SUMO lane index 0 is the inner (right) lane.
 from __future__ import annotations
 
 import numpy as np
+from numba.extending import register_jitable
 
 LEFT_LANE = 0
 """Paper lane 0: the outer lane, left of the dashed line in driving direction."""
@@ -19,14 +20,22 @@ NO_LANE = -1
 """Lane number for a vehicle that is off the road."""
 
 
+@register_jitable
 def paper_to_sumo_lane(lane: int | np.ndarray) -> int | np.ndarray:
     """Paper lane number -> SUMO lane index on a two-lane edge."""
     return (N_LANES - 1) - lane
 
 
+@register_jitable
 def sumo_to_paper_lane(sumo_index: int | np.ndarray) -> int | np.ndarray:
     """SUMO lane index on a two-lane edge -> paper lane number."""
     return (N_LANES - 1) - sumo_index
+
+
+@register_jitable
+def lane_at_offset(lateral_offset: float) -> int:
+    """:func:`lane_from_offset` for one point (compiled kernels)."""
+    return LEFT_LANE if lateral_offset >= 0.0 else RIGHT_LANE
 
 
 def lane_from_offset(lateral_offset: np.ndarray) -> np.ndarray:

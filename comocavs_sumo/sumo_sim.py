@@ -8,10 +8,12 @@ second live :class:`SumoSimulation`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import libsumo
 import numpy as np
+from numba import njit
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.errors import SimulationError
@@ -26,6 +28,23 @@ MOVE_KEEP_ROUTE = 2
 """moveToXY keepRoute: exact x/y (incl. lateral offset and off-road), any edge of the net."""
 _C = libsumo.constants
 _VARS = (_C.VAR_POSITION, _C.VAR_ANGLE, _C.VAR_SPEED, _C.VAR_LANE_INDEX, _C.VAR_ROAD_ID, _C.VAR_SPEED_LAT)
+
+
+_RAW_FIELDS = 6
+"""Per vehicle in :meth:`SumoSimulation.read`: front x, front y, angle, speed, SUMO lane index (-1: junction or off road), lateral speed."""
+
+
+@njit(cache=True)
+def _readback_into(raw: np.ndarray, half_length: np.ndarray, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, lateral: np.ndarray) -> None:
+    """Compiled conversion of SUMO's raw states (see ``_RAW_FIELDS``) to lab units and box centres."""
+    for i in range(raw.shape[0]):
+        h = sumo_angle_to_heading(raw[i, 2])
+        heading[i] = h
+        xy[i, 0] = from_sumo_length(raw[i, 0]) - half_length[i] * math.cos(h)
+        xy[i, 1] = from_sumo_length(raw[i, 1]) - half_length[i] * math.sin(h)
+        speed[i] = from_sumo_length(raw[i, 3])
+        lane[i] = NO_LANE if raw[i, 4] < 0 else sumo_to_paper_lane(int(raw[i, 4]))
+        lateral[i] = from_sumo_length(raw[i, 5])
 
 
 @dataclass(frozen=True)
@@ -250,26 +269,19 @@ class SumoSimulation:
     def read(self, ids: list[str]) -> VehicleReadback:
         """States of ``ids`` after the last step (from subscriptions where available)."""
         results = libsumo.vehicle.getAllSubscriptionResults()
-        n = len(ids)
-        xy, angle, speed, lane = np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n, dtype=int)
-        lateral = np.empty(n)
         P, A, S, LI, R, LS = _VARS
-        for i, vid in enumerate(ids):
+        values: list[float] = []
+        for vid in ids:
             r = results.get(vid)
             if r is None:
                 raise SimulationError(f"vehicle {vid} is not in the SUMO simulation (lost or never inserted)")
-            xy[i] = r[P]
-            angle[i] = r[A]
-            speed[i] = r[S]
-            lane[i] = -1 if r[R].startswith(":") or r[R] == "" else r[LI]
-            lateral[i] = r[LS]
-        heading = sumo_angle_to_heading(angle)
-        half = self._half_lengths(ids)
-        centre = from_sumo_length(xy)
-        centre[:, 0] -= half * np.cos(heading)
-        centre[:, 1] -= half * np.sin(heading)
-        paper_lane = np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE)
-        return VehicleReadback(centre, heading, from_sumo_length(speed), paper_lane, from_sumo_length(lateral))
+            road = r[R]
+            values += (*r[P], r[A], r[S], -1 if road == "" or road[0] == ":" else r[LI], r[LS])
+        raw = np.array(values).reshape(len(ids), _RAW_FIELDS)
+        n = len(ids)
+        xy, heading, speed, lane, lateral = np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n)
+        _readback_into(raw, self._half_lengths(ids), xy, heading, speed, lane, lateral)
+        return VehicleReadback(xy, heading, speed, lane, lateral)
 
     def read_unsubscribed(self, ids: list[str]) -> VehicleReadback:
         """Like :meth:`read` but with plain getters (slower; for checks outside the step path)."""

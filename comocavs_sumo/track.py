@@ -8,10 +8,12 @@ segment index and fraction, so one vectorised projection per step serves every q
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from comocavs_sumo.cpm_map import RingPolylines, read_ring
 from comocavs_sumo.lanes import LEFT_LANE, N_LANES, RIGHT_LANE, lane_from_offset
@@ -19,8 +21,113 @@ from comocavs_sumo.units import wrap_angle
 
 LANE_WIDTH = 0.15
 """Lab metres, every lane of the CPM Lab map."""
-_ADJACENT = np.array([-1, 0])
-"""The two segments that touch a vertex: the one before it and the one starting at it."""
+
+
+GRID_CELL = 0.1
+"""Cell size (m) of the nearest-vertex lookup grid."""
+GRID_MARGIN = 1.0
+"""The grid covers the dashed line's bounding box plus this margin (m); points outside it are searched exhaustively."""
+
+
+class VertexGrid:
+    """Exact nearest-vertex candidates per grid cell, so that a projection checks a few vertices instead of all.
+
+    A vertex is a candidate of a cell when its smallest distance to the cell is at most the
+    largest distance from the cell to the vertex nearest in that sense; so the nearest vertex of
+    any point in the cell is always among the candidates, which are kept in index order (the same
+    tie-breaking as an exhaustive search).
+    """
+
+    def __init__(self, points: np.ndarray, cell: float = GRID_CELL, margin: float = GRID_MARGIN) -> None:
+        lo = points.min(axis=0) - margin
+        shape = np.ceil((points.max(axis=0) + margin - lo) / cell).astype(int)
+        ix, iy = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+        cell_lo = lo + cell * np.stack([ix.ravel(), iy.ravel()], axis=1)  # (C, 2)
+        rel_lo = points[None, :, :] - cell_lo[:, None, :]  # (C, V, 2)
+        rel_hi = rel_lo - cell
+        nearest_d = np.hypot(*np.maximum(np.maximum(-rel_lo, rel_hi), 0.0).transpose(2, 0, 1))  # (C, V)
+        farthest_d = np.hypot(*np.maximum(np.abs(rel_lo), np.abs(rel_hi)).transpose(2, 0, 1))
+        candidate = nearest_d <= farthest_d.min(axis=1, keepdims=True)
+        self.origin = lo
+        self.cell = float(cell)
+        self.shape = shape
+        self.starts = np.concatenate([[0], np.cumsum(candidate.sum(axis=1))]).astype(np.int64)
+        self.vertices = np.flatnonzero(candidate.ravel()) % len(points)
+
+    def tables(self) -> tuple:
+        return (self.origin, self.cell, self.shape, self.starts, self.vertices)
+
+
+@njit(cache=True)
+def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: tuple) -> int:
+    origin, cell, shape, starts, vertices = grid
+    cx, cy = int(math.floor((px - origin[0]) / cell)), int(math.floor((py - origin[1]) / cell))
+    if 0 <= cx < shape[0] and 0 <= cy < shape[1]:
+        c = cx * shape[1] + cy
+        candidates = vertices[starts[c]:starts[c + 1]]
+    else:
+        candidates = np.arange(a.shape[0])
+    nearest, best = 0, np.inf
+    for m in candidates:
+        dx, dy = px - a[m, 0], py - a[m, 1]
+        d2 = dx * dx + dy * dy
+        if d2 < best:
+            nearest, best = m, d2
+    return nearest
+
+
+@njit(cache=True)
+def project_onto_loop(
+    p: np.ndarray, a: np.ndarray, v: np.ndarray, inv_len2: np.ndarray, grid: tuple, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray
+) -> None:
+    """Compiled projection of points ``p`` (P, 2) onto the closed polyline with vertices ``a`` and segment vectors ``v``.
+
+    Nearest vertex first (``grid`` from :class:`VertexGrid`), then the exact foot point on its two
+    adjacent segments (the one before it, then the one starting at it; the first wins a tie). On
+    this densely sampled, smooth ring the nearest segment always touches the nearest vertex.
+    Writes segment index, fraction along it and signed offset (+ left) per point.
+    """
+    n = a.shape[0]
+    for i in range(p.shape[0]):
+        px, py = p[i, 0], p[i, 1]
+        nearest = _nearest_vertex(px, py, a, grid)
+        best = np.inf
+        for step in (-1, 0):
+            k = (nearest + step) % n
+            qx, qy = px - a[k, 0], py - a[k, 1]
+            t = min(max((qx * v[k, 0] + qy * v[k, 1]) * inv_len2[k], 0.0), 1.0)
+            ex, ey = qx - t * v[k, 0], qy - t * v[k, 1]
+            e2 = ex * ex + ey * ey
+            if e2 < best:
+                best = e2
+                segment[i], fraction[i] = k, t
+                offset[i] = math.copysign(math.hypot(ex, ey), v[k, 0] * ey - v[k, 1] * ex)
+
+
+@njit(cache=True)
+def road_frame_into(
+    p: np.ndarray, line: tuple, lanes: tuple, s: np.ndarray, s_on_lane: np.ndarray, heading: np.ndarray, curvature: np.ndarray,
+    segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray,
+) -> None:
+    """Compiled projection of ``p`` (P, 2) plus the road quantities at each foot point, written into the output arrays.
+
+    ``line`` and ``lanes`` come from :meth:`RingTrack.kernel_tables`. Per point: centre-line arc
+    length ``s`` (wrapped), arc length along each paper lane ``s_on_lane`` (P, 2), road heading
+    and curvature interpolated between vertices, and the projection itself.
+    """
+    a, v, inv_len2, grid, s_start, seg_len, vertex_heading, vertex_curvature, length = line
+    project_onto_loop(p, a, v, inv_len2, grid, segment, fraction, offset)
+    n = a.shape[0]
+    for i in range(p.shape[0]):
+        k, f = segment[i], fraction[i]
+        nxt = (k + 1) % n
+        s[i] = (s_start[k] + f * seg_len[k]) % length
+        for lane in range(len(lanes)):
+            lane_start, lane_seg_len = lanes[lane]
+            s_on_lane[i, lane] = lane_start[k] + f * lane_seg_len[k]
+        turn = (vertex_heading[nxt] - vertex_heading[k] + math.pi) % (2.0 * math.pi) - math.pi
+        heading[i] = (vertex_heading[k] + f * turn + math.pi) % (2.0 * math.pi) - math.pi
+        curvature[i] = vertex_curvature[k] + f * (vertex_curvature[nxt] - vertex_curvature[k])
 
 
 class LoopLine:
@@ -138,9 +245,15 @@ class RingTrack:
         self.lane_lengths = np.array([line.length for line in self.lane_lines])
         c = self.centre
         self._a = c.points
-        self._v = c.seg_vec
+        self._v = np.ascontiguousarray(c.seg_vec)
         self._inv_len2 = 1.0 / (c.seg_len**2)
-        self._n = len(c.points)
+        self._grid = VertexGrid(c.points).tables()
+
+    def kernel_tables(self) -> tuple[tuple, tuple]:
+        """The precomputed arrays :func:`road_frame_into` reads: the dashed line's, then (s_start, seg_len) of each paper lane."""
+        c = self.centre
+        line = (self._a, self._v, self._inv_len2, self._grid, c.s_start, c.seg_len, c.vertex_heading, c.vertex_curvature, c.length)
+        return line, tuple((lane.s_start, lane.seg_len) for lane in self.lane_lines)
 
     @property
     def length(self) -> float:
@@ -151,24 +264,10 @@ class RingTrack:
         """Project points of shape (..., 2) onto the dashed centre line, all at once."""
         xy = np.asarray(xy, dtype=float)
         lead = xy.shape[:-1]
-        p = xy.reshape(-1, 2)
-        # Nearest vertex first (cheap), then the exact foot point on its two adjacent segments.
-        # On this densely sampled, smooth ring the nearest segment always touches the nearest vertex.
-        dx = p[:, None, 0] - self._a[None, :, 0]
-        dy = p[:, None, 1] - self._a[None, :, 1]
-        nearest = np.argmin(dx * dx + dy * dy, axis=1)
-        k = (nearest[:, None] + _ADJACENT) % self._n
-        qx = p[:, 0, None] - self._a[k, 0]
-        qy = p[:, 1, None] - self._a[k, 1]
-        vx, vy = self._v[k, 0], self._v[k, 1]
-        t = np.minimum(np.maximum((qx * vx + qy * vy) * self._inv_len2[k], 0.0), 1.0)
-        ex, ey = qx - t * vx, qy - t * vy
-        rows = np.arange(len(p))
-        pick = np.argmin(ex * ex + ey * ey, axis=1)
-        k, t, ex, ey = k[rows, pick], t[rows, pick], ex[rows, pick], ey[rows, pick]
-        cross = self._v[k, 0] * ey - self._v[k, 1] * ex
-        offset = np.copysign(np.hypot(ex, ey), cross)
-        return Projection(self.centre, k.reshape(lead), t.reshape(lead), offset.reshape(lead))
+        p = np.ascontiguousarray(xy.reshape(-1, 2))
+        segment, fraction, offset = np.empty(len(p), dtype=np.int64), np.empty(len(p)), np.empty(len(p))
+        project_onto_loop(p, self._a, self._v, self._inv_len2, self._grid, segment, fraction, offset)
+        return Projection(self.centre, segment.reshape(lead), fraction.reshape(lead), offset.reshape(lead))
 
     def boundary_distances(self, proj: Projection) -> tuple[np.ndarray, np.ndarray]:
         """Distances to the left (outer) and right (inner) solid boundaries; negative once beyond one."""
