@@ -130,6 +130,26 @@ def road_frame_into(
         curvature[i] = vertex_curvature[k] + f * (vertex_curvature[nxt] - vertex_curvature[k])
 
 
+@njit(cache=True)
+def interp_closed(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
+    """``np.interp(x, xp, fp)`` for one x in [xp[0], xp[-1]] (the same arithmetic), for compiled kernels."""
+    if x >= xp[-1]:
+        return fp[-1]
+    j = np.searchsorted(xp, x, side="right") - 1
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (x - xp[j]) + fp[j]
+
+
+@njit(cache=True)
+def point_at(s: float, line: tuple) -> tuple[float, float]:
+    """Point at arc length ``s`` (wrapped) of a loop line given as :meth:`LoopLine.point_table`; the kernel form of :meth:`LoopLine.at`."""
+    s_closed, x_closed, y_closed, length = line
+    s = s % length
+    return interp_closed(s, s_closed, x_closed), interp_closed(s, s_closed, y_closed)
+
+
 class LoopLine:
     """A closed polyline with precomputed segments, arc lengths, headings and curvature."""
 
@@ -155,6 +175,10 @@ class LoopLine:
         self._kappa_closed = np.append(self.vertex_curvature, self.vertex_curvature[0])
         unwrapped = np.unwrap(self.vertex_heading)
         self._heading_closed = np.append(unwrapped, unwrapped[0] + (np.unwrap(np.append(self.vertex_heading, self.vertex_heading[0]))[-1] - unwrapped[0]))
+
+    def point_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """What :func:`point_at` reads: closed arc lengths, x, y, and the loop length."""
+        return self._s_closed, self._x_closed, self._y_closed, self.length
 
     def at(self, s: np.ndarray) -> np.ndarray:
         """Points at arc lengths ``s`` (any shape, wrapped onto the loop) -> shape + (2,)."""

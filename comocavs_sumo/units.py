@@ -45,6 +45,7 @@ def sumo_angle_to_heading(angle_deg):
     return np.arctan2(np.sin(psi), np.cos(psi))
 
 
+@register_jitable
 def wrap_angle(angle):
     """Wrap radians to [-pi, pi)."""
     return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi

@@ -1,18 +1,20 @@
-"""Observation schemas (field -> slice, in one place) and their vectorised builders.
+"""Observation schemas (field -> slice, in one place) and their compiled (numba) builders.
 
 Everything is in the ego frame (x forward, y left) and normalised to roughly [-1, 1].
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cosim import Snapshot
 from comocavs_sumo.lanes import N_LANES, NO_LANE, current_lanes
-from comocavs_sumo.track import RingTrack
+from comocavs_sumo.track import RingTrack, point_at
 from comocavs_sumo.units import wrap_angle
 
 
@@ -71,25 +73,95 @@ class ExpertObservationParams:
 
 
 NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "distance")
-"""Per-neighbour fields before its reference-path points (see ExpertObservationParams.schema)."""
+"""Per-neighbour fields before its reference-path points (see ExpertObservationParams.schema); the kernels write them in this order."""
+_REL_X, _REL_Y, _REL_HEADING, _SPEED, _LANE, _DISTANCE = range(len(NEIGHBOUR_FIELDS))
 
 
-def _to_ego(points: np.ndarray, origin: np.ndarray, heading: np.ndarray) -> np.ndarray:
-    """Points (n, ..., 2) in the frame of each ego (origin (n, 2), heading (n,))."""
-    shape = (len(origin),) + (1,) * (points.ndim - 2)
-    c, s = np.cos(heading).reshape(shape), np.sin(heading).reshape(shape)
-    dx = points[..., 0] - origin[:, 0].reshape(shape)
-    dy = points[..., 1] - origin[:, 1].reshape(shape)
-    out = np.empty(points.shape)
-    out[..., 0] = c * dx + s * dy
-    out[..., 1] = c * dy - s * dx
-    return out
+@njit(cache=True)
+def _nearest_others(xy: np.ndarray, ego: int, m: int, chosen: np.ndarray, dist: np.ndarray) -> None:
+    """The ``m`` vehicles nearest to vehicle ``ego`` (centre distance; ties to the lower index, like a stable sort) into ``chosen``/``dist``."""
+    for r in range(m):
+        best, best_d = -1, np.inf
+        for j in range(xy.shape[0]):
+            if j == ego:
+                continue
+            taken = False
+            for q in range(r):
+                taken |= chosen[q] == j
+            if taken:
+                continue
+            d = math.hypot(xy[j, 0] - xy[ego, 0], xy[j, 1] - xy[ego, 1])
+            if d < best_d or best < 0:
+                best, best_d = j, d
+        chosen[r], dist[r] = best, best_d
 
 
-def lane_code(lane: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def _write_ego_point(out: np.ndarray, at: int, px: float, py: float, ox: float, oy: float, c: float, s: float, scale: float) -> None:
+    """Point (px, py) in the frame of an ego at (ox, oy) with heading cos c, sin s, divided by ``scale``, into out[at], out[at + 1]."""
+    dx, dy = px - ox, py - oy
+    out[at] = (c * dx + s * dy) / scale
+    out[at + 1] = (c * dy - s * dx) / scale
+
+
+@njit(cache=True)
+def lane_code(lane: int) -> float:
     """Paper lane as an observation value: left +1, right -1, off the road 0."""
-    lane = np.asarray(lane)
-    return np.where(lane == NO_LANE, 0.0, 1.0 - 2.0 * lane)
+    return 0.0 if lane == NO_LANE else 1.0 - 2.0 * lane
+
+
+@njit(cache=True)
+def _expert_kernel(
+    xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, s: np.ndarray, road_heading: np.ndarray, offset: np.ndarray,
+    s_on_lane: np.ndarray, steering: np.ndarray, target: np.ndarray, lane_lines: tuple, geometry: np.ndarray, ref_d: np.ndarray,
+    nref_d: np.ndarray, scales: np.ndarray, starts: np.ndarray, k: int, obs: np.ndarray,
+) -> None:
+    """Compiled :meth:`ExpertObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller.
+
+    ``geometry`` = (ring length, lane width, half road width, lane 0 centre offset, lane 1 centre
+    offset); ``scales`` = (v_max, steer_max, reference scale, sensing range); ``starts`` the
+    schema's field offsets in order.
+    """
+    ring_length, lane_width, half_width = geometry[0], geometry[1], geometry[2]
+    v_max, steer_max, ref_scale, sensing = scales[0], scales[1], scales[2], scales[3]
+    n, v = obs.shape[0], xy.shape[0]
+    per = len(NEIGHBOUR_FIELDS) + 2 * len(nref_d)
+    m = min(k, v - 1)
+    chosen, dist = np.empty(max(m, 1), dtype=np.int64), np.empty(max(m, 1))
+    for i in range(n):
+        o = obs[i]
+        c, sn = math.cos(heading[i]), math.sin(heading[i])
+        phase = 2.0 * np.pi * s[i] / ring_length
+        o[starts[0]], o[starts[0] + 1] = math.cos(phase), math.sin(phase)
+        o[starts[1]] = wrap_angle(heading[i] - road_heading[i]) / np.pi
+        o[starts[2]], o[starts[2] + 1] = speed[i] / v_max, steering[i] / steer_max
+        tl = target[i]
+        for r in range(len(ref_d)):
+            px, py = point_at(s_on_lane[i, tl] + ref_d[r], lane_lines[tl])
+            _write_ego_point(o, starts[3] + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, ref_scale)
+        o[starts[4]] = (offset[i] - geometry[3 + tl]) / lane_width
+        b = starts[5]
+        o[b], o[b + 1], o[b + 2] = (half_width - offset[i]) / lane_width, (half_width + offset[i]) / lane_width, offset[i] / half_width
+        for q in range(k):
+            o[starts[6] + q * per + _DISTANCE] = 1.0  # "nobody there"
+        if m <= 0:
+            continue
+        _nearest_others(xy, i, m, chosen, dist)
+        for q in range(m):
+            j, d = chosen[q], dist[q]
+            if d > sensing:
+                continue
+            at = starts[6] + q * per
+            _write_ego_point(o, at + _REL_X, xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1], c, sn, sensing)
+            o[at + _REL_HEADING] = wrap_angle(heading[j] - heading[i]) / np.pi
+            o[at + _SPEED] = speed[j] / v_max
+            o[at + _LANE] = lane_code(lane[j])
+            o[at + _DISTANCE] = d / sensing
+            # Each vehicle's own reference path: a CAV's target lane, a slow vehicle's lane.
+            own = target[j] if j < n else (0 if lane[j] == NO_LANE else lane[j])
+            for r in range(len(nref_d)):
+                px, py = point_at(s_on_lane[j, own] + nref_d[r], lane_lines[own])
+                _write_ego_point(o, at + len(NEIGHBOUR_FIELDS) + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, sensing)
 
 
 class ExpertObservationBuilder:
@@ -103,6 +175,11 @@ class ExpertObservationBuilder:
         self.size = self.schema.size
         self._ref_d = self.p.reference_distances()
         self._nref_d = self.p.reference_distances(self.p.neighbour_reference_points)
+        # What the compiled kernel reads, in its order.
+        self._lane_lines = tuple(line.point_table() for line in track.lane_lines)
+        self._geometry = np.array([track.length, track.lane_width, track.half_width, *track.lane_centre_offset])
+        self._scales = np.array([cfg.cav.v_max, cfg.cav.steer_max, self.p.reference_scale, self.p.sensing_range])
+        self._starts = np.array([sl.start for sl in self.schema.slices().values()], dtype=np.int64)
 
     def reference_points(self, snap: Snapshot, lanes: np.ndarray, rows: np.ndarray, distances: np.ndarray) -> np.ndarray:
         """Points (len(rows), K, 2) on each vehicle's lane ``lanes`` ahead of the foot point of vehicle ``rows``."""
@@ -110,63 +187,14 @@ class ExpertObservationBuilder:
         return self.track.lane_points_ahead(lanes, lane_s, distances)
 
     def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
-        """Observations of every CAV; ``target_lane`` (n_cavs,) is the lane each CAV's reference path follows."""
-        p, t, cfg = self.p, self.track, self.cfg
-        n = snap.n_cavs
-        rows = np.arange(n)
-        target = np.asarray(target_lane, dtype=int)
-        xy, heading = snap.xy[:n], snap.heading[:n]
-        obs = np.zeros((n, self.size), dtype=np.float32)
-        sl = self.schema.slices()
-        phase = 2.0 * np.pi * snap.s[:n] / t.length
-        obs[:, sl["ego_ring_phase"]] = np.stack([np.cos(phase), np.sin(phase)], axis=1)
-        obs[:, sl["ego_heading_error"]] = (wrap_angle(heading - snap.road_heading[:n]) / np.pi)[:, None]
-        obs[:, sl["ego_speed_steering"]] = np.stack([snap.speed[:n] / cfg.cav.v_max, snap.steering / cfg.cav.steer_max], axis=1)
-        ref = _to_ego(self.reference_points(snap, target, rows, self._ref_d), xy, heading) / p.reference_scale
-        obs[:, sl["ego_reference_path"]] = ref.reshape(n, -1)
-        offset = snap.offset[:n]
-        obs[:, sl["ego_reference_distance"]] = ((offset - t.lane_centre_offset[target]) / t.lane_width)[:, None]
-        obs[:, sl["ego_boundaries_offset"]] = np.stack(
-            [(t.half_width - offset) / t.lane_width, (t.half_width + offset) / t.lane_width, offset / t.half_width], axis=1
+        """Observations of every CAV; ``target_lane`` (n_cavs,) is the lane each CAV's reference path follows (compiled: :func:`_expert_kernel`)."""
+        obs = np.zeros((snap.n_cavs, self.size), dtype=np.float32)
+        _expert_kernel(
+            snap.xy, snap.heading, snap.speed, snap.lane, snap.s, snap.road_heading, snap.offset, snap.s_on_lane, snap.steering,
+            np.asarray(target_lane, dtype=np.int64), self._lane_lines, self._geometry, self._ref_d, self._nref_d, self._scales, self._starts,
+            self.p.neighbours, obs,
         )
-        obs[:, sl["neighbours"]] = self._neighbours(snap, target).reshape(n, -1)
         return obs
-
-    def _neighbours(self, snap: Snapshot, target: np.ndarray) -> np.ndarray:
-        p = self.p
-        n, v = snap.n_cavs, snap.n_vehicles
-        k = p.neighbours
-        per = len(NEIGHBOUR_FIELDS) + 2 * p.neighbour_reference_points
-        out = np.zeros((n, k, per))
-        out[:, :, NEIGHBOUR_FIELDS.index("distance")] = 1.0  # "nobody there"
-        if v < 2 or k == 0:
-            return out
-        dist = np.hypot(*(snap.xy[None, :, :] - snap.xy[:n, None, :]).transpose(2, 0, 1))
-        dist[np.arange(n), np.arange(n)] = np.inf
-        m = min(k, v - 1)
-        nearest = np.argsort(dist, axis=1, kind="stable")[:, :m]  # (n, m)
-        d = np.take_along_axis(dist, nearest, axis=1)
-        seen = d <= p.sensing_range
-        heading = snap.heading[:n]
-        rel = _to_ego(snap.xy[nearest], snap.xy[:n], heading) / p.sensing_range
-        # Each vehicle's own reference path: a CAV's target lane, a slow vehicle's lane.
-        lanes_all = np.concatenate([target, np.where(snap.lane[n:] == NO_LANE, 0, snap.lane[n:])]).astype(int)
-        flat = nearest.reshape(-1)
-        nref = self.reference_points(snap, lanes_all[flat], flat, self._nref_d).reshape(n, m, -1, 2)
-        nref = _to_ego(nref, snap.xy[:n], heading) / p.sensing_range
-        feats = np.concatenate(
-            [
-                rel,
-                (wrap_angle(snap.heading[nearest] - heading[:, None]) / np.pi)[..., None],
-                (snap.speed[nearest] / self.cfg.cav.v_max)[..., None],
-                lane_code(snap.lane[nearest])[..., None],
-                (d / p.sensing_range)[..., None],
-                nref.reshape(n, m, -1),
-            ],
-            axis=2,
-        )
-        out[:, :m] = np.where(seen[..., None], feats, out[:, :m])
-        return out
 
 
 @dataclass(frozen=True)
@@ -188,7 +216,44 @@ class GateObservationParams:
 
 
 GATE_NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "distance", "is_ahead")
-"""Per-neighbour fields of the gate observation (the entity tokens of the gate's backbones)."""
+"""Per-neighbour fields of the gate observation (the entity tokens of the gate's backbones); the first six as in NEIGHBOUR_FIELDS."""
+_IS_AHEAD = GATE_NEIGHBOUR_FIELDS.index("is_ahead")
+
+
+@njit(cache=True)
+def _gate_kernel(
+    xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, s: np.ndarray, road_heading: np.ndarray, target: np.ndarray,
+    ring_length: float, v_max: float, sensing: float, starts: np.ndarray, k: int, obs: np.ndarray,
+) -> None:
+    """Compiled :meth:`GateObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller."""
+    n, v = obs.shape[0], xy.shape[0]
+    per = len(GATE_NEIGHBOUR_FIELDS)
+    m = min(k, v - 1)
+    chosen, dist = np.empty(max(m, 1), dtype=np.int64), np.empty(max(m, 1))
+    for i in range(n):
+        o = obs[i]
+        c, sn = math.cos(heading[i]), math.sin(heading[i])
+        phase = 2.0 * np.pi * s[i] / ring_length
+        o[starts[0]], o[starts[0] + 1] = math.cos(phase), math.sin(phase)
+        o[starts[1]] = wrap_angle(heading[i] - road_heading[i]) / np.pi
+        o[starts[2]] = speed[i] / v_max
+        o[starts[3]] = lane_code(target[i])
+        for q in range(k):
+            o[starts[4] + q * per + _DISTANCE] = 1.0  # "nobody there"
+        if m <= 0:
+            continue
+        _nearest_others(xy, i, m, chosen, dist)
+        for q in range(m):
+            j, d = chosen[q], dist[q]
+            if d > sensing:
+                continue
+            at = starts[4] + q * per
+            _write_ego_point(o, at + _REL_X, xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1], c, sn, sensing)
+            o[at + _REL_HEADING] = wrap_angle(heading[j] - heading[i]) / np.pi
+            o[at + _SPEED] = speed[j] / v_max
+            o[at + _LANE] = lane_code(lane[j])
+            o[at + _DISTANCE] = d / sensing
+            o[at + _IS_AHEAD] = 1.0 if (s[j] - s[i]) % ring_length < 0.5 * ring_length else 0.0
 
 
 class GateObservationBuilder:
@@ -200,6 +265,7 @@ class GateObservationBuilder:
         self.p = params or GateObservationParams()
         self.schema = self.p.schema()
         self.size = self.schema.size
+        self._starts = np.array([sl.start for sl in self.schema.slices().values()], dtype=np.int64)
 
     def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
         """Observations of every CAV; ``target_lane`` is each CAV's current target lane (the gate's last decision).
@@ -207,41 +273,13 @@ class GateObservationBuilder:
         The ego's lane is the target lane, not the lane its box is in: the rewards (lane change,
         risky or safe lane) depend on it, so without it the observation would not say what the
         last decision was, and a lane change in progress would look like the lane it leaves.
+        Compiled: :func:`_gate_kernel`.
         """
-        p, t = self.p, self.track
-        n, v = snap.n_cavs, snap.n_vehicles
-        obs = np.zeros((n, self.size), dtype=np.float32)
-        sl = self.schema.slices()
-        phase = 2.0 * np.pi * snap.s[:n] / t.length
-        obs[:, sl["ego_ring_phase"]] = np.stack([np.cos(phase), np.sin(phase)], axis=1)
-        obs[:, sl["ego_heading_error"]] = (wrap_angle(snap.heading[:n] - snap.road_heading[:n]) / np.pi)[:, None]
-        obs[:, sl["ego_speed"]] = (snap.speed[:n] / self.cfg.cav.v_max)[:, None]
-        obs[:, sl["ego_target_lane"]] = lane_code(np.asarray(target_lane, dtype=int))[:, None]
-        k = p.neighbours
-        per = len(GATE_NEIGHBOUR_FIELDS)
-        out = np.zeros((n, k, per))
-        out[:, :, GATE_NEIGHBOUR_FIELDS.index("distance")] = 1.0  # "nobody there"
-        m = min(k, v - 1)
-        if m > 0:
-            dist = np.hypot(*(snap.xy[None, :, :] - snap.xy[:n, None, :]).transpose(2, 0, 1))
-            dist[np.arange(n), np.arange(n)] = np.inf
-            nearest = np.argsort(dist, axis=1, kind="stable")[:, :m]
-            d = np.take_along_axis(dist, nearest, axis=1)
-            rel = _to_ego(snap.xy[nearest], snap.xy[:n], snap.heading[:n])
-            ahead = np.mod(snap.s[nearest] - snap.s[:n, None], t.length) < 0.5 * t.length
-            feats = np.concatenate(
-                [
-                    rel / p.sensing_range,
-                    (wrap_angle(snap.heading[nearest] - snap.heading[:n, None]) / np.pi)[..., None],
-                    (snap.speed[nearest] / self.cfg.cav.v_max)[..., None],
-                    lane_code(snap.lane[nearest])[..., None],
-                    (d / p.sensing_range)[..., None],
-                    ahead[..., None].astype(float),
-                ],
-                axis=2,
-            )
-            out[:, :m] = np.where((d <= p.sensing_range)[..., None], feats, out[:, :m])
-        obs[:, sl["neighbours"]] = out.reshape(n, -1)
+        obs = np.zeros((snap.n_cavs, self.size), dtype=np.float32)
+        _gate_kernel(
+            snap.xy, snap.heading, snap.speed, snap.lane, snap.s, snap.road_heading, np.asarray(target_lane, dtype=np.int64),
+            self.track.length, self.cfg.cav.v_max, self.p.sensing_range, self._starts, self.p.neighbours, obs,
+        )
         return obs
 
 
