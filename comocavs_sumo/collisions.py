@@ -96,6 +96,40 @@ def pairwise_contacts(
     return contact
 
 
+@njit(cache=True)
+def _contact_onsets(
+    contact: np.ndarray, off_road: np.ndarray, prev_contact: np.ndarray, prev_off_road: np.ndarray, pairs: np.ndarray, in_contact: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(pair indices whose contact starts now, CAVs that leave the road now); ``in_contact`` gets every CAV touching or off the road."""
+    n_cavs = len(off_road)
+    n_onsets, n_departures = 0, 0
+    for c in range(n_cavs):
+        in_contact[c] = off_road[c]
+        n_departures += off_road[c] and not prev_off_road[c]
+    for p in range(len(contact)):
+        if contact[p]:
+            n_onsets += not prev_contact[p]
+            for v in (pairs[0, p], pairs[1, p]):
+                if v < n_cavs:
+                    in_contact[v] = True
+    onsets, departures = np.empty(n_onsets, dtype=np.int64), np.empty(n_departures, dtype=np.int64)
+    k = 0
+    for p in range(len(contact)):
+        if contact[p] and not prev_contact[p]:
+            onsets[k] = p
+            k += 1
+    k = 0
+    for c in range(n_cavs):
+        if off_road[c] and not prev_off_road[c]:
+            departures[k] = c
+            k += 1
+    return onsets, departures
+
+
+_NO_CAVS = np.zeros(0, dtype=int)
+_NO_CAVS.flags.writeable = False
+
+
 @dataclass
 class CollisionEvents:
     """Collision onsets of one step (indices into the snapshot's vehicle arrays)."""
@@ -112,6 +146,8 @@ class CollisionEvents:
 
     def involved_cavs(self) -> np.ndarray:
         """CAV indices with a collision onset this step."""
+        if not (self.cav_cav or self.cav_slow or self.road_departures):
+            return _NO_CAVS
         ids = {i for pair in self.cav_cav for i in pair} | {i for i, _ in self.cav_slow} | set(self.road_departures)
         return np.array(sorted(ids), dtype=int)
 
@@ -122,26 +158,24 @@ class CollisionTracker:
     def __init__(self, n_cavs: int, n_vehicles: int) -> None:
         self.n_cavs = n_cavs
         self.pairs = candidate_pairs(n_cavs, n_vehicles)
+        i, j = self.pairs
+        self._pair_array = np.stack(self.pairs)
+        self._involves = (i[None, :] == np.arange(n_cavs)[:, None]) | (j[None, :] == np.arange(n_cavs)[:, None])
+        """(n_cavs, P): whether candidate pair p involves CAV c."""
         self._prev_contact = np.zeros(len(self.pairs[0]), dtype=bool)
         self._prev_off_road = np.zeros(n_cavs, dtype=bool)
 
     def update(self, contact: np.ndarray, off_road: np.ndarray) -> CollisionEvents:
-        onset = contact & ~self._prev_contact
-        departure = off_road & ~self._prev_off_road
+        in_contact = np.empty(self.n_cavs, dtype=bool)
+        onsets, departures = _contact_onsets(contact, off_road, self._prev_contact, self._prev_off_road, self._pair_array, in_contact)
         self._prev_contact = contact
         self._prev_off_road = off_road
-        events = CollisionEvents(in_contact=off_road.copy())
-        if not contact.any():  # the usual step: nothing touches
-            if departure.any():
-                events.road_departures = [int(k) for k in np.flatnonzero(departure)]
-            return events
-        i, j = self.pairs
-        for k in np.flatnonzero(onset):
-            (events.cav_cav if j[k] < self.n_cavs else events.cav_slow).append((int(i[k]), int(j[k])))
-        events.road_departures = [int(k) for k in np.flatnonzero(departure)]
-        events.in_contact[i[contact]] = True
-        cav_j = j[contact]
-        events.in_contact[cav_j[cav_j < self.n_cavs]] = True
+        events = CollisionEvents(in_contact=in_contact)
+        if len(onsets) or len(departures):
+            i, j = self.pairs
+            for k in onsets:
+                (events.cav_cav if j[k] < self.n_cavs else events.cav_slow).append((int(i[k]), int(j[k])))
+            events.road_departures = [int(k) for k in departures]
         return events
 
     def forget(self, cav_indices: np.ndarray) -> None:
@@ -149,6 +183,6 @@ class CollisionTracker:
         cav_indices = np.asarray(cav_indices, dtype=int)
         if len(cav_indices) == 0:
             return
-        i, j = self.pairs
-        self._prev_contact[np.isin(i, cav_indices) | np.isin(j, cav_indices)] = False
+        self._prev_contact = self._prev_contact & ~self._involves[cav_indices].any(axis=0)
+        self._prev_off_road = self._prev_off_road.copy()
         self._prev_off_road[cav_indices] = False

@@ -106,10 +106,6 @@ class _SnapshotArrays:
     def outputs(self) -> tuple[np.ndarray, ...]:
         return self.xy, self.corners, self.s_on_lane, self.real, self.ints, self.flags
 
-    def row(self, name: str) -> np.ndarray:
-        """Per-vehicle values of a float row (a view)."""
-        return self.real[_REAL_ROWS.index(name), : self.n]
-
 
 @njit(cache=True)
 def _snapshot_kernel(
@@ -274,7 +270,8 @@ class CoSimulation:
         cav_indices = np.asarray(cav_indices, dtype=int)
         if len(cav_indices) == 0:
             return self.snapshot
-        keep = np.setdiff1d(np.arange(len(self.ids)), cav_indices)
+        keep = np.ones(len(self.ids), dtype=bool)
+        keep[cav_indices] = False
         lanes, lane_s = free_places(self.track, self.snapshot.xy[keep], len(cav_indices), RESPAWN_CLEARANCE, self.rng)
         sp, k = self.cfg.spawn, len(lanes)
         # Random numbers are drawn only when errors are enabled, so runs without them keep their exact sequence.
@@ -283,8 +280,9 @@ class CoSimulation:
         fresh = self._cav_state_at(lanes, lane_s, offset, heading_error)
         for name in ("x", "y", "psi", "v", "delta"):
             getattr(self.state, name)[cav_indices] = getattr(fresh, name)
-        ids = [self.cav_ids[i] for i in cav_indices]
-        self.sumo.move(ids, fresh.xy, fresh.psi, fresh.v)
+        if self.sumo_driven:
+            # SUMO drives these CAVs on from the new pose; bicycle CAVs are placed by the next step's move anyway.
+            self.sumo.move([self.cav_ids[i] for i in cav_indices], fresh.xy, fresh.psi, fresh.v)
         self._cav_lateral_speed[cav_indices] = 0.0
         self.tracker.forget(cav_indices)
         # The snapshot shows the re-spawned poses now; SUMO shows them after the next step.
@@ -344,23 +342,23 @@ class CoSimulation:
             st.as_block(), self._cav_lateral_speed, self.sumo_driven, self.bicycle.lr_ratio, slow.xy, slow.heading, slow.speed, slow.lateral_speed,
             self._dims, *self._kernel_tables, self.track.half_width, self._pairs, *g.outputs(),
         )
-        row = g.row
+        real = g.real
         snap = Snapshot(
             step=self.step_count,
             time=self.step_count * self.cfg.dt,
             n_cavs=n_cavs,
             ids=self.ids,
             xy=g.xy,
-            heading=row("heading"),
-            speed=row("speed"),
+            heading=real[_HEADING, :n],
+            speed=real[_SPEED, :n],
             lane=g.ints[_LANE, :n],
-            s=row("s"),
-            offset=row("offset"),
-            lane_s=row("lane_s"),
+            s=real[_S, :n],
+            offset=real[_OFFSET, :n],
+            lane_s=real[_LANE_S, :n],
             s_on_lane=g.s_on_lane[:n],
-            road_heading=row("road_heading"),
-            road_curvature=row("road_curvature"),
-            lateral_speed=row("lateral_speed"),
+            road_heading=real[_ROAD_HEADING, :n],
+            road_curvature=real[_ROAD_CURVATURE, :n],
+            lateral_speed=real[_LATERAL, :n],
             length=self._length,
             width=self._width,
             corners=g.corners,

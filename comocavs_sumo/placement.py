@@ -8,14 +8,16 @@ lanes), then CAVs. The same seed always gives the same scenario.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.errors import ConfigError, SimulationError
 from comocavs_sumo.lanes import N_LANES
-from comocavs_sumo.track import RingTrack
+from comocavs_sumo.track import RingTrack, point_at
 
 RESPAWN_CANDIDATES = 256
 """Random places tried for a re-spawn; the one farthest from every vehicle wins."""
@@ -109,17 +111,29 @@ def free_places(
     lanes = np.empty(count, dtype=int)
     lane_s = np.empty(count)
     occupied = np.asarray(occupied_xy, dtype=float).reshape(-1, 2)
+    lines = track.lane_point_tables
     for k in range(count):
         cand_lane = rng.integers(0, N_LANES, RESPAWN_CANDIDATES)
         cand_s = rng.uniform(0.0, 1.0, RESPAWN_CANDIDATES) * track.lane_lengths[cand_lane]
-        xy = np.where((cand_lane == 0)[:, None], track.lane_lines[0].at(cand_s), track.lane_lines[1].at(cand_s))
-        if len(occupied):
-            dist = np.sqrt(((xy[:, None, :] - occupied[None]) ** 2).sum(-1)).min(axis=1)
-        else:
-            dist = np.full(RESPAWN_CANDIDATES, np.inf)
-        best = int(np.argmax(dist))
-        if dist[best] < clearance:
+        best, clear, best_xy = _farthest_candidate(cand_lane, cand_s, lines, occupied)
+        if clear < clearance:
             raise SimulationError(f"no free place on the ring with {clearance} m clearance for a re-spawn; the ring is too full")
         lanes[k], lane_s[k] = cand_lane[best], cand_s[best]
-        occupied = np.vstack([occupied, xy[best]])
+        occupied = np.vstack([occupied, best_xy[None]])
     return lanes, lane_s
+
+
+@njit(cache=True)
+def _farthest_candidate(cand_lane: np.ndarray, cand_s: np.ndarray, lines: tuple, occupied: np.ndarray) -> tuple[int, float, np.ndarray]:
+    """(index, distance to the nearest vehicle, point) of the candidate place farthest from every occupied point (first on ties)."""
+    best, best_d, best_xy = 0, -1.0, np.zeros(2)
+    for c in range(len(cand_s)):
+        x, y = point_at(cand_s[c], lines[cand_lane[c]])
+        d2 = np.inf
+        for o in range(occupied.shape[0]):
+            d2 = min(d2, (x - occupied[o, 0]) ** 2 + (y - occupied[o, 1]) ** 2)
+        d = math.sqrt(d2)  # the square root of the smallest square: exactly the smallest distance
+        if d > best_d:
+            best, best_d = c, d
+            best_xy[0], best_xy[1] = x, y
+    return best, best_d, best_xy

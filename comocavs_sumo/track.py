@@ -131,23 +131,32 @@ def road_frame_into(
 
 
 @njit(cache=True)
-def interp_closed(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
-    """``np.interp(x, xp, fp)`` for one x in [xp[0], xp[-1]] (the same arithmetic), for compiled kernels."""
-    if x >= xp[-1]:
-        return fp[-1]
-    j = np.searchsorted(xp, x, side="right") - 1
-    if xp[j] == x:
-        return fp[j]
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
-    return slope * (x - xp[j]) + fp[j]
+def point_at(s: float, line: tuple) -> tuple[float, float]:
+    """Point at arc length ``s`` (wrapped) of a loop line given as :meth:`LoopLine.point_table`.
+
+    The kernel form of :meth:`LoopLine.at`, with ``np.interp``'s arithmetic (same values).
+    """
+    s_closed, x_closed, y_closed, length = line
+    s = s % length
+    if s >= s_closed[-1]:
+        return x_closed[-1], y_closed[-1]
+    j = np.searchsorted(s_closed, s, side="right") - 1
+    if s_closed[j] == s:
+        return x_closed[j], y_closed[j]
+    ds = s - s_closed[j]
+    span = s_closed[j + 1] - s_closed[j]
+    return (x_closed[j + 1] - x_closed[j]) / span * ds + x_closed[j], (y_closed[j + 1] - y_closed[j]) / span * ds + y_closed[j]
 
 
 @njit(cache=True)
-def point_at(s: float, line: tuple) -> tuple[float, float]:
-    """Point at arc length ``s`` (wrapped) of a loop line given as :meth:`LoopLine.point_table`; the kernel form of :meth:`LoopLine.at`."""
-    s_closed, x_closed, y_closed, length = line
-    s = s % length
-    return interp_closed(s, s_closed, x_closed), interp_closed(s, s_closed, y_closed)
+def lane_pose_into(lane: np.ndarray, lane_s: np.ndarray, lane_lines: tuple, line: tuple, lanes: tuple, xy: np.ndarray, heading: np.ndarray) -> None:
+    """Compiled :meth:`RingTrack.lane_pose`: points on each paper lane's centre line and the road heading there."""
+    n = len(lane_s)
+    for i in range(n):
+        xy[i, 0], xy[i, 1] = point_at(lane_s[i], lane_lines[lane[i]])
+    s, s_on_lane, curvature = np.empty(n), np.empty((n, len(lanes))), np.empty(n)
+    segment, fraction, offset = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
+    road_frame_into(xy, line, lanes, s, s_on_lane, heading, curvature, segment, fraction, offset)
 
 
 class LoopLine:
@@ -272,12 +281,14 @@ class RingTrack:
         self._v = np.ascontiguousarray(c.seg_vec)
         self._inv_len2 = 1.0 / (c.seg_len**2)
         self._grid = VertexGrid(c.points).tables()
+        self.lane_point_tables = tuple(line.point_table() for line in self.lane_lines)
+        """Each paper lane's centre line as compiled kernels read it (see :func:`point_at`)."""
+        line = (self._a, self._v, self._inv_len2, self._grid, c.s_start, c.seg_len, c.vertex_heading, c.vertex_curvature, c.length)
+        self._kernel_tables = (line, tuple((lane.s_start, lane.seg_len) for lane in self.lane_lines))
 
     def kernel_tables(self) -> tuple[tuple, tuple]:
         """The precomputed arrays :func:`road_frame_into` reads: the dashed line's, then (s_start, seg_len) of each paper lane."""
-        c = self.centre
-        line = (self._a, self._v, self._inv_len2, self._grid, c.s_start, c.seg_len, c.vertex_heading, c.vertex_curvature, c.length)
-        return line, tuple((lane.s_start, lane.seg_len) for lane in self.lane_lines)
+        return self._kernel_tables
 
     @property
     def length(self) -> float:
@@ -320,11 +331,12 @@ class RingTrack:
         return out
 
     def lane_pose(self, lane: np.ndarray | int, lane_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Centre-line point (N, 2) and heading (N,) of paper lane ``lane`` at arc length ``lane_s``."""
-        lane_s = np.atleast_1d(np.asarray(lane_s, dtype=float))
-        xy = self.lane_points_ahead(lane, lane_s, np.array([0.0]))[:, 0]
-        proj = self.project(xy)
-        return xy, proj.heading
+        """Centre-line point (N, 2) and road heading (N,) of paper lane ``lane`` at arc length ``lane_s`` (compiled: :func:`lane_pose_into`)."""
+        lane_s = np.ascontiguousarray(np.atleast_1d(np.asarray(lane_s, dtype=float)))
+        lane = np.ascontiguousarray(np.broadcast_to(np.asarray(lane, dtype=np.int64), lane_s.shape))
+        xy, heading = np.empty((len(lane_s), 2)), np.empty(len(lane_s))
+        lane_pose_into(lane, lane_s, self.lane_point_tables, *self._kernel_tables, xy, heading)
+        return xy, heading
 
     def centre_s_from_lane_s(self, lane: int, lane_s: np.ndarray) -> np.ndarray:
         """Dashed-line arc length at the normal through arc length ``lane_s`` of paper lane ``lane``."""

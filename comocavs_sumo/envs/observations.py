@@ -176,7 +176,7 @@ class ExpertObservationBuilder:
         self._ref_d = self.p.reference_distances()
         self._nref_d = self.p.reference_distances(self.p.neighbour_reference_points)
         # What the compiled kernel reads, in its order.
-        self._lane_lines = tuple(line.point_table() for line in track.lane_lines)
+        self._lane_lines = track.lane_point_tables
         self._geometry = np.array([track.length, track.lane_width, track.half_width, *track.lane_centre_offset])
         self._scales = np.array([cfg.cav.v_max, cfg.cav.steer_max, self.p.reference_scale, self.p.sensing_range])
         self._starts = np.array([sl.start for sl in self.schema.slices().values()], dtype=np.int64)

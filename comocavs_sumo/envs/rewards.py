@@ -6,9 +6,14 @@ so circling or parking earns nothing; "high velocity" counts only speed along th
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from numba import njit
+from numba.extending import register_jitable
 
 from comocavs_sumo.collisions import CollisionEvents
 from comocavs_sumo.config import ScenarioConfig
@@ -49,10 +54,60 @@ REWARD_TERMS = (
 )
 
 
+@register_jitable
+def _along(speed, heading, road_heading):
+    return speed * np.cos(wrap_angle(heading - road_heading))
+
+
 def along_road_speed(snap: Snapshot) -> np.ndarray:
     """Each CAV's speed along the road direction (negative when driving against it)."""
     n = snap.n_cavs
-    return snap.speed[:n] * np.cos(wrap_angle(snap.heading[:n] - snap.road_heading[:n]))
+    return _along(snap.speed[:n], snap.heading[:n], snap.road_heading[:n])
+
+
+@njit(cache=True)
+def _expert_reward_kernel(
+    xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, offset: np.ndarray, road_heading: np.ndarray, s_on_lane: np.ndarray,
+    steering: np.ndarray, target: np.ndarray, prev_target_s: np.ndarray, prev_steering: np.ndarray, departed: np.ndarray, touched: np.ndarray,
+    lane_centre_offset: np.ndarray, lane_lengths: np.ndarray, lane_width: float, weights: np.ndarray, scales: np.ndarray, out: np.ndarray,
+) -> None:
+    """Compiled :func:`expert_reward_terms` into ``out`` (len(REWARD_TERMS), n_cavs), one row per term in REWARD_TERMS order.
+
+    ``weights`` holds the ExpertRewardWeights values in field order; ``scales`` = (largest
+    steering change per step, v_max * dt, v_max).
+    """
+    w_departure, w_touch, w_close, w_lane_dev, w_ref_dev, w_steer, w_progress, w_velocity, close_lon, close_lat = weights
+    max_steer_step, step_scale, v_max = scales[0], scales[1], scales[2]
+    n = len(target)
+    for i in range(n):
+        c, sn = math.cos(heading[i]), math.sin(heading[i])
+        closeness = 0.0
+        for j in range(xy.shape[0]):
+            if j == i:
+                continue
+            dx, dy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
+            r = math.hypot((c * dx + sn * dy) / close_lon, (-sn * dx + c * dy) / close_lat)
+            closeness += max(0.0, 1.0 - r)
+        lane_dev = min(abs(offset[i] - lane_centre_offset[0]), abs(offset[i] - lane_centre_offset[1])) / (0.5 * lane_width)
+        tl = target[i]
+        length = lane_lengths[tl]
+        gained = (s_on_lane[i, tl] - prev_target_s[i] + 0.5 * length) % length - 0.5 * length
+        out[0, i] = -w_departure * departed[i]
+        out[1, i] = -w_touch * touched[i]
+        out[2, i] = -w_close * closeness
+        out[3, i] = -w_lane_dev * lane_dev
+        out[4, i] = -w_ref_dev * (abs(offset[i] - lane_centre_offset[tl]) / lane_width)
+        out[5, i] = -w_steer * (abs(steering[i] - prev_steering[i]) / max_steer_step)
+        out[6, i] = w_progress * gained / step_scale
+        out[7, i] = w_velocity * max(_along(speed[i], heading[i], road_heading[i]), 0.0) / v_max
+
+
+@lru_cache(maxsize=16)
+def _weights_array(w: ExpertRewardWeights) -> np.ndarray:
+    """The weights in field order, as the kernel reads them (cached: this runs every step)."""
+    out = np.array(dataclasses.astuple(w))
+    out.flags.writeable = False
+    return out
 
 
 def expert_reward_terms(
@@ -65,46 +120,28 @@ def expert_reward_terms(
     cfg: ScenarioConfig,
     w: ExpertRewardWeights,
 ) -> dict[str, np.ndarray]:
-    """Signed, weighted reward terms per CAV (their sum is the reward); ``prev_target_s`` is the last step's target-lane arc length."""
-    n = snap.n_cavs
-    rows = np.arange(n)
-    target = np.asarray(target_lane, dtype=int)
-    departed = np.zeros(n, dtype=bool)
-    departed[[i for i in events.road_departures if i < n]] = True
-    touched = np.zeros(n, dtype=bool)
-    for pair in events.cav_cav:
-        touched[list(pair)] = True
-    for i, _ in events.cav_slow:
-        touched[i] = True
-    # Safety ellipse: other vehicles' centres in the ego frame.
-    d = snap.xy[None, :, :] - snap.xy[:n, None, :]
-    c, s = np.cos(snap.heading[:n])[:, None], np.sin(snap.heading[:n])[:, None]
-    lon, lat = c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]
-    r = np.hypot(lon / w.close_longitudinal, lat / w.close_lateral)
-    r[rows, rows] = np.inf
-    closeness = np.maximum(0.0, 1.0 - r).sum(axis=1)
-    offset = snap.offset[:n]
-    centres = track.lane_centre_offset
-    lane_dev = np.min(np.abs(offset[:, None] - centres[None, :]), axis=1) / (0.5 * track.lane_width)
-    ref_dev = np.abs(offset - centres[target]) / track.lane_width
-    max_steer_step = cfg.cav.steer_max * 2.0 if cfg.cav.steer_rate_limit is None else cfg.cav.steer_rate_limit * cfg.dt
-    steer_rate = np.abs(snap.steering - prev_steering) / max_steer_step
-    target_s = snap.s_on_lane[rows, target]
-    lane_len = track.lane_lengths[target]
-    gained = np.mod(target_s - prev_target_s + 0.5 * lane_len, lane_len) - 0.5 * lane_len
-    step_scale = cfg.cav.v_max * cfg.dt
-    along = along_road_speed(snap)
-    return {
-        "road_boundary_collision": -w.road_boundary_collision * departed,
-        "agent_collision": -w.agent_collision * touched,
-        "too_close": -w.too_close * closeness,
-        "lane_centre_deviation": -w.lane_centre_deviation * lane_dev,
-        "reference_deviation": -w.reference_deviation * ref_dev,
-        "steering_rate": -w.steering_rate * steer_rate,
-        "forward_progress": w.forward_progress * gained / step_scale,
-        "velocity": w.velocity * np.maximum(along, 0.0) / cfg.cav.v_max,
-    }
+    """Signed, weighted reward terms per CAV (their sum is the reward); ``prev_target_s`` is the last step's target-lane arc length.
 
+    The safety ellipse term sums, over every other vehicle, how deep its centre lies inside the
+    ego's ellipse; progress is arc length gained along the target lane's centre line.
+    """
+    n = snap.n_cavs
+    departed = np.zeros(n)
+    touched = np.zeros(n)
+    if events.total:
+        departed[[i for i in events.road_departures if i < n]] = 1.0
+        for pair in events.cav_cav:
+            touched[list(pair)] = 1.0
+        for i, _ in events.cav_slow:
+            touched[i] = 1.0
+    max_steer_step = cfg.cav.steer_max * 2.0 if cfg.cav.steer_rate_limit is None else cfg.cav.steer_rate_limit * cfg.dt
+    out = np.empty((len(REWARD_TERMS), n))
+    _expert_reward_kernel(
+        snap.xy, snap.heading, snap.speed, snap.offset, snap.road_heading, snap.s_on_lane, snap.steering, np.asarray(target_lane, dtype=np.int64),
+        prev_target_s, prev_steering, departed, touched, track.lane_centre_offset, track.lane_lengths, track.lane_width,
+        _weights_array(w), np.array([max_steer_step, cfg.cav.v_max * cfg.dt, cfg.cav.v_max]), out,
+    )
+    return dict(zip(REWARD_TERMS, out, strict=True))
 
 
 @dataclass(frozen=True)
