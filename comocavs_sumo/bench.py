@@ -105,8 +105,39 @@ def _random_actions(space: Any, rng: np.random.Generator, count: int, n_agents: 
     return rng.uniform(-1, 1, (count, n_agents, *space.shape))
 
 
-def _env_rate(kind: str, steps: int, warmup: int, seed: int = 0) -> tuple[float, float]:
-    """(simulation steps/s, agent transitions/s) of a training environment with random actions, in this process."""
+class _SumoClock:
+    """Adds up the wall time of one simulation's libsumo calls (``step`` and ``move``, i.e. simulationStep and moveToXY).
+
+    It wraps the two methods on the instance only, so that the bench can split an environment's
+    step into SUMO's part and everything the project adds (a timer costs well under 1 us a call).
+    """
+
+    def __init__(self, sumo: Any) -> None:
+        self.seconds = 0.0
+        for name in ("step", "move"):
+            setattr(sumo, name, self._timed(getattr(sumo, name)))
+
+    def _timed(self, inner: Callable[..., None]) -> Callable[..., None]:
+        def timed(*args: Any) -> None:
+            t0 = time.perf_counter()
+            inner(*args)
+            self.seconds += time.perf_counter() - t0
+
+        return timed
+
+
+@dataclass(frozen=True)
+class EnvRate:
+    """One timed run of a training environment with random actions, in this process."""
+
+    sim_steps_per_s: float
+    agent_steps_per_s: float
+    sumo_s_per_step: float
+    """Wall time of the libsumo calls (simulationStep, moveToXY) per simulation step."""
+
+
+def _env_rate(kind: str, steps: int, warmup: int, seed: int = 0) -> EnvRate:
+    """Rates and SUMO's share of a training environment with random actions, in this process."""
     from comocavs_sumo.envs.vec_env import MultiAgentEnvFactory
 
     env = MultiAgentEnvFactory(kind, _env_config(kind))(seed)
@@ -115,11 +146,12 @@ def _env_rate(kind: str, steps: int, warmup: int, seed: int = 0) -> tuple[float,
         actions = _random_actions(env.action_space, np.random.default_rng(seed), warmup + steps, env.n_agents)
         for k in range(warmup):
             env.step(actions[k])
+        clock = _SumoClock(env.sim.sumo)
         t0 = time.perf_counter()
         for k in range(warmup, warmup + steps):
             env.step(actions[k])
         rate = steps / (time.perf_counter() - t0)
-        return rate, rate * env.n_agents
+        return EnvRate(rate, rate * env.n_agents, clock.seconds / steps)
     finally:
         env.close()
 
@@ -201,8 +233,11 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     for kind in ("expert", "gate"):
         say(f"{kind} environment")
         rates = [_env_rate(kind, plan.steps, plan.warmup) for _ in range(plan.repeats)]
-        out[f"{kind}_env_sim_steps_per_s"] = float(np.median([r[0] for r in rates]))
-        out[f"{kind}_env_agent_steps_per_s"] = {"in_process": float(np.median([r[1] for r in rates]))}
+        rate = float(np.median([r.sim_steps_per_s for r in rates]))
+        sumo_ms = 1e3 * float(np.median([r.sumo_s_per_step for r in rates]))
+        out[f"{kind}_env_sim_steps_per_s"] = rate
+        out[f"{kind}_env_agent_steps_per_s"] = {"in_process": float(np.median([r.agent_steps_per_s for r in rates]))}
+        out[f"{kind}_env_ms_per_step"] = {"total": 1e3 / rate, "sumo": sumo_ms, "project": 1e3 / rate - sumo_ms}
         for workers in (1, 2):
             say(f"{kind} VecEnv, {workers} worker(s)")
             rate, peak = _vec_env_rate(kind, workers, plan.vec_steps, plan.warmup)
@@ -211,6 +246,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     out["ratio_core"] = out["core_steps_per_s"] / out["bare_steps_per_s"]
     out["ratio_expert_env"] = out["expert_env_sim_steps_per_s"] / out["bare_steps_per_s"]
     out["ratio_gate_env"] = out["gate_env_sim_steps_per_s"] / out["bare_steps_per_s"]
+    for kind in ("expert", "gate"):
+        # What the ratio would be if the project added nothing to SUMO's own calls in that environment.
+        out[f"ratio_{kind}_env_sumo_only"] = 1e3 / out["bare_steps_per_s"] / out[f"{kind}_env_ms_per_step"]["sumo"]
     say("decision latency")
     out["decide_ms"] = _decide_ms()
     say("scaling")
@@ -230,6 +268,10 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     return out
 
 
+def _split(ms: dict[str, float], sumo_only: float) -> str:
+    return f"{ms['total']:.3f} = SUMO {ms['sumo']:.3f} + project {ms['project']:.3f}   (SUMO alone would give ratio {sumo_only:.2f})"
+
+
 def bench_table(result: dict[str, Any]) -> str:
     """The benchmark as readable text."""
     rows = [
@@ -239,10 +281,12 @@ def bench_table(result: dict[str, Any]) -> str:
                                    f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env {result['ratio_expert_env']:.2f})"),
         ("expert VecEnv, 1 / 2 workers", f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
                                          f"{result['expert_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        ("expert env ms/step", _split(result["expert_env_ms_per_step"], result["ratio_expert_env_sumo_only"])),
         ("gate env, in process", f"{result['gate_env_sim_steps_per_s']:.0f} sim steps/s = "
                                  f"{result['gate_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_gate_env {result['ratio_gate_env']:.2f})"),
         ("gate VecEnv, 1 / 2 workers", f"{result['gate_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
                                        f"{result['gate_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        ("gate env ms/step", _split(result["gate_env_ms_per_step"], result["ratio_gate_env_sumo_only"])),
         ("reset", f"{result['reset_ms']:.1f} ms"),
         *((f"{name} decision, all CAVs", "-" if ms is None else f"{ms:.2f} ms/step") for name, ms in result["decide_ms"].items()),
         ("peak RSS", f"this process {result['peak_rss_kib']['this_process'] / 1024:.0f} MiB, a worker {result['peak_rss_kib']['worker'] / 1024:.0f} MiB"),

@@ -122,8 +122,10 @@ def _version_tuple(version: str) -> tuple[int, ...]:
 
 
 def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None):
-    """Load a checked SB3 PPO model for inference on the CPU."""
+    """Load a checked SB3 PPO model for inference on the CPU (in eval mode, for :func:`~comocavs_sumo.inference.deterministic_actions`)."""
     from stable_baselines3 import PPO
+
+    from comocavs_sumo.inference import prepare_for_inference
 
     data = read_metadata(path)
     check_metadata(path, data, kind, observation_size, lane)
@@ -133,4 +135,5 @@ def load_policy(path: Path, kind: str, observation_size: int, lane: int | None =
         raise ComocavsError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from None
     if model.observation_space.shape != (observation_size,):
         raise ComocavsError(f"checkpoint {path} has observation shape {model.observation_space.shape}; expected ({observation_size},)")
+    prepare_for_inference(model)
     return model

@@ -1,6 +1,6 @@
-"""Where the step time goes: cProfile of the co-simulation core and of the expert environment.
+"""Where the step time goes: cProfile of the co-simulation core, or of the expert or gate environment.
 
-    .venv/bin/python scripts/profile_env.py [--steps 2000] [--target core|expert] [--top 25]
+    .venv/bin/python scripts/profile_env.py [--steps 2000] [--target core|expert|gate] [--top 25]
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import numpy as np
 
 from comocavs_sumo.config import ScenarioConfig
 from comocavs_sumo.cosim import CoSimulation
-from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
 
 
 def profile_core(steps: int) -> cProfile.Profile:
@@ -28,11 +27,15 @@ def profile_core(steps: int) -> cProfile.Profile:
     return prof
 
 
-def profile_expert(steps: int) -> cProfile.Profile:
-    env = MultiAgentExpertEnv(ExpertEnvConfig(scenario=ScenarioConfig()), seed=0)
+def profile_env(kind: str, steps: int) -> cProfile.Profile:
+    """The training environment ``kind`` (expert or gate) on the default scenario with random actions, as ``comocavs bench`` runs it."""
+    from comocavs_sumo.bench import _env_config, _random_actions
+    from comocavs_sumo.envs.vec_env import MultiAgentEnvFactory
+
+    env = MultiAgentEnvFactory(kind, _env_config(kind))(0)
     try:
         env.reset()
-        actions = np.random.default_rng(0).uniform(-1, 1, (steps, env.n_agents, 2))
+        actions = _random_actions(env.action_space, np.random.default_rng(0), steps, env.n_agents)
         prof = cProfile.Profile()
         prof.enable()
         for k in range(steps):
@@ -46,10 +49,10 @@ def profile_expert(steps: int) -> cProfile.Profile:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--target", choices=("core", "expert"), default="expert")
+    parser.add_argument("--target", choices=("core", "expert", "gate"), default="expert")
     parser.add_argument("--top", type=int, default=25)
     args = parser.parse_args()
-    prof = profile_core(args.steps) if args.target == "core" else profile_expert(args.steps)
+    prof = profile_core(args.steps) if args.target == "core" else profile_env(args.target, args.steps)
     pstats.Stats(prof).strip_dirs().sort_stats("tottime").print_stats(args.top)
 
 

@@ -20,6 +20,10 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
         assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
     for kind in ("expert", "gate"):
         assert set(data[f"{kind}_env_agent_steps_per_s"]) == {"in_process", "vec_1_workers", "vec_2_workers"}
+        ms = data[f"{kind}_env_ms_per_step"]
+        # SUMO's share is a part of the measured step: positive, and total = SUMO + project.
+        assert 0 < ms["sumo"] < ms["total"] and math.isclose(ms["total"], ms["sumo"] + ms["project"])
+        assert data[f"ratio_{kind}_env_sumo_only"] > data[f"ratio_{kind}_env"]
     # The shipped expert always; the gate and monolithic policies once their checkpoints ship (None before).
     assert set(data["decide_ms"]) == {"expert", "cdgmp", "monolithic"} and data["decide_ms"]["expert"] > 0
     assert all(v is None or v > 0 for v in data["decide_ms"].values())

@@ -66,12 +66,10 @@ class CdgmpController(Controller):
         self.target_lane[cav_indices] = current_lanes(snapshot)[cav_indices]
 
     def act(self, snapshot: Snapshot) -> Commands:
-        import torch
-
         from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
+        from comocavs_sumo.inference import deterministic_actions
 
         obs = np.clip(self.observer.build(snapshot, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
-        with torch.no_grad():
-            decisions, _ = self.gate.policy.predict(obs, deterministic=True)
+        decisions = deterministic_actions(self.gate, obs)
         self.target_lane, speed, steering = self.driver.drive(snapshot, self.target_lane, np.asarray(decisions, dtype=int).reshape(-1))
         return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())

@@ -46,13 +46,10 @@ class ExpertPolicy:
 
     def predict(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Speed and steering for a batch of low-level observations (one network call, no gradients)."""
-        import torch
-
         from comocavs_sumo.envs.expert_env import action_to_commands
+        from comocavs_sumo.inference import deterministic_actions
 
-        with torch.no_grad():
-            actions, _ = self.model.policy.predict(observations, deterministic=True)
-        return action_to_commands(actions, self.cfg.cav)
+        return action_to_commands(deterministic_actions(self.model, observations), self.cfg.cav)
 
     def commands(self, snap: Snapshot, target_lane: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Speed and steering for the CAVs ``rows`` (all by default), whose reference paths follow ``target_lane``."""

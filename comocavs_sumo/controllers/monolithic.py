@@ -53,14 +53,11 @@ class MonolithicController(Controller):
         pass
 
     def act(self, snapshot: Snapshot) -> Commands:
-        import torch
-
         from comocavs_sumo.envs.expert_env import action_to_commands
         from comocavs_sumo.envs.monolithic_env import shielded_speed
         from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
+        from comocavs_sumo.inference import deterministic_actions
 
         obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
-        with torch.no_grad():
-            actions, _ = self.policy.policy.predict(obs, deterministic=True)
-        speed, steering = action_to_commands(actions, self.cfg.cav)
+        speed, steering = action_to_commands(deterministic_actions(self.policy, obs), self.cfg.cav)
         return Commands(speed=shielded_speed(self.shield, snapshot, speed), steering=steering, target_lane=current_lanes(snapshot))
