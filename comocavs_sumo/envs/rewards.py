@@ -166,19 +166,26 @@ GATE_REWARD_TERMS = ("agent_collision", "lane_change", "risky_lane", "safe_lane"
 
 def slower_leader_gap(snap: Snapshot, lanes: np.ndarray, track: RingTrack) -> np.ndarray:
     """Bumper gap (m) from each CAV to the nearest slower vehicle ahead in lane ``lanes[i]``; inf when there is none."""
-    n = snap.n_cavs
-    gaps = np.full(n, np.inf)
-    half = 0.5 * snap.length
-    for lane in (0, 1):
-        rows = np.flatnonzero(lanes == lane)
-        if len(rows) == 0:
-            continue
-        s = snap.s_on_lane[:, lane]
-        ahead = np.mod(s[None, :] - s[rows, None], track.lane_lengths[lane]) - half[rows, None] - half[None, :]
-        valid = (snap.lane[None, :] == lane) & (snap.speed[None, :] < snap.speed[rows, None]) & (np.arange(snap.n_vehicles)[None, :] != rows[:, None])
-        valid &= ahead < 0.5 * track.lane_lengths[lane]
-        gaps[rows] = np.where(valid, ahead, np.inf).min(axis=1)
+    gaps = np.empty(snap.n_cavs)
+    _slower_leader_gap_kernel(snap.s_on_lane, snap.length, snap.lane, snap.speed, np.asarray(lanes, dtype=np.int64), track.lane_lengths, gaps)
     return gaps
+
+
+@njit(cache=True)
+def _slower_leader_gap_kernel(
+    s_on_lane: np.ndarray, length: np.ndarray, lane: np.ndarray, speed: np.ndarray, lanes: np.ndarray, lane_lengths: np.ndarray, gaps: np.ndarray
+) -> None:
+    """Compiled :func:`slower_leader_gap`: vehicles in the lane, slower than the CAV, less than half a lap ahead."""
+    for i in range(len(gaps)):
+        own = lanes[i]
+        loop = lane_lengths[own]
+        gaps[i] = np.inf
+        for j in range(len(speed)):
+            if j == i or lane[j] != own or not speed[j] < speed[i]:
+                continue
+            ahead = (s_on_lane[j, own] - s_on_lane[i, own]) % loop - 0.5 * length[i] - 0.5 * length[j]
+            if ahead < 0.5 * loop:
+                gaps[i] = min(gaps[i], ahead)
 
 
 def gate_reward_terms(
