@@ -7,6 +7,7 @@ Every figure is the median of several timed repeats after a warm-up, measured in
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import resource
@@ -41,6 +42,8 @@ class BenchPlan:
         return cls(steps=2000, repeats=5, warmup=100, scaling_steps=1000, vec_steps=500)
 
 
+SUMO_DEFAULT_MATCH_RADIUS = 10.0
+"""Lab metres: SUMO's own moveToXY search radius (100 SUMO m), for the bare loop as SUMO ships it."""
 SCALING_CAVS = (2, 4, 8, 16)
 SCALING_SLOW = (0, 3, 8)
 
@@ -220,15 +223,21 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     }
     cfg = ScenarioConfig()
     with CoSimulation(cfg, net_dir=SUMO_NET_DIR, map_path=MAP_PATH) as sim:
-        say("bare SUMO loop")
-        out["bare_steps_per_s"] = _median_rate(lambda: _bare_rate(sim, plan.steps, plan.warmup), plan.repeats)
-        say("co-simulation core")
-        out["core_steps_per_s"] = _median_rate(lambda: _core_rate(sim, plan.steps, plan.warmup), plan.repeats)
+        say("bare SUMO loop and co-simulation core, interleaved")
+        # Alternating the two keeps slow drifts of the machine's speed out of their ratio.
+        pairs = [(_bare_rate(sim, plan.steps, plan.warmup), _core_rate(sim, plan.steps, plan.warmup)) for _ in range(plan.repeats)]
+        out["bare_steps_per_s"] = float(np.median([b for b, _ in pairs]))
+        out["core_steps_per_s"] = float(np.median([c for _, c in pairs]))
+        out["ratio_core"] = float(np.median([c / b for b, c in pairs]))
         resets = []
         for k in range(max(plan.repeats * 4, 10)):
             sim.reset(k)
             resets.append(sim.last_reset_s)
         out["reset_ms"] = 1e3 * float(np.median(resets))
+    say("bare SUMO loop with SUMO's default moveToXY search radius")
+    default_radius = dataclasses.replace(cfg, sumo=dataclasses.replace(cfg.sumo, move_match_radius=SUMO_DEFAULT_MATCH_RADIUS))
+    with CoSimulation(default_radius) as sim:
+        out["bare_steps_per_s_sumo_default_radius"] = _median_rate(lambda: _bare_rate(sim, plan.steps, plan.warmup), plan.repeats)
     rss = {}
     for kind in ("expert", "gate"):
         say(f"{kind} environment")
@@ -243,7 +252,6 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
             rate, peak = _vec_env_rate(kind, workers, plan.vec_steps, plan.warmup)
             out[f"{kind}_env_agent_steps_per_s"][f"vec_{workers}_workers"] = rate
             rss[f"{kind}_vec_{workers}_workers"] = peak
-    out["ratio_core"] = out["core_steps_per_s"] / out["bare_steps_per_s"]
     out["ratio_expert_env"] = out["expert_env_sim_steps_per_s"] / out["bare_steps_per_s"]
     out["ratio_gate_env"] = out["gate_env_sim_steps_per_s"] / out["bare_steps_per_s"]
     for kind in ("expert", "gate"):
@@ -275,7 +283,8 @@ def _split(ms: dict[str, float], sumo_only: float) -> str:
 def bench_table(result: dict[str, Any]) -> str:
     """The benchmark as readable text."""
     rows = [
-        ("bare SUMO loop", f"{result['bare_steps_per_s']:.0f} steps/s"),
+        ("bare SUMO loop", f"{result['bare_steps_per_s']:.0f} steps/s   "
+                           f"(with SUMO's default moveToXY radius {result['bare_steps_per_s_sumo_default_radius']:.0f} steps/s)"),
         ("co-simulation core", f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f})"),
         ("expert env, in process", f"{result['expert_env_sim_steps_per_s']:.0f} sim steps/s = "
                                    f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env {result['ratio_expert_env']:.2f})"),

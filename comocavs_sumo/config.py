@@ -82,6 +82,11 @@ class SumoParams:
     (a cross-check only) misses cross-lane contacts. 0.05 turns it on (SL2015 needs it)."""
     sumo_collision_check: bool = True
     """Ask SUMO for its own collision reports (cross-check only; the project's count is its own)."""
+    move_match_radius: float = 2.0
+    """Radius (lab m) in which moveToXY looks for the lane under a moved CAV. SUMO's default, 100 SUMO m
+    (10 lab m), takes in the whole ring; 2 m makes a call about 30 % cheaper (measured 26 us instead of
+    38 us) and chose the same SUMO lanes in 8 test runs of 1,500 steps. Below about 1 m SUMO's lane
+    scoring changes (it normalises distances over the lanes it finds) and moved CAVs can get other lanes."""
 
 
 @dataclass(frozen=True)
@@ -169,6 +174,7 @@ def validate_scenario(cfg: ScenarioConfig) -> None:
     _require(c.v_min <= p.initial_speed <= c.v_max, "spawn.initial_speed", p.initial_speed, f"cav.v_min..cav.v_max ({c.v_min}..{c.v_max})")
     r = cfg.sumo.lateral_resolution
     _require(r is None or 0.005 <= r <= 0.15, "sumo.lateral_resolution", r, "0.005 to 0.15 m, or null")
+    _require(1.0 <= cfg.sumo.move_match_radius <= 10.0, "sumo.move_match_radius", cfg.sumo.move_match_radius, "1 to 10 m")
     d = cfg.sumo_driver
     for name in ("accel", "decel", "emergency_decel", "tau", "max_speed_lat", "lane_change_duration"):
         _require(getattr(d, name) > 0.0, f"sumo_driver.{name}", getattr(d, name), "> 0")

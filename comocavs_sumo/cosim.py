@@ -302,6 +302,10 @@ class CoSimulation:
         self.snapshot, _ = self._observe(count_collisions=False)
         return self.snapshot
 
+    def sumo_lane_ids(self) -> list[str]:
+        """SUMO's lane id of every vehicle now (CAVs first; '' off the road), for checks outside the step path."""
+        return self.sumo.lane_ids(list(self.ids))
+
     def sumo_cav_positions(self) -> np.ndarray:
         """Box centres of the CAVs as SUMO reports them now (for checks that SUMO follows the bicycle model)."""
         return self.sumo.read_unsubscribed(self.cav_ids).xy

@@ -79,6 +79,7 @@ class SumoSimulation:
         self._lengths: dict[str, float] = {}
         self._subscribed: list[str] = []
         self._half_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._match_radius = float(to_sumo_length(cfg.sumo.move_match_radius))
 
     # -- lifecycle -------------------------------------------------------------------------
     def _args(self, seed: int) -> list[str]:
@@ -253,8 +254,9 @@ class SumoSimulation:
         angle = heading_to_sumo_angle(heading).tolist()
         v = to_sumo_length(speed).tolist()
         move, prev = libsumo.vehicle.moveToXY, libsumo.vehicle.setPreviousSpeed
+        radius = self._match_radius
         for i, vid in enumerate(ids):
-            move(vid, "", -1, fx[i], fy[i], angle[i], MOVE_KEEP_ROUTE)
+            move(vid, "", -1, fx[i], fy[i], angle[i], MOVE_KEEP_ROUTE, radius)
             prev(vid, v[i])
 
     def step(self) -> None:
@@ -294,6 +296,10 @@ class SumoSimulation:
         centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
         lateral = from_sumo_length(np.array([v.getLateralSpeed(i) for i in ids], dtype=float))
         return VehicleReadback(centre, heading, speed, np.where(lane >= 0, sumo_to_paper_lane(lane), NO_LANE), lateral)
+
+    def lane_ids(self, ids: list[str]) -> list[str]:
+        """SUMO's lane ids of ``ids`` (plain getters; for checks outside the step path)."""
+        return [libsumo.vehicle.getLaneID(vid) for vid in ids]
 
     def pending_ids(self) -> list[str]:
         """Vehicles added but not (yet) inserted into the network."""

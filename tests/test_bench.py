@@ -15,7 +15,7 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "ratio_core" in res.stdout and "scaling" in res.stdout
     data = json.loads(out.read_text())
-    for key in ("bare_steps_per_s", "core_steps_per_s", "ratio_core", "ratio_expert_env", "ratio_gate_env", "reset_ms",
+    for key in ("bare_steps_per_s", "bare_steps_per_s_sumo_default_radius", "core_steps_per_s", "ratio_core", "ratio_expert_env", "ratio_gate_env", "reset_ms",
                 "expert_env_sim_steps_per_s", "gate_env_sim_steps_per_s"):
         assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
     for kind in ("expert", "gate"):

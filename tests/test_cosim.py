@@ -165,3 +165,33 @@ def test_slow_vehicle_placed_at_a_junction_is_inserted_just_past_it(make_cosim, 
     for _ in range(20):
         snap = sim.step(np.zeros(1), np.zeros(1)).snapshot
     assert set(sim.sumo.vehicle_ids()) == set(snap.ids)
+
+
+def _sumo_lanes_and_slow_states(make_cosim, radius: float, steps: int, steering_noise: float) -> list[tuple]:
+    """SUMO's lane of every vehicle and the slow vehicles' positions per step, CAVs driven by the rule driver (plus steering noise)."""
+    from comocavs_sumo.config import SumoParams
+    from comocavs_sumo.controllers import RuleController
+
+    sim = make_cosim(sumo=SumoParams(move_match_radius=radius))
+    snap = sim.reset(2)
+    rule = RuleController(sim.track, sim.cfg)
+    rule.reset(snap)
+    rng = np.random.default_rng(2)
+    states = []
+    for _ in range(steps):
+        cmd = rule.act(sim.snapshot)
+        res = sim.step(cmd.speed, cmd.steering + rng.normal(0.0, steering_noise, sim.cfg.n_cavs))
+        hit = res.events.involved_cavs()
+        if len(hit):
+            rule.on_respawn(hit, sim.respawn(hit))
+        states.append((tuple(sim.sumo_lane_ids()), tuple(sim.snapshot.xy[sim.cfg.n_cavs:].ravel())))
+    sim.close()
+    return states
+
+
+@pytest.mark.parametrize("steering_noise", [0.0, 0.3])
+def test_small_move_match_radius_gives_sumo_the_same_lanes_as_its_default(make_cosim, steering_noise):
+    # The default 2 m radius (faster moveToXY) against SUMO's own 100 SUMO m = 10 lab m: same lanes, same slow traffic.
+    # (With 0.5 m SUMO puts a CAV on another lane at step 5 of the noise-free run.)
+    default = _sumo_lanes_and_slow_states(make_cosim, ScenarioConfig().sumo.move_match_radius, 400, steering_noise)
+    assert default == _sumo_lanes_and_slow_states(make_cosim, 10.0, 400, steering_noise)

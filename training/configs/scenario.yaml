@@ -21,6 +21,7 @@ scenario:
     side_by_side_gap: 1.0
   sumo:
     lateral_resolution: null        # 0.05 turns SUMO's sublane model on
+    move_match_radius: 2.0          # m: where moveToXY looks for a moved CAV's lane (10 = SUMO's default, ~30 % slower)
   sumo_driver:                      # only for the sumo-lc2013 / sumo-sl2015 baselines
     accel: 1.5
     decel: 2.0
