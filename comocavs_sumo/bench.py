@@ -53,45 +53,75 @@ def _median_rate(run: Callable[[], float], repeats: int) -> float:
     return float(np.median([run() for _ in range(repeats)]))
 
 
-def _bare_rate(sim: CoSimulation, steps: int, warmup: int) -> float:
-    """libsumo alone: CAVs moved along precomputed lane-centre poses, SUMO drives the slow vehicles."""
-    snap = sim.reset(sim.cfg.seed)
-    n = sim.cfg.n_cavs
-    track = sim.track
-    lanes = snap.lane[:n].clip(0, 1)
-    s0 = snap.s_on_lane[np.arange(n), lanes]
-    total = steps + warmup
-    speed = 0.8
-    poses = [track.lane_pose(lanes, s0 + speed * sim.cfg.dt * (k + 1)) for k in range(total)]  # precomputed, not timed
-    v = np.full(n, speed)
-    ids = sim.cav_ids
-    move, step = sim.sumo.move, sim.sumo.step
+@dataclass(frozen=True)
+class RecordedDrive:
+    """The ``rule`` driver's commands and the CAV poses they produced, step by step from ``reset(seed)`` (recorded untimed).
+
+    The simulation is deterministic, so replaying either from the same reset reproduces the same
+    drive: the bare loop places the CAVs at the recorded poses, the core integrates the recorded
+    commands. Both then make SUMO do the same work (the same CAV motion, the same reactions of
+    the slow vehicles), and neither pays for the driver.
+    """
+
+    speed: list[np.ndarray]
+    steering: list[np.ndarray]
+    xy: list[np.ndarray]
+    heading: list[np.ndarray]
+    cav_speed: list[np.ndarray]
+
+    @classmethod
+    def record(cls, sim: CoSimulation, steps: int) -> RecordedDrive:
+        from comocavs_sumo.controllers import RuleController
+
+        snap = sim.reset(sim.cfg.seed)
+        driver = RuleController(sim.track, sim.cfg)
+        driver.reset(snap)
+        n = sim.cfg.n_cavs
+        drive = cls([], [], [], [], [])
+        for _ in range(steps):
+            cmd = driver.act(sim.snapshot)
+            snap = sim.step(cmd.speed, cmd.steering).snapshot
+            for store, value in zip(
+                (drive.speed, drive.steering, drive.xy, drive.heading, drive.cav_speed),
+                (cmd.speed, cmd.steering, snap.xy[:n], snap.heading[:n], snap.speed[:n]), strict=True,
+            ):
+                store.append(np.array(value))
+        return drive
+
+    def __len__(self) -> int:
+        return len(self.speed)
+
+
+def _bare_rate(sim: CoSimulation, drive: RecordedDrive, warmup: int) -> float:
+    """libsumo alone: the CAVs placed at the recorded poses by moveToXY, SUMO drives the slow vehicles."""
     import libsumo
 
-    results = libsumo.vehicle.getAllSubscriptionResults
-    for k in range(warmup):
-        move(ids, poses[k][0], poses[k][1], v)
-        step()
-        results()
-    t0 = time.perf_counter()
-    for k in range(warmup, total):
-        move(ids, poses[k][0], poses[k][1], v)
-        step()
-        results()
-    return steps / (time.perf_counter() - t0)
-
-
-def _core_rate(sim: CoSimulation, steps: int, warmup: int) -> float:
-    """The co-simulation core with a fixed command: parked CAVs (bicycle model, moveToXY, snapshot, collisions)."""
     sim.reset(sim.cfg.seed)
-    n = sim.cfg.n_cavs
-    speed, steer = np.zeros(n), np.zeros(n)
-    for _ in range(warmup):
-        sim.step(speed, steer)
+    ids = sim.cav_ids
+    move, step, results = sim.sumo.move, sim.sumo.step, libsumo.vehicle.getAllSubscriptionResults
+    xy, heading, speed = drive.xy, drive.heading, drive.cav_speed
+    for k in range(warmup):
+        move(ids, xy[k], heading[k], speed[k])
+        step()
+        results()
     t0 = time.perf_counter()
-    for _ in range(steps):
-        sim.step(speed, steer)
-    return steps / (time.perf_counter() - t0)
+    for k in range(warmup, len(drive)):
+        move(ids, xy[k], heading[k], speed[k])
+        step()
+        results()
+    return (len(drive) - warmup) / (time.perf_counter() - t0)
+
+
+def _core_rate(sim: CoSimulation, drive: RecordedDrive, warmup: int) -> float:
+    """The co-simulation core (bicycle model, moveToXY, snapshot, collisions) integrating the recorded commands."""
+    sim.reset(sim.cfg.seed)
+    speed, steering = drive.speed, drive.steering
+    for k in range(warmup):
+        sim.step(speed[k], steering[k])
+    t0 = time.perf_counter()
+    for k in range(warmup, len(drive)):
+        sim.step(speed[k], steering[k])
+    return (len(drive) - warmup) / (time.perf_counter() - t0)
 
 
 def _env_config(kind: str) -> Any:
@@ -225,7 +255,8 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     with CoSimulation(cfg, net_dir=SUMO_NET_DIR, map_path=MAP_PATH) as sim:
         say("bare SUMO loop and co-simulation core, interleaved")
         # Alternating the two keeps slow drifts of the machine's speed out of their ratio.
-        pairs = [(_bare_rate(sim, plan.steps, plan.warmup), _core_rate(sim, plan.steps, plan.warmup)) for _ in range(plan.repeats)]
+        drive = RecordedDrive.record(sim, plan.warmup + plan.steps)
+        pairs = [(_bare_rate(sim, drive, plan.warmup), _core_rate(sim, drive, plan.warmup)) for _ in range(plan.repeats)]
         out["bare_steps_per_s"] = float(np.median([b for b, _ in pairs]))
         out["core_steps_per_s"] = float(np.median([c for _, c in pairs]))
         out["ratio_core"] = float(np.median([c / b for b, c in pairs]))
@@ -237,7 +268,7 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     say("bare SUMO loop with SUMO's default moveToXY search radius")
     default_radius = dataclasses.replace(cfg, sumo=dataclasses.replace(cfg.sumo, move_match_radius=SUMO_DEFAULT_MATCH_RADIUS))
     with CoSimulation(default_radius) as sim:
-        out["bare_steps_per_s_sumo_default_radius"] = _median_rate(lambda: _bare_rate(sim, plan.steps, plan.warmup), plan.repeats)
+        out["bare_steps_per_s_sumo_default_radius"] = _median_rate(lambda: _bare_rate(sim, drive, plan.warmup), plan.repeats)
     rss = {}
     for kind in ("expert", "gate"):
         say(f"{kind} environment")
@@ -265,8 +296,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         for n_cavs in SCALING_CAVS:
             scfg = ScenarioConfig(n_cavs=n_cavs, n_slow=n_slow)
             with CoSimulation(scfg) as sim:
-                bare = _median_rate(lambda s=sim: _bare_rate(s, plan.scaling_steps, plan.warmup), max(plan.repeats - 2, 1))
-                core = _median_rate(lambda s=sim: _core_rate(s, plan.scaling_steps, plan.warmup), max(plan.repeats - 2, 1))
+                drive = RecordedDrive.record(sim, plan.warmup + plan.scaling_steps)
+                bare = _median_rate(lambda s=sim, d=drive: _bare_rate(s, d, plan.warmup), max(plan.repeats - 2, 1))
+                core = _median_rate(lambda s=sim, d=drive: _core_rate(s, d, plan.warmup), max(plan.repeats - 2, 1))
             scaling.append({"n_cavs": n_cavs, "n_slow": n_slow, "bare_steps_per_s": bare, "core_steps_per_s": core,
                             "core_ms_per_step": 1e3 / core, "bare_ms_per_step": 1e3 / bare})
     vehicles = np.array([r["n_cavs"] + r["n_slow"] for r in scaling], dtype=float)

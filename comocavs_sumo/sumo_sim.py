@@ -47,7 +47,7 @@ def _readback_into(raw: np.ndarray, half_length: np.ndarray, xy: np.ndarray, hea
         lateral[i] = from_sumo_length(raw[i, 5])
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class VehicleReadback:
     """States SUMO reports for a list of vehicles (lab units, box centres)."""
 

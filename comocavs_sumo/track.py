@@ -51,8 +51,8 @@ class VertexGrid:
         self.origin = lo
         self.cell = float(cell)
         self.shape = shape
-        self.starts = np.concatenate([[0], np.cumsum(candidate.sum(axis=1))]).astype(np.int64)
-        self.vertices = np.flatnonzero(candidate.ravel()) % len(points)
+        self.starts = np.concatenate([[0], np.cumsum(candidate.sum(axis=1))]).astype(np.int32)
+        self.vertices = (np.flatnonzero(candidate.ravel()) % len(points)).astype(np.int32)  # int32: a smaller table stays in cache
 
     def tables(self) -> tuple:
         return (self.origin, self.cell, self.shape, self.starts, self.vertices)
@@ -66,7 +66,7 @@ def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: tuple) -> int:
         c = cx * shape[1] + cy
         candidates = vertices[starts[c]:starts[c + 1]]
     else:
-        candidates = np.arange(a.shape[0])
+        candidates = np.arange(a.shape[0]).astype(np.int32)
     nearest, best = 0, np.inf
     for m in candidates:
         dx, dy = px - a[m, 0], py - a[m, 1]
