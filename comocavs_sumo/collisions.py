@@ -1,7 +1,8 @@
 """Heading-aware collision checks (oriented boxes, separating axis test) and onset counting.
 
 A contact that lasts many steps is ONE collision: :class:`CollisionTracker` counts onsets per
-pair of vehicles and per CAV for road departures.
+pair of vehicles and per CAV for road departures. The box geometry and the tests are compiled
+(numba) kernels, called from the snapshot kernel of :mod:`comocavs_sumo.cosim` every step.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ _CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
 
 @njit(cache=True)
 def corners_into(out: np.ndarray, xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> None:
+    """Corners (N, 4, 2) into ``out`` of boxes centred at ``xy`` with the given headings, lengths and widths."""
     for i in range(len(heading)):
         c, s = math.cos(heading[i]), math.sin(heading[i])
         hl, hw = 0.5 * length[i], 0.5 * width[i]
@@ -78,22 +80,15 @@ def candidate_pairs(n_cavs: int, n_vehicles: int) -> tuple[np.ndarray, np.ndarra
 def contacts_into(
     contact: np.ndarray, xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray, corners: np.ndarray, i: np.ndarray, j: np.ndarray
 ) -> None:
-    """Contact per candidate pair (i[p], j[p]) into ``contact``; a cheap circle test skips the SAT for far-apart pairs."""
+    """Contact per candidate pair (i[p], j[p]) into ``contact``; a cheap circle test skips the SAT for far-apart pairs.
+
+    Boxes that only touch (zero penetration) do not overlap.
+    """
     for p in range(len(i)):
         a, b = i[p], j[p]
         dx, dy = xy[a, 0] - xy[b, 0], xy[a, 1] - xy[b, 1]
         reach = 0.5 * math.hypot(length[a], width[a]) + 0.5 * math.hypot(length[b], width[b])
         contact[p] = dx * dx + dy * dy < reach * reach and box_pair_overlaps(corners[a], heading[a], corners[b], heading[b])
-
-
-def pairwise_contacts(
-    xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray, corners: np.ndarray, pairs: tuple[np.ndarray, np.ndarray]
-) -> np.ndarray:
-    """Boolean contact per candidate pair (see :func:`contacts_into`)."""
-    i, j = pairs
-    contact = np.empty(len(i), dtype=bool)
-    contacts_into(contact, xy, heading, np.asarray(length, dtype=float), np.asarray(width, dtype=float), corners, i, j)
-    return contact
 
 
 @njit(cache=True)
@@ -159,7 +154,8 @@ class CollisionTracker:
         self.n_cavs = n_cavs
         self.pairs = candidate_pairs(n_cavs, n_vehicles)
         i, j = self.pairs
-        self._pair_array = np.stack(self.pairs)
+        self.pair_array = np.stack(self.pairs)
+        """The candidate pairs as one (2, P) array, for compiled kernels."""
         self._involves = (i[None, :] == np.arange(n_cavs)[:, None]) | (j[None, :] == np.arange(n_cavs)[:, None])
         """(n_cavs, P): whether candidate pair p involves CAV c."""
         self._prev_contact = np.zeros(len(self.pairs[0]), dtype=bool)
@@ -167,7 +163,7 @@ class CollisionTracker:
 
     def update(self, contact: np.ndarray, off_road: np.ndarray) -> CollisionEvents:
         in_contact = np.empty(self.n_cavs, dtype=bool)
-        onsets, departures = _contact_onsets(contact, off_road, self._prev_contact, self._prev_off_road, self._pair_array, in_contact)
+        onsets, departures = _contact_onsets(contact, off_road, self._prev_contact, self._prev_off_road, self.pair_array, in_contact)
         self._prev_contact = contact
         self._prev_off_road = off_road
         events = CollisionEvents(in_contact=in_contact)

@@ -194,7 +194,6 @@ class CoSimulation:
         self.tracker = CollisionTracker(cfg.n_cavs, n)
         self._kernel_tables = self.track.kernel_tables()
         self._dims = np.stack([self._length, self._width])
-        self._pairs = np.stack(self.tracker.pairs)
         self.state = BicycleState.zeros(cfg.n_cavs)
         self._cav_lateral_speed = np.zeros(cfg.n_cavs)
         """SUMO's lateral speed of SUMO-driven CAVs."""
@@ -345,10 +344,10 @@ class CoSimulation:
     def _observe(self, count_collisions: bool = True) -> tuple[Snapshot, CollisionEvents]:
         n_cavs, n = self.cfg.n_cavs, len(self.ids)
         st, slow = self.state, self._slow
-        g = _SnapshotArrays(n, n_cavs, self._pairs.shape[1])
+        g = _SnapshotArrays(n, n_cavs, self.tracker.pair_array.shape[1])
         _snapshot_kernel(
             st.as_block(), self._cav_lateral_speed, self.sumo_driven, self.bicycle.lr_ratio, slow.xy, slow.heading, slow.speed, slow.lateral_speed,
-            self._dims, *self._kernel_tables, self.track.half_width, self._pairs, *g.outputs(),
+            self._dims, *self._kernel_tables, self.track.half_width, self.tracker.pair_array, *g.outputs(),
         )
         real = g.real
         snap = Snapshot(
