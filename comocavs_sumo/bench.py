@@ -3,6 +3,13 @@
 Every figure is the median of several timed repeats after a warm-up, measured in this process
 (plus worker processes for the VecEnv figures). The floor is libsumo itself: one
 ``simulationStep`` plus one ``moveToXY`` per CAV; everything the project adds is overhead.
+
+The bare loop and the core replay one recorded drive (:class:`RecordedDrive`), so that SUMO does
+the same work in both and their ratio is the project's overhead alone; they run alternately.
+The training environments run with random actions, as PPO's first iterations do; there the
+CAVs collide and leave the road all the time, which makes SUMO's own calls dearer than in the
+bare loop, so the bench also times those calls inside each environment (``*_env_ms_per_step``)
+and says what the ratio would be if the project added nothing to them (``*_sumo_only``).
 """
 
 from __future__ import annotations

@@ -1,9 +1,11 @@
-"""Precomputed numpy geometry of the ring: projection, lane arc lengths, boundaries, reference paths.
+"""Precomputed geometry of the ring: projection, lane arc lengths, boundaries, reference paths.
 
 Every polyline of the ring has the same number of vertices, vertex k of each lying on one normal
 to the road (see :class:`~comocavs_sumo.cpm_map.RingPolylines`). Points are projected once onto
 the dashed centre line; lane arc lengths, lane headings and boundary distances follow from the
-segment index and fraction, so one vectorised projection per step serves every query.
+segment index and fraction, so one projection per step serves every query. The per-point math
+is compiled (numba) so that the step kernels of the other modules can call it; the numpy
+methods of :class:`LoopLine` remain for everything outside the step path.
 """
 
 from __future__ import annotations
