@@ -24,7 +24,7 @@ from comocavs_sumo.lanes import N_LANES, NO_LANE, lane_at_offset
 from comocavs_sumo.net_builder import CAV_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
 from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.placement import free_places, place_vehicles
-from comocavs_sumo.sumo_sim import SumoSimulation, VehicleReadback
+from comocavs_sumo.sumo_sim import SumoSimulation, convert_readback, readback_into
 from comocavs_sumo.track import RingTrack, load_track, road_frame_into
 
 JUNCTION_NUDGE = 0.01
@@ -113,25 +113,24 @@ class _SnapshotArrays:
 
 @njit(cache=True)
 def _snapshot_kernel(
-    cav: np.ndarray, cav_sumo_lateral: np.ndarray, sumo_driven: bool, lr_ratio: float,
-    slow_xy: np.ndarray, slow_heading: np.ndarray, slow_speed: np.ndarray, slow_lateral: np.ndarray,
+    cav: np.ndarray, cav_sumo_lateral: np.ndarray, sumo_driven: bool, lr_ratio: float, slow_raw: np.ndarray, slow_half_length: np.ndarray,
     dims: np.ndarray, line: tuple, lanes: tuple, half_width: float, pairs: np.ndarray,
     xy: np.ndarray, corners: np.ndarray, s_on_lane: np.ndarray, real: np.ndarray, ints: np.ndarray, flags: np.ndarray,
 ) -> None:
     """Compiled snapshot of every vehicle (CAVs first): box corners, one projection of every centre and CAV corner,
     lanes, lateral speeds, road departures (a CAV corner beyond a solid boundary) and contacts per candidate pair.
 
-    ``cav`` is the CAVs' bicycle state (5, n_cavs) = x, y, psi, v, delta; ``dims`` (2, n) the
-    lengths and widths; ``pairs`` (2, P) the candidate pairs.
+    ``cav`` is the CAVs' bicycle state (5, n_cavs) = x, y, psi, v, delta; ``slow_raw`` the slow
+    vehicles' states as SUMO reports them (converted here by sumo_sim's kernel); ``dims`` (2, n)
+    the lengths and widths; ``pairs`` (2, P) the candidate pairs.
     """
     n_cavs = cav.shape[1]
-    n = n_cavs + len(slow_heading)
+    n = n_cavs + len(slow_raw)
     heading, speed, lateral = real[_HEADING, :n], real[_SPEED, :n], real[_LATERAL, :n]
     for i in range(n_cavs):
         xy[i, 0], xy[i, 1], heading[i], speed[i] = cav[0, i], cav[1, i], cav[2, i], cav[3, i]
-    for k in range(n - n_cavs):
-        i = n_cavs + k
-        xy[i, 0], xy[i, 1], heading[i], speed[i], lateral[i] = slow_xy[k, 0], slow_xy[k, 1], slow_heading[k], slow_speed[k], slow_lateral[k]
+    sumo_lane = np.empty(n - n_cavs, dtype=np.int64)  # SUMO's lane is not part of the snapshot (the lane comes from the geometry)
+    readback_into(slow_raw, slow_half_length, xy[n_cavs:], heading[n_cavs:], speed[n_cavs:], sumo_lane, lateral[n_cavs:])
     corners_into(corners, xy, heading, dims[0], dims[1])
     points = np.empty((n + 4 * n_cavs, 2))
     points[:n] = xy
@@ -197,8 +196,8 @@ class CoSimulation:
         self.state = BicycleState.zeros(cfg.n_cavs)
         self._cav_lateral_speed = np.zeros(cfg.n_cavs)
         """SUMO's lateral speed of SUMO-driven CAVs."""
-        self._slow: VehicleReadback | None = None
-        """SUMO's states of the slow vehicles after the last step."""
+        self._slow_raw: tuple[np.ndarray, np.ndarray] | None = None
+        """SUMO's raw states of the slow vehicles after the last step and their half lengths (see SumoSimulation.read_raw)."""
         self.rng = np.random.default_rng(cfg.seed)
         self.step_count = 0
         self.snapshot: Snapshot | None = None
@@ -325,13 +324,14 @@ class CoSimulation:
     def _read_sumo(self) -> None:
         """Read SUMO's vehicles after a step: the slow ones, and the CAVs too when SUMO drives them."""
         if not self.sumo_driven:
-            self._slow = self.sumo.read(self.slow_ids)
+            self._slow_raw = self.sumo.read_raw(self.slow_ids)
             return
-        rb = self.sumo.read(list(self.ids))
+        raw, half = self.sumo.read_raw(list(self.ids))
         n = self.cfg.n_cavs
-        self.state = BicycleState(rb.xy[:n, 0].copy(), rb.xy[:n, 1].copy(), rb.heading[:n].copy(), rb.speed[:n].copy(), np.zeros(n))
-        self._cav_lateral_speed = rb.lateral_speed[:n].copy()
-        self._slow = VehicleReadback(rb.xy[n:], rb.heading[n:], rb.speed[n:], rb.sumo_paper_lane[n:], rb.lateral_speed[n:])
+        rb = convert_readback(raw[:n], half[:n])
+        self.state = BicycleState(rb.xy[:, 0].copy(), rb.xy[:, 1].copy(), rb.heading, rb.speed, np.zeros(n))
+        self._cav_lateral_speed = rb.lateral_speed
+        self._slow_raw = raw[n:], half[n:]
 
     def _cav_state_at(self, lanes: np.ndarray, lane_s: np.ndarray, offset: np.ndarray, heading_error: np.ndarray) -> BicycleState:
         n = len(lanes)
@@ -343,10 +343,10 @@ class CoSimulation:
 
     def _observe(self, count_collisions: bool = True) -> tuple[Snapshot, CollisionEvents]:
         n_cavs, n = self.cfg.n_cavs, len(self.ids)
-        st, slow = self.state, self._slow
+        st = self.state
         g = _SnapshotArrays(n, n_cavs, self.tracker.pair_array.shape[1])
         _snapshot_kernel(
-            st.as_block(), self._cav_lateral_speed, self.sumo_driven, self.bicycle.lr_ratio, slow.xy, slow.heading, slow.speed, slow.lateral_speed,
+            st.as_block(), self._cav_lateral_speed, self.sumo_driven, self.bicycle.lr_ratio, *self._slow_raw,
             self._dims, *self._kernel_tables, self.track.half_width, self.tracker.pair_array, *g.outputs(),
         )
         real = g.real

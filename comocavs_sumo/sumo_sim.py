@@ -31,12 +31,12 @@ _VARS = (_C.VAR_POSITION, _C.VAR_ANGLE, _C.VAR_SPEED, _C.VAR_LANE_INDEX, _C.VAR_
 
 
 _RAW_FIELDS = 6
-"""Per vehicle in :meth:`SumoSimulation.read`: front x, front y, angle, speed, SUMO lane index (-1: junction or off road), lateral speed."""
+"""Per vehicle in :meth:`SumoSimulation.read_raw`: front x, front y, angle, speed, SUMO lane index (-1: junction or off road), lateral speed."""
 
 
 @njit(cache=True)
-def _readback_into(raw: np.ndarray, half_length: np.ndarray, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, lateral: np.ndarray) -> None:
-    """Compiled conversion of SUMO's raw states (see ``_RAW_FIELDS``) to lab units and box centres."""
+def readback_into(raw: np.ndarray, half_length: np.ndarray, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, lateral: np.ndarray) -> None:
+    """Compiled conversion of SUMO's raw states (see ``_RAW_FIELDS``) to lab units and box centres (also called by the snapshot kernel)."""
     for i in range(raw.shape[0]):
         h = sumo_angle_to_heading(raw[i, 2])
         heading[i] = h
@@ -58,6 +58,14 @@ class VehicleReadback:
     """Paper lane of the SUMO lane the vehicle is on, NO_LANE when off the road or on a junction."""
     lateral_speed: np.ndarray
     """Speed across the lane, + towards the left (0 for vehicles that SUMO does not move sideways)."""
+
+
+def convert_readback(raw: np.ndarray, half_length: np.ndarray) -> VehicleReadback:
+    """:func:`readback_into` into new arrays."""
+    n = len(raw)
+    out = VehicleReadback(np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n))
+    readback_into(raw, half_length, out.xy, out.heading, out.speed, out.sumo_paper_lane, out.lateral_speed)
+    return out
 
 
 class SumoSimulation:
@@ -268,8 +276,11 @@ class SumoSimulation:
             libsumo.vehicle.subscribe(vid, _VARS)
         self._subscribed = list(ids)
 
-    def read(self, ids: list[str]) -> VehicleReadback:
-        """States of ``ids`` after the last step (from subscriptions where available)."""
+    def read_raw(self, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """States of ``ids`` after the last step from the subscriptions, in SUMO's units (rows of ``_RAW_FIELDS``), and their half lengths.
+
+        :func:`readback_into` converts them; :meth:`read` does both.
+        """
         results = libsumo.vehicle.getAllSubscriptionResults()
         P, A, S, LI, R, LS = _VARS
         values: list[float] = []
@@ -279,11 +290,11 @@ class SumoSimulation:
                 raise SimulationError(f"vehicle {vid} is not in the SUMO simulation (lost or never inserted)")
             road = r[R]
             values += (*r[P], r[A], r[S], -1 if road == "" or road[0] == ":" else r[LI], r[LS])
-        raw = np.array(values).reshape(len(ids), _RAW_FIELDS)
-        n = len(ids)
-        xy, heading, speed, lane, lateral = np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n)
-        _readback_into(raw, self._half_lengths(ids), xy, heading, speed, lane, lateral)
-        return VehicleReadback(xy, heading, speed, lane, lateral)
+        return np.array(values).reshape(len(ids), _RAW_FIELDS), self._half_lengths(ids)
+
+    def read(self, ids: list[str]) -> VehicleReadback:
+        """States of ``ids`` after the last step (from subscriptions where available)."""
+        return convert_readback(*self.read_raw(ids))
 
     def read_unsubscribed(self, ids: list[str]) -> VehicleReadback:
         """Like :meth:`read` but with plain getters (slower; for checks outside the step path)."""
