@@ -46,7 +46,7 @@ class BenchPlan:
 
     @classmethod
     def full(cls) -> BenchPlan:
-        return cls(steps=2000, repeats=5, warmup=100, scaling_steps=1000, vec_steps=500)
+        return cls(steps=2000, repeats=7, warmup=100, scaling_steps=1000, vec_steps=500)
 
 
 SUMO_DEFAULT_MATCH_RADIUS = 10.0
@@ -266,7 +266,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         pairs = [(_bare_rate(sim, drive, plan.warmup), _core_rate(sim, drive, plan.warmup)) for _ in range(plan.repeats)]
         out["bare_steps_per_s"] = float(np.median([b for b, _ in pairs]))
         out["core_steps_per_s"] = float(np.median([c for _, c in pairs]))
-        out["ratio_core"] = float(np.median([c / b for b, c in pairs]))
+        ratios = [c / b for b, c in pairs]
+        out["ratio_core"] = float(np.median(ratios))
+        out["ratio_core_range"] = [float(min(ratios)), float(max(ratios))]
         resets = []
         for k in range(max(plan.repeats * 4, 10)):
             sim.reset(k)
@@ -324,7 +326,8 @@ def bench_table(result: dict[str, Any]) -> str:
     rows = [
         ("bare SUMO loop", f"{result['bare_steps_per_s']:.0f} steps/s   "
                            f"(with SUMO's default moveToXY radius {result['bare_steps_per_s_sumo_default_radius']:.0f} steps/s)"),
-        ("co-simulation core", f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f})"),
+        ("co-simulation core", f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f}; "
+                               f"{result['ratio_core_range'][0]:.2f}-{result['ratio_core_range'][1]:.2f} over the repeats)"),
         ("expert env, in process", f"{result['expert_env_sim_steps_per_s']:.0f} sim steps/s = "
                                    f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env {result['ratio_expert_env']:.2f})"),
         ("expert VecEnv, 1 / 2 workers", f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} / "

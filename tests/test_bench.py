@@ -18,6 +18,8 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     for key in ("bare_steps_per_s", "bare_steps_per_s_sumo_default_radius", "core_steps_per_s", "ratio_core", "ratio_expert_env", "ratio_gate_env", "reset_ms",
                 "expert_env_sim_steps_per_s", "gate_env_sim_steps_per_s"):
         assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
+    low, high = data["ratio_core_range"]
+    assert 0 < low <= data["ratio_core"] <= high
     for kind in ("expert", "gate"):
         assert set(data[f"{kind}_env_agent_steps_per_s"]) == {"in_process", "vec_1_workers", "vec_2_workers"}
         ms = data[f"{kind}_env_ms_per_step"]
