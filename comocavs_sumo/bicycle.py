@@ -92,7 +92,8 @@ class BicycleState:
     def _block(self) -> np.ndarray | None:
         """The (5, n) array whose rows x, y, psi, v, delta are, if they are the rows of one (as :meth:`KinematicBicycle.step` returns them)."""
         base = self.x.base
-        if base is not None and base.shape == (5, len(self.x)) and all(a.base is base for a in (self.y, self.psi, self.v, self.delta)):
+        if (base is not None and base.shape == (5, len(self.x))
+                and self.y.base is base and self.psi.base is base and self.v.base is base and self.delta.base is base):
             return base
         return None
 
