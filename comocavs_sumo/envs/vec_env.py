@@ -54,11 +54,43 @@ class MultiAgentEnvFactory:
         raise ComocavsError(f"unknown environment kind {self.kind!r}; allowed: expert, gate, monolithic")
 
 
+@dataclass(frozen=True)
+class StepReply:
+    """What a worker sends back for one step of its simulation: few arrays, so that the pipe and pickling stay cheap.
+
+    Terminal observations travel only for the agents whose episode ended (``ended``).
+    """
+
+    observations: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    ended: np.ndarray
+    """Indices of the agents whose episode ended this step."""
+    terminal_observations: np.ndarray
+    """(len(ended), obs size): their last observations."""
+    term_names: tuple[str, ...]
+    terms: np.ndarray
+    """(len(term_names), n_agents): the weighted reward terms."""
+
+    @classmethod
+    def of(cls, out: Any) -> StepReply:
+        ended = np.flatnonzero(out.terminated | out.truncated)
+        names = tuple(out.terms)
+        terms = np.stack([out.terms[name] for name in names]) if names else np.zeros((0, len(out.rewards)))
+        return cls(out.observations, out.rewards, out.terminated, out.truncated, ended, out.terminal_observations[ended], names, terms)
+
+    @classmethod
+    def restarted(cls, observations: np.ndarray) -> StepReply:
+        """The reply standing in for a worker that died: every agent's episode ends (truncated) where its fresh simulation starts."""
+        n = len(observations)
+        return cls(observations, np.zeros(n, np.float32), np.zeros(n, bool), np.ones(n, bool), np.arange(n), observations, (), np.zeros((0, n)))
+
+
 def _handle(env: Any, cmd: str, data: Any) -> Any:
     """Answer one request of the worker protocol (the same in a worker process and in-process)."""
     if cmd == "step":
-        out = env.step(data)
-        return out.observations, out.rewards, out.terminated, out.truncated, out.terminal_observations, out.terms
+        return StepReply.of(env.step(data))
     if cmd == "reset":
         return env.reset(data)
     if cmd == "spaces":
@@ -206,7 +238,7 @@ class CoSimVecEnv(VecEnv):
                 pass  # a dead worker: step_wait notices and restarts it
 
     def step_wait(self) -> VecEnvStepReturn:
-        parts = []
+        parts: list[StepReply] = []
         for k in range(len(self._remotes)):
             try:
                 parts.append(self._receive(k))
@@ -214,38 +246,36 @@ class CoSimVecEnv(VecEnv):
                 if not self._processes:  # in-process: nothing to restart
                     raise
                 # The worker's agents end their episodes here (truncated) and restart in a fresh simulation.
-                obs_k = self._restart(k, str(exc))
-                n = self.n_agents
-                parts.append((obs_k, np.zeros(n, np.float32), np.zeros(n, bool), np.ones(n, bool), obs_k, {}))
-        obs = np.concatenate([p[0] for p in parts])
-        rewards = np.concatenate([p[1] for p in parts])
-        terminated = np.concatenate([p[2] for p in parts])
-        truncated = np.concatenate([p[3] for p in parts])
-        terminal = np.concatenate([p[4] for p in parts])
-        for part in parts:
-            for name, values in part[5].items():
-                self.term_sums[name] = self.term_sums.get(name, 0.0) + float(values.sum())
-        self.term_steps += self.num_envs
+                parts.append(StepReply.restarted(self._restart(k, str(exc))))
+        obs = np.concatenate([p.observations for p in parts])
+        rewards = np.concatenate([p.rewards for p in parts])
+        terminated = np.concatenate([p.terminated for p in parts])
+        truncated = np.concatenate([p.truncated for p in parts])
         dones = terminated | truncated
         self._returns += rewards
         self._lengths += 1
-        # Per-agent reward breakdown (the weighted terms; their sum is the reward).
-        names = next((list(p[5]) for p in parts if p[5]), [])
-        columns = [np.concatenate([p[5][name] if name in p[5] else np.zeros(self.n_agents) for p in parts]).tolist() for name in names]
-        infos: list[dict[str, Any]] = [{"reward_terms": dict(zip(names, row, strict=True))} for row in zip(*columns, strict=True)]
-        if not infos:
-            infos = [{} for _ in range(self.num_envs)]
-        for i in np.flatnonzero(dones):
-            infos[i] |= {
-                "terminal_observation": terminal[i],
-                "TimeLimit.truncated": bool(truncated[i]),
-                "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i]), "t": round(time.time() - self._t0, 6)},
-            }
-            self._returns[i], self._lengths[i] = 0.0, 0
-        collided = np.concatenate([p[5].get("agent_collision", np.zeros(self.n_agents)) for p in parts]) < 0
-        departed = np.concatenate([p[5].get("road_boundary_collision", np.zeros(self.n_agents)) for p in parts]) < 0
-        self.event_counts["collisions"] += int(collided.sum())
-        self.event_counts["departures"] += int(departed.sum())
+        self.term_steps += self.num_envs
+        # Per-agent reward breakdown (the weighted terms; their sum is the reward), and their running sums.
+        infos: list[dict[str, Any]] = []
+        for part in parts:
+            for name, total in zip(part.term_names, part.terms.sum(axis=1).tolist(), strict=True):
+                self.term_sums[name] = self.term_sums.get(name, 0.0) + total
+            rows = part.terms.T.tolist() if part.term_names else [[] for _ in range(self.n_agents)]
+            infos += [{"reward_terms": dict(zip(part.term_names, row, strict=True))} if part.term_names else {} for row in rows]
+        for k, part in enumerate(parts):
+            for agent, terminal in zip(part.ended.tolist(), part.terminal_observations, strict=True):
+                i = k * self.n_agents + agent
+                infos[i] |= {
+                    "terminal_observation": terminal,
+                    "TimeLimit.truncated": bool(truncated[i]),
+                    "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i]), "t": round(time.time() - self._t0, 6)},
+                }
+                self._returns[i], self._lengths[i] = 0.0, 0
+        for part in parts:
+            names = part.term_names
+            for event, term in (("collisions", "agent_collision"), ("departures", "road_boundary_collision")):
+                if term in names:
+                    self.event_counts[event] += int((part.terms[names.index(term)] < 0).sum())
         self.event_counts["episodes"] += int(dones.sum())
         return obs, rewards, dones, infos
 
