@@ -1,7 +1,8 @@
 """``comocavs bench``: throughput of the environment against the bare SUMO loop, in one run.
 
 Every figure is the median of several timed repeats after a warm-up, measured in this process
-(plus worker processes for the VecEnv figures). The floor is libsumo itself: one
+(plus worker processes for the VecEnv figures); the bare loop and the core, whose ratio is the
+headline, report their fastest repeat. The floor is libsumo itself: one
 ``simulationStep`` plus one ``moveToXY`` per CAV; everything the project adds is overhead.
 
 The bare loop and the core replay one recorded drive (:class:`RecordedDrive`), so that SUMO does
@@ -264,11 +265,14 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         # Alternating the two keeps slow drifts of the machine's speed out of their ratio.
         drive = RecordedDrive.record(sim, plan.warmup + plan.steps)
         pairs = [(_bare_rate(sim, drive, plan.warmup), _core_rate(sim, drive, plan.warmup)) for _ in range(plan.repeats)]
-        out["bare_steps_per_s"] = float(np.median([b for b, _ in pairs]))
-        out["core_steps_per_s"] = float(np.median([c for _, c in pairs]))
+        # A busy machine only ever slows a run down, so the fastest repeat is the least disturbed
+        # (as timeit reports it); the per-pair ratios show how much the machine wobbled.
+        out["bare_steps_per_s"] = float(max(b for b, _ in pairs))
+        out["core_steps_per_s"] = float(max(c for _, c in pairs))
         ratios = [c / b for b, c in pairs]
-        out["ratio_core"] = float(np.median(ratios))
+        out["ratio_core"] = out["core_steps_per_s"] / out["bare_steps_per_s"]
         out["ratio_core_range"] = [float(min(ratios)), float(max(ratios))]
+        out["repeats_steps_per_s"] = {"bare": [float(b) for b, _ in pairs], "core": [float(c) for _, c in pairs]}
         resets = []
         for k in range(max(plan.repeats * 4, 10)):
             sim.reset(k)
@@ -327,7 +331,7 @@ def bench_table(result: dict[str, Any]) -> str:
         ("bare SUMO loop", f"{result['bare_steps_per_s']:.0f} steps/s   "
                            f"(with SUMO's default moveToXY radius {result['bare_steps_per_s_sumo_default_radius']:.0f} steps/s)"),
         ("co-simulation core", f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f}; "
-                               f"{result['ratio_core_range'][0]:.2f}-{result['ratio_core_range'][1]:.2f} over the repeats)"),
+                               f"pairs of repeats {result['ratio_core_range'][0]:.2f}-{result['ratio_core_range'][1]:.2f})"),
         ("expert env, in process", f"{result['expert_env_sim_steps_per_s']:.0f} sim steps/s = "
                                    f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env {result['ratio_expert_env']:.2f})"),
         ("expert VecEnv, 1 / 2 workers", f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} / "

@@ -19,7 +19,8 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
                 "expert_env_sim_steps_per_s", "gate_env_sim_steps_per_s"):
         assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
     low, high = data["ratio_core_range"]
-    assert 0 < low <= data["ratio_core"] <= high
+    assert 0 < low <= high
+    assert data["bare_steps_per_s"] == max(data["repeats_steps_per_s"]["bare"]) and data["core_steps_per_s"] == max(data["repeats_steps_per_s"]["core"])
     for kind in ("expert", "gate"):
         assert set(data[f"{kind}_env_agent_steps_per_s"]) == {"in_process", "vec_1_workers", "vec_2_workers"}
         ms = data[f"{kind}_env_ms_per_step"]
