@@ -34,3 +34,20 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     assert {(r["n_cavs"], r["n_slow"]) for r in runs} == {(c, s) for c in (2, 4, 8, 16) for s in (0, 3, 8)}
     assert data["scaling"]["growth"]["verdict"] in ("linear or better", "worse than linear")
     assert data["peak_rss_kib"]["worker"] > 0 and data["machine"]["cpus"] >= 1
+
+
+def test_recorded_drive_replays_to_the_same_poses(make_cosim):
+    # The bench's premise: the core, integrating the recorded commands from the same reset, drives exactly the recorded poses.
+    import numpy as np
+
+    from comocavs_sumo.bench import RecordedDrive
+
+    sim = make_cosim()
+    drive = RecordedDrive.record(sim, 80)
+    sim.reset(sim.cfg.seed)
+    n = sim.cfg.n_cavs
+    for k in range(len(drive)):
+        snap = sim.step(drive.speed[k], drive.steering[k]).snapshot
+        np.testing.assert_array_equal(snap.xy[:n], drive.xy[k])
+        np.testing.assert_array_equal(snap.heading[:n], drive.heading[k])
+    assert np.abs(drive.xy[-1] - drive.xy[0]).max() > 0.5  # the CAVs did drive
