@@ -181,11 +181,6 @@ class ExpertObservationBuilder:
         self._scales = np.array([cfg.cav.v_max, cfg.cav.steer_max, self.p.reference_scale, self.p.sensing_range])
         self._starts = np.array([sl.start for sl in self.schema.slices().values()], dtype=np.int64)
 
-    def reference_points(self, snap: Snapshot, lanes: np.ndarray, rows: np.ndarray, distances: np.ndarray) -> np.ndarray:
-        """Points (len(rows), K, 2) on each vehicle's lane ``lanes`` ahead of the foot point of vehicle ``rows``."""
-        lane_s = snap.s_on_lane[rows, lanes]
-        return self.track.lane_points_ahead(lanes, lane_s, distances)
-
     def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
         """Observations of every CAV; ``target_lane`` (n_cavs,) is the lane each CAV's reference path follows (compiled: :func:`_expert_kernel`)."""
         obs = np.zeros((snap.n_cavs, self.size), dtype=np.float32)
