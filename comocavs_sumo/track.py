@@ -127,8 +127,7 @@ def road_frame_into(
         for lane in range(len(lanes)):
             lane_start, lane_seg_len = lanes[lane]
             s_on_lane[i, lane] = lane_start[k] + f * lane_seg_len[k]
-        turn = (vertex_heading[nxt] - vertex_heading[k] + math.pi) % (2.0 * math.pi) - math.pi
-        heading[i] = (vertex_heading[k] + f * turn + math.pi) % (2.0 * math.pi) - math.pi
+        heading[i] = wrap_angle(vertex_heading[k] + f * wrap_angle(vertex_heading[nxt] - vertex_heading[k]))
         curvature[i] = vertex_curvature[k] + f * (vertex_curvature[nxt] - vertex_curvature[k])
 
 
