@@ -279,7 +279,7 @@ class SumoSimulation:
     def read_raw(self, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
         """States of ``ids`` after the last step from the subscriptions, in SUMO's units (rows of ``_RAW_FIELDS``), and their half lengths.
 
-        :func:`readback_into` converts them; :meth:`read` does both.
+        :func:`readback_into` (in a kernel) or :func:`convert_readback` converts them.
         """
         results = libsumo.vehicle.getAllSubscriptionResults()
         P, A, S, LI, R, LS = _VARS
@@ -292,12 +292,8 @@ class SumoSimulation:
             values += (*r[P], r[A], r[S], -1 if road == "" or road[0] == ":" else r[LI], r[LS])
         return np.array(values).reshape(len(ids), _RAW_FIELDS), self._half_lengths(ids)
 
-    def read(self, ids: list[str]) -> VehicleReadback:
-        """States of ``ids`` after the last step (from subscriptions where available)."""
-        return convert_readback(*self.read_raw(ids))
-
     def read_unsubscribed(self, ids: list[str]) -> VehicleReadback:
-        """Like :meth:`read` but with plain getters (slower; for checks outside the step path)."""
+        """SUMO's states of ``ids`` now with plain getters, converted (slower; for checks outside the step path)."""
         v = libsumo.vehicle
         xy = np.array([v.getPosition(i) for i in ids], dtype=float).reshape(-1, 2)
         heading = sumo_angle_to_heading(np.array([v.getAngle(i) for i in ids]))

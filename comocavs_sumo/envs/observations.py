@@ -105,6 +105,27 @@ def _write_ego_point(out: np.ndarray, at: int, px: float, py: float, ox: float, 
 
 
 @njit(cache=True)
+def _write_ring_pose(o: np.ndarray, at_phase: int, at_heading_error: int, s: float, ring_length: float, heading: float, road_heading: float) -> None:
+    """The ego's ring phase (cos, sin) and heading error against the road (per pi), shared by both observations."""
+    phase = 2.0 * np.pi * s / ring_length
+    o[at_phase], o[at_phase + 1] = math.cos(phase), math.sin(phase)
+    o[at_heading_error] = wrap_angle(heading - road_heading) / np.pi
+
+
+@njit(cache=True)
+def _write_neighbour(
+    o: np.ndarray, at: int, i: int, j: int, d: float, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray,
+    c: float, sn: float, v_max: float, sensing: float,
+) -> None:
+    """The NEIGHBOUR_FIELDS of vehicle ``j`` seen from ego ``i`` (cos c, sin sn of its heading) at distance ``d``, from ``o[at]`` on."""
+    _write_ego_point(o, at + _REL_X, xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1], c, sn, sensing)
+    o[at + _REL_HEADING] = wrap_angle(heading[j] - heading[i]) / np.pi
+    o[at + _SPEED] = speed[j] / v_max
+    o[at + _LANE] = lane_code(lane[j])
+    o[at + _DISTANCE] = d / sensing
+
+
+@njit(cache=True)
 def lane_code(lane: int) -> float:
     """Paper lane as an observation value: left +1, right -1, off the road 0."""
     return 0.0 if lane == NO_LANE else 1.0 - 2.0 * lane
@@ -131,9 +152,7 @@ def _expert_kernel(
     for i in range(n):
         o = obs[i]
         c, sn = math.cos(heading[i]), math.sin(heading[i])
-        phase = 2.0 * np.pi * s[i] / ring_length
-        o[starts[0]], o[starts[0] + 1] = math.cos(phase), math.sin(phase)
-        o[starts[1]] = wrap_angle(heading[i] - road_heading[i]) / np.pi
+        _write_ring_pose(o, starts[0], starts[1], s[i], ring_length, heading[i], road_heading[i])
         o[starts[2]], o[starts[2] + 1] = speed[i] / v_max, steering[i] / steer_max
         tl = target[i]
         for r in range(len(ref_d)):
@@ -152,11 +171,7 @@ def _expert_kernel(
             if d > sensing:
                 continue
             at = starts[6] + q * per
-            _write_ego_point(o, at + _REL_X, xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1], c, sn, sensing)
-            o[at + _REL_HEADING] = wrap_angle(heading[j] - heading[i]) / np.pi
-            o[at + _SPEED] = speed[j] / v_max
-            o[at + _LANE] = lane_code(lane[j])
-            o[at + _DISTANCE] = d / sensing
+            _write_neighbour(o, at, i, j, d, xy, heading, speed, lane, c, sn, v_max, sensing)
             # Each vehicle's own reference path: a CAV's target lane, a slow vehicle's lane.
             own = target[j] if j < n else (0 if lane[j] == NO_LANE else lane[j])
             for r in range(len(nref_d)):
@@ -228,9 +243,7 @@ def _gate_kernel(
     for i in range(n):
         o = obs[i]
         c, sn = math.cos(heading[i]), math.sin(heading[i])
-        phase = 2.0 * np.pi * s[i] / ring_length
-        o[starts[0]], o[starts[0] + 1] = math.cos(phase), math.sin(phase)
-        o[starts[1]] = wrap_angle(heading[i] - road_heading[i]) / np.pi
+        _write_ring_pose(o, starts[0], starts[1], s[i], ring_length, heading[i], road_heading[i])
         o[starts[2]] = speed[i] / v_max
         o[starts[3]] = lane_code(target[i])
         for q in range(k):
@@ -243,11 +256,7 @@ def _gate_kernel(
             if d > sensing:
                 continue
             at = starts[4] + q * per
-            _write_ego_point(o, at + _REL_X, xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1], c, sn, sensing)
-            o[at + _REL_HEADING] = wrap_angle(heading[j] - heading[i]) / np.pi
-            o[at + _SPEED] = speed[j] / v_max
-            o[at + _LANE] = lane_code(lane[j])
-            o[at + _DISTANCE] = d / sensing
+            _write_neighbour(o, at, i, j, d, xy, heading, speed, lane, c, sn, v_max, sensing)
             o[at + _IS_AHEAD] = 1.0 if (s[j] - s[i]) % ring_length < 0.5 * ring_length else 0.0
 
 
