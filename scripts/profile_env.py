@@ -11,8 +11,8 @@ import pstats
 
 import numpy as np
 
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.cosim import CoSimulation
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.sim.cosim import CoSimulation
 
 
 def profile_core(steps: int) -> cProfile.Profile:
@@ -29,10 +29,10 @@ def profile_core(steps: int) -> cProfile.Profile:
 
 def profile_env(kind: str, steps: int) -> cProfile.Profile:
     """The training environment ``kind`` (expert or gate) on the default scenario with random actions, as ``comocavs bench`` runs it."""
-    from comocavs_sumo.bench import _env_config, _random_actions
-    from comocavs_sumo.envs.vec_env import MultiAgentEnvFactory
+    from comocavs_sumo.evaluation.bench import _env_config, _random_actions
+    from comocavs_sumo.learning.kinds import PolicyEnvFactory
 
-    env = MultiAgentEnvFactory(kind, _env_config(kind))(0)
+    env = PolicyEnvFactory(kind, _env_config(kind))(0)
     try:
         env.reset()
         actions = _random_actions(env.action_space, np.random.default_rng(0), steps, env.n_agents)

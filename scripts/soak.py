@@ -87,7 +87,7 @@ def main() -> int:
     for problem in result["problems"][:20]:
         print(f"soak: {problem}", file=sys.stderr)
     if args.json:
-        from comocavs_sumo.io import write_json_atomic
+        from comocavs_sumo.base.io import write_json_atomic
 
         write_json_atomic(args.json, result)
     return 0 if result["ok"] else 1

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from comocavs_sumo.config import ScenarioConfig, SumoParams
-from comocavs_sumo.cosim import CoSimulation
-from comocavs_sumo.paths import MAP_PATH
-from comocavs_sumo.track import load_track
+from comocavs_sumo.base.config import ScenarioConfig, SumoParams
+from comocavs_sumo.base.paths import MAP_PATH
+from comocavs_sumo.geometry.track import load_track
+from comocavs_sumo.sim.cosim import CoSimulation
 
 
 @pytest.fixture(scope="session")

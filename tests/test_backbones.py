@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from comocavs_sumo.backbones import BACKBONES, EGO_SIZE, TOKEN_SIZE, backbone_class, parameter_count, split_tokens
-from comocavs_sumo.errors import ComocavsError
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.learning.backbones import BACKBONES, EGO_SIZE, TOKEN_SIZE, backbone_class, parameter_count, split_tokens
 
 SPACE = gym.spaces.Box(-10, 10, (33,), np.float32)
 
@@ -53,11 +53,12 @@ def test_unknown_backbone_is_a_clear_error():
 def test_one_ppo_update_on_the_gate_env(name):
     from stable_baselines3 import PPO
 
-    from comocavs_sumo.config import ScenarioConfig
+    from comocavs_sumo.base.config import ScenarioConfig
     from comocavs_sumo.envs.gate_env import GateEnvConfig
-    from comocavs_sumo.envs.vec_env import CoSimVecEnv, MultiAgentEnvFactory
+    from comocavs_sumo.envs.vec_env import CoSimVecEnv
+    from comocavs_sumo.learning.kinds import PolicyEnvFactory
 
-    venv = CoSimVecEnv(MultiAgentEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=2, n_slow=1))), n_workers=0, seed=0)
+    venv = CoSimVecEnv(PolicyEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=2, n_slow=1))), n_workers=0, seed=0)
     try:
         model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu",
                     policy_kwargs={"features_extractor_class": backbone_class(name), "features_extractor_kwargs": {"features_dim": 32}})

@@ -40,7 +40,7 @@ def test_recorded_drive_replays_to_the_same_poses(make_cosim):
     # The bench's premise: the core, integrating the recorded commands from the same reset, drives exactly the recorded poses.
     import numpy as np
 
-    from comocavs_sumo.bench import RecordedDrive
+    from comocavs_sumo.evaluation.bench import RecordedDrive
 
     sim = make_cosim()
     drive = RecordedDrive.record(sim, 80)

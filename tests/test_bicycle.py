@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from comocavs_sumo.bicycle import BicycleState, KinematicBicycle
-from comocavs_sumo.config import VehicleParams
+from comocavs_sumo.base.config import VehicleParams
+from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle
 
 FREE = VehicleParams(accel_limit=None, steer_rate_limit=None)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 
 COMOCAVS = [sys.executable, "-m", "comocavs_sumo.cli"]
 

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from comocavs_sumo.collisions import CollisionTracker, box_corners, boxes_overlap
-from comocavs_sumo.config import SumoParams
-from comocavs_sumo.controllers import RuleController
-from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE
+from comocavs_sumo.base.config import SumoParams
+from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
+from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.sim.collisions import CollisionTracker, box_corners, boxes_overlap
 
 SUBLANES = SumoParams(lateral_resolution=0.05)
 """SUMO's own check sees cross-lane contacts only with the sublane model on."""

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from comocavs_sumo.config import ScenarioConfig, from_dict, load_scenario
-from comocavs_sumo.errors import ConfigError
+from comocavs_sumo.base.config import ScenarioConfig, from_dict, load_scenario
+from comocavs_sumo.base.errors import ConfigError
 
 
 def test_defaults_are_the_paper_and_sigmarl_values():
@@ -45,6 +45,6 @@ def test_bad_values_name_the_key(data, message):
 
 
 def test_shipped_scenario_yaml_is_the_default():
-    from comocavs_sumo.paths import REPO_ROOT
+    from comocavs_sumo.base.paths import REPO_ROOT
 
     assert load_scenario(REPO_ROOT / "training" / "configs" / "scenario.yaml") == ScenarioConfig()

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.cosim import CoSimulation
-from comocavs_sumo.errors import SimulationError
-from comocavs_sumo.lanes import NO_LANE
-from comocavs_sumo.placement import Placement, place_vehicles
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import SimulationError
+from comocavs_sumo.base.lanes import NO_LANE
+from comocavs_sumo.sim.cosim import CoSimulation
+from comocavs_sumo.sim.placement import Placement, place_vehicles
 
 
 def test_reset_places_every_vehicle_on_its_lane(make_cosim):
@@ -115,7 +115,7 @@ def test_second_live_simulation_in_one_process_is_refused(make_cosim):
 
 
 def test_too_many_vehicles_is_a_clear_error(make_cosim):
-    from comocavs_sumo.errors import ConfigError
+    from comocavs_sumo.base.errors import ConfigError
 
     sim = make_cosim(n_cavs=40, n_slow=20)
     with pytest.raises(ConfigError, match="do not fit on the ring"):
@@ -144,7 +144,7 @@ def test_cosim_close_is_idempotent():
 def test_slow_vehicle_placed_at_a_junction_is_inserted_just_past_it(make_cosim, track):
     from unittest import mock
 
-    from comocavs_sumo import cosim as cosim_module
+    from comocavs_sumo.sim import cosim as cosim_module
 
     real = cosim_module.place_vehicles
 
@@ -169,8 +169,8 @@ def test_slow_vehicle_placed_at_a_junction_is_inserted_just_past_it(make_cosim, 
 
 def _sumo_lanes_and_slow_states(make_cosim, radius: float, steps: int, steering_noise: float) -> list[tuple]:
     """SUMO's lane of every vehicle and the slow vehicles' positions per step, CAVs driven by the rule driver (plus steering noise)."""
-    from comocavs_sumo.config import SumoParams
-    from comocavs_sumo.controllers import RuleController
+    from comocavs_sumo.base.config import SumoParams
+    from comocavs_sumo.control.rule import RuleController
 
     sim = make_cosim(sumo=SumoParams(move_match_radius=radius))
     snap = sim.reset(2)

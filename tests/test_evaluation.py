@@ -8,11 +8,15 @@ import json
 import numpy as np
 import pytest
 
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.controllers import CONTROLLERS, Commands, RuleController
-from comocavs_sumo.cosim import CoSimulation
-from comocavs_sumo.evaluation import HESITATION_WINDOW, TIMING_FIELDS, EvaluationResult, evaluate
-from comocavs_sumo.trace import TRACE_COLUMNS, read_trace
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.control.base import Commands
+from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.evaluation.metrics import HESITATION_WINDOW, TIMING_FIELDS, EpisodeMetrics
+from comocavs_sumo.evaluation.registry import CONTROLLERS
+from comocavs_sumo.evaluation.results import EvaluationResult
+from comocavs_sumo.evaluation.runner import evaluate
+from comocavs_sumo.evaluation.trace import TRACE_COLUMNS, read_trace
+from comocavs_sumo.sim.cosim import CoSimulation
 
 PER_SEED_KEYS = {"seed", "collisions", "cav_cav", "cav_slow", "road_departures", "mean_speed", "lane_changes", "min_gap", "hesitations", "wall_s"}
 SUMMARY_KEYS = {"collisions_avg", "collisions_std", "collisions_best", "mean_speed", "lane_changes_per_cav_per_min"}
@@ -33,7 +37,7 @@ class Reckless(RuleController):
 
 @pytest.fixture
 def reckless():
-    CONTROLLERS[Reckless.name] = Reckless
+    CONTROLLERS[Reckless.name] = f"{__name__}:Reckless"  # registered by entry point, as every controller is
     yield Reckless.name
     del CONTROLLERS[Reckless.name]
 
@@ -203,12 +207,10 @@ def test_every_controller_meets_the_same_traffic(seed):
 
 
 def test_hesitation_counts_a_reverted_decision():
-    from comocavs_sumo.evaluation import _EpisodeMetrics
-
     with CoSimulation(ScenarioConfig(n_cavs=1, n_slow=0)) as sim:
         snap = sim.reset(0)
-        metrics = _EpisodeMetrics(0, 10, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, 0.1)
-        from comocavs_sumo.collisions import CollisionEvents
+        metrics = EpisodeMetrics(0, 10, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, 0.1)
+        from comocavs_sumo.sim.collisions import CollisionEvents
 
         for step, lane in enumerate([0, 1, 0, 0, 0, 0, 1, 1, 1, 1, 1, 0], start=1):  # 1->0 after 1 step: hesitation; 0->1->0 after 5: not
             metrics.update(step, snap, CollisionEvents(), np.array([lane]))

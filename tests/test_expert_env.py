@@ -6,13 +6,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.envs import EXPERT_ENV_ID
-from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv, action_to_commands, commands_to_action
+from comocavs_sumo.envs.actions import action_to_commands, commands_to_action
+from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
 from comocavs_sumo.envs.observations import ExpertObservationParams
 from comocavs_sumo.envs.rewards import REWARD_TERMS, ExpertRewardWeights
-from comocavs_sumo.envs.vec_env import make_expert_vec_env
-from comocavs_sumo.errors import ConfigError
+from comocavs_sumo.envs.vec_env import CoSimVecEnv
+from comocavs_sumo.learning.kinds import PolicyEnvFactory
 
 
 def test_default_schema_is_the_papers_57():
@@ -115,7 +117,7 @@ def test_single_agent_view_passes_gymnasium_and_sb3_checks():
 
 def test_vec_env_one_simulation_per_worker_process():
     cfg = ExpertEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=1))
-    venv = make_expert_vec_env(cfg, n_workers=2, seed=0)
+    venv = CoSimVecEnv(PolicyEnvFactory("expert", cfg), n_workers=2, seed=0)
     try:
         assert venv.num_envs == 6
         obs = venv.reset()
@@ -140,7 +142,7 @@ def test_vec_env_restarts_a_killed_worker():
     import signal
 
     cfg = ExpertEnvConfig(scenario=ScenarioConfig(n_cavs=2, n_slow=0))
-    venv = make_expert_vec_env(cfg, n_workers=2, seed=0)
+    venv = CoSimVecEnv(PolicyEnvFactory("expert", cfg), n_workers=2, seed=0)
     try:
         venv.reset()
         actions = np.zeros((4, 2))

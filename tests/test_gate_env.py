@@ -5,12 +5,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comocavs_sumo.config import ScenarioConfig
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
 from comocavs_sumo.envs.observations import GateObservationParams
 from comocavs_sumo.envs.rewards import GATE_REWARD_TERMS, slower_leader_gap
-from comocavs_sumo.envs.vec_env import CoSimVecEnv, MultiAgentEnvFactory
-from comocavs_sumo.errors import ComocavsError, ConfigError
+from comocavs_sumo.envs.vec_env import CoSimVecEnv
+from comocavs_sumo.learning.kinds import PolicyEnvFactory
+
+
+def gate_env(cfg: GateEnvConfig, seed: int = 0) -> MultiAgentGateEnv:
+    """The gate env as training builds it: the config's experts behind its shield."""
+    env = PolicyEnvFactory("gate", cfg)(seed)
+    assert isinstance(env, MultiAgentGateEnv)
+    return env
 
 
 def test_default_schema_is_the_papers_33():
@@ -26,7 +34,7 @@ def test_config_rejects_a_bad_threshold():
 
 @pytest.fixture
 def env():
-    e = MultiAgentGateEnv(GateEnvConfig(), seed=1)
+    e = gate_env(GateEnvConfig(), seed=1)
     yield e
     e.close()
 
@@ -54,9 +62,9 @@ def test_decisions_drive_through_the_experts_batched(env, monkeypatch):
 
 
 def test_without_the_shield_every_decision_is_carried_out():
-    from comocavs_sumo.shield import ShieldParams
+    from comocavs_sumo.control.shield import ShieldParams
 
-    env = MultiAgentGateEnv(GateEnvConfig(shield=ShieldParams(enabled=False)), seed=1)
+    env = gate_env(GateEnvConfig(shield=ShieldParams(enabled=False)), seed=1)
     try:
         env.reset()
         for _ in range(5):
@@ -70,9 +78,9 @@ def test_without_the_shield_every_decision_is_carried_out():
 
 
 def _coin_flip_contacts(shield_on: bool) -> int:
-    from comocavs_sumo.shield import ShieldParams
+    from comocavs_sumo.control.shield import ShieldParams
 
-    env = MultiAgentGateEnv(GateEnvConfig(shield=ShieldParams(enabled=shield_on)), seed=3)
+    env = gate_env(GateEnvConfig(shield=ShieldParams(enabled=shield_on)), seed=3)
     rng = np.random.default_rng(0)
     try:
         env.reset()
@@ -114,11 +122,11 @@ def test_bad_actions_and_missing_experts_are_clear_errors(env, tmp_path):
         env.step(np.full(6, 2))
     env.close()
     with pytest.raises(ComocavsError, match="checkpoint not found"):
-        MultiAgentGateEnv(GateEnvConfig(experts_dir=str(tmp_path)))
+        gate_env(GateEnvConfig(experts_dir=str(tmp_path)))
 
 
 def test_gate_vec_env_in_a_worker_process():
-    venv = CoSimVecEnv(MultiAgentEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=2))), n_workers=1, seed=0)
+    venv = CoSimVecEnv(PolicyEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=2))), n_workers=1, seed=0)
     try:
         obs = venv.reset()
         assert obs.shape == (3, 33)

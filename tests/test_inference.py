@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from stable_baselines3 import PPO
 
-from comocavs_sumo.inference import deterministic_actions, prepare_for_inference
-from comocavs_sumo.training import CHECKPOINT_DIR, MODEL_FILE
+from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, MODEL_FILE, MOVED_MODULES, load_model, moved_objects
+from comocavs_sumo.learning.inference import deterministic_actions, prepare_for_inference
 
 
 @pytest.mark.parametrize("name", ["expert_lane0", "gate_transformer_t1", "gate_lstm_t1", "monolithic"])
 def test_same_actions_as_sb3_predict(name):
-    model = PPO.load(CHECKPOINT_DIR / name / MODEL_FILE, device="cpu")
+    model = load_model(CHECKPOINT_DIR / name / MODEL_FILE)
     prepare_for_inference(model)
     size = model.observation_space.shape[0]
     rng = np.random.default_rng(0)
@@ -25,3 +25,15 @@ def test_same_actions_as_sb3_predict(name):
     # Eval mode stays on (the Transformer's dropout would otherwise make repeated calls differ).
     assert not model.policy.training
     np.testing.assert_array_equal(deterministic_actions(model, obs), deterministic_actions(model, obs))
+
+
+def test_checkpoints_written_before_the_layered_package_load_with_their_classes_moved():
+    """The shipped gates name ``comocavs_sumo.backbones`` inside their pickled policy_kwargs: plain SB3 cannot load them, ours can."""
+    path = CHECKPOINT_DIR / "gate_transformer_t1" / MODEL_FILE
+    assert "comocavs_sumo.backbones" in MOVED_MODULES
+    with pytest.raises(ModuleNotFoundError, match="comocavs_sumo.backbones"):
+        PPO.load(path, device="cpu")
+    kwargs = moved_objects(path)["policy_kwargs"]
+    assert kwargs["features_extractor_class"].__module__ == "comocavs_sumo.learning.backbones"
+    assert type(load_model(path).policy.features_extractor).__name__ == "TransformerBackbone"
+    assert moved_objects(CHECKPOINT_DIR / "expert_lane0" / MODEL_FILE) == {}  # nothing to map in an expert

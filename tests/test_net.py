@@ -7,9 +7,10 @@ import xml.etree.ElementTree as ET
 import pytest
 import sumolib
 
-from comocavs_sumo.net_builder import EDGE_IDS, NetFiles, build_net
-from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
-from comocavs_sumo.units import from_sumo_length
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.units import from_sumo_length
+from comocavs_sumo.sim.net_builder import build_net
+from comocavs_sumo.sim.sumo_net import EDGE_IDS, NetFiles
 
 
 @pytest.fixture(scope="module")

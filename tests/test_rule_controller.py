@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.evaluation import evaluate
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.evaluation.runner import evaluate
 
 
 def test_rule_driver_default_scenario_is_collision_free_and_fast():
@@ -16,7 +16,7 @@ def test_rule_driver_default_scenario_is_collision_free_and_fast():
 
 
 def test_keeps_lane_centre_on_curves(make_cosim):
-    from comocavs_sumo.controllers import RuleController
+    from comocavs_sumo.control.rule import RuleController
 
     sim = make_cosim(n_cavs=2, n_slow=0)
     snap = sim.reset(0)

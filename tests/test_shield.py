@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.errors import ConfigError
-from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE
-from comocavs_sumo.paths import MAP_PATH
-from comocavs_sumo.shield import SafetyShield, ShieldParams
-from comocavs_sumo.track import load_track
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
+from comocavs_sumo.base.paths import MAP_PATH
+from comocavs_sumo.control.shield import SafetyShield, ShieldParams
+from comocavs_sumo.geometry.track import load_track
+from comocavs_sumo.sim.snapshot import Snapshot
 
 TRACK = load_track(MAP_PATH)
 CFG = ScenarioConfig(n_cavs=2, n_slow=1)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from comocavs_sumo.tables import PAPER_BY_BACKBONE, PAPER_BY_THRESHOLD
+from comocavs_sumo.evaluation.tables import PAPER_BY_BACKBONE, PAPER_BY_THRESHOLD
 
 TINY_GATE = """
 seed: 1

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comocavs_sumo.cpm_map import read_ring
-from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE, lane_from_offset, paper_to_sumo_lane, sumo_to_paper_lane
-from comocavs_sumo.paths import MAP_PATH
-from comocavs_sumo.units import wrap_angle
+from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE, lane_from_offset, paper_to_sumo_lane, sumo_to_paper_lane
+from comocavs_sumo.base.paths import MAP_PATH
+from comocavs_sumo.base.units import wrap_angle
+from comocavs_sumo.geometry.cpm_map import read_ring
 
 
 def test_ring_lanelet_order_from_map():

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from comocavs_sumo.checkpoints import load_policy, read_metadata
-from comocavs_sumo.errors import ComocavsError
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.learning.checkpoints import load_policy, read_metadata
 
 TINY = """
 seed: 3
@@ -121,9 +121,9 @@ def test_train_refuses_to_overwrite_or_resume_nothing(trained, tmp_path):
 
 
 def test_policy_inference_is_deterministic(trained):
-    from comocavs_sumo.config import ScenarioConfig
-    from comocavs_sumo.controllers.expert import ExpertPolicy
-    from comocavs_sumo.cosim import CoSimulation
+    from comocavs_sumo.base.config import ScenarioConfig
+    from comocavs_sumo.learning.policies import ExpertPolicy
+    from comocavs_sumo.sim.cosim import CoSimulation
 
     _, out = trained
     with CoSimulation(ScenarioConfig(n_slow=0)) as sim:
@@ -255,10 +255,10 @@ def test_train_monolithic_writes_a_checked_checkpoint_the_controller_drives_with
 
 
 def test_monolithic_rewards_take_the_lane_the_cav_is_in_as_its_target():
-    from comocavs_sumo.config import ScenarioConfig
+    from comocavs_sumo.base.config import ScenarioConfig
+    from comocavs_sumo.base.lanes import current_lanes
     from comocavs_sumo.envs.monolithic_env import LANE_CHOICE_TERMS, MonolithicEnvConfig, MultiAgentMonolithicEnv
     from comocavs_sumo.envs.rewards import REWARD_TERMS
-    from comocavs_sumo.lanes import current_lanes
 
     env = MultiAgentMonolithicEnv(MonolithicEnvConfig(scenario=ScenarioConfig(n_cavs=4, n_slow=2)), seed=5)
     try:

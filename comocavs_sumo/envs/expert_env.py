@@ -17,15 +17,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from comocavs_sumo.collisions import CollisionEvents
-from comocavs_sumo.config import ScenarioConfig, SpawnParams, VehicleParams, from_dict, load_yaml
-from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.base.config import ScenarioConfig, SpawnParams, from_dict, load_yaml
+from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
 from comocavs_sumo.envs.rewards import ExpertRewardWeights, expert_reward_terms
-from comocavs_sumo.errors import ConfigError
-from comocavs_sumo.lanes import LEFT_LANE, RIGHT_LANE
-from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.sim.collisions import CollisionEvents
+from comocavs_sumo.sim.snapshot import Snapshot
 
 
 def _expert_scenario() -> ScenarioConfig:
@@ -72,19 +74,6 @@ def load_expert_env_config(path: Path | None, **overrides: Any) -> ExpertEnvConf
     return from_dict(ExpertEnvConfig, data, prefix="env.")
 
 
-def action_to_commands(actions: np.ndarray, cav: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
-    """Actions in [-1, 1]^2 -> (speed in [v_min, v_max], steering in [-steer_max, steer_max])."""
-    a = np.clip(np.asarray(actions, dtype=float).reshape(-1, 2), -1.0, 1.0)
-    speed = cav.v_min + 0.5 * (a[:, 0] + 1.0) * (cav.v_max - cav.v_min)
-    return speed, a[:, 1] * cav.steer_max
-
-
-def commands_to_action(speed: np.ndarray, steering: np.ndarray, cav: VehicleParams) -> np.ndarray:
-    """The inverse of :func:`action_to_commands` (clipped to the action box)."""
-    a0 = 2.0 * (np.asarray(speed) - cav.v_min) / (cav.v_max - cav.v_min) - 1.0
-    return np.clip(np.stack([a0, np.asarray(steering) / cav.steer_max], axis=1), -1.0, 1.0)
-
-
 class MultiAgentExpertEnv(MultiAgentCoSimEnv):
     """All CAVs of one simulation as agents of one shared expert policy (see module docstring)."""
 
@@ -125,8 +114,6 @@ class SingleAgentExpertEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, cfg: ExpertEnvConfig | None = None, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
-        from comocavs_sumo.controllers import RuleController
-
         self.cfg = cfg or ExpertEnvConfig()
         self.env = MultiAgentExpertEnv(self.cfg, net_dir=net_dir, map_path=map_path)
         self.observation_space = self.env.observation_space

@@ -3,30 +3,32 @@
 The chosen lane sets the CAV's reference path to that lane's centre line; the frozen expert of
 that lane turns the low-level observation into the step's speed and steering. Each expert runs
 once per step over the batch of CAVs that chose its lane, without gradients. The safety shield
-(:mod:`comocavs_sumo.shield`, on unless ``shield.enabled: false``) checks lane changes and caps
+(:mod:`comocavs_sumo.control.shield`, on unless ``shield.enabled: false``) checks lane changes and caps
 speeds, in training as in evaluation. Episodes work as in :mod:`comocavs_sumo.envs.multi_agent`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
-from comocavs_sumo.collisions import CollisionEvents
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.cosim import Snapshot
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.lanes import LEFT_LANE, N_LANES, current_lanes
+from comocavs_sumo.base.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
+from comocavs_sumo.control.shield import ShieldParams
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, check_episode_settings
 from comocavs_sumo.envs.observations import GateObservationBuilder, GateObservationParams
 from comocavs_sumo.envs.rewards import GateRewardWeights, gate_reward_terms
-from comocavs_sumo.errors import ComocavsError
-from comocavs_sumo.lanes import LEFT_LANE, N_LANES, current_lanes
-from comocavs_sumo.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
-from comocavs_sumo.shield import SafetyShield, ShieldParams
+from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.collisions import CollisionEvents
+from comocavs_sumo.sim.snapshot import Snapshot
 
 
 @dataclass(frozen=True)
@@ -55,46 +57,32 @@ class GateEnvConfig:
         return dataclasses.asdict(self)
 
 
-def load_experts(cfg: GateEnvConfig, track, scenario: ScenarioConfig) -> list:
-    """The frozen lane experts, in lane order; their observation settings must agree."""
-    from comocavs_sumo.controllers.expert import ExpertPolicy
-
-    experts = [ExpertPolicy(cfg.experts_path() / f"expert_lane{lane}" / "model.zip", lane, track, scenario) for lane in range(N_LANES)]
-    if experts[0].builder.p != experts[1].builder.p:
-        raise ComocavsError(f"the experts in {cfg.experts_path()} were trained with different observation settings; retrain one")
-    return experts
-
-
-class ExpertDriver:
-    """What a gate decision sets in motion: the shield's lane check, the chosen lanes' experts, the speed cap."""
-
-    def __init__(self, experts: list, shield: SafetyShield) -> None:
-        self.experts = experts
-        self.shield = shield
+class LaneDriver(Protocol):
+    """Turns the gate's lane choices into commands (:class:`comocavs_sumo.learning.policies.ExpertDriver`: shield and experts)."""
 
     def drive(self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
-        gaps = self.shield.gaps(snap) if self.shield.enabled else None
-        target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else np.asarray(chosen, dtype=int)
-        obs = self.experts[0].observations(snap, target)
-        n = snap.n_cavs
-        speed, steering = np.zeros(n), np.zeros(n)
-        for lane, expert in enumerate(self.experts):
-            rows = np.flatnonzero(target == lane)
-            if len(rows):
-                speed[rows], steering[rows] = expert.predict(obs[rows])
-        if gaps is not None:
-            speed = self.shield.speed(snap, gaps, target, speed)
-        return target, speed, steering
+        ...
 
 
 class MultiAgentGateEnv(MultiAgentCoSimEnv):
-    """Every CAV of one simulation is an agent of the shared gate policy: Discrete(2) = target lane."""
+    """Every CAV of one simulation is an agent of the shared gate policy: Discrete(2) = target lane.
 
-    def __init__(self, cfg: GateEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+    ``make_driver`` builds, for the env's track, what carries the decisions out (the trained
+    experts behind the shield); the policy kinds of :mod:`comocavs_sumo.learning.kinds` pass it.
+    """
+
+    def __init__(
+        self,
+        cfg: GateEnvConfig,
+        make_driver: Callable[[RingTrack], LaneDriver],
+        seed: int = 0,
+        net_dir: Path = SUMO_NET_DIR,
+        map_path: Path = MAP_PATH,
+    ) -> None:
         super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
         self.cfg = cfg
-        self.driver = ExpertDriver(load_experts(cfg, self.track, cfg.scenario), SafetyShield(self.track, cfg.scenario, cfg.shield))
+        self.driver = make_driver(self.track)
         self.observer = GateObservationBuilder(self.track, cfg.scenario, cfg.observation)
         self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
         self.action_space = gym.spaces.Discrete(N_LANES)

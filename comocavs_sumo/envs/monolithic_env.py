@@ -18,10 +18,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from comocavs_sumo.collisions import CollisionEvents
-from comocavs_sumo.config import ScenarioConfig, SpawnParams
-from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.envs.expert_env import action_to_commands
+from comocavs_sumo.base.config import ScenarioConfig, SpawnParams
+from comocavs_sumo.base.lanes import current_lanes
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.shield import SafetyShield, ShieldParams
+from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, check_episode_settings
 from comocavs_sumo.envs.observations import (
     ExpertObservationParams,
@@ -31,9 +32,8 @@ from comocavs_sumo.envs.observations import (
     monolithic_schema,
 )
 from comocavs_sumo.envs.rewards import ExpertRewardWeights, GateRewardWeights, expert_reward_terms, gate_reward_terms
-from comocavs_sumo.lanes import current_lanes
-from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
-from comocavs_sumo.shield import SafetyShield, ShieldParams
+from comocavs_sumo.sim.collisions import CollisionEvents
+from comocavs_sumo.sim.snapshot import Snapshot
 
 LANE_CHOICE_TERMS = ("lane_change", "risky_lane", "safe_lane")
 """The gate's reward terms the monolithic policy also earns (collisions are in the low-level terms)."""

@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from comocavs_sumo.collisions import CollisionEvents
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.cosim import CoSimulation, Snapshot
-from comocavs_sumo.errors import ConfigError
-from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.sim.collisions import CollisionEvents
+from comocavs_sumo.sim.cosim import CoSimulation
+from comocavs_sumo.sim.snapshot import Snapshot
 
 OBSERVATION_BOUND = 10.0
 """Observations are clipped to +-this (they are normalised to about +-1)."""

@@ -11,11 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.lanes import N_LANES, NO_LANE, current_lanes
-from comocavs_sumo.track import RingTrack, point_at
-from comocavs_sumo.units import wrap_angle
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.lanes import N_LANES, NO_LANE, current_lanes
+from comocavs_sumo.base.units import wrap_angle
+from comocavs_sumo.geometry.track import RingTrack, point_at
+from comocavs_sumo.sim.snapshot import Snapshot
 
 
 @dataclass(frozen=True)

@@ -15,11 +15,11 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
-from comocavs_sumo.collisions import CollisionEvents
-from comocavs_sumo.config import ScenarioConfig
-from comocavs_sumo.cosim import Snapshot
-from comocavs_sumo.track import RingTrack
-from comocavs_sumo.units import wrap_angle
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.units import wrap_angle
+from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.collisions import CollisionEvents
+from comocavs_sumo.sim.snapshot import Snapshot
 
 
 @dataclass(frozen=True)

@@ -11,16 +11,16 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, VecEnvStepReturn
 
-from comocavs_sumo.errors import ComocavsError
-from comocavs_sumo.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
 
 logger = logging.getLogger(__name__)
 
@@ -28,30 +28,9 @@ WORKER_SEED_STRIDE = 7919
 """Worker k's scenarios are seeded with seed + k * this (distinct, reproducible)."""
 
 
-@dataclass(frozen=True)
-class MultiAgentEnvFactory:
-    """Picklable recipe for a multi-agent environment (built inside the worker process)."""
-
-    kind: str
-    """"expert", "gate" or "monolithic"."""
-    config: Any
-    net_dir: Path = SUMO_NET_DIR
-    map_path: Path = MAP_PATH
-
-    def __call__(self, seed: int):
-        if self.kind == "expert":
-            from comocavs_sumo.envs.expert_env import MultiAgentExpertEnv
-
-            return MultiAgentExpertEnv(self.config, seed=seed, net_dir=self.net_dir, map_path=self.map_path)
-        if self.kind == "gate":
-            from comocavs_sumo.envs.gate_env import MultiAgentGateEnv
-
-            return MultiAgentGateEnv(self.config, seed=seed, net_dir=self.net_dir, map_path=self.map_path)
-        if self.kind == "monolithic":
-            from comocavs_sumo.envs.monolithic_env import MultiAgentMonolithicEnv
-
-            return MultiAgentMonolithicEnv(self.config, seed=seed, net_dir=self.net_dir, map_path=self.map_path)
-        raise ComocavsError(f"unknown environment kind {self.kind!r}; allowed: expert, gate, monolithic")
+EnvFactory = Callable[[int], MultiAgentCoSimEnv]
+"""Builds one simulation's multi-agent env from its seed; picklable, since it is called inside the worker process
+(:class:`comocavs_sumo.learning.kinds.PolicyEnvFactory` is the project's)."""
 
 
 @dataclass(frozen=True)
@@ -103,11 +82,9 @@ def _handle(env: Any, cmd: str, data: Any) -> Any:
     raise ComocavsError(f"unknown worker command {cmd!r}")
 
 
-def _worker(remote, parent_remote, factory: MultiAgentEnvFactory, seed: int) -> None:
+def _worker(remote, parent_remote, factory: EnvFactory, seed: int) -> None:
     parent_remote.close()
-    import torch
-
-    torch.set_num_threads(1)
+    torch.set_num_threads(1)  # one simulation per core: torch's own threads would spin against the other workers
     env = None
     try:
         env = factory(seed)
@@ -134,7 +111,7 @@ def _worker(remote, parent_remote, factory: MultiAgentEnvFactory, seed: int) -> 
 class _InProcess:
     """The worker protocol answered in this process (n_workers = 0)."""
 
-    def __init__(self, factory: MultiAgentEnvFactory, seed: int) -> None:
+    def __init__(self, factory: EnvFactory, seed: int) -> None:
         self.env = factory(seed)
         self._reply: tuple[str, Any] | None = None
 
@@ -153,7 +130,7 @@ class _InProcess:
 class CoSimVecEnv(VecEnv):
     """``n_workers`` simulations x ``n_agents`` CAVs each = ``num_envs`` sub-environments (see module docstring)."""
 
-    def __init__(self, factory: MultiAgentEnvFactory, n_workers: int = 1, seed: int = 0, start_method: str = "forkserver") -> None:
+    def __init__(self, factory: EnvFactory, n_workers: int = 1, seed: int = 0, start_method: str = "forkserver") -> None:
         if n_workers < 0:
             raise ComocavsError(f"n_workers = {n_workers} is out of range; allowed: 0 (in this process) or more worker processes")
         self.factory = factory
@@ -325,8 +302,3 @@ class CoSimVecEnv(VecEnv):
         if seed is not None:
             self._seed = int(seed)
         return [self._worker_seed(k) for k in range(len(self._remotes)) for _ in range(self.n_agents)]
-
-
-def make_expert_vec_env(cfg: Any, n_workers: int, seed: int, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> CoSimVecEnv:
-    return CoSimVecEnv(MultiAgentEnvFactory("expert", cfg, net_dir, map_path), n_workers=n_workers, seed=seed)
-

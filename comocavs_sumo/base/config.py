@@ -1,0 +1,256 @@
+"""Typed scenario configuration (lab metres, seconds, radians), loadable from YAML.
+
+Every number a scenario needs lives here with its default; YAML files override any subset.
+Validation names the bad key, its value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from comocavs_sumo.base.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """CPM Lab vehicle (SigmaRL defaults) and the limits of the CAV kinematic bicycle model."""
+
+    length: float = 0.22
+    width: float = 0.107
+    lf: float = 0.075
+    """Centre of gravity to front axle (m)."""
+    lr: float = 0.075
+    """Centre of gravity to rear axle (m)."""
+    v_min: float = 0.0
+    v_max: float = 1.0
+    steer_max: float = math.radians(31.0)
+    """Steering command range is [-steer_max, +steer_max] (rad)."""
+    accel_limit: float | None = 5.0
+    """|dv/dt| limit (m/s^2) between speed commands; null disables it."""
+    steer_rate_limit: float | None = math.pi / 2.0
+    """|d delta/dt| limit (rad/s); null disables it."""
+
+
+@dataclass(frozen=True)
+class SlowTrafficParams:
+    """Background vehicles driven by SUMO with lane discipline."""
+
+    speed_min: float = 0.2
+    speed_max: float = 0.4
+    length: float = 0.22
+    width: float = 0.107
+    accel: float = 0.5
+    decel: float = 1.0
+    emergency_decel: float = 5.0
+    min_gap: float = 0.05
+    """Standstill bumper gap SUMO's car-following keeps (m)."""
+    tau: float = 1.0
+    """SUMO car-following headway (s)."""
+    side_by_side_gap: float = 1.0
+    """At the start, slow vehicles on different lanes are at least this far apart along the ring (m)."""
+
+
+@dataclass(frozen=True)
+class SpawnParams:
+    """How vehicles are placed at reset and re-spawn."""
+
+    min_gap: float = 0.25
+    """Smallest bumper-to-bumper gap to any vehicle in the same lane at spawn (m)."""
+    max_offset_error: float = 0.0
+    """CAVs start up to this far (m) from their lane centre line."""
+    max_heading_error: float = 0.0
+    """CAVs start with up to this heading error (rad) from the lane direction."""
+    initial_speed: float = 0.0
+    """CAV speed at spawn (m/s)."""
+
+
+@dataclass(frozen=True)
+class SumoParams:
+    """Options of the SUMO simulation itself."""
+
+    lateral_resolution: float | None = None
+    """Sublane resolution (lab m). null (default) turns SUMO's sublane model off: about 1.6x faster
+    steps; SUMO then places each vehicle on the lane of its centre, and its own collision check
+    (a cross-check only) misses cross-lane contacts. 0.05 turns it on (SL2015 needs it)."""
+    sumo_collision_check: bool = True
+    """Ask SUMO for its own collision reports (cross-check only; the project's count is its own)."""
+    move_match_radius: float = 2.0
+    """Radius (lab m) in which moveToXY looks for the lane under a moved CAV. SUMO's default, 100 SUMO m
+    (10 lab m), takes in the whole ring; 2 m makes a call about 30 % cheaper (measured 26 us instead of
+    38 us) and chose the same SUMO lanes in 8 test runs of 1,500 steps. Below about 1 m SUMO's lane
+    scoring changes (it normalises distances over the lanes it finds) and moved CAVs can get other lanes."""
+
+
+@dataclass(frozen=True)
+class SumoDriverParams:
+    """How SUMO drives the CAVs in the ``sumo-lc2013`` / ``sumo-sl2015`` baselines (lab units).
+
+    Car following is SUMO's Krauss model (sigma 0) with the same speed limit (``cav.v_max``) and
+    dimensions as the bicycle-model CAVs, and headway and gaps like the ``rule`` driver's IDM; the
+    lane-change model's own parameters stay at SUMO's defaults.
+    """
+
+    accel: float = 1.5
+    decel: float = 2.0
+    emergency_decel: float = 5.0
+    tau: float = 0.5
+    """Car-following headway (s)."""
+    min_gap: float = 0.10
+    """Standstill bumper gap (m)."""
+    max_speed_lat: float = 0.2
+    """Largest lateral speed while changing lanes (m/s; SL2015)."""
+    lane_change_duration: float = 0.75
+    """Time a LC2013 lane change takes (s); SUMO's default (0) would jump across in one step."""
+    sl2015_lateral_resolution: float = 0.05
+    """Sublane resolution used for SL2015 when ``sumo.lateral_resolution`` is null (m)."""
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything that fixes a scenario; ``seed`` fixes positions, lanes and speeds of all vehicles."""
+
+    n_cavs: int = 6
+    n_slow: int = 3
+    dt: float = 0.1
+    seed: int = 0
+    cav: VehicleParams = field(default_factory=VehicleParams)
+    slow: SlowTrafficParams = field(default_factory=SlowTrafficParams)
+    spawn: SpawnParams = field(default_factory=SpawnParams)
+    sumo: SumoParams = field(default_factory=SumoParams)
+    sumo_driver: SumoDriverParams = field(default_factory=SumoDriverParams)
+
+    def __post_init__(self) -> None:
+        validate_scenario(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: Any) -> ScenarioConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _require(ok: bool, name: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"{name} = {value!r} is out of range; allowed: {allowed}")
+
+
+def validate_scenario(cfg: ScenarioConfig) -> None:
+    """Range checks that do not need the track; capacity is checked against the ring at placement."""
+    _require(cfg.n_cavs >= 0, "n_cavs", cfg.n_cavs, "an integer >= 0")
+    _require(cfg.n_slow >= 0, "n_slow", cfg.n_slow, "an integer >= 0")
+    _require(cfg.n_cavs + cfg.n_slow >= 1, "n_cavs + n_slow", cfg.n_cavs + cfg.n_slow, "at least 1 vehicle")
+    _require(0.0 < cfg.dt <= 1.0, "dt", cfg.dt, "0 < dt <= 1.0 seconds")
+    _require(cfg.seed >= 0, "seed", cfg.seed, "an integer >= 0")
+    c = cfg.cav
+    for name in ("length", "width", "lf", "lr", "v_max", "steer_max"):
+        _require(getattr(c, name) > 0.0, f"cav.{name}", getattr(c, name), "> 0")
+    _require(c.lf + c.lr <= c.length, "cav.lf + cav.lr", c.lf + c.lr, f"<= cav.length ({c.length})")
+    _require(0.0 <= c.v_min < c.v_max, "cav.v_min", c.v_min, f"0 <= v_min < v_max ({c.v_max})")
+    _require(c.steer_max < math.pi / 2.0, "cav.steer_max", c.steer_max, "< pi/2 rad")
+    _require(c.width < 0.15, "cav.width", c.width, "< 0.15 m (the lane width)")
+    for name in ("accel_limit", "steer_rate_limit"):
+        value = getattr(c, name)
+        _require(value is None or value > 0.0, f"cav.{name}", value, "> 0, or null to disable")
+    s = cfg.slow
+    _require(0.0 < s.speed_min <= s.speed_max, "slow.speed_min", s.speed_min, f"0 < speed_min <= speed_max ({s.speed_max})")
+    _require(s.speed_max < c.v_max, "slow.speed_max", s.speed_max, f"< cav.v_max ({c.v_max}): slow vehicles are slower than CAVs")
+    for name in ("length", "width", "accel", "decel", "emergency_decel", "tau"):
+        _require(getattr(s, name) > 0.0, f"slow.{name}", getattr(s, name), "> 0")
+    _require(s.width < 0.15, "slow.width", s.width, "< 0.15 m (the lane width)")
+    _require(s.min_gap >= 0.0, "slow.min_gap", s.min_gap, ">= 0")
+    _require(s.side_by_side_gap >= 0.0, "slow.side_by_side_gap", s.side_by_side_gap, ">= 0")
+    p = cfg.spawn
+    _require(p.min_gap >= 0.0, "spawn.min_gap", p.min_gap, ">= 0")
+    _require(0.0 <= p.max_offset_error <= 0.075, "spawn.max_offset_error", p.max_offset_error, "0 to 0.075 m (half a lane)")
+    _require(0.0 <= p.max_heading_error <= math.pi / 4, "spawn.max_heading_error", p.max_heading_error, "0 to pi/4 rad")
+    _require(c.v_min <= p.initial_speed <= c.v_max, "spawn.initial_speed", p.initial_speed, f"cav.v_min..cav.v_max ({c.v_min}..{c.v_max})")
+    r = cfg.sumo.lateral_resolution
+    _require(r is None or 0.005 <= r <= 0.15, "sumo.lateral_resolution", r, "0.005 to 0.15 m, or null")
+    _require(1.0 <= cfg.sumo.move_match_radius <= 10.0, "sumo.move_match_radius", cfg.sumo.move_match_radius, "1 to 10 m")
+    d = cfg.sumo_driver
+    for name in ("accel", "decel", "emergency_decel", "tau", "max_speed_lat", "lane_change_duration"):
+        _require(getattr(d, name) > 0.0, f"sumo_driver.{name}", getattr(d, name), "> 0")
+    _require(d.min_gap >= 0.0, "sumo_driver.min_gap", d.min_gap, ">= 0")
+    r = d.sl2015_lateral_resolution
+    _require(0.005 <= r <= 0.15, "sumo_driver.sl2015_lateral_resolution", r, "0.005 to 0.15 m")
+
+
+def _coerce(value: Any, annotation: Any, name: str) -> Any:
+    """Convert a YAML value to the annotated type, or raise ConfigError naming the key."""
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(annotation)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(value, inner, name)
+    if dataclasses.is_dataclass(annotation):
+        return from_dict(annotation, value, prefix=f"{name}.")
+    if annotation is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{name} = {value!r} is not a boolean; allowed: true or false")
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name} = {value!r} is not an integer")
+        return value
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{name} = {value!r} is not a finite number")
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} = {value!r} is not a string")
+        return value
+    return value
+
+
+def from_dict(cls: type, data: Any, prefix: str = "") -> Any:
+    """Build dataclass ``cls`` from a (nested) mapping; unknown keys and wrong types are ConfigErrors."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'} must be a mapping of keys to values, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ConfigError(f"unknown config key {prefix}{unknown[0]}; allowed keys: {', '.join(prefix + n for n in names)}")
+    kwargs = {k: _coerce(v, hints[k], prefix + k) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def load_yaml(path: Path) -> dict[str, Any]:
+    """Read a YAML mapping; missing, unreadable or malformed files are ConfigErrors."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {path} cannot be read: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config file {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping of keys to values, got {type(data).__name__}")
+    return data
+
+
+def load_scenario(path: Path | None = None, **overrides: Any) -> ScenarioConfig:
+    """Scenario from an optional YAML file (key ``scenario`` or the top level), then CLI overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        raw = load_yaml(path)
+        data = dict(raw.get("scenario", raw))
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return from_dict(ScenarioConfig, data)

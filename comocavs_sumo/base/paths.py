@@ -1,0 +1,11 @@
+"""Where the project's files live (repository layout; the package is installed in editable mode)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+SUMO_NET_DIR = Path(os.environ.get("COMOCAVS_SUMO_NET_DIR", REPO_ROOT / "sumo_net"))
+MAP_PATH = SUMO_NET_DIR / "source" / "cpm.xml"
+NET_BASENAME = "cpm_ring"

@@ -1,0 +1,103 @@
+"""Argument types and the flag groups that several commands share (each flag defined once, next to its help)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from comocavs_sumo.base.config import ScenarioConfig, load_scenario
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.io import check_output_path
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
+
+CONTROLLER_NAMES = sorted(CONTROLLERS)
+DEFAULT_SEEDS = [0, 1, 2, 3, 4, 5]
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative; allowed: an integer >= 0")
+    return value
+
+
+def positive_int(text: str) -> int:
+    value = non_negative_int(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError("0 is not allowed; allowed: an integer >= 1")
+    return value
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: a number > 0")
+    return value
+
+
+def add_net_args(p: argparse.ArgumentParser) -> None:
+    """Where the SUMO net and the map are."""
+    p.add_argument("--net-dir", type=Path, default=SUMO_NET_DIR, help="SUMO net directory (default: %(default)s)")
+    p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
+
+
+def add_seeds_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=non_negative_int, nargs="+", default=DEFAULT_SEEDS, help="scenario seeds (default: 0 1 2 3 4 5)")
+
+
+def add_workers_arg(p: argparse.ArgumentParser, default: int = 1) -> None:
+    p.add_argument("--workers", type=positive_int, default=default, help="run seeds in this many processes (same numbers; default: %(default)s)")
+
+
+def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
+    """Scenario, net and controller-option flags shared by every command that runs the simulation."""
+    p.add_argument("--steps", type=positive_int, default=steps, help="simulation steps per seed (default: %(default)s)")
+    p.add_argument("--n-cavs", type=non_negative_int, default=None, help="number of CAVs (default: the config's, 6)")
+    p.add_argument("--n-slow", type=non_negative_int, default=None, help="number of slow vehicles (default: the config's, 3)")
+    p.add_argument("--config", type=Path, default=None, help="scenario YAML (e.g. training/configs/scenario.yaml)")
+    p.add_argument("--backbone", default=None, help="gate backbone, for learned controllers")
+    p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
+    p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
+    add_net_args(p)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def scenario_from_args(args: argparse.Namespace, controllers: list[str] | None = None) -> ScenarioConfig:
+    """The scenario from --config and the count flags; a controller's own defaults (e.g. experts: no slow vehicles) apply when unset."""
+    overrides: dict[str, Any] = {}
+    for name in controllers or []:
+        overrides.update(controller_class(name).scenario_defaults)
+    given = {"n_cavs": args.n_cavs, "n_slow": args.n_slow}
+    return load_scenario(args.config, **{**overrides, **{k: v for k, v in given.items() if v is not None}})
+
+
+def options_from_args(args: argparse.Namespace) -> ControllerOptions:
+    return ControllerOptions(backbone=args.backbone, checkpoint=args.checkpoint, lane=args.lane)
+
+
+def check_outputs(*paths: Path | None) -> None:
+    """Refuse unwritable outputs before a long run, not after it."""
+    for path in paths:
+        if path is not None:
+            check_output_path(path)
+
+
+def check_seeds(seeds: list[int]) -> None:
+    if len(set(seeds)) != len(seeds):
+        raise ComocavsError(f"--seeds {' '.join(map(str, seeds))} repeats a seed; give each seed once")
+
+
+def command_line() -> str:
+    """The command as typed, recorded beside trained policies and in reports."""
+    return "comocavs " + " ".join(shlex.quote(a) for a in sys.argv[1:])

@@ -1,0 +1,108 @@
+"""``comocavs simulate``, ``evaluate`` and ``compare``: controllers on seeds, the paper's protocol."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.cli.args import (
+    CONTROLLER_NAMES,
+    add_run_args,
+    add_seeds_arg,
+    add_workers_arg,
+    check_outputs,
+    check_seeds,
+    non_negative_int,
+    options_from_args,
+    scenario_from_args,
+)
+from comocavs_sumo.cli.output import report_written, write_output
+from comocavs_sumo.evaluation.registry import controller_class
+
+
+def simulate_command(args: argparse.Namespace) -> int:
+    from comocavs_sumo.evaluation.runner import evaluate  # heavy (torch via the learned controllers): imported when used
+
+    check_outputs(args.json)
+    cfg = scenario_from_args(args, [args.controller])
+    seed = cfg.seed if args.seed is None else args.seed
+    result = evaluate(
+        args.controller, cfg, [seed], args.steps, options_from_args(args), net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress
+    )
+    print(result.table())
+    write_output(args.json, result.to_dict())
+    return 0
+
+
+def evaluate_command(args: argparse.Namespace) -> int:
+    from comocavs_sumo.evaluation.runner import evaluate  # heavy: imported when used
+
+    check_seeds(args.seeds)
+    check_outputs(args.json, args.trace)
+    cfg = scenario_from_args(args, [args.controller])
+    result = evaluate(
+        args.controller, cfg, args.seeds, args.steps, options_from_args(args),
+        net_dir=args.net_dir, map_path=args.map, trace_path=args.trace, progress=not args.no_progress, workers=args.workers,
+    )
+    print(result.table())
+    write_output(args.json, result.to_dict())
+    report_written(args.trace)
+    return 0
+
+
+def compare_command(args: argparse.Namespace) -> int:
+    # Heavy (torch, matplotlib): imported when used.
+    from comocavs_sumo.evaluation.results import comparison_markdown, comparison_text
+    from comocavs_sumo.evaluation.runner import compare
+    from comocavs_sumo.viz.charts import save_comparison_plot
+    from comocavs_sumo.viz.figures import check_picture_path
+
+    check_seeds(args.seeds)
+    check_outputs(args.json, args.markdown, args.plot)
+    if len(set(args.controllers)) != len(args.controllers):
+        raise ComocavsError(f"--controllers {' '.join(args.controllers)} names a controller twice")
+    for name in args.controllers:
+        controller_class(name)  # unknown names fail before any run
+    if args.plot is not None:
+        check_picture_path(args.plot, (".png",))
+    cfg = scenario_from_args(args)
+    options = options_from_args(args)
+    per_controller = {name: options if set(options.given()) <= controller_class(name).accepts else None for name in args.controllers}
+    results = compare(args.controllers, cfg, args.seeds, args.steps, per_controller, net_dir=args.net_dir, map_path=args.map,
+                      progress=not args.no_progress, workers=args.workers)
+    print(comparison_text(results))
+    write_output(args.json, {"seeds": args.seeds, "steps": args.steps, "results": [r.to_dict() for r in results]})
+    write_output(args.markdown, comparison_markdown(results))
+    if args.plot:
+        save_comparison_plot(results, args.plot)
+        report_written(args.plot)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="run a controller on one seed and print what happened")
+    p.add_argument("--controller", default="rule", choices=CONTROLLER_NAMES, help="who drives the CAVs (default: %(default)s)")
+    p.add_argument("--seed", type=non_negative_int, default=None, help="scenario seed (default: the config's, 0)")
+    p.add_argument("--json", type=Path, default=None, help="also write the result as JSON (atomically)")
+    add_run_args(p)
+    p.set_defaults(func=simulate_command)
+
+    p = sub.add_parser("evaluate", help="collisions, speed and lane changes of a controller over seeds (the paper's protocol)")
+    p.add_argument("--controller", required=True, choices=CONTROLLER_NAMES, help="who drives the CAVs")
+    add_seeds_arg(p)
+    p.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
+    p.add_argument("--trace", type=Path, default=None, help="write one CSV row per vehicle per step (atomically)")
+    add_workers_arg(p)
+    add_run_args(p)
+    p.set_defaults(func=evaluate_command)
+
+    p = sub.add_parser("compare", help="several controllers on the same seeds, side by side")
+    p.add_argument("--controllers", required=True, nargs="+", choices=CONTROLLER_NAMES, help="controllers to compare")
+    add_seeds_arg(p)
+    p.add_argument("--json", type=Path, default=None, help="write all results as JSON (atomically)")
+    p.add_argument("--markdown", type=Path, default=None, help="write the side-by-side table as Markdown (atomically)")
+    p.add_argument("--plot", type=Path, default=None, help="write bar charts of the comparison (.png)")
+    add_workers_arg(p)
+    add_run_args(p)
+    p.set_defaults(func=compare_command)

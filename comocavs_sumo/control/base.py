@@ -1,0 +1,76 @@
+"""The controller interface: one snapshot in, commands for all CAVs at once out."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.snapshot import Snapshot
+
+
+@dataclass(frozen=True)
+class Commands:
+    """Per-CAV commands of one step (arrays of shape (n_cavs,))."""
+
+    speed: np.ndarray
+    """Speed command (m/s)."""
+    steering: np.ndarray
+    """Steering command (rad, + = left)."""
+    target_lane: np.ndarray
+    """Paper lane the CAV is heading for (0 left, 1 right)."""
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """Per-controller choices from the command line; each controller says which it accepts."""
+
+    backbone: str | None = None
+    """Gate feature extractor (learned controllers)."""
+    checkpoint: Path | None = None
+    """Policy file or directory (learned controllers)."""
+    lane: int | None = None
+    """Target lane of a single expert."""
+
+    def given(self) -> list[str]:
+        return [name for name in ("backbone", "checkpoint", "lane") if getattr(self, name) is not None]
+
+
+class Controller(ABC):
+    """Drives every CAV of a co-simulation; subclasses hold per-episode state (e.g. lane decisions).
+
+    A new controller is one subclass plus one entry in ``controllers.CONTROLLERS``: the
+    evaluation, comparison and rendering commands pick it up by ``name``.
+    """
+
+    name: str = "controller"
+    accepts: frozenset[str] = frozenset()
+    """Which ControllerOptions fields this controller uses; giving any other is an error."""
+    sumo_lane_change_model: str | None = None
+    """When set ("LC2013" or "SL2015"), SUMO itself drives the CAVs and :meth:`act` only reports."""
+    scenario_defaults: dict[str, int] = {}
+    """Scenario values this controller is evaluated with unless the user sets them (e.g. experts: no slow vehicles)."""
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
+        self.track = track
+        self.cfg = cfg
+        self.options = options or ControllerOptions()
+
+    @abstractmethod
+    def reset(self, snapshot: Snapshot) -> None:
+        """Start a new episode from ``snapshot``."""
+
+    @abstractmethod
+    def act(self, snapshot: Snapshot) -> Commands:
+        """Commands for all CAVs in ``snapshot`` at once."""
+
+    def on_respawn(self, cav_indices: np.ndarray, snapshot: Snapshot) -> None:  # noqa: B027 (optional hook)
+        """Forget per-CAV state of re-spawned CAVs (default: nothing to forget)."""
+
+    @property
+    def backbone(self) -> str | None:
+        return self.options.backbone

@@ -1,0 +1,124 @@
+"""A classical reference driver: pure-pursuit lane tracking, IDM car following, threshold lane changes.
+
+Vectorised over all CAVs; gaps as in :mod:`comocavs_sumo.control.gaps`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
+from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
+from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.snapshot import Snapshot
+
+
+@dataclass(frozen=True)
+class RuleDriverParams:
+    """Tuning of the rule-based driver (lab metres and seconds)."""
+
+    desired_speed: float = 1.0
+    idm_accel: float = 1.5
+    idm_decel: float = 2.0
+    idm_headway: float = 0.5
+    idm_min_gap: float = 0.10
+    lateral_gain: float = 6.0
+    """Stanley gain on the distance to the target lane centre (1/s)."""
+    soft_speed: float = 0.3
+    """Keeps the Stanley term finite at low speed (m/s)."""
+    heading_gain: float = 1.0
+    max_approach_angle: float = 0.2
+    """Largest angle (rad) to the lane direction while moving across to the target lane."""
+    change_threshold: float = 1.2
+    """Consider changing lanes when a slower leader is closer than this (m)."""
+    min_front_gap: float = 0.6
+    """The other lane needs at least this much free road ahead (m), and more than the current lane."""
+    min_rear_gap: float = 0.25
+    min_rear_time_gap: float = 0.6
+    """The other lane needs min_rear_gap + closing speed x this time behind (m)."""
+    hold_steps: int = 20
+    """After a lane decision, keep it at least this many steps."""
+    occupancy_margin: float = 0.01
+    """A vehicle occupies a lane once its box reaches this far (m) over the lane line."""
+
+
+class RuleController(Controller):
+    """The ``rule`` baseline."""
+
+    name = "rule"
+    accepts = frozenset({"lane"})
+    """``--lane L`` keeps every CAV on lane L (a pure lane tracker, to compare with the lane-L expert)."""
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None, params: RuleDriverParams | None = None) -> None:
+        super().__init__(track, cfg, options)
+        self.p = params or RuleDriverParams()
+        self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
+        self.hold = np.zeros(cfg.n_cavs, dtype=int)
+
+    def reset(self, snapshot: Snapshot) -> None:
+        lane = snapshot.lane[: snapshot.n_cavs]
+        self.target_lane = np.where(lane == NO_LANE, np.where(snapshot.offset[: snapshot.n_cavs] >= 0, LEFT_LANE, RIGHT_LANE), lane)
+        if self.options.lane is not None:
+            self.target_lane[:] = self.options.lane
+        self.hold = np.zeros(snapshot.n_cavs, dtype=int)
+
+    def on_respawn(self, cav_indices: np.ndarray, snapshot: Snapshot) -> None:
+        self.target_lane[cav_indices] = snapshot.lane[cav_indices] if self.options.lane is None else self.options.lane
+        self.hold[cav_indices] = 0
+
+    def lane_gaps(self, snap: Snapshot) -> LaneGaps:
+        return lane_gaps(snap, self.track, self.p.occupancy_margin, self.p.desired_speed)
+
+    def _choose_lanes(self, snap: Snapshot, gaps: LaneGaps) -> None:
+        p = self.p
+        n = snap.n_cavs
+        rows = np.arange(n)
+        v = snap.speed[:n]
+        cur, other = self.target_lane, 1 - self.target_lane
+        blocked = (gaps.front_gap[rows, cur] < p.change_threshold) & (gaps.front_speed[rows, cur] < p.desired_speed - 0.05)
+        front_ok = (gaps.front_gap[rows, other] > p.min_front_gap) & (gaps.front_gap[rows, other] > gaps.front_gap[rows, cur] + 0.1)
+        closing = np.maximum(gaps.rear_speed[rows, other] - v, 0.0)
+        rear_ok = gaps.rear_gap[rows, other] > p.min_rear_gap + closing * p.min_rear_time_gap
+        change = blocked & front_ok & rear_ok & (self.hold <= 0)
+        self.target_lane = np.where(change, other, cur)
+        self.hold = np.where(change, p.hold_steps, self.hold - 1)
+
+    def act(self, snap: Snapshot) -> Commands:
+        p = self.p
+        n = snap.n_cavs
+        rows = np.arange(n)
+        gaps = self.lane_gaps(snap)
+        if self.options.lane is None:
+            self._choose_lanes(snap, gaps)
+        v = snap.speed[:n]
+        # IDM against the closest leader in the lanes the CAV is in or moving to.
+        own = np.where(snap.lane[:n] == NO_LANE, self.target_lane, snap.lane[:n])
+        lead_gap = np.minimum(gaps.front_gap[rows, own], gaps.front_gap[rows, self.target_lane])
+        use_target = gaps.front_gap[rows, self.target_lane] <= gaps.front_gap[rows, own]
+        lead_speed = np.where(use_target, gaps.front_speed[rows, self.target_lane], gaps.front_speed[rows, own])
+        dv = v - lead_speed
+        s_star = p.idm_min_gap + np.maximum(v * p.idm_headway + v * dv / (2.0 * np.sqrt(p.idm_accel * p.idm_decel)), 0.0)
+        gap = np.maximum(lead_gap, 1e-3)
+        accel = p.idm_accel * (1.0 - (v / p.desired_speed) ** 4 - (s_star / gap) ** 2)
+        accel = np.maximum(accel, -p.idm_decel * 4.0)
+        speed = np.clip(v + accel * self.cfg.dt, self.cfg.cav.v_min, min(p.desired_speed, self.cfg.cav.v_max))
+        # Stanley-type tracking of the target lane centre, with heading and curvature previewed
+        # half a step ahead (the command holds for the whole step).
+        lane_offset = self.track.lane_centre_offset[self.target_lane]
+        error = snap.offset[:n] - lane_offset
+        s_preview = snap.s[:n] + 0.5 * v * self.cfg.dt
+        kappa_road = self.track.centre.curvature_at_s(s_preview)
+        road_heading = self.track.centre.heading_at_s(s_preview)
+        kappa_lane = kappa_road / np.maximum(1.0 - kappa_road * lane_offset, 0.1)
+        cav = self.cfg.cav
+        beta_ff = np.arcsin(np.clip(kappa_lane * cav.lr, -1.0, 1.0))
+        feed_forward = np.arctan(np.tan(beta_ff) * (cav.lf + cav.lr) / cav.lr)
+        approach = np.clip(np.arctan(p.lateral_gain * error / (v + p.soft_speed)), -p.max_approach_angle, p.max_approach_angle)
+        # At the centre of gravity the velocity points along heading + slip angle: aim the course, not the body.
+        heading_error = np.mod(road_heading - approach - beta_ff - snap.heading[:n] + np.pi, 2.0 * np.pi) - np.pi
+        steering = feed_forward + p.heading_gain * heading_error
+        return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())

@@ -1,0 +1,129 @@
+"""A safety shield around learned controllers: a safe-speed cap and a lane-change check.
+
+The experts are learned, so their car following is only as good as their training; the gate's
+lane choices likewise. The shield makes two kinds of mistake impossible without taking the
+decisions away from the policies:
+
+- **Speed cap** (every step): a CAV's commanded speed is capped by Krauss' safe speed behind the
+  nearest vehicle ahead in any lane its box occupies or its target lane; it can always stop
+  behind a leader that brakes at ``decel``. Free road leaves the command untouched.
+- **Lane-change speed** (every step): while a CAV is far from its target lane's centre line it
+  moves at no more than ``lane_change_speed``.
+- **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
+  when the new lane has ``min_front_gap`` free ahead and, behind, ``min_rear_gap`` plus the
+  closing speed times ``rear_time_gap``, and the road ahead bends no more than
+  ``max_change_curvature``; otherwise the CAV keeps its current target lane. The gate decides
+  again at the next step.
+
+Everything is vectorised over CAVs; ``enabled: false`` turns both off (the paper's setting).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
+from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.snapshot import Snapshot
+
+
+@dataclass(frozen=True)
+class ShieldParams:
+    """Settings of the safety shield (lab metres and seconds)."""
+
+    enabled: bool = True
+    headway: float = 0.5
+    """Reaction time (s) of the safe speed (Krauss' tau)."""
+    decel: float = 2.0
+    """Braking (m/s^2) assumed of the CAV and of its leader."""
+    min_gap: float = 0.05
+    """Bumper gap (m) kept to a standing leader."""
+    min_front_gap: float = 0.3
+    """A lane change needs this much free road (m) ahead in the new lane."""
+    min_rear_gap: float = 0.2
+    rear_time_gap: float = 0.5
+    """... and min_rear_gap + closing speed x this time (s) behind."""
+    occupancy_margin: float = 0.01
+    """A vehicle occupies a lane once its box reaches this far (m) over the lane line."""
+    lane_change_speed: float | None = 0.6
+    """Speed cap (m/s) while a CAV is more than ``lane_change_tolerance`` from its target lane's centre
+    line; None turns it off. The experts learned to merge from low speeds; at full speed they overshoot."""
+    lane_change_tolerance: float = 0.03
+    max_change_curvature: float | None = 1.0
+    """No lane change starts where the road within ``curvature_preview`` ahead bends more sharply than this
+    (1/m); None turns it off. Merging outwards in the ring's tightest bends, the experts left the road."""
+    curvature_preview: float = 0.6
+    """Road length (m) ahead checked for bends (about what a lane change needs at ``lane_change_speed``)."""
+
+    def __post_init__(self) -> None:
+        for name in ("headway", "decel"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: > 0")
+        if self.lane_change_speed is not None and not self.lane_change_speed > 0:
+            raise ConfigError(f"shield.lane_change_speed = {self.lane_change_speed} is out of range; allowed: > 0 m/s, or null (off)")
+        if self.max_change_curvature is not None and not self.max_change_curvature > 0:
+            raise ConfigError(f"shield.max_change_curvature = {self.max_change_curvature} is out of range; allowed: > 0 1/m, or null (off)")
+        for name in ("min_gap", "min_front_gap", "min_rear_gap", "rear_time_gap", "occupancy_margin", "lane_change_tolerance",
+                     "curvature_preview"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: >= 0")
+
+
+class SafetyShield:
+    """The shield of one scenario (see the module docstring)."""
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, params: ShieldParams | None = None) -> None:
+        self.track = track
+        self.cfg = cfg
+        self.p = params or ShieldParams()
+        self._preview = np.linspace(0.0, self.p.curvature_preview, 7)
+
+    @property
+    def enabled(self) -> bool:
+        return self.p.enabled
+
+    def gaps(self, snap: Snapshot) -> LaneGaps:
+        return lane_gaps(snap, self.track, self.p.occupancy_margin, free_speed=np.inf)
+
+    def lanes(self, snap: Snapshot, gaps: LaneGaps, current: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+        """The target lanes after the lane-change check: ``chosen`` where changing to it is safe, else ``current``."""
+        current, chosen = np.asarray(current, dtype=int), np.asarray(chosen, dtype=int)
+        if not self.p.enabled:
+            return chosen
+        rows = np.arange(snap.n_cavs)
+        closing = np.maximum(gaps.rear_speed[rows, chosen] - snap.speed[: snap.n_cavs], 0.0)
+        safe = (gaps.front_gap[rows, chosen] >= self.p.min_front_gap) & (
+            gaps.rear_gap[rows, chosen] >= self.p.min_rear_gap + closing * self.p.rear_time_gap
+        )
+        if self.p.max_change_curvature is not None:
+            ahead = snap.s[: snap.n_cavs, None] + self._preview[None, :]
+            safe &= np.abs(self.track.centre.curvature_at_s(ahead)).max(axis=1) <= self.p.max_change_curvature
+        return np.where((chosen == current) | safe, chosen, current)
+
+    def speed(self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """``speed`` capped by the safe speed behind the nearest leader in the occupied lanes and the target lane."""
+        if not self.p.enabled:
+            return np.asarray(speed, dtype=float)
+        p, n = self.p, snap.n_cavs
+        half_w = 0.5 * snap.width[:n]
+        offset = snap.offset[:n]
+        # Columns in paper lane order, as in comocavs_sumo.control.gaps: left (offset > 0), then right.
+        watched = np.stack([offset + half_w > p.occupancy_margin, offset - half_w < -p.occupancy_margin], axis=1)
+        watched[np.arange(n), np.asarray(target_lane, dtype=int)] = True
+        gap = np.where(watched, gaps.front_gap, np.inf)
+        leader = np.argmin(gap, axis=1)
+        rows = np.arange(n)
+        g = np.maximum(gap[rows, leader] - p.min_gap, 0.0)
+        v_lead = np.where(np.isfinite(gaps.front_speed[rows, leader]), gaps.front_speed[rows, leader], 0.0)
+        v = snap.speed[:n]
+        v_safe = v_lead + (g - v_lead * p.headway) / ((v_lead + v) / (2.0 * p.decel) + p.headway)
+        capped = np.minimum(np.asarray(speed, dtype=float), np.maximum(v_safe, 0.0))
+        if p.lane_change_speed is not None:
+            away = np.abs(offset - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)]) > p.lane_change_tolerance
+            capped = np.where(away, np.minimum(capped, p.lane_change_speed), capped)
+        return capped
+

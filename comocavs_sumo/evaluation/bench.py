@@ -1,0 +1,351 @@
+"""``comocavs bench``: throughput of the environment against the bare SUMO loop, in one run.
+
+Every figure is the median of several timed repeats after a warm-up, measured in this process
+(plus worker processes for the VecEnv figures); the bare loop and the core, whose ratio is the
+headline, report their fastest repeat. The floor is libsumo itself: one
+``simulationStep`` plus one ``moveToXY`` per CAV; everything the project adds is overhead.
+
+The bare loop and the core replay one recorded drive (:class:`RecordedDrive`), so that SUMO does
+the same work in both and their ratio is the project's overhead alone; they run alternately.
+The training environments run with random actions, as PPO's first iterations do; there the
+CAVs collide and leave the road all the time, which makes SUMO's own calls dearer than in the
+bare loop, so the bench also times those calls inside each environment (``*_env_ms_per_step``)
+and says what the ratio would be if the project added nothing to them (``*_sumo_only``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+import resource
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.envs.vec_env import CoSimVecEnv
+from comocavs_sumo.evaluation.registry import make_controller
+from comocavs_sumo.learning.kinds import PolicyEnvFactory, policy_kind
+from comocavs_sumo.sim.cosim import CoSimulation
+
+
+@dataclass(frozen=True)
+class BenchPlan:
+    """How long each measurement runs."""
+
+    steps: int
+    repeats: int
+    warmup: int
+    scaling_steps: int
+    vec_steps: int
+
+    @classmethod
+    def quick(cls) -> BenchPlan:
+        return cls(steps=200, repeats=3, warmup=20, scaling_steps=100, vec_steps=60)
+
+    @classmethod
+    def full(cls) -> BenchPlan:
+        return cls(steps=2000, repeats=7, warmup=100, scaling_steps=1000, vec_steps=500)
+
+
+SUMO_DEFAULT_MATCH_RADIUS = 10.0
+"""Lab metres: SUMO's own moveToXY search radius (100 SUMO m), for the bare loop as SUMO ships it."""
+SCALING_CAVS = (2, 4, 8, 16)
+SCALING_SLOW = (0, 3, 8)
+
+
+def _median_rate(run: Callable[[], float], repeats: int) -> float:
+    """Median of ``repeats`` calls of ``run`` (each returns a rate)."""
+    return float(np.median([run() for _ in range(repeats)]))
+
+
+@dataclass(frozen=True)
+class RecordedDrive:
+    """The ``rule`` driver's commands and the CAV poses they produced, step by step from ``reset(seed)`` (recorded untimed).
+
+    The simulation is deterministic, so replaying either from the same reset reproduces the same
+    drive: the bare loop places the CAVs at the recorded poses, the core integrates the recorded
+    commands. Both then make SUMO do the same work (the same CAV motion, the same reactions of
+    the slow vehicles), and neither pays for the driver.
+    """
+
+    speed: list[np.ndarray]
+    steering: list[np.ndarray]
+    xy: list[np.ndarray]
+    heading: list[np.ndarray]
+    cav_speed: list[np.ndarray]
+
+    @classmethod
+    def record(cls, sim: CoSimulation, steps: int) -> RecordedDrive:
+        snap = sim.reset(sim.cfg.seed)
+        driver = RuleController(sim.track, sim.cfg)
+        driver.reset(snap)
+        n = sim.cfg.n_cavs
+        drive = cls([], [], [], [], [])
+        for _ in range(steps):
+            cmd = driver.act(sim.snapshot)
+            snap = sim.step(cmd.speed, cmd.steering).snapshot
+            for store, value in zip(
+                (drive.speed, drive.steering, drive.xy, drive.heading, drive.cav_speed),
+                (cmd.speed, cmd.steering, snap.xy[:n], snap.heading[:n], snap.speed[:n]), strict=True,
+            ):
+                store.append(np.array(value))
+        return drive
+
+    def __len__(self) -> int:
+        return len(self.speed)
+
+
+def _bare_rate(sim: CoSimulation, drive: RecordedDrive, warmup: int) -> float:
+    """libsumo alone: the CAVs placed at the recorded poses by moveToXY, SUMO drives the slow vehicles."""
+    sim.reset(sim.cfg.seed)
+    ids = sim.cav_ids
+    move, step, results = sim.sumo.move, sim.sumo.step, sim.sumo.subscription_results
+    xy, heading, speed = drive.xy, drive.heading, drive.cav_speed
+    for k in range(warmup):
+        move(ids, xy[k], heading[k], speed[k])
+        step()
+        results()
+    t0 = time.perf_counter()
+    for k in range(warmup, len(drive)):
+        move(ids, xy[k], heading[k], speed[k])
+        step()
+        results()
+    return (len(drive) - warmup) / (time.perf_counter() - t0)
+
+
+def _core_rate(sim: CoSimulation, drive: RecordedDrive, warmup: int) -> float:
+    """The co-simulation core (bicycle model, moveToXY, snapshot, collisions) integrating the recorded commands."""
+    sim.reset(sim.cfg.seed)
+    speed, steering = drive.speed, drive.steering
+    for k in range(warmup):
+        sim.step(speed[k], steering[k])
+    t0 = time.perf_counter()
+    for k in range(warmup, len(drive)):
+        sim.step(speed[k], steering[k])
+    return (len(drive) - warmup) / (time.perf_counter() - t0)
+
+
+def _env_config(kind: str) -> Any:
+    """The training environment ``kind`` on the default scenario (6 CAVs, 3 slow vehicles)."""
+    return policy_kind(kind).env_config_class(scenario=ScenarioConfig())
+
+
+def _random_actions(space: Any, rng: np.random.Generator, count: int, n_agents: int) -> np.ndarray:
+    if hasattr(space, "n"):
+        return rng.integers(0, space.n, (count, n_agents))
+    return rng.uniform(-1, 1, (count, n_agents, *space.shape))
+
+
+class _SumoClock:
+    """Adds up the wall time of one simulation's libsumo calls (``step`` and ``move``, i.e. simulationStep and moveToXY).
+
+    It wraps the two methods on the instance only, so that the bench can split an environment's
+    step into SUMO's part and everything the project adds (a timer costs well under 1 us a call).
+    """
+
+    def __init__(self, sumo: Any) -> None:
+        self.seconds = 0.0
+        for name in ("step", "move"):
+            setattr(sumo, name, self._timed(getattr(sumo, name)))
+
+    def _timed(self, inner: Callable[..., None]) -> Callable[..., None]:
+        def timed(*args: Any) -> None:
+            t0 = time.perf_counter()
+            inner(*args)
+            self.seconds += time.perf_counter() - t0
+
+        return timed
+
+
+@dataclass(frozen=True)
+class EnvRate:
+    """One timed run of a training environment with random actions, in this process."""
+
+    sim_steps_per_s: float
+    agent_steps_per_s: float
+    sumo_s_per_step: float
+    """Wall time of the libsumo calls (simulationStep, moveToXY) per simulation step."""
+
+
+def _env_rate(kind: str, steps: int, warmup: int, seed: int = 0) -> EnvRate:
+    """Rates and SUMO's share of a training environment with random actions, in this process."""
+    env = PolicyEnvFactory(kind, _env_config(kind))(seed)
+    try:
+        env.reset()
+        actions = _random_actions(env.action_space, np.random.default_rng(seed), warmup + steps, env.n_agents)
+        for k in range(warmup):
+            env.step(actions[k])
+        clock = _SumoClock(env.sim.sumo)
+        t0 = time.perf_counter()
+        for k in range(warmup, warmup + steps):
+            env.step(actions[k])
+        rate = steps / (time.perf_counter() - t0)
+        return EnvRate(rate, rate * env.n_agents, clock.seconds / steps)
+    finally:
+        env.close()
+
+
+def _vec_env_rate(kind: str, n_workers: int, steps: int, warmup: int) -> tuple[float, int]:
+    """(agent transitions/s, peak RSS in KiB of a worker) of the SB3 VecEnv with random actions."""
+    venv = CoSimVecEnv(PolicyEnvFactory(kind, _env_config(kind)), n_workers=n_workers, seed=0)
+    try:
+        venv.reset()
+        actions = _random_actions(venv.action_space, np.random.default_rng(0), warmup + steps, venv.num_envs)
+        for k in range(warmup):
+            venv.step(actions[k])
+        t0 = time.perf_counter()
+        for k in range(warmup, warmup + steps):
+            venv.step(actions[k])
+        rate = steps * venv.num_envs / (time.perf_counter() - t0)
+    finally:
+        venv.close()
+    return rate, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+
+
+DECIDING_CONTROLLERS = ("expert", "cdgmp", "monolithic")
+"""Learned controllers whose decision time per step is measured, when their shipped checkpoints exist."""
+
+
+def _decide_ms(repeats: int = 200) -> dict[str, float | None]:
+    """Wall time (ms) of one decision for all CAVs (``Controller.act``), per learned controller; None without its checkpoint."""
+    cfg = ScenarioConfig()
+    out: dict[str, float | None] = {}
+    with CoSimulation(cfg) as sim:
+        snap = sim.reset(0)
+        for name in DECIDING_CONTROLLERS:
+            try:
+                controller = make_controller(name, sim.track, cfg, ControllerOptions(lane=0) if name == "expert" else None)
+            except ComocavsError:  # checkpoint not shipped (yet)
+                out[name] = None
+                continue
+            controller.reset(snap)
+            for _ in range(10):
+                controller.act(snap)
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                controller.act(snap)
+            out[name] = 1e3 * (time.perf_counter() - t0) / repeats
+    return out
+
+
+def _growth(n_vehicles: np.ndarray, cost: np.ndarray) -> dict[str, Any]:
+    """Log-log slope of per-step cost against the number of vehicles (1 = linear)."""
+    slope = float(np.polyfit(np.log(n_vehicles), np.log(cost), 1)[0])
+    return {"loglog_slope": slope, "verdict": "linear or better" if slope <= 1.1 else "worse than linear"}
+
+
+def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Measure everything (see the module docstring); returns the JSON-ready result."""
+    plan = BenchPlan.quick() if quick else BenchPlan.full()
+    say = progress or (lambda _msg: None)
+    out: dict[str, Any] = {
+        "quick": quick, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+        "plan": plan.__dict__,
+    }
+    cfg = ScenarioConfig()
+    with CoSimulation(cfg, net_dir=SUMO_NET_DIR, map_path=MAP_PATH) as sim:
+        say("bare SUMO loop and co-simulation core, interleaved")
+        # Alternating the two keeps slow drifts of the machine's speed out of their ratio.
+        drive = RecordedDrive.record(sim, plan.warmup + plan.steps)
+        pairs = [(_bare_rate(sim, drive, plan.warmup), _core_rate(sim, drive, plan.warmup)) for _ in range(plan.repeats)]
+        # A busy machine only ever slows a run down, so the fastest repeat is the least disturbed
+        # (as timeit reports it); the per-pair ratios show how much the machine wobbled.
+        out["bare_steps_per_s"] = float(max(b for b, _ in pairs))
+        out["core_steps_per_s"] = float(max(c for _, c in pairs))
+        ratios = [c / b for b, c in pairs]
+        out["ratio_core"] = out["core_steps_per_s"] / out["bare_steps_per_s"]
+        out["ratio_core_range"] = [float(min(ratios)), float(max(ratios))]
+        out["repeats_steps_per_s"] = {"bare": [float(b) for b, _ in pairs], "core": [float(c) for _, c in pairs]}
+        resets = []
+        for k in range(max(plan.repeats * 4, 10)):
+            sim.reset(k)
+            resets.append(sim.last_reset_s)
+        out["reset_ms"] = 1e3 * float(np.median(resets))
+    say("bare SUMO loop with SUMO's default moveToXY search radius")
+    default_radius = dataclasses.replace(cfg, sumo=dataclasses.replace(cfg.sumo, move_match_radius=SUMO_DEFAULT_MATCH_RADIUS))
+    with CoSimulation(default_radius) as sim:
+        out["bare_steps_per_s_sumo_default_radius"] = _median_rate(lambda: _bare_rate(sim, drive, plan.warmup), plan.repeats)
+    rss = {}
+    for kind in ("expert", "gate"):
+        say(f"{kind} environment")
+        rates = [_env_rate(kind, plan.steps, plan.warmup) for _ in range(plan.repeats)]
+        rate = float(np.median([r.sim_steps_per_s for r in rates]))
+        sumo_ms = 1e3 * float(np.median([r.sumo_s_per_step for r in rates]))
+        out[f"{kind}_env_sim_steps_per_s"] = rate
+        out[f"{kind}_env_agent_steps_per_s"] = {"in_process": float(np.median([r.agent_steps_per_s for r in rates]))}
+        out[f"{kind}_env_ms_per_step"] = {"total": 1e3 / rate, "sumo": sumo_ms, "project": 1e3 / rate - sumo_ms}
+        for workers in (1, 2):
+            say(f"{kind} VecEnv, {workers} worker(s)")
+            rate, peak = _vec_env_rate(kind, workers, plan.vec_steps, plan.warmup)
+            out[f"{kind}_env_agent_steps_per_s"][f"vec_{workers}_workers"] = rate
+            rss[f"{kind}_vec_{workers}_workers"] = peak
+    out["ratio_expert_env"] = out["expert_env_sim_steps_per_s"] / out["bare_steps_per_s"]
+    out["ratio_gate_env"] = out["gate_env_sim_steps_per_s"] / out["bare_steps_per_s"]
+    for kind in ("expert", "gate"):
+        # What the ratio would be if the project added nothing to SUMO's own calls in that environment.
+        out[f"ratio_{kind}_env_sumo_only"] = 1e3 / out["bare_steps_per_s"] / out[f"{kind}_env_ms_per_step"]["sumo"]
+    say("decision latency")
+    out["decide_ms"] = _decide_ms()
+    say("scaling")
+    scaling = []
+    for n_slow in SCALING_SLOW:
+        for n_cavs in SCALING_CAVS:
+            scfg = ScenarioConfig(n_cavs=n_cavs, n_slow=n_slow)
+            with CoSimulation(scfg) as sim:
+                drive = RecordedDrive.record(sim, plan.warmup + plan.scaling_steps)
+                bare = _median_rate(lambda s=sim, d=drive: _bare_rate(s, d, plan.warmup), max(plan.repeats - 2, 1))
+                core = _median_rate(lambda s=sim, d=drive: _core_rate(s, d, plan.warmup), max(plan.repeats - 2, 1))
+            scaling.append({"n_cavs": n_cavs, "n_slow": n_slow, "bare_steps_per_s": bare, "core_steps_per_s": core,
+                            "core_ms_per_step": 1e3 / core, "bare_ms_per_step": 1e3 / bare})
+    vehicles = np.array([r["n_cavs"] + r["n_slow"] for r in scaling], dtype=float)
+    cost = np.array([r["core_ms_per_step"] for r in scaling])
+    out["scaling"] = {"runs": scaling, "growth": _growth(vehicles, cost)}
+    out["peak_rss_kib"] = {"this_process": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "worker": max(rss.values())}
+    return out
+
+
+def _split(ms: dict[str, float], sumo_only: float) -> str:
+    return f"{ms['total']:.3f} = SUMO {ms['sumo']:.3f} + project {ms['project']:.3f}   (SUMO alone would give ratio {sumo_only:.2f})"
+
+
+def bench_table(result: dict[str, Any]) -> str:
+    """The benchmark as readable text."""
+    rows = [
+        ("bare SUMO loop", f"{result['bare_steps_per_s']:.0f} steps/s   "
+                           f"(with SUMO's default moveToXY radius {result['bare_steps_per_s_sumo_default_radius']:.0f} steps/s)"),
+        ("co-simulation core", f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f}; "
+                               f"pairs of repeats {result['ratio_core_range'][0]:.2f}-{result['ratio_core_range'][1]:.2f})"),
+        ("expert env, in process", f"{result['expert_env_sim_steps_per_s']:.0f} sim steps/s = "
+                                   f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env {result['ratio_expert_env']:.2f})"),
+        ("expert VecEnv, 1 / 2 workers", f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
+                                         f"{result['expert_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        ("expert env ms/step", _split(result["expert_env_ms_per_step"], result["ratio_expert_env_sumo_only"])),
+        ("gate env, in process", f"{result['gate_env_sim_steps_per_s']:.0f} sim steps/s = "
+                                 f"{result['gate_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_gate_env {result['ratio_gate_env']:.2f})"),
+        ("gate VecEnv, 1 / 2 workers", f"{result['gate_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
+                                       f"{result['gate_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        ("gate env ms/step", _split(result["gate_env_ms_per_step"], result["ratio_gate_env_sumo_only"])),
+        ("reset", f"{result['reset_ms']:.1f} ms"),
+        *((f"{name} decision, all CAVs", "-" if ms is None else f"{ms:.2f} ms/step") for name, ms in result["decide_ms"].items()),
+        ("peak RSS", f"this process {result['peak_rss_kib']['this_process'] / 1024:.0f} MiB, a worker {result['peak_rss_kib']['worker'] / 1024:.0f} MiB"),
+        ("cost growth", f"log-log slope {result['scaling']['growth']['loglog_slope']:.2f} ({result['scaling']['growth']['verdict']})"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    lines = [f"{k:<{width}}  {v}" for k, v in rows]
+    lines.append("")
+    lines.append("scaling (core ms/step; bare ms/step in brackets)")
+    runs = result["scaling"]["runs"]
+    lines.append("n_slow \\ n_cavs " + "".join(f"{n:>16}" for n in SCALING_CAVS))
+    for n_slow in SCALING_SLOW:
+        cells = [r for r in runs if r["n_slow"] == n_slow]
+        lines.append(f"{n_slow:>15} " + "".join(f"{r['core_ms_per_step']:>8.2f} ({r['bare_ms_per_step']:.2f})" for r in cells))
+    return "\n".join(lines)

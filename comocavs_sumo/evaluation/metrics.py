@@ -1,0 +1,171 @@
+"""What one seed's run measured, step by step: collisions by kind, speed, lane changes, gaps, hesitations, lane tracking."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
+from comocavs_sumo.sim.collisions import CollisionEvents
+from comocavs_sumo.sim.snapshot import Snapshot
+
+HESITATION_WINDOW = 3
+"""A lane decision reverted within this many steps counts as a hesitation."""
+REACHED_TOLERANCE = 0.02
+"""A CAV has reached its target lane once its centre stays within this distance (m) of the lane's centre line."""
+REACH_DEADLINE_S = 3.0
+"""``reach_rate`` counts lane changes completed within this time (s)."""
+
+def same_lane_min_gap(snap: Snapshot, lane_lengths: np.ndarray) -> float:
+    """Smallest bumper-to-bumper gap (m) from any CAV to the vehicle ahead of it in the same lane.
+
+    Gaps run along the lane's centre line; a negative gap is an overlap. ``inf`` when no CAV has
+    a vehicle in its lane.
+    """
+    n = snap.n_cavs
+    half = 0.5 * snap.length
+    best = np.inf
+    others = np.arange(snap.n_vehicles)
+    for lane in (LEFT_LANE, RIGHT_LANE):
+        members = snap.lane == lane
+        cavs = np.flatnonzero(members[:n])
+        if len(cavs) == 0 or members.sum() < 2:
+            continue
+        s = snap.s_on_lane[:, lane]
+        ahead = np.mod(s[None, members] - s[cavs, None], lane_lengths[lane])
+        gap = ahead - half[cavs, None] - half[None, members]
+        gap[others[members][None, :] == cavs[:, None]] = np.inf
+        best = min(best, float(gap.min()))
+    return best
+
+
+@dataclass
+class SeedResult:
+    """What one seed's run measured (lab units)."""
+
+    seed: int
+    steps: int
+    collisions: int = 0
+    """Total onsets: cav_cav + cav_slow + road_departures."""
+    cav_cav: int = 0
+    cav_slow: int = 0
+    road_departures: int = 0
+    mean_speed: float = 0.0
+    """Mean CAV speed over all steps and CAVs (m/s)."""
+    lane_changes: int = 0
+    """Times a CAV's box centre crossed from one lane into the other (re-spawns excluded)."""
+    min_gap: float | None = None
+    """Smallest same-lane bumper-to-bumper gap from a CAV to its leader (m); None if never measurable."""
+    hesitations: int = 0
+    """Lane decisions reverted within HESITATION_WINDOW steps."""
+    respawns: int = 0
+    lateral_rms: float | None = None
+    """RMS distance (m) from the target lane's centre line once a CAV has reached it; None if none did."""
+    lane_reach_s: float | None = None
+    """Mean time (s) from a start on the other lane until the CAV stays within REACHED_TOLERANCE of the target centre line."""
+    reach_rate: float | None = None
+    """Share of starts on the other lane that reach the target lane within REACH_DEADLINE_S; None if there were none."""
+    decide_ms: float = 0.0
+    """Mean wall time of the controller's decision per step, for all CAVs together."""
+    wall_s: float = 0.0
+    steps_per_s: float = 0.0
+    reset_ms: float = 0.0
+
+
+TIMING_FIELDS = ("decide_ms", "wall_s", "steps_per_s", "reset_ms")
+"""SeedResult fields that are timings (excluded when comparing runs for determinism)."""
+
+
+class EpisodeMetrics:
+    """Accumulates a SeedResult step by step."""
+
+    def __init__(self, seed: int, steps: int, snap: Snapshot, lane_lengths: np.ndarray, lane_centre_offset: np.ndarray, dt: float) -> None:
+        self.dt = dt
+        self.result = SeedResult(seed, steps)
+        self.lane_lengths = lane_lengths
+        n = snap.n_cavs
+        self.n = n
+        self.prev_lane = snap.lane[:n].copy()
+        self.prev_target = np.full(n, NO_LANE)
+        self.change_step = np.full(n, -(10**9))
+        self.change_from = np.full(n, NO_LANE)
+        self.speed_sum = 0.0
+        self.min_gap = np.inf
+        self.lane_centre_offset = lane_centre_offset
+        self.deviation: list[np.ndarray] = []
+        self.targets: list[np.ndarray] = []
+        self.lanes: list[np.ndarray] = []
+        self.breaks: list[np.ndarray] = []
+        """Per step: which CAVs were re-spawned after it (their life ends there)."""
+
+    def update(self, step: int, snap: Snapshot, events: CollisionEvents, target_lane: np.ndarray) -> None:
+        r, n = self.result, self.n
+        target = np.asarray(target_lane, dtype=int)
+        self.deviation.append(snap.offset[:n] - self.lane_centre_offset[target])
+        self.targets.append(target.copy())
+        self.lanes.append(snap.lane[:n].copy())
+        self.breaks.append(np.zeros(n, dtype=bool))
+        r.cav_cav += len(events.cav_cav)
+        r.cav_slow += len(events.cav_slow)
+        r.road_departures += len(events.road_departures)
+        lane = snap.lane[:n]
+        r.lane_changes += int(np.sum((lane != self.prev_lane) & (lane != NO_LANE) & (self.prev_lane != NO_LANE)))
+        self.prev_lane = lane.copy()
+        if n:
+            self.speed_sum += float(snap.speed[:n].mean())
+        self.min_gap = min(self.min_gap, same_lane_min_gap(snap, self.lane_lengths))
+        changed = (target_lane != self.prev_target) & (self.prev_target != NO_LANE)
+        reverted = changed & (target_lane == self.change_from) & (step - self.change_step <= HESITATION_WINDOW)
+        r.hesitations += int(reverted.sum())
+        self.change_from = np.where(changed, self.prev_target, self.change_from)
+        self.change_step = np.where(changed, step, self.change_step)
+        self.prev_target = np.asarray(target_lane).copy()
+
+    def on_respawn(self, cav_indices: np.ndarray, snap: Snapshot) -> None:
+        """A re-spawn is neither a lane change nor a lane decision."""
+        self.result.respawns += len(cav_indices)
+        if self.breaks:
+            self.breaks[-1][cav_indices] = True
+        self.prev_lane[cav_indices] = snap.lane[cav_indices]
+        self.prev_target[cav_indices] = NO_LANE
+        self.change_from[cav_indices] = NO_LANE
+
+    def _tracking(self) -> tuple[float | None, float | None, float | None]:
+        """Lane-reaching and lane-keeping figures over every CAV life segment with one target lane."""
+        if not self.deviation or self.n == 0:
+            return None, None, None
+        dev, target, lane, breaks = (np.array(x) for x in (self.deviation, self.targets, self.lanes, self.breaks))
+        settled: list[np.ndarray] = []
+        reach_times: list[float] = []
+        reached_in_time = attempts = 0
+        steps = len(dev)
+        for i in range(self.n):
+            cut = np.flatnonzero(breaks[:-1, i] | (target[1:, i] != target[:-1, i])) + 1
+            for a, b in zip(np.r_[0, cut], np.r_[cut, steps], strict=True):
+                far = np.flatnonzero(np.abs(dev[a:b, i]) >= REACHED_TOLERANCE)
+                reach = 0 if len(far) == 0 else far[-1] + 1  # first index from which the CAV stays close
+                reached = reach < b - a
+                if reached:
+                    settled.append(dev[a + reach : b, i])
+                if lane[a, i] != target[a, i]:  # a start on the other lane
+                    t_reach = reach * self.dt
+                    if reached:
+                        reach_times.append(t_reach)
+                    if reached or (b - a) * self.dt >= REACH_DEADLINE_S:
+                        attempts += 1
+                        reached_in_time += int(reached and t_reach <= REACH_DEADLINE_S)
+        rms = float(np.sqrt(np.mean(np.concatenate(settled) ** 2))) if settled else None
+        return rms, (float(np.mean(reach_times)) if reach_times else None), (reached_in_time / attempts if attempts else None)
+
+    def finish(self, wall_s: float, decide_s: float, reset_s: float) -> SeedResult:
+        r = self.result
+        r.collisions = r.cav_cav + r.cav_slow + r.road_departures
+        r.mean_speed = self.speed_sum / r.steps
+        r.min_gap = None if not np.isfinite(self.min_gap) else self.min_gap
+        r.lateral_rms, r.lane_reach_s, r.reach_rate = self._tracking()
+        r.wall_s = wall_s
+        r.steps_per_s = r.steps / wall_s if wall_s > 0 else float("nan")
+        r.decide_ms = 1e3 * decide_s / r.steps
+        r.reset_ms = 1e3 * reset_s
+        return r

@@ -1,0 +1,149 @@
+"""One controller's evaluation over seeds as written to JSON, its summary, and side-by-side comparison tables.
+
+The standard deviation over seeds is the population one (numpy ``ddof=0``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from comocavs_sumo import __version__
+from comocavs_sumo.base.config import ScenarioConfig, from_dict
+from comocavs_sumo.evaluation.metrics import REACH_DEADLINE_S, SeedResult
+
+
+@dataclass
+class EvaluationResult:
+    """One controller over several seeds, as written to JSON."""
+
+    controller: str
+    backbone: str | None
+    steps: int
+    seeds: list[int]
+    scenario: ScenarioConfig
+    lateral_resolution_used: float | None
+    per_seed: list[SeedResult] = field(default_factory=list)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EvaluationResult:
+        """Rebuild a result from its JSON (e.g. to re-plot or re-tabulate without re-running)."""
+        return cls(
+            data["controller"], data["backbone"], data["steps"], list(data["seeds"]), from_dict(ScenarioConfig, data["scenario"]),
+            data.get("lateral_resolution_used"), [SeedResult(**r) for r in data["per_seed"]],
+        )
+
+    def summary(self) -> dict[str, Any]:
+        col = np.array([r.collisions for r in self.per_seed], dtype=float)
+        n_cavs = self.scenario.n_cavs
+        minutes = self.steps * self.scenario.dt / 60.0
+        gaps = [r.min_gap for r in self.per_seed if r.min_gap is not None]
+        return {
+            "collisions_avg": float(col.mean()),
+            "collisions_std": float(col.std(ddof=0)),
+            "collisions_best": int(col.min()),
+            "cav_cav_avg": float(np.mean([r.cav_cav for r in self.per_seed])),
+            "cav_slow_avg": float(np.mean([r.cav_slow for r in self.per_seed])),
+            "road_departures_avg": float(np.mean([r.road_departures for r in self.per_seed])),
+            "mean_speed": float(np.mean([r.mean_speed for r in self.per_seed])),
+            "lane_changes_per_cav_per_min": float(np.mean([r.lane_changes for r in self.per_seed])) / max(n_cavs, 1) / minutes,
+            "min_gap": min(gaps) if gaps else None,
+            "hesitations_avg": float(np.mean([r.hesitations for r in self.per_seed])),
+            "lateral_rms": _mean_or_none([r.lateral_rms for r in self.per_seed]),
+            "lane_reach_s": _mean_or_none([r.lane_reach_s for r in self.per_seed]),
+            "reach_rate": _mean_or_none([r.reach_rate for r in self.per_seed]),
+            "decide_ms": float(np.mean([r.decide_ms for r in self.per_seed])),
+            "steps_per_s": float(np.mean([r.steps_per_s for r in self.per_seed])),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "version": __version__,
+            "controller": self.controller,
+            "backbone": self.backbone,
+            "steps": self.steps,
+            "seeds": list(self.seeds),
+            "scenario": self.scenario.to_dict(),
+            "lateral_resolution_used": self.lateral_resolution_used,
+            "per_seed": [asdict(r) for r in self.per_seed],
+            "summary": self.summary(),
+        }
+
+    def table(self) -> str:
+        """Per-seed rows and the summary, as aligned text."""
+        head = ("seed", "collisions", "CAV-CAV", "CAV-slow", "road dep.", "speed m/s", "lane ch.", "min gap m", "hesit.", "steps/s")
+        rows = [
+            (str(r.seed), str(r.collisions), str(r.cav_cav), str(r.cav_slow), str(r.road_departures), f"{r.mean_speed:.3f}",
+             str(r.lane_changes), _fmt_gap(r.min_gap), str(r.hesitations), f"{r.steps_per_s:.0f}")
+            for r in self.per_seed
+        ]
+        widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(head)]
+        lines = ["  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True))]
+        lines += ["  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in rows]
+        s = self.summary()
+        name = self.controller + (f" ({self.backbone})" if self.backbone else "")
+        lines.append(
+            f"{name}: collisions avg {s['collisions_avg']:.2f} / std {s['collisions_std']:.2f} / best {s['collisions_best']} "
+            f"over {len(self.per_seed)} seed(s) x {self.steps} steps; mean speed {s['mean_speed']:.3f} m/s; "
+            f"{s['lane_changes_per_cav_per_min']:.2f} lane changes per CAV per min"
+        )
+        if s["lateral_rms"] is not None:
+            reach = "-" if s["lane_reach_s"] is None else f"{s['lane_reach_s']:.2f} s"
+            rate = "-" if s["reach_rate"] is None else f"{100 * s['reach_rate']:.0f} %"
+            lines.append(f"tracking: lateral RMS {s['lateral_rms']:.4f} m on the target lane; lane reached in {reach} on average, {rate} within {REACH_DEADLINE_S:.0f} s")
+        return "\n".join(lines)
+
+
+def _mean_or_none(values: Sequence[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if known else None
+
+
+def _fmt_gap(gap: float | None) -> str:
+    return "-" if gap is None else f"{gap:.3f}"
+
+
+COMPARISON_COLUMNS = (
+    "controller", "collisions avg", "std", "best", "CAV-CAV", "CAV-slow", "road dep.",
+    "mean speed (m/s)", "lane changes /CAV/min", "min gap (m)", "hesitations",
+)
+
+
+def comparison_rows(results: Sequence[EvaluationResult]) -> list[tuple[str, ...]]:
+    rows = []
+    for r in results:
+        s = r.summary()
+        name = r.controller + (f" ({r.backbone})" if r.backbone else "")
+        rows.append((
+            name, f"{s['collisions_avg']:.2f}", f"{s['collisions_std']:.2f}", str(s["collisions_best"]),
+            f"{s['cav_cav_avg']:.2f}", f"{s['cav_slow_avg']:.2f}", f"{s['road_departures_avg']:.2f}",
+            f"{s['mean_speed']:.3f}", f"{s['lane_changes_per_cav_per_min']:.2f}", _fmt_gap(s["min_gap"]), f"{s['hesitations_avg']:.1f}",
+        ))
+    return rows
+
+
+def comparison_markdown(results: Sequence[EvaluationResult]) -> str:
+    """A side-by-side Markdown table (collisions are per run of ``steps`` steps, averaged over seeds)."""
+    r0 = results[0]
+    lines = [
+        f"Seeds {', '.join(map(str, r0.seeds))}; {r0.steps} steps of {r0.scenario.dt} s; {r0.scenario.n_cavs} CAVs, "
+        f"{r0.scenario.n_slow} slow vehicles. Collisions are onsets per run (CAV-CAV + CAV-slow + road departures), "
+        "std is the population standard deviation over seeds.",
+        "",
+        "| " + " | ".join(COMPARISON_COLUMNS) + " |",
+        "|" + "|".join("---" if i == 0 else "---:" for i in range(len(COMPARISON_COLUMNS))) + "|",
+    ]
+    lines += ["| " + " | ".join(row) + " |" for row in comparison_rows(results)]
+    return "\n".join(lines) + "\n"
+
+
+def comparison_text(results: Sequence[EvaluationResult]) -> str:
+    """The comparison as aligned plain text for the terminal."""
+    rows = comparison_rows(results)
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(COMPARISON_COLUMNS)]
+    lines = ["  ".join(h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(COMPARISON_COLUMNS, widths, strict=True)))]
+    lines += ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True))) for row in rows]
+    return "\n".join(lines)

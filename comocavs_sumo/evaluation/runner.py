@@ -1,0 +1,188 @@
+"""Headless evaluation: run a controller over seeds, count collisions as the paper does, summarise.
+
+The paper's metric is the total number of collision onsets of all agents (CAV-CAV, CAV-slow and
+road departures) over 2,000 steps, over six seeds, reported as average, standard deviation and
+best. A CAV that collides or leaves the road is re-spawned at a free place and the run goes on.
+The standard deviation over seeds is the population one (numpy ``ddof=0``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.evaluation.metrics import EpisodeMetrics, SeedResult
+from comocavs_sumo.evaluation.registry import make_controller
+from comocavs_sumo.evaluation.results import EvaluationResult
+from comocavs_sumo.evaluation.trace import TraceWriter, merge_traces
+from comocavs_sumo.geometry.track import RingTrack, load_track
+from comocavs_sumo.sim.collisions import CollisionEvents
+from comocavs_sumo.sim.cosim import CoSimulation
+from comocavs_sumo.sim.placement import check_capacity
+from comocavs_sumo.sim.snapshot import Snapshot
+
+StepObserver = Callable[[int, Snapshot, Commands, CollisionEvents], None]
+"""Called after every step with (seed, snapshot before re-spawns, the step's commands, its collision onsets)."""
+
+
+def run_episode(
+    controller: Controller,
+    sim: CoSimulation,
+    seed: int,
+    steps: int,
+    observer: StepObserver | None = None,
+    on_progress: Callable[[], None] | None = None,
+) -> SeedResult:
+    """Run ``steps`` steps of the scenario of ``seed``; colliding CAVs are re-spawned."""
+    snap = sim.reset(seed)
+    controller.reset(snap)
+    metrics = EpisodeMetrics(seed, steps, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, sim.cfg.dt)
+    decide_s = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        t_decide = time.perf_counter()
+        commands = controller.act(snap)
+        decide_s += time.perf_counter() - t_decide
+        if sim.sumo_driven:
+            result = sim.step(None, None)
+        else:
+            result = sim.step(commands.speed, commands.steering)
+        snap, events = result.snapshot, result.events
+        metrics.update(snap.step, snap, events, commands.target_lane)
+        if observer is not None:
+            observer(seed, snap, commands, events)
+        respawned = events.involved_cavs()
+        if len(respawned):
+            snap = sim.respawn(respawned)
+            controller.on_respawn(respawned, snap)
+            metrics.on_respawn(respawned, snap)
+        if on_progress is not None:
+            on_progress()
+    return metrics.finish(time.perf_counter() - t0, decide_s, sim.last_reset_s)
+
+
+def evaluate(
+    controller_name: str,
+    cfg: ScenarioConfig,
+    seeds: Sequence[int],
+    steps: int,
+    options: ControllerOptions | None = None,
+    net_dir: Path = SUMO_NET_DIR,
+    map_path: Path = MAP_PATH,
+    trace_path: Path | None = None,
+    observer: StepObserver | None = None,
+    progress: bool = True,
+    track: RingTrack | None = None,
+    workers: int = 1,
+) -> EvaluationResult:
+    """Run ``controller_name`` on every seed for ``steps`` steps; optionally write a trace CSV (atomically).
+
+    With ``workers`` > 1 the seeds run in that many processes (one SUMO each); the numbers and
+    the trace are identical to a one-process run.
+    """
+    if workers < 1:
+        raise ComocavsError(f"workers = {workers} is out of range; allowed: an integer >= 1")
+    track = track if track is not None else load_track(Path(map_path))
+    check_capacity(track, cfg)
+    controller = make_controller(controller_name, track, cfg, options)
+    sim = CoSimulation(cfg, net_dir=net_dir, map_path=map_path, track=track, cav_lane_change_model=controller.sumo_lane_change_model)
+    result = EvaluationResult(controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution)
+    if workers > 1 and len(result.seeds) > 1:
+        if observer is not None:
+            raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")
+        result.per_seed = _evaluate_in_processes(controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers)
+        return result
+    try:
+        with tqdm(total=len(seeds) * steps, desc=f"evaluate {controller_name}", unit="step", disable=not progress, leave=False) as bar:
+            with TraceWriter(trace_path) if trace_path is not None else _NoTrace() as trace:
+
+                def observe(seed: int, snap: Snapshot, commands: Commands, events: CollisionEvents) -> None:
+                    trace.write_step(seed, snap, commands.target_lane)
+                    if observer is not None:
+                        observer(seed, snap, commands, events)
+
+                for seed in result.seeds:
+                    bar.set_postfix(seed=seed)
+                    result.per_seed.append(run_episode(controller, sim, seed, steps, observe, bar.update))
+    finally:
+        sim.close()
+    return result
+
+
+def _evaluate_one_seed(
+    controller_name: str, cfg: ScenarioConfig, seed: int, steps: int, options: ControllerOptions | None,
+    net_dir: Path, map_path: Path, trace_path: Path | None,
+) -> SeedResult:
+    """One seed in a worker process (module level, so that it pickles)."""
+    return evaluate(controller_name, cfg, [seed], steps, options, net_dir=net_dir, map_path=map_path, trace_path=trace_path, progress=False).per_seed[0]
+
+
+def _single_threaded_worker() -> None:
+    """One torch thread per worker process: with several processes on few cores, torch's own threads
+    spin against each other and made a policy's decision 10-20 times slower (measured)."""
+    torch.set_num_threads(1)
+
+
+def _evaluate_in_processes(
+    controller_name: str, cfg: ScenarioConfig, seeds: list[int], steps: int, options: ControllerOptions | None,
+    net_dir: Path, map_path: Path, trace_path: Path | None, progress: bool, workers: int,
+) -> list[SeedResult]:
+    with tempfile.TemporaryDirectory(dir=None if trace_path is None else Path(trace_path).parent, prefix=".trace-parts-") as tmp:
+        parts = [None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds]
+        with ProcessPoolExecutor(
+            max_workers=min(workers, len(seeds)), mp_context=mp.get_context("forkserver"), initializer=_single_threaded_worker
+        ) as pool:
+            futures = [
+                pool.submit(_evaluate_one_seed, controller_name, cfg, seed, steps, options, net_dir, map_path, part)
+                for seed, part in zip(seeds, parts, strict=True)
+            ]
+            with tqdm(total=len(seeds) * steps, desc=f"evaluate {controller_name} ({workers} processes)", unit="step", disable=not progress, leave=False) as bar:
+                for future in as_completed(futures):
+                    future.result()
+                    bar.update(steps)
+            per_seed = [f.result() for f in futures]
+        if trace_path is not None:
+            merge_traces(parts, Path(trace_path))
+    return per_seed
+
+
+class _NoTrace:
+    def __enter__(self) -> _NoTrace:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def write_step(self, seed: int, snap: Snapshot, target_lane: np.ndarray) -> None:
+        pass
+
+
+def compare(
+    controller_names: Sequence[str],
+    cfg: ScenarioConfig,
+    seeds: Sequence[int],
+    steps: int,
+    options: dict[str, ControllerOptions] | None = None,
+    net_dir: Path = SUMO_NET_DIR,
+    map_path: Path = MAP_PATH,
+    progress: bool = True,
+    workers: int = 1,
+) -> list[EvaluationResult]:
+    """Evaluate several controllers on the same seeds (the same traffic), one after the other."""
+    options = options or {}
+    return [
+        evaluate(name, cfg, seeds, steps, options.get(name), net_dir=net_dir, map_path=map_path, progress=progress, workers=workers)
+        for name in controller_names
+    ]

@@ -1,0 +1,203 @@
+"""Policy checkpoints: an SB3 ``.zip`` plus a ``.json`` beside it that says what the policy is.
+
+The JSON records the project version, the kind of policy ("expert", ...), its lane, the
+observation schema and the configs; loading checks them, so a checkpoint of the wrong kind or
+observation size is a clear error instead of a silent mismatch. Both files are written
+atomically, the zip first, so a JSON always describes a complete zip.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import pickle
+import random
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+
+from comocavs_sumo import __version__
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.io import atomic_path, write_json_atomic
+from comocavs_sumo.base.paths import REPO_ROOT
+from comocavs_sumo.learning.inference import prepare_for_inference
+
+CHECKPOINT_SUFFIX = ".zip"
+CHECKPOINT_DIR = REPO_ROOT / "training" / "checkpoints"
+"""Where trained policies ship (and where the learned controllers look for them by default)."""
+MODEL_FILE = "model.zip"
+LATEST_FILE = "latest.zip"
+"""Periodic checkpoint inside ``<out>/checkpoints/``; ``--resume`` continues from it."""
+MONOLITHIC_DIR = "monolithic"
+
+
+def expert_dir(lane: int) -> str:
+    """Folder name of the lane-``lane`` expert (under CHECKPOINT_DIR or a run's output folder)."""
+    return f"expert_lane{lane}"
+
+
+def gate_dir(backbone: str, safety_threshold: float) -> str:
+    """Folder name of a gate: its backbone and safety threshold."""
+    return f"gate_{backbone}_t{safety_threshold:g}"
+
+
+def expert_checkpoint(lane: int, root: Path = CHECKPOINT_DIR) -> Path:
+    return Path(root) / expert_dir(lane) / MODEL_FILE
+
+
+def gate_checkpoint(backbone: str, safety_threshold: float, root: Path = CHECKPOINT_DIR) -> Path:
+    return Path(root) / gate_dir(backbone, safety_threshold) / MODEL_FILE
+
+
+def monolithic_checkpoint(root: Path = CHECKPOINT_DIR) -> Path:
+    return Path(root) / MONOLITHIC_DIR / MODEL_FILE
+
+
+def latest_checkpoint(out_dir: Path) -> Path:
+    """The periodic checkpoint of a training run in ``out_dir``."""
+    return Path(out_dir) / "checkpoints" / LATEST_FILE
+
+
+MOVED_MODULES = {"comocavs_sumo.backbones": "comocavs_sumo.learning.backbones"}
+"""Modules named inside checkpoints written before the layered package (the gates' pickled
+``policy_kwargs`` name their feature extractor's class), and where those classes live now."""
+
+
+def metadata_path(model_path: Path) -> Path:
+    return Path(model_path).with_suffix(".json")
+
+
+def rng_path(model_path: Path) -> Path:
+    return Path(model_path).with_suffix(".rng.pt")
+
+
+def save_checkpoint(model: Any, path: Path, metadata: dict[str, Any]) -> None:
+    """Save an SB3 model to ``path`` (.zip), the RNG states (.rng.pt) and its metadata (.json), each atomically.
+
+    The zip holds the policy, the optimizer state, the step counter and the schedule's progress.
+    """
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        model.save(tmp)
+    with atomic_path(rng_path(path)) as tmp:
+        torch.save({"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}, tmp)
+    write_json_atomic(metadata_path(path), {"version": __version__, **metadata})
+
+
+def restore_rng_state(model_path: Path) -> bool:
+    """Restore the RNG states saved beside a checkpoint (when present); returns whether it did."""
+    path = rng_path(model_path)
+    if not path.is_file():
+        return False
+    try:
+        state = torch.load(path, weights_only=False)
+        torch.set_rng_state(state["torch"])
+        np.random.set_state(state["numpy"])
+        random.setstate(state["python"])
+    except Exception as exc:  # a damaged file must not stop a resume; say so
+        raise ComocavsError(f"RNG state {path} cannot be read ({type(exc).__name__}: {exc}); delete it to resume without it") from None
+    return True
+
+
+def read_metadata(path: Path, kind: str | None = None) -> dict[str, Any]:
+    """The metadata of checkpoint ``path``; missing, unreadable or foreign files (or another ``kind``) are ComocavsErrors."""
+    path = Path(path)
+    if path.is_dir():
+        raise ComocavsError(f"checkpoint {path} is a directory; give the policy's .zip file")
+    if not path.is_file():
+        raise ComocavsError(f"checkpoint not found: {path}")
+    if not zipfile.is_zipfile(path):
+        raise ComocavsError(f"checkpoint {path} is not a valid SB3 .zip (truncated or corrupt)")
+    meta = metadata_path(path)
+    if not meta.is_file():
+        raise ComocavsError(f"checkpoint {path} has no metadata file {meta.name} beside it; was it written by comocavs?")
+    try:
+        data = json.loads(meta.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ComocavsError(f"checkpoint metadata {meta} cannot be read: {exc}") from None
+    if not isinstance(data, dict) or "kind" not in data:
+        raise ComocavsError(f"checkpoint metadata {meta} is not comocavs metadata (no 'kind')")
+    if kind is not None:
+        _check_kind(path, data, kind)
+    return data
+
+
+def _check_kind(path: Path, data: dict[str, Any], kind: str) -> None:
+    if data.get("kind") != kind:
+        raise ComocavsError(f"checkpoint {path} holds a {data.get('kind')!r} policy; expected a {kind!r} policy")
+
+
+def check_metadata(
+    path: Path, data: dict[str, Any], kind: str, observation_size: int, lane: int | None = None, schema: dict[str, int] | None = None
+) -> None:
+    """Raise unless the checkpoint is a ``kind`` policy for this observation size, schema (and lane)."""
+    written_by = str(data.get("version", "0"))
+    if _version_tuple(written_by) > _version_tuple(__version__):
+        raise ComocavsError(f"checkpoint {path} was written by comocavs {written_by}, newer than this comocavs {__version__}; upgrade to load it")
+    _check_kind(path, data, kind)
+    if data.get("observation_size") != observation_size:
+        raise ComocavsError(
+            f"checkpoint {path} expects observations of size {data.get('observation_size')}; this environment's are {observation_size} "
+            "(observation settings differ)"
+        )
+    if lane is not None and data.get("lane") != lane:
+        raise ComocavsError(f"checkpoint {path} is the lane-{data.get('lane')} expert; expected lane {lane}")
+    if schema is not None and data.get("observation_schema") != schema:
+        raise ComocavsError(f"checkpoint {path} has observation fields {data.get('observation_schema')}; this environment's are {schema}")
+
+
+def _version_tuple(version: str) -> tuple[int, ...]:
+    parts = []
+    for piece in version.split("."):
+        digits = "".join(ch for ch in piece if ch.isdigit())
+        parts.append(int(digits) if digits else 0)
+    return tuple(parts)
+
+
+class _MovedModulesUnpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str) -> Any:
+        return super().find_class(MOVED_MODULES.get(module, module), name)
+
+
+def moved_objects(path: Path) -> dict[str, Any]:
+    """SB3 ``custom_objects`` for a checkpoint whose pickled ``policy_kwargs`` name a module in MOVED_MODULES (else empty).
+
+    SB3 stores ``policy_kwargs`` with cloudpickle, which names classes by module path; read with
+    the moved paths, old checkpoints load unchanged.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return {}  # PPO.load reports a damaged file itself
+    serialized = (data.get("policy_kwargs") or {}).get(":serialized:")
+    if not serialized:
+        return {}
+    raw = base64.b64decode(serialized)
+    if not any(old.encode() in raw for old in MOVED_MODULES):
+        return {}
+    return {"policy_kwargs": _MovedModulesUnpickler(io.BytesIO(raw)).load()}
+
+
+def load_model(path: Path, env: Any = None, **kwargs: Any) -> PPO:
+    """``PPO.load`` on the CPU, old module paths mapped (see :func:`moved_objects`)."""
+    return PPO.load(path, env=env, device="cpu", custom_objects=moved_objects(path), **kwargs)
+
+
+def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None) -> PPO:
+    """Load a checked SB3 PPO model for inference on the CPU (in eval mode, for :func:`~comocavs_sumo.learning.inference.deterministic_actions`)."""
+    data = read_metadata(path)
+    check_metadata(path, data, kind, observation_size, lane)
+    try:
+        model = load_model(path)
+    except Exception as exc:  # SB3 raises many types for a damaged zip
+        raise ComocavsError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from None
+    if model.observation_space.shape != (observation_size,):
+        raise ComocavsError(f"checkpoint {path} has observation shape {model.observation_space.shape}; expected ({observation_size},)")
+    prepare_for_inference(model)
+    return model

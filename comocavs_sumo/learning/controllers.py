@@ -1,0 +1,131 @@
+"""The learned controllers: one expert on every CAV, CDGMP (gate + experts) and the monolithic baseline.
+
+Each loads its checkpoint by default from :mod:`comocavs_sumo.learning.checkpoints`' paths and
+takes the environment settings (observation, shield) from the checkpoint's metadata, so that it
+drives as it was trained.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from comocavs_sumo.base.config import ScenarioConfig, from_dict
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.lanes import current_lanes
+from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.control.shield import SafetyShield
+from comocavs_sumo.envs.actions import action_to_commands
+from comocavs_sumo.envs.gate_env import GateEnvConfig
+from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, shielded_speed
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
+from comocavs_sumo.envs.observations import GateObservationBuilder, MonolithicObservationBuilder
+from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.learning.checkpoints import expert_checkpoint, gate_checkpoint, load_policy, monolithic_checkpoint, read_metadata
+from comocavs_sumo.learning.inference import deterministic_actions
+from comocavs_sumo.learning.policies import ExpertDriver, ExpertPolicy, load_experts
+from comocavs_sumo.sim.snapshot import Snapshot
+
+GATE_KIND = "gate"
+MONOLITHIC_KIND = "monolithic"
+DEFAULT_BACKBONE = "transformer"
+DEFAULT_THRESHOLD = 1.0
+
+
+class ExpertController(Controller):
+    """``expert --lane L [--checkpoint PATH]``: every CAV follows the lane-L expert."""
+
+    name = "expert"
+    accepts = frozenset({"lane", "checkpoint"})
+    scenario_defaults = {"n_slow": 0}  # noqa: RUF012 (read-only class data, as in the base class)
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
+        super().__init__(track, cfg, options)
+        if self.options.lane is None:
+            raise ComocavsError("controller 'expert' needs --lane 0 or --lane 1 (the expert's target lane)")
+        lane = int(self.options.lane)
+        path = self.options.checkpoint or expert_checkpoint(lane)
+        self.policy = ExpertPolicy(Path(path), lane, track, cfg)
+        self.target = np.full(cfg.n_cavs, lane, dtype=int)
+
+    def reset(self, snapshot: Snapshot) -> None:
+        pass
+
+    def act(self, snapshot: Snapshot) -> Commands:
+        speed, steering = self.policy.commands(snapshot, self.target)
+        return Commands(speed=speed, steering=steering, target_lane=self.target.copy())
+
+
+def _env_settings(path: Path, meta: dict, cls: type, what: str):
+    """The env config recorded in a checkpoint's metadata (its scenario aside: the run's own applies)."""
+    try:
+        return from_dict(cls, {k: v for k, v in meta["config"]["env"].items() if k != "scenario"})
+    except (KeyError, TypeError):
+        raise ComocavsError(f"checkpoint metadata of {path} has no {what} env settings") from None
+
+
+class CdgmpController(Controller):
+    """``cdgmp [--backbone B] [--checkpoint PATH]``: the gate picks every CAV's target lane at every step; that lane's expert drives.
+
+    The safety shield is on or off as the gate was trained (``env.shield`` in its metadata).
+    """
+
+    name = "cdgmp"
+    accepts = frozenset({"backbone", "checkpoint"})
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
+        super().__init__(track, cfg, options)
+        path = Path(self.options.checkpoint or gate_checkpoint(self.options.backbone or DEFAULT_BACKBONE, DEFAULT_THRESHOLD))
+        meta = read_metadata(path, GATE_KIND)
+        if self.options.backbone is not None and meta.get("backbone") != self.options.backbone:
+            raise ComocavsError(f"checkpoint {path} is a {meta.get('backbone')!r} gate; --backbone asked for {self.options.backbone!r}")
+        env_cfg = _env_settings(path, meta, GateEnvConfig, "gate")
+        self.gate_backbone = meta.get("backbone")
+        self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
+        self.gate = load_policy(path, GATE_KIND, self.observer.size)
+        self.driver = ExpertDriver(load_experts(env_cfg, track, cfg), SafetyShield(track, cfg, env_cfg.shield))
+        self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
+
+    @property
+    def backbone(self) -> str | None:
+        return self.gate_backbone
+
+    def reset(self, snapshot: Snapshot) -> None:
+        self.target_lane = current_lanes(snapshot)
+
+    def on_respawn(self, cav_indices: np.ndarray, snapshot: Snapshot) -> None:
+        self.target_lane[cav_indices] = current_lanes(snapshot)[cav_indices]
+
+    def act(self, snapshot: Snapshot) -> Commands:
+        obs = np.clip(self.observer.build(snapshot, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        decisions = deterministic_actions(self.gate, obs)
+        self.target_lane, speed, steering = self.driver.drive(snapshot, self.target_lane, np.asarray(decisions, dtype=int).reshape(-1))
+        return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())
+
+
+class MonolithicController(Controller):
+    """``monolithic [--checkpoint PATH]``: no gate, no experts; the reported target lane is the lane a CAV is in.
+
+    The shield's speed cap is on or off as the policy was trained (``env.shield`` in its metadata).
+    """
+
+    name = "monolithic"
+    accepts = frozenset({"checkpoint"})
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
+        super().__init__(track, cfg, options)
+        path = Path(self.options.checkpoint or monolithic_checkpoint())
+        meta = read_metadata(path, MONOLITHIC_KIND)
+        env_cfg = _env_settings(path, meta, MonolithicEnvConfig, "monolithic")
+        self.observer = MonolithicObservationBuilder(track, cfg, env_cfg.expert_observation, env_cfg.gate_observation)
+        self.policy = load_policy(path, MONOLITHIC_KIND, self.observer.size)
+        self.shield = SafetyShield(track, cfg, env_cfg.shield)
+
+    def reset(self, snapshot: Snapshot) -> None:
+        pass
+
+    def act(self, snapshot: Snapshot) -> Commands:
+        obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        speed, steering = action_to_commands(deterministic_actions(self.policy, obs), self.cfg.cav)
+        return Commands(speed=shielded_speed(self.shield, snapshot, speed), steering=steering, target_lane=current_lanes(snapshot))

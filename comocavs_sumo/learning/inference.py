@@ -1,0 +1,36 @@
+"""Deterministic actions of a trained SB3 PPO policy, without SB3's per-call overhead.
+
+``policy.predict`` switches every module to eval mode, builds a torch distribution and checks
+the observation on every call: about half a millisecond, several times per simulation step for
+CDGMP and the gate environment. :func:`deterministic_actions` runs the same layers once the
+policy is in eval mode and returns the same values: the Gaussian's mean clipped to the action
+box (continuous experts, monolithic policy), or the most probable action (the gate).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.preprocessing import preprocess_obs
+
+
+def prepare_for_inference(model) -> None:
+    """Put a loaded model's policy in eval mode once (dropout off), as ``predict`` does on every call."""
+    model.policy.set_training_mode(False)
+
+
+def deterministic_actions(model, observations: np.ndarray) -> np.ndarray:
+    """Actions of ``model`` (an SB3 PPO model prepared by :func:`prepare_for_inference`) for a batch of observations."""
+    policy = model.policy
+    with torch.no_grad():
+        obs = torch.as_tensor(np.asarray(observations, dtype=np.float32).reshape(-1, *policy.observation_space.shape))
+        # What ActorCriticPolicy.get_distribution computes before it builds the distribution.
+        features = policy.pi_features_extractor(preprocess_obs(obs, policy.observation_space, normalize_images=policy.normalize_images))
+        out = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        if isinstance(policy.action_space, gym.spaces.Discrete):
+            # The mode of SB3's categorical distribution: the argmax of torch's normalised probabilities.
+            probs = torch.softmax(out - out.logsumexp(dim=-1, keepdim=True), dim=-1)
+            return probs.argmax(dim=1).numpy()
+    space = policy.action_space
+    return np.clip(out.numpy().reshape(-1, *space.shape), space.low, space.high)

@@ -1,0 +1,163 @@
+"""The three kinds of trained policy in one table: expert, gate and monolithic.
+
+Each kind names its training config, its environment, where its checkpoint goes by default and
+what its checkpoint records; :func:`train` and :func:`load_config` work for every kind from this
+table (as SB3's ``policy_aliases`` and this project's ``backbones.BACKBONES`` do for theirs).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
+from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
+from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
+from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, MultiAgentMonolithicEnv
+from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
+from comocavs_sumo.learning.backbones import backbone_class
+from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, MONOLITHIC_DIR, expert_dir, gate_dir
+from comocavs_sumo.learning.policies import ExpertDriver
+from comocavs_sumo.learning.training import (
+    ExpertTrainingConfig,
+    GateTrainingConfig,
+    MonolithicTrainingConfig,
+    TrainingJob,
+    TrainingReport,
+    continuous_policy_kwargs,
+    load_training_config,
+    run_training,
+)
+
+
+def _gate_env(cfg: GateEnvConfig, seed: int, net_dir: Path, map_path: Path) -> MultiAgentGateEnv:
+    """The gate env driving the experts and shield its config names."""
+    return MultiAgentGateEnv(cfg, partial(ExpertDriver.for_gate, cfg, scenario=cfg.scenario), seed, net_dir, map_path)
+
+
+def _gate_policy_kwargs(cfg: GateTrainingConfig) -> dict[str, Any]:
+    return {
+        "features_extractor_class": backbone_class(cfg.backbone),
+        "features_extractor_kwargs": {"features_dim": cfg.features_dim},
+        "net_arch": {"pi": list(cfg.ppo.net_arch), "vf": list(cfg.ppo.net_arch)},
+    }
+
+
+@dataclass(frozen=True)
+class PolicyKind:
+    """One kind of trained policy (see the module docstring); the callables take the kind's training config."""
+
+    name: str
+    config_class: type
+    env_config_class: type
+    make_env: Callable[[Any, int, Path, Path], MultiAgentCoSimEnv]
+    """(env config, seed, net dir, map path) -> the multi-agent env one worker runs."""
+    default_config: Path
+    checkpoint_dir: Callable[[Any], str]
+    """Folder name of the trained policy under ``training/checkpoints/`` (or ``--out``'s parent)."""
+    schema: Callable[[Any], dict[str, int]]
+    metadata: Callable[[Any], dict[str, Any]]
+    policy_kwargs: Callable[[Any], dict[str, Any]]
+    title: Callable[[Any], str]
+
+
+POLICY_KINDS: dict[str, PolicyKind] = {
+    "expert": PolicyKind(
+        name="expert",
+        config_class=ExpertTrainingConfig,
+        env_config_class=ExpertEnvConfig,
+        make_env=MultiAgentExpertEnv,
+        default_config=REPO_ROOT / "training" / "configs" / "expert.yaml",
+        checkpoint_dir=lambda cfg: expert_dir(cfg.env.lane),
+        schema=lambda cfg: cfg.env.observation.schema().to_dict(),
+        metadata=lambda cfg: {"lane": cfg.env.lane},
+        policy_kwargs=lambda cfg: continuous_policy_kwargs(cfg.ppo),
+        title=lambda cfg: f"expert for lane {cfg.env.lane}",
+    ),
+    "gate": PolicyKind(
+        name="gate",
+        config_class=GateTrainingConfig,
+        env_config_class=GateEnvConfig,
+        make_env=_gate_env,
+        default_config=REPO_ROOT / "training" / "configs" / "gate.yaml",
+        checkpoint_dir=lambda cfg: gate_dir(cfg.backbone, cfg.env.safety_threshold),
+        schema=lambda cfg: cfg.env.observation.schema().to_dict(),
+        metadata=lambda cfg: {"backbone": cfg.backbone, "safety_threshold": cfg.env.safety_threshold},
+        policy_kwargs=_gate_policy_kwargs,
+        title=lambda cfg: f"gate ({cfg.backbone}, safety threshold {cfg.env.safety_threshold} m)",
+    ),
+    "monolithic": PolicyKind(
+        name="monolithic",
+        config_class=MonolithicTrainingConfig,
+        env_config_class=MonolithicEnvConfig,
+        make_env=MultiAgentMonolithicEnv,
+        default_config=REPO_ROOT / "training" / "configs" / "monolithic.yaml",
+        checkpoint_dir=lambda cfg: MONOLITHIC_DIR,
+        schema=lambda cfg: cfg.env.schema().to_dict(),
+        metadata=lambda cfg: {"safety_threshold": cfg.env.safety_threshold},
+        policy_kwargs=lambda cfg: continuous_policy_kwargs(cfg.ppo),
+        title=lambda cfg: "monolithic policy",
+    ),
+}
+
+
+def policy_kind(name: str) -> PolicyKind:
+    """The kind called ``name``; an unknown name is a ComocavsError listing the known ones."""
+    try:
+        return POLICY_KINDS[name]
+    except KeyError:
+        raise ComocavsError(f"unknown policy kind {name!r}; allowed: {', '.join(POLICY_KINDS)}") from None
+
+
+@dataclass(frozen=True)
+class PolicyEnvFactory:
+    """Picklable recipe for the multi-agent env of policy kind ``kind``, built inside each worker process."""
+
+    kind: str
+    config: Any
+    """The kind's env config."""
+    net_dir: Path = SUMO_NET_DIR
+    map_path: Path = MAP_PATH
+
+    def __call__(self, seed: int) -> MultiAgentCoSimEnv:
+        return policy_kind(self.kind).make_env(self.config, seed, self.net_dir, self.map_path)
+
+
+def load_config(kind: str, path: Path | None, preset: str | None = None) -> Any:
+    """Kind ``kind``'s training config from a YAML file (and one of its presets), or the defaults when ``path`` is None."""
+    return load_training_config(policy_kind(kind).config_class, path, preset)
+
+
+def default_out_dir(kind: str, cfg: Any) -> Path:
+    """Where a trained policy of this config ships: ``training/checkpoints/<folder>``."""
+    return CHECKPOINT_DIR / policy_kind(kind).checkpoint_dir(cfg)
+
+
+def train(
+    kind: str,
+    cfg: Any,
+    out_dir: Path,
+    total_steps: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
+    net_dir: Path = SUMO_NET_DIR,
+    map_path: Path = MAP_PATH,
+) -> TrainingReport:
+    """Train (or resume) a policy of kind ``kind`` with training config ``cfg`` (see :func:`~comocavs_sumo.learning.training.run_training`)."""
+    k = policy_kind(kind)
+    if not isinstance(cfg, k.config_class):
+        raise ComocavsError(f"a {kind} policy trains with a {k.config_class.__name__}, got a {type(cfg).__name__}")
+    job = TrainingJob(
+        kind=kind,
+        factory=PolicyEnvFactory(kind, cfg.env, net_dir, map_path),
+        schema=k.schema(cfg),
+        metadata=k.metadata(cfg),
+        policy_kwargs=k.policy_kwargs(cfg),
+        title=k.title(cfg),
+    )
+    return run_training(job, cfg, out_dir, total_steps, resume, progress, command)

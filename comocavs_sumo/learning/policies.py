@@ -1,0 +1,87 @@
+"""Frozen trained experts and what a lane decision sets in motion (used by the gate env and the ``cdgmp`` controller)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from comocavs_sumo.base.config import ScenarioConfig, from_dict
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.lanes import N_LANES
+from comocavs_sumo.control.shield import SafetyShield
+from comocavs_sumo.envs.actions import action_to_commands
+from comocavs_sumo.envs.gate_env import GateEnvConfig
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
+from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
+from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.learning.checkpoints import expert_checkpoint, load_policy, read_metadata
+from comocavs_sumo.learning.inference import deterministic_actions
+from comocavs_sumo.sim.snapshot import Snapshot
+
+EXPERT_KIND = "expert"
+
+
+class ExpertPolicy:
+    """A frozen expert: observations of a batch of CAVs -> (speed, steering), no gradients."""
+
+    def __init__(self, path: Path, lane: int, track: RingTrack, cfg: ScenarioConfig) -> None:
+        meta = read_metadata(path, EXPERT_KIND)
+        try:
+            obs_params = from_dict(ExpertObservationParams, meta["config"]["env"]["observation"])
+        except (KeyError, TypeError):
+            raise ComocavsError(f"checkpoint metadata of {path} has no env.observation settings") from None
+        self.lane = lane
+        self.cfg = cfg
+        self.builder = ExpertObservationBuilder(track, cfg, obs_params)
+        self.model = load_policy(path, EXPERT_KIND, self.builder.size, lane)
+
+    def observations(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
+        """Low-level observations of every CAV, whose reference paths follow ``target_lane``."""
+        return np.clip(self.builder.build(snap, target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+
+    def predict(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Speed and steering for a batch of low-level observations (one network call, no gradients)."""
+        return action_to_commands(deterministic_actions(self.model, observations), self.cfg.cav)
+
+    def commands(self, snap: Snapshot, target_lane: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Speed and steering for the CAVs ``rows`` (all by default), whose reference paths follow ``target_lane``."""
+        obs = self.observations(snap, target_lane)
+        return self.predict(obs if rows is None else obs[rows])
+
+
+def load_experts(cfg: GateEnvConfig, track: RingTrack, scenario: ScenarioConfig) -> list[ExpertPolicy]:
+    """The frozen lane experts of ``cfg.experts_dir``, in lane order; their observation settings must agree."""
+    root = cfg.experts_path()
+    experts = [ExpertPolicy(expert_checkpoint(lane, root), lane, track, scenario) for lane in range(N_LANES)]
+    if experts[0].builder.p != experts[1].builder.p:
+        raise ComocavsError(f"the experts in {root} were trained with different observation settings; retrain one")
+    return experts
+
+
+class ExpertDriver:
+    """What a gate decision sets in motion: the shield's lane check, the chosen lanes' experts, the speed cap."""
+
+    def __init__(self, experts: list[ExpertPolicy], shield: SafetyShield) -> None:
+        self.experts = experts
+        self.shield = shield
+
+    @classmethod
+    def for_gate(cls, cfg: GateEnvConfig, track: RingTrack, scenario: ScenarioConfig) -> ExpertDriver:
+        """The experts and shield a gate env config names."""
+        return cls(load_experts(cfg, track, scenario), SafetyShield(track, scenario, cfg.shield))
+
+    def drive(self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
+        gaps = self.shield.gaps(snap) if self.shield.enabled else None
+        target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else np.asarray(chosen, dtype=int)
+        obs = self.experts[0].observations(snap, target)
+        n = snap.n_cavs
+        speed, steering = np.zeros(n), np.zeros(n)
+        for lane, expert in enumerate(self.experts):
+            rows = np.flatnonzero(target == lane)
+            if len(rows):
+                speed[rows], steering[rows] = expert.predict(obs[rows])
+        if gaps is not None:
+            speed = self.shield.speed(snap, gaps, target, speed)
+        return target, speed, steering

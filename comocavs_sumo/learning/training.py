@@ -1,0 +1,362 @@
+"""SB3 PPO training of the low-level experts, with the paper's hyper-parameters by default.
+
+Mapping of the paper's (TorchRL) hyper-parameters to SB3 PPO:
+``frames_per_batch`` = ``n_steps`` x number of sub-environments (workers x CAVs);
+``num_epochs`` -> ``n_epochs``; ``minibatch_size`` -> ``batch_size``; ``lr`` decays linearly to
+``lr_min`` over the run; ``clip_epsilon`` -> ``clip_range``; ``lambda`` -> ``gae_lambda``;
+``entropy_epsilon`` -> ``ent_coef``; ``max_steps`` is the environment's episode length.
+A run is ``n_iters`` x ``frames_per_batch`` transitions unless ``--total-steps`` says otherwise.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import configure
+from tqdm import tqdm
+
+from comocavs_sumo.base.config import from_dict, load_yaml
+from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.io import write_text_atomic
+from comocavs_sumo.envs.expert_env import ExpertEnvConfig
+from comocavs_sumo.envs.gate_env import GateEnvConfig
+from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig
+from comocavs_sumo.envs.vec_env import CoSimVecEnv
+from comocavs_sumo.learning.backbones import BACKBONES
+from comocavs_sumo.learning.checkpoints import (
+    MODEL_FILE,
+    check_metadata,
+    latest_checkpoint,
+    load_model,
+    read_metadata,
+    restore_rng_state,
+    save_checkpoint,
+)
+
+
+@dataclass(frozen=True)
+class PPOParams:
+    """PPO settings (paper names; see the module docstring for the SB3 mapping)."""
+
+    n_iters: int = 200
+    frames_per_batch: int = 4096
+    num_epochs: int = 70
+    minibatch_size: int = 512
+    lr: float = 1e-4
+    lr_min: float = 1e-5
+    max_grad_norm: float = 1.0
+    clip_epsilon: float = 0.1
+    gamma: float = 0.99
+    gae_lambda: float = 0.9
+    entropy_epsilon: float = 0.1
+    net_arch: tuple[int, ...] = (128, 128)
+    """Hidden layers of the policy and of the value network (separate networks)."""
+    log_std_init: float = -0.5
+    n_workers: int = 2
+    """SUMO worker processes (one simulation each)."""
+    checkpoint_every: int = 10
+    """Iterations between periodic checkpoints."""
+
+    def __post_init__(self) -> None:
+        for name in ("n_iters", "frames_per_batch", "num_epochs", "minibatch_size", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"ppo.{name} = {getattr(self, name)} is out of range; allowed: an integer >= 1")
+        if self.n_workers < 0:
+            raise ConfigError(f"ppo.n_workers = {self.n_workers} is out of range; allowed: 0 (in-process) or more")
+        if not 0.0 < self.lr_min <= self.lr:
+            raise ConfigError(f"ppo.lr_min = {self.lr_min} is out of range; allowed: 0 < lr_min <= lr ({self.lr})")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ConfigError(f"ppo.{name} = {getattr(self, name)} is out of range; allowed: 0 < value <= 1")
+        if self.clip_epsilon <= 0 or self.max_grad_norm <= 0 or self.entropy_epsilon < 0:
+            raise ConfigError("ppo.clip_epsilon and ppo.max_grad_norm must be > 0 and ppo.entropy_epsilon >= 0")
+        if self.frames_per_batch % self.minibatch_size:
+            raise ConfigError(f"ppo.minibatch_size = {self.minibatch_size} must divide ppo.frames_per_batch = {self.frames_per_batch}")
+
+
+@dataclass(frozen=True)
+class ExpertTrainingConfig:
+    """``training/configs/expert.yaml``: the environment, PPO and the seed."""
+
+    env: ExpertEnvConfig = field(default_factory=ExpertEnvConfig)
+    ppo: PPOParams = field(default_factory=PPOParams)
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class GateTrainingConfig:
+    """``training/configs/gate.yaml``: the gate environment, PPO, the backbone and the seed."""
+
+    env: GateEnvConfig = field(default_factory=GateEnvConfig)
+    ppo: PPOParams = field(default_factory=PPOParams)
+    seed: int = 0
+    backbone: str = "transformer"
+    features_dim: int = 64
+
+    def __post_init__(self) -> None:
+        if self.backbone not in BACKBONES:
+            raise ConfigError(f"backbone = {self.backbone!r} is unknown; allowed: {', '.join(BACKBONES)}")
+        if self.features_dim < 1:
+            raise ConfigError(f"features_dim = {self.features_dim} is out of range; allowed: an integer >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class MonolithicTrainingConfig:
+    """``training/configs/monolithic.yaml``: the monolithic environment, PPO and the seed."""
+
+    env: MonolithicEnvConfig = field(default_factory=MonolithicEnvConfig)
+    ppo: PPOParams = field(default_factory=PPOParams)
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def load_training_config(cls: type, path: Path | None, preset: str | None = None) -> Any:
+    """Read the YAML (optionally a named preset under ``presets:``, merged over the top level)."""
+    if path is None:
+        if preset is not None:
+            raise ConfigError(f"preset {preset!r} needs a --config file that defines it")
+        return cls()
+    data = dict(load_yaml(path))
+    presets = data.pop("presets", {}) or {}
+    if preset is not None:
+        if preset not in presets:
+            raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {', '.join(sorted(presets)) or '(none)'}")
+        data = _deep_merge(data, presets[preset])
+    return from_dict(cls, data)
+
+
+def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in (over or {}).items():
+        merged[key] = _deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
+    return merged
+
+
+def linear_schedule(start: float, end: float):
+    """SB3 schedule from ``start`` (progress_remaining = 1) to ``end`` (0)."""
+
+    def schedule(progress_remaining: float) -> float:
+        return end + (start - end) * progress_remaining
+
+    return schedule
+
+
+class _Progress(BaseCallback):
+    def __init__(self, total: int, desc: str, enabled: bool) -> None:
+        super().__init__()
+        self.total, self.desc, self.enabled = total, desc, enabled
+        self.bar: tqdm | None = None
+
+    def _on_training_start(self) -> None:
+        self.bar = tqdm(total=self.total, initial=self.model.num_timesteps, desc=self.desc, unit="step", disable=not self.enabled, smoothing=0.05)
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+class _Statistics(BaseCallback):
+    """Per-term reward means, collision and departure rates and throughput to TensorBoard; a row per iteration to CSV."""
+
+    def __init__(self, venv: CoSimVecEnv, log_path: Path) -> None:
+        super().__init__()
+        self.venv = venv
+        self.log_path = log_path
+        self._t = time.perf_counter()
+        self._n = 0
+        self.rows: list[dict[str, float]] = []
+
+    def _on_training_start(self) -> None:
+        self._t, self._n = time.perf_counter(), self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        stats = self.venv.pop_statistics()
+        now = time.perf_counter()
+        stats["time/env_steps_per_s"] = (self.model.num_timesteps - self._n) / max(now - self._t, 1e-9)
+        self._t, self._n = now, self.model.num_timesteps
+        for key, value in stats.items():
+            self.logger.record(key, value)
+        ep = [e["r"] for e in self.model.ep_info_buffer]
+        row = {"timesteps": self.model.num_timesteps, "ep_rew_mean": float(np.mean(ep)) if ep else float("nan"), **stats}
+        self.rows.append(row)
+        new = not self.log_path.exists()
+        with open(self.log_path, "a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+
+
+class _PeriodicCheckpoint(BaseCallback):
+    def __init__(self, path: Path, every: int, metadata: dict[str, Any]) -> None:
+        super().__init__()
+        self.path, self.every, self.metadata = path, every, metadata
+        self.iterations = 0
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.iterations += 1
+        if self.iterations % self.every == 0:
+            save_checkpoint(self.model, self.path, {**self.metadata, "num_timesteps": int(self.model.num_timesteps)})
+
+
+@dataclass
+class TrainingReport:
+    out_dir: Path
+    model_path: Path
+    num_timesteps: int
+    wall_s: float
+    env_steps_per_s: float
+    curve: list[dict[str, float]]
+    title: str
+    """What was trained, in words (for the summary and the curve's picture)."""
+
+    @property
+    def curve_path(self) -> Path:
+        return self.out_dir / CURVE_FILE
+
+
+CURVE_FILE = "training_curve.csv"
+
+
+def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any]) -> PPO:
+    p = cfg.ppo
+    if p.frames_per_batch % venv.num_envs:
+        raise ConfigError(
+            f"ppo.frames_per_batch = {p.frames_per_batch} is not a multiple of the {venv.num_envs} sub-environments "
+            f"(ppo.n_workers {max(p.n_workers, 1)} x env.scenario.n_cavs {venv.n_agents})"
+        )
+    return PPO(
+        "MlpPolicy", venv,
+        n_steps=p.frames_per_batch // venv.num_envs, batch_size=p.minibatch_size, n_epochs=p.num_epochs,
+        learning_rate=linear_schedule(p.lr, p.lr_min), gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_epsilon,
+        ent_coef=p.entropy_epsilon, max_grad_norm=p.max_grad_norm, seed=cfg.seed, device="cpu", verbose=0,
+        tensorboard_log=str(tb_dir), policy_kwargs=policy_kwargs,
+    )
+
+
+def continuous_policy_kwargs(p: PPOParams) -> dict[str, Any]:
+    """Separate policy and value MLPs and the initial log-std of the Gaussian (speed, steering) actions."""
+    return {"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": p.log_std_init}
+
+
+@dataclass(frozen=True)
+class TrainingJob:
+    """What one training run needs besides its config: the policy kind's pieces (from :mod:`comocavs_sumo.learning.kinds`)."""
+
+    kind: str
+    factory: Callable[[int], Any]
+    """Picklable: builds the multi-agent env of one worker from its seed."""
+    schema: dict[str, int]
+    """The observation fields, recorded in the checkpoint and checked on resume."""
+    metadata: dict[str, Any]
+    """Kind-specific checkpoint metadata (lane, backbone, safety threshold)."""
+    policy_kwargs: dict[str, Any]
+    title: str
+
+
+def run_training(
+    job: TrainingJob, cfg: Any, out_dir: Path, total_steps: int | None = None, resume: bool = False, progress: bool = True, command: str = "",
+) -> TrainingReport:
+    """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and TRAINING.md."""
+    torch.set_num_threads(1)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    latest = latest_checkpoint(out_dir)
+    latest.parent.mkdir(exist_ok=True)
+    total = total_steps if total_steps is not None else cfg.ppo.n_iters * cfg.ppo.frames_per_batch
+    venv = CoSimVecEnv(job.factory, n_workers=cfg.ppo.n_workers, seed=cfg.seed)
+    obs_size = int(venv.observation_space.shape[0])
+    metadata = {
+        "kind": job.kind, **job.metadata, "observation_size": obs_size,
+        "observation_schema": job.schema, "config": cfg.to_dict(), "command": command, "seed": cfg.seed,
+    }
+    curve_path = out_dir / CURVE_FILE
+    try:
+        if resume:
+            check_metadata(latest, read_metadata(latest), job.kind, obs_size, job.metadata.get("lane"), schema=job.schema)
+            model = load_model(latest, env=venv, tensorboard_log=str(out_dir / "tb"))
+            restore_rng_state(latest)
+            if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
+                trained_envs = cfg.ppo.frames_per_batch // model.n_steps
+                raise ConfigError(
+                    f"{latest} was trained with {trained_envs} sub-environments ({model.n_steps} steps each per iteration); "
+                    f"this run has {venv.num_envs}: resume with the same --workers (sub-environments = workers x env.scenario.n_cavs)"
+                )
+        else:
+            curve_path.unlink(missing_ok=True)
+            model = _ppo(cfg, venv, out_dir / "tb", job.policy_kwargs)
+        remaining = max(total - model.num_timesteps, 0)
+        stats = _Statistics(venv, curve_path)
+        callbacks = CallbackList([
+            _Progress(total, f"train {job.title}", progress),
+            stats,
+            _PeriodicCheckpoint(latest, cfg.ppo.checkpoint_every, metadata),
+        ])
+        t0 = time.perf_counter()
+        start_steps = model.num_timesteps
+        model.set_logger(configure(str(out_dir / "tb" / "ppo"), ["tensorboard"]))
+        if remaining:
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
+        wall = time.perf_counter() - t0
+        metadata = {**metadata, "num_timesteps": int(model.num_timesteps), "wall_s": wall}
+        save_checkpoint(model, latest, metadata)
+        save_checkpoint(model, out_dir / MODEL_FILE, metadata)
+    finally:
+        venv.close()
+    steps_per_s = (model.num_timesteps - start_steps) / wall if wall > 0 else float("nan")
+    report = TrainingReport(out_dir, out_dir / MODEL_FILE, int(model.num_timesteps), wall, steps_per_s, stats.rows, job.title)
+    write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
+    return report
+
+
+def training_summary(cfg: Any, report: TrainingReport, command: str, title: str) -> str:
+    """The record that ships beside a trained policy: command, seed, config, time, learning curve."""
+    rows = report.curve
+    picks = sorted({0, len(rows) // 4, len(rows) // 2, (3 * len(rows)) // 4, len(rows) - 1}) if rows else []
+    lines = [
+        f"# {title[0].upper()}{title[1:]}",
+        "",
+        f"- command: `{command}`",
+        f"- seed: {cfg.seed}",
+        f"- transitions: {report.num_timesteps}",
+        f"- wall time (this run): {report.wall_s:.0f} s, {report.env_steps_per_s:.0f} transitions/s incl. PPO updates",
+        f"- workers: {cfg.ppo.n_workers}, CAVs per simulation: {cfg.env.scenario.n_cavs}, slow vehicles: {cfg.env.scenario.n_slow}",
+        "- config: `model.json` (key `config`); TensorBoard logs: `tb/`; per-iteration curve: `training_curve.csv` and `training_curve.png`",
+        "",
+        "| transitions | mean episode return | collisions /1k steps | departures /1k steps | env steps/s |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for k in picks:
+        r = rows[k]
+        lines.append(
+            f"| {r['timesteps']} | {r['ep_rew_mean']:.1f} | {r['rates/collisions_per_1k_steps']:.2f} | "
+            f"{r['rates/departures_per_1k_steps']:.2f} | {r['time/env_steps_per_s']:.0f} |"
+        )
+    return "\n".join(lines) + "\n"

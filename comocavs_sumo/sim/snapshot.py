@@ -1,0 +1,60 @@
+"""The state of every vehicle after a step, as one snapshot: the type every layer above the simulation reads.
+
+It imports nothing that loads SUMO, so controllers, observations, rewards and their tests can
+use snapshots (also hand-built ones) without a simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(slots=True)
+class Snapshot:
+    """All vehicle states after a step, one array entry per vehicle (CAVs first), lab units.
+
+    Treat it as read-only. It is not a frozen dataclass only because a frozen one takes 5x as
+    long to build (3.6 us against 0.7 us), and one is built every step.
+    """
+
+    step: int
+    time: float
+    """Seconds since reset."""
+    n_cavs: int
+    ids: tuple[str, ...]
+    xy: np.ndarray
+    """Box centres (V, 2)."""
+    heading: np.ndarray
+    speed: np.ndarray
+    lane: np.ndarray
+    """Paper lane of the box centre; NO_LANE (-1) when the centre is off the road."""
+    s: np.ndarray
+    """Arc length along the dashed centre line (the ring's common coordinate)."""
+    offset: np.ndarray
+    """Signed lateral offset from the dashed centre line, + left."""
+    lane_s: np.ndarray
+    """Arc length along the centre line of the lane the vehicle is in (nearest lane if off road)."""
+    s_on_lane: np.ndarray
+    """(V, 2): arc length of each vehicle's normal foot point along each paper lane's centre line."""
+    road_heading: np.ndarray
+    """Heading of the road (dashed line) at each vehicle."""
+    road_curvature: np.ndarray
+    """Signed curvature of the dashed line at each vehicle (1/m, + = left turn)."""
+    lateral_speed: np.ndarray
+    """Speed across the road, + towards the left (m/s)."""
+    length: np.ndarray
+    width: np.ndarray
+    corners: np.ndarray
+    """Box corners (V, 4, 2)."""
+    steering: np.ndarray
+    """Current steering angle of each CAV (n_cavs,)."""
+
+    @property
+    def n_vehicles(self) -> int:
+        return len(self.ids)
+
+    @property
+    def is_cav(self) -> np.ndarray:
+        return np.arange(self.n_vehicles) < self.n_cavs
