@@ -14,7 +14,7 @@ from numba import njit
 
 from comocavs_sumo.base.lanes import LEFT_LANE, N_LANES
 from comocavs_sumo.geometry.track import RingTrack
-from comocavs_sumo.sim.snapshot import Snapshot
+from comocavs_sumo.sim.snapshot import Snapshot, SnapshotArrays
 
 NO_VEHICLE_GAP = 1e3
 """Gap (m) reported when a lane holds no other vehicle."""
@@ -35,18 +35,16 @@ class LaneGaps:
 def lane_gaps(snap: Snapshot, track: RingTrack, occupancy_margin: float, free_speed: float) -> LaneGaps:
     """Bumper gaps and speeds of the nearest vehicle ahead and behind each CAV, per lane (compiled: :func:`_lane_gaps_kernel`)."""
     out = np.empty((4, snap.n_cavs, N_LANES))
-    _lane_gaps_kernel(
-        snap.offset, snap.width, snap.length, snap.s_on_lane, snap.speed, track.lane_lengths, track.half_width, occupancy_margin, free_speed, out,
-    )
+    _lane_gaps_kernel(snap.arrays(), track.lane_lengths, track.half_width, occupancy_margin, free_speed, out)
     return LaneGaps(out[0], out[1], out[2], out[3])
 
 
 @njit(cache=True)
 def _lane_gaps_kernel(
-    offset: np.ndarray, width: np.ndarray, length: np.ndarray, s_on_lane: np.ndarray, speed: np.ndarray, lane_lengths: np.ndarray,
-    half_road: float, margin: float, free_speed: float, out: np.ndarray,
+    snap: SnapshotArrays, lane_lengths: np.ndarray, half_road: float, margin: float, free_speed: float, out: np.ndarray
 ) -> None:
     """Into ``out`` (4, n_cavs, N_LANES): front gap, front speed, rear gap, rear speed (the nearest vehicle on each side; ties to the lower index)."""
+    offset, width, length, s_on_lane, speed = snap.offset, snap.width, snap.length, snap.s_on_lane, snap.speed
     n, v = out.shape[1], len(offset)
     for lane in range(N_LANES):
         lane_length = lane_lengths[lane]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -14,8 +15,8 @@ from numba import njit
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.lanes import N_LANES, NO_LANE, current_lanes
 from comocavs_sumo.base.units import wrap_angle
-from comocavs_sumo.geometry.track import RingTrack, point_at
-from comocavs_sumo.sim.snapshot import Snapshot
+from comocavs_sumo.geometry.track import PointTable, RingTrack, point_at
+from comocavs_sumo.sim.snapshot import Snapshot, SnapshotArrays
 
 
 @dataclass(frozen=True)
@@ -114,14 +115,14 @@ def _write_ring_pose(o: np.ndarray, at_phase: int, at_heading_error: int, s: flo
 
 @njit(cache=True)
 def _write_neighbour(
-    o: np.ndarray, at: int, i: int, j: int, d: float, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray,
-    c: float, sn: float, v_max: float, sensing: float,
+    o: np.ndarray, at: int, i: int, j: int, d: float, snap: SnapshotArrays, c: float, sn: float, v_max: float, sensing: float
 ) -> None:
     """The NEIGHBOUR_FIELDS of vehicle ``j`` seen from ego ``i`` (cos c, sin sn of its heading) at distance ``d``, from ``o[at]`` on."""
+    xy = snap.xy
     _write_ego_point(o, at + _REL_X, xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1], c, sn, sensing)
-    o[at + _REL_HEADING] = wrap_angle(heading[j] - heading[i]) / np.pi
-    o[at + _SPEED] = speed[j] / v_max
-    o[at + _LANE] = lane_code(lane[j])
+    o[at + _REL_HEADING] = wrap_angle(snap.heading[j] - snap.heading[i]) / np.pi
+    o[at + _SPEED] = snap.speed[j] / v_max
+    o[at + _LANE] = lane_code(snap.lane[j])
     o[at + _DISTANCE] = d / sensing
 
 
@@ -131,20 +132,44 @@ def lane_code(lane: int) -> float:
     return 0.0 if lane == NO_LANE else 1.0 - 2.0 * lane
 
 
-@njit(cache=True)
-def _expert_kernel(
-    xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, s: np.ndarray, road_heading: np.ndarray, offset: np.ndarray,
-    s_on_lane: np.ndarray, steering: np.ndarray, target: np.ndarray, lane_lines: tuple, geometry: np.ndarray, ref_d: np.ndarray,
-    nref_d: np.ndarray, scales: np.ndarray, starts: np.ndarray, k: int, obs: np.ndarray,
-) -> None:
-    """Compiled :meth:`ExpertObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller.
+class ExpertFieldStarts(NamedTuple):
+    """Where each field of ExpertObservationParams.schema starts in the flat vector (in schema order)."""
 
-    ``geometry`` = (ring length, lane width, half road width, lane 0 centre offset, lane 1 centre
-    offset); ``scales`` = (v_max, steer_max, reference scale, sensing range); ``starts`` the
-    schema's field offsets in order.
-    """
-    ring_length, lane_width, half_width = geometry[0], geometry[1], geometry[2]
-    v_max, steer_max, ref_scale, sensing = scales[0], scales[1], scales[2], scales[3]
+    ring_phase: int
+    heading_error: int
+    speed_steering: int
+    reference_path: int
+    reference_distance: int
+    boundaries_offset: int
+    neighbours: int
+
+
+class ExpertObservationTable(NamedTuple):
+    """What :func:`_expert_kernel` reads besides the snapshot: the track's lanes, the scales and the layout."""
+
+    lane_points: tuple[PointTable, ...]
+    ring_length: float
+    lane_width: float
+    half_width: float
+    lane_centre_offset: np.ndarray
+    """Offset of each paper lane's centre line from the dashed line."""
+    v_max: float
+    steer_max: float
+    reference_scale: float
+    sensing_range: float
+    reference_distances: np.ndarray
+    """Arc lengths ahead of the ego's reference-path points."""
+    neighbour_reference_distances: np.ndarray
+    neighbours: int
+    starts: ExpertFieldStarts
+
+
+@njit(cache=True)
+def _expert_kernel(snap: SnapshotArrays, target: np.ndarray, table: ExpertObservationTable, obs: np.ndarray) -> None:
+    """Compiled :meth:`ExpertObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller."""
+    at, xy, heading, s_on_lane, offset = table.starts, snap.xy, snap.heading, snap.s_on_lane, snap.offset
+    lane_width, half_width, sensing = table.lane_width, table.half_width, table.sensing_range
+    ref_d, nref_d, k = table.reference_distances, table.neighbour_reference_distances, table.neighbours
     n, v = obs.shape[0], xy.shape[0]
     per = len(NEIGHBOUR_FIELDS) + 2 * len(nref_d)
     m = min(k, v - 1)
@@ -152,17 +177,17 @@ def _expert_kernel(
     for i in range(n):
         o = obs[i]
         c, sn = math.cos(heading[i]), math.sin(heading[i])
-        _write_ring_pose(o, starts[0], starts[1], s[i], ring_length, heading[i], road_heading[i])
-        o[starts[2]], o[starts[2] + 1] = speed[i] / v_max, steering[i] / steer_max
+        _write_ring_pose(o, at.ring_phase, at.heading_error, snap.s[i], table.ring_length, heading[i], snap.road_heading[i])
+        o[at.speed_steering], o[at.speed_steering + 1] = snap.speed[i] / table.v_max, snap.steering[i] / table.steer_max
         tl = target[i]
         for r in range(len(ref_d)):
-            px, py = point_at(s_on_lane[i, tl] + ref_d[r], lane_lines[tl])
-            _write_ego_point(o, starts[3] + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, ref_scale)
-        o[starts[4]] = (offset[i] - geometry[3 + tl]) / lane_width
-        b = starts[5]
+            px, py = point_at(s_on_lane[i, tl] + ref_d[r], table.lane_points[tl])
+            _write_ego_point(o, at.reference_path + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, table.reference_scale)
+        o[at.reference_distance] = (offset[i] - table.lane_centre_offset[tl]) / lane_width
+        b = at.boundaries_offset
         o[b], o[b + 1], o[b + 2] = (half_width - offset[i]) / lane_width, (half_width + offset[i]) / lane_width, offset[i] / half_width
         for q in range(k):
-            o[starts[6] + q * per + _DISTANCE] = 1.0  # "nobody there"
+            o[at.neighbours + q * per + _DISTANCE] = 1.0  # "nobody there"
         if m <= 0:
             continue
         _nearest_others(xy, i, m, chosen, dist)
@@ -170,13 +195,13 @@ def _expert_kernel(
             j, d = chosen[q], dist[q]
             if d > sensing:
                 continue
-            at = starts[6] + q * per
-            _write_neighbour(o, at, i, j, d, xy, heading, speed, lane, c, sn, v_max, sensing)
+            first = at.neighbours + q * per
+            _write_neighbour(o, first, i, j, d, snap, c, sn, table.v_max, sensing)
             # Each vehicle's own reference path: a CAV's target lane, a slow vehicle's lane.
-            own = target[j] if j < n else (0 if lane[j] == NO_LANE else lane[j])
+            own = target[j] if j < n else (0 if snap.lane[j] == NO_LANE else snap.lane[j])
             for r in range(len(nref_d)):
-                px, py = point_at(s_on_lane[j, own] + nref_d[r], lane_lines[own])
-                _write_ego_point(o, at + len(NEIGHBOUR_FIELDS) + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, sensing)
+                px, py = point_at(s_on_lane[j, own] + nref_d[r], table.lane_points[own])
+                _write_ego_point(o, first + len(NEIGHBOUR_FIELDS) + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, sensing)
 
 
 class ExpertObservationBuilder:
@@ -188,22 +213,26 @@ class ExpertObservationBuilder:
         self.p = params or ExpertObservationParams()
         self.schema = self.p.schema()
         self.size = self.schema.size
-        self._ref_d = self.p.reference_distances()
-        self._nref_d = self.p.reference_distances(self.p.neighbour_reference_points)
-        # What the compiled kernel reads, in its order.
-        self._lane_lines = track.lane_point_tables
-        self._geometry = np.array([track.length, track.lane_width, track.half_width, *track.lane_centre_offset])
-        self._scales = np.array([cfg.cav.v_max, cfg.cav.steer_max, self.p.reference_scale, self.p.sensing_range])
-        self._starts = np.array([sl.start for sl in self.schema.slices().values()], dtype=np.int64)
+        self._table = ExpertObservationTable(
+            lane_points=track.lane_point_tables,
+            ring_length=float(track.length),
+            lane_width=float(track.lane_width),
+            half_width=float(track.half_width),
+            lane_centre_offset=track.lane_centre_offset,
+            v_max=float(cfg.cav.v_max),
+            steer_max=float(cfg.cav.steer_max),
+            reference_scale=float(self.p.reference_scale),
+            sensing_range=float(self.p.sensing_range),
+            reference_distances=self.p.reference_distances(),
+            neighbour_reference_distances=self.p.reference_distances(self.p.neighbour_reference_points),
+            neighbours=int(self.p.neighbours),
+            starts=ExpertFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+        )
 
     def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
         """Observations of every CAV; ``target_lane`` (n_cavs,) is the lane each CAV's reference path follows (compiled: :func:`_expert_kernel`)."""
         obs = np.zeros((snap.n_cavs, self.size), dtype=np.float32)
-        _expert_kernel(
-            snap.xy, snap.heading, snap.speed, snap.lane, snap.s, snap.road_heading, snap.offset, snap.s_on_lane, snap.steering,
-            np.asarray(target_lane, dtype=np.int64), self._lane_lines, self._geometry, self._ref_d, self._nref_d, self._scales, self._starts,
-            self.p.neighbours, obs,
-        )
+        _expert_kernel(snap.arrays(), np.asarray(target_lane, dtype=np.int64), self._table, obs)
         return obs
 
 
@@ -230,34 +259,52 @@ GATE_NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "dist
 _IS_AHEAD = GATE_NEIGHBOUR_FIELDS.index("is_ahead")
 
 
+class GateFieldStarts(NamedTuple):
+    """Where each field of GateObservationParams.schema starts in the flat vector (in schema order)."""
+
+    ring_phase: int
+    heading_error: int
+    speed: int
+    target_lane: int
+    neighbours: int
+
+
+class GateObservationTable(NamedTuple):
+    """What :func:`_gate_kernel` reads besides the snapshot."""
+
+    ring_length: float
+    v_max: float
+    sensing_range: float
+    neighbours: int
+    starts: GateFieldStarts
+
+
 @njit(cache=True)
-def _gate_kernel(
-    xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, s: np.ndarray, road_heading: np.ndarray, target: np.ndarray,
-    ring_length: float, v_max: float, sensing: float, starts: np.ndarray, k: int, obs: np.ndarray,
-) -> None:
+def _gate_kernel(snap: SnapshotArrays, target: np.ndarray, table: GateObservationTable, obs: np.ndarray) -> None:
     """Compiled :meth:`GateObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller."""
-    n, v = obs.shape[0], xy.shape[0]
+    at, s, heading, ring_length, sensing, k = table.starts, snap.s, snap.heading, table.ring_length, table.sensing_range, table.neighbours
+    n, v = obs.shape[0], snap.xy.shape[0]
     per = len(GATE_NEIGHBOUR_FIELDS)
     m = min(k, v - 1)
     chosen, dist = np.empty(max(m, 1), dtype=np.int64), np.empty(max(m, 1))
     for i in range(n):
         o = obs[i]
         c, sn = math.cos(heading[i]), math.sin(heading[i])
-        _write_ring_pose(o, starts[0], starts[1], s[i], ring_length, heading[i], road_heading[i])
-        o[starts[2]] = speed[i] / v_max
-        o[starts[3]] = lane_code(target[i])
+        _write_ring_pose(o, at.ring_phase, at.heading_error, s[i], ring_length, heading[i], snap.road_heading[i])
+        o[at.speed] = snap.speed[i] / table.v_max
+        o[at.target_lane] = lane_code(target[i])
         for q in range(k):
-            o[starts[4] + q * per + _DISTANCE] = 1.0  # "nobody there"
+            o[at.neighbours + q * per + _DISTANCE] = 1.0  # "nobody there"
         if m <= 0:
             continue
-        _nearest_others(xy, i, m, chosen, dist)
+        _nearest_others(snap.xy, i, m, chosen, dist)
         for q in range(m):
             j, d = chosen[q], dist[q]
             if d > sensing:
                 continue
-            at = starts[4] + q * per
-            _write_neighbour(o, at, i, j, d, xy, heading, speed, lane, c, sn, v_max, sensing)
-            o[at + _IS_AHEAD] = 1.0 if (s[j] - s[i]) % ring_length < 0.5 * ring_length else 0.0
+            first = at.neighbours + q * per
+            _write_neighbour(o, first, i, j, d, snap, c, sn, table.v_max, sensing)
+            o[first + _IS_AHEAD] = 1.0 if (s[j] - s[i]) % ring_length < 0.5 * ring_length else 0.0
 
 
 class GateObservationBuilder:
@@ -269,7 +316,13 @@ class GateObservationBuilder:
         self.p = params or GateObservationParams()
         self.schema = self.p.schema()
         self.size = self.schema.size
-        self._starts = np.array([sl.start for sl in self.schema.slices().values()], dtype=np.int64)
+        self._table = GateObservationTable(
+            ring_length=float(track.length),
+            v_max=float(cfg.cav.v_max),
+            sensing_range=float(self.p.sensing_range),
+            neighbours=int(self.p.neighbours),
+            starts=GateFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+        )
 
     def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
         """Observations of every CAV; ``target_lane`` is each CAV's current target lane (the gate's last decision).
@@ -280,10 +333,7 @@ class GateObservationBuilder:
         Compiled: :func:`_gate_kernel`.
         """
         obs = np.zeros((snap.n_cavs, self.size), dtype=np.float32)
-        _gate_kernel(
-            snap.xy, snap.heading, snap.speed, snap.lane, snap.s, snap.road_heading, np.asarray(target_lane, dtype=np.int64),
-            self.track.length, self.cfg.cav.v_max, self.p.sensing_range, self._starts, self.p.neighbours, obs,
-        )
+        _gate_kernel(snap.arrays(), np.asarray(target_lane, dtype=np.int64), self._table, obs)
         return obs
 
 

@@ -10,6 +10,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -19,7 +20,7 @@ from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.collisions import CollisionEvents
-from comocavs_sumo.sim.snapshot import Snapshot
+from comocavs_sumo.sim.snapshot import Snapshot, SnapshotArrays
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,21 @@ class ExpertRewardWeights:
     """Half-width (m) of the safety ellipse across the ego (below the 0.15 m lane spacing)."""
 
 
+class ExpertRewardWeightValues(NamedTuple):
+    """:class:`ExpertRewardWeights` as the compiled kernel reads them (the same fields, in the same order)."""
+
+    road_boundary_collision: float
+    agent_collision: float
+    too_close: float
+    lane_centre_deviation: float
+    reference_deviation: float
+    steering_rate: float
+    forward_progress: float
+    velocity: float
+    close_longitudinal: float
+    close_lateral: float
+
+
 REWARD_TERMS = (
     "road_boundary_collision", "agent_collision", "too_close", "lane_centre_deviation",
     "reference_deviation", "steering_rate", "forward_progress", "velocity",
@@ -65,19 +81,33 @@ def along_road_speed(snap: Snapshot) -> np.ndarray:
     return _along(snap.speed[:n], snap.heading[:n], snap.road_heading[:n])
 
 
+class ExpertRewardTable(NamedTuple):
+    """What :func:`_expert_reward_kernel` reads besides the snapshot and the step's events: weights, track and scales."""
+
+    weights: ExpertRewardWeightValues
+    lane_centre_offset: np.ndarray
+    lane_lengths: np.ndarray
+    lane_width: float
+    max_steer_step: float
+    """Largest steering change per step."""
+    step_scale: float
+    """v_max * dt: the arc length of a step at full speed."""
+    v_max: float
+
+
 @njit(cache=True)
 def _expert_reward_kernel(
-    xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, offset: np.ndarray, road_heading: np.ndarray, s_on_lane: np.ndarray,
-    steering: np.ndarray, target: np.ndarray, prev_target_s: np.ndarray, prev_steering: np.ndarray, departed: np.ndarray, touched: np.ndarray,
-    lane_centre_offset: np.ndarray, lane_lengths: np.ndarray, lane_width: float, weights: np.ndarray, scales: np.ndarray, out: np.ndarray,
+    snap: SnapshotArrays,
+    target: np.ndarray,
+    prev_target_s: np.ndarray,
+    prev_steering: np.ndarray,
+    departed: np.ndarray,
+    touched: np.ndarray,
+    table: ExpertRewardTable,
+    out: np.ndarray,
 ) -> None:
-    """Compiled :func:`expert_reward_terms` into ``out`` (len(REWARD_TERMS), n_cavs), one row per term in REWARD_TERMS order.
-
-    ``weights`` holds the ExpertRewardWeights values in field order; ``scales`` = (largest
-    steering change per step, v_max * dt, v_max).
-    """
-    w_departure, w_touch, w_close, w_lane_dev, w_ref_dev, w_steer, w_progress, w_velocity, close_lon, close_lat = weights
-    max_steer_step, step_scale, v_max = scales[0], scales[1], scales[2]
+    """Compiled :func:`expert_reward_terms` into ``out`` (len(REWARD_TERMS), n_cavs), one row per term in REWARD_TERMS order."""
+    w, xy, heading, offset, centre = table.weights, snap.xy, snap.heading, snap.offset, table.lane_centre_offset
     n = len(target)
     for i in range(n):
         c, sn = math.cos(heading[i]), math.sin(heading[i])
@@ -86,28 +116,26 @@ def _expert_reward_kernel(
             if j == i:
                 continue
             dx, dy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
-            r = math.hypot((c * dx + sn * dy) / close_lon, (-sn * dx + c * dy) / close_lat)
+            r = math.hypot((c * dx + sn * dy) / w.close_longitudinal, (-sn * dx + c * dy) / w.close_lateral)
             closeness += max(0.0, 1.0 - r)
-        lane_dev = min(abs(offset[i] - lane_centre_offset[0]), abs(offset[i] - lane_centre_offset[1])) / (0.5 * lane_width)
+        lane_dev = min(abs(offset[i] - centre[0]), abs(offset[i] - centre[1])) / (0.5 * table.lane_width)
         tl = target[i]
-        length = lane_lengths[tl]
-        gained = (s_on_lane[i, tl] - prev_target_s[i] + 0.5 * length) % length - 0.5 * length
-        out[0, i] = -w_departure * departed[i]
-        out[1, i] = -w_touch * touched[i]
-        out[2, i] = -w_close * closeness
-        out[3, i] = -w_lane_dev * lane_dev
-        out[4, i] = -w_ref_dev * (abs(offset[i] - lane_centre_offset[tl]) / lane_width)
-        out[5, i] = -w_steer * (abs(steering[i] - prev_steering[i]) / max_steer_step)
-        out[6, i] = w_progress * gained / step_scale
-        out[7, i] = w_velocity * max(_along(speed[i], heading[i], road_heading[i]), 0.0) / v_max
+        length = table.lane_lengths[tl]
+        gained = (snap.s_on_lane[i, tl] - prev_target_s[i] + 0.5 * length) % length - 0.5 * length
+        out[0, i] = -w.road_boundary_collision * departed[i]
+        out[1, i] = -w.agent_collision * touched[i]
+        out[2, i] = -w.too_close * closeness
+        out[3, i] = -w.lane_centre_deviation * lane_dev
+        out[4, i] = -w.reference_deviation * (abs(offset[i] - centre[tl]) / table.lane_width)
+        out[5, i] = -w.steering_rate * (abs(snap.steering[i] - prev_steering[i]) / table.max_steer_step)
+        out[6, i] = w.forward_progress * gained / table.step_scale
+        out[7, i] = w.velocity * max(_along(snap.speed[i], heading[i], snap.road_heading[i]), 0.0) / table.v_max
 
 
 @lru_cache(maxsize=16)
-def _weights_array(w: ExpertRewardWeights) -> np.ndarray:
-    """The weights in field order, as the kernel reads them (cached: this runs every step)."""
-    out = np.array(dataclasses.astuple(w))
-    out.flags.writeable = False
-    return out
+def _weight_values(w: ExpertRewardWeights) -> ExpertRewardWeightValues:
+    """The weights as the kernel reads them (cached: this runs every step)."""
+    return ExpertRewardWeightValues(*(float(v) for v in dataclasses.astuple(w)))
 
 
 def expert_reward_terms(
@@ -136,11 +164,16 @@ def expert_reward_terms(
             touched[i] = 1.0
     max_steer_step = cfg.cav.steer_max * 2.0 if cfg.cav.steer_rate_limit is None else cfg.cav.steer_rate_limit * cfg.dt
     out = np.empty((len(REWARD_TERMS), n))
-    _expert_reward_kernel(
-        snap.xy, snap.heading, snap.speed, snap.offset, snap.road_heading, snap.s_on_lane, snap.steering, np.asarray(target_lane, dtype=np.int64),
-        prev_target_s, prev_steering, departed, touched, track.lane_centre_offset, track.lane_lengths, track.lane_width,
-        _weights_array(w), np.array([max_steer_step, cfg.cav.v_max * cfg.dt, cfg.cav.v_max]), out,
+    table = ExpertRewardTable(
+        weights=_weight_values(w),
+        lane_centre_offset=track.lane_centre_offset,
+        lane_lengths=track.lane_lengths,
+        lane_width=float(track.lane_width),
+        max_steer_step=float(max_steer_step),
+        step_scale=float(cfg.cav.v_max * cfg.dt),
+        v_max=float(cfg.cav.v_max),
     )
+    _expert_reward_kernel(snap.arrays(), np.asarray(target_lane, dtype=np.int64), prev_target_s, prev_steering, departed, touched, table, out)
     return dict(zip(REWARD_TERMS, out, strict=True))
 
 
@@ -167,15 +200,14 @@ GATE_REWARD_TERMS = ("agent_collision", "lane_change", "risky_lane", "safe_lane"
 def slower_leader_gap(snap: Snapshot, lanes: np.ndarray, track: RingTrack) -> np.ndarray:
     """Bumper gap (m) from each CAV to the nearest slower vehicle ahead in lane ``lanes[i]``; inf when there is none."""
     gaps = np.empty(snap.n_cavs)
-    _slower_leader_gap_kernel(snap.s_on_lane, snap.length, snap.lane, snap.speed, np.asarray(lanes, dtype=np.int64), track.lane_lengths, gaps)
+    _slower_leader_gap_kernel(snap.arrays(), np.asarray(lanes, dtype=np.int64), track.lane_lengths, gaps)
     return gaps
 
 
 @njit(cache=True)
-def _slower_leader_gap_kernel(
-    s_on_lane: np.ndarray, length: np.ndarray, lane: np.ndarray, speed: np.ndarray, lanes: np.ndarray, lane_lengths: np.ndarray, gaps: np.ndarray
-) -> None:
+def _slower_leader_gap_kernel(snap: SnapshotArrays, lanes: np.ndarray, lane_lengths: np.ndarray, gaps: np.ndarray) -> None:
     """Compiled :func:`slower_leader_gap`: vehicles in the lane, slower than the CAV, less than half a lap ahead."""
+    s_on_lane, length, lane, speed = snap.s_on_lane, snap.length, snap.lane, snap.speed
     for i in range(len(gaps)):
         own = lanes[i]
         loop = lane_lengths[own]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -23,6 +24,58 @@ from comocavs_sumo.geometry.cpm_map import RingPolylines, read_ring
 
 LANE_WIDTH = 0.15
 """Lab metres, every lane of the CPM Lab map."""
+
+
+class GridTable(NamedTuple):
+    """:class:`VertexGrid` as the compiled kernels read it."""
+
+    origin: np.ndarray
+    """Lower-left corner of the grid (m)."""
+    cell: float
+    shape: np.ndarray
+    """Cells along x and y."""
+    starts: np.ndarray
+    """Cell c's candidates are ``vertices[starts[c]:starts[c + 1]]``."""
+    vertices: np.ndarray
+
+
+class LineTable(NamedTuple):
+    """The dashed centre line as the compiled kernels read it (see :class:`LoopLine`)."""
+
+    points: np.ndarray
+    seg_vec: np.ndarray
+    inv_len2: np.ndarray
+    """1 / squared segment lengths."""
+    grid: GridTable
+    s_start: np.ndarray
+    seg_len: np.ndarray
+    vertex_heading: np.ndarray
+    vertex_curvature: np.ndarray
+    length: float
+
+
+class LaneTable(NamedTuple):
+    """A paper lane's arc lengths on the shared vertex indexing: what a centre-line foot point maps to."""
+
+    s_start: np.ndarray
+    seg_len: np.ndarray
+
+
+class PointTable(NamedTuple):
+    """A loop line's closed arc lengths and coordinates, for points at an arc length (:func:`point_at`)."""
+
+    s_closed: np.ndarray
+    x_closed: np.ndarray
+    y_closed: np.ndarray
+    length: float
+
+
+class TrackTables(NamedTuple):
+    """Everything of the ring the compiled kernels read: the centre line, and per paper lane its arc lengths and points."""
+
+    line: LineTable
+    lanes: tuple[LaneTable, ...]
+    lane_points: tuple[PointTable, ...]
 
 
 GRID_CELL = 0.1
@@ -56,17 +109,17 @@ class VertexGrid:
         self.starts = np.concatenate([[0], np.cumsum(candidate.sum(axis=1))]).astype(np.int32)
         self.vertices = (np.flatnonzero(candidate.ravel()) % len(points)).astype(np.int32)  # int32: a smaller table stays in cache
 
-    def tables(self) -> tuple:
-        return (self.origin, self.cell, self.shape, self.starts, self.vertices)
+    def table(self) -> GridTable:
+        return GridTable(self.origin, self.cell, self.shape, self.starts, self.vertices)
 
 
 @njit(cache=True)
-def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: tuple) -> int:
-    origin, cell, shape, starts, vertices = grid
-    cx, cy = int(math.floor((px - origin[0]) / cell)), int(math.floor((py - origin[1]) / cell))
-    if 0 <= cx < shape[0] and 0 <= cy < shape[1]:
-        c = cx * shape[1] + cy
-        candidates = vertices[starts[c]:starts[c + 1]]
+def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: GridTable) -> int:
+    cx = int(math.floor((px - grid.origin[0]) / grid.cell))
+    cy = int(math.floor((py - grid.origin[1]) / grid.cell))
+    if 0 <= cx < grid.shape[0] and 0 <= cy < grid.shape[1]:
+        c = cx * grid.shape[1] + cy
+        candidates = grid.vertices[grid.starts[c] : grid.starts[c + 1]]
     else:
         candidates = np.arange(a.shape[0]).astype(np.int32)
     nearest, best = 0, np.inf
@@ -79,20 +132,19 @@ def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: tuple) -> int:
 
 
 @njit(cache=True)
-def project_onto_loop(
-    p: np.ndarray, a: np.ndarray, v: np.ndarray, inv_len2: np.ndarray, grid: tuple, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray
-) -> None:
-    """Compiled projection of points ``p`` (P, 2) onto the closed polyline with vertices ``a`` and segment vectors ``v``.
+def project_onto_loop(p: np.ndarray, line: LineTable, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray) -> None:
+    """Compiled projection of points ``p`` (P, 2) onto the closed polyline ``line``.
 
-    Nearest vertex first (``grid`` from :class:`VertexGrid`), then the exact foot point on its two
+    Nearest vertex first (by ``line.grid``, see :class:`VertexGrid`), then the exact foot point on its two
     adjacent segments (the one before it, then the one starting at it; the first wins a tie). On
     this densely sampled, smooth ring the nearest segment always touches the nearest vertex.
     Writes segment index, fraction along it and signed offset (+ left) per point.
     """
+    a, v, inv_len2 = line.points, line.seg_vec, line.inv_len2
     n = a.shape[0]
     for i in range(p.shape[0]):
         px, py = p[i, 0], p[i, 1]
-        nearest = _nearest_vertex(px, py, a, grid)
+        nearest = _nearest_vertex(px, py, a, line.grid)
         best = np.inf
         for step in (-1, 0):
             k = (nearest + step) % n
@@ -108,37 +160,44 @@ def project_onto_loop(
 
 @njit(cache=True)
 def road_frame_into(
-    p: np.ndarray, line: tuple, lanes: tuple, s: np.ndarray, s_on_lane: np.ndarray, heading: np.ndarray, curvature: np.ndarray,
-    segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray,
+    p: np.ndarray,
+    track: TrackTables,
+    s: np.ndarray,
+    s_on_lane: np.ndarray,
+    heading: np.ndarray,
+    curvature: np.ndarray,
+    segment: np.ndarray,
+    fraction: np.ndarray,
+    offset: np.ndarray,
 ) -> None:
     """Compiled projection of ``p`` (P, 2) plus the road quantities at each foot point, written into the output arrays.
 
-    ``line`` and ``lanes`` come from :meth:`RingTrack.kernel_tables`. Per point: centre-line arc
-    length ``s`` (wrapped), arc length along each paper lane ``s_on_lane`` (P, 2), road heading
-    and curvature interpolated between vertices, and the projection itself.
+    ``track`` is :meth:`RingTrack.kernel_tables`. Per point: centre-line arc length ``s``
+    (wrapped), arc length along each paper lane ``s_on_lane`` (P, 2), road heading and curvature
+    interpolated between vertices, and the projection itself.
     """
-    a, v, inv_len2, grid, s_start, seg_len, vertex_heading, vertex_curvature, length = line
-    project_onto_loop(p, a, v, inv_len2, grid, segment, fraction, offset)
-    n = a.shape[0]
+    line = track.line
+    project_onto_loop(p, line, segment, fraction, offset)
+    n = line.points.shape[0]
+    vertex_heading, vertex_curvature = line.vertex_heading, line.vertex_curvature
     for i in range(p.shape[0]):
         k, f = segment[i], fraction[i]
         nxt = (k + 1) % n
-        s[i] = (s_start[k] + f * seg_len[k]) % length
-        for lane in range(len(lanes)):
-            lane_start, lane_seg_len = lanes[lane]
-            s_on_lane[i, lane] = lane_start[k] + f * lane_seg_len[k]
+        s[i] = (line.s_start[k] + f * line.seg_len[k]) % line.length
+        for lane in range(len(track.lanes)):
+            s_on_lane[i, lane] = track.lanes[lane].s_start[k] + f * track.lanes[lane].seg_len[k]
         heading[i] = wrap_angle(vertex_heading[k] + f * wrap_angle(vertex_heading[nxt] - vertex_heading[k]))
         curvature[i] = vertex_curvature[k] + f * (vertex_curvature[nxt] - vertex_curvature[k])
 
 
 @njit(cache=True)
-def point_at(s: float, line: tuple) -> tuple[float, float]:
+def point_at(s: float, line: PointTable) -> tuple[float, float]:
     """Point at arc length ``s`` (wrapped) of a loop line given as :meth:`LoopLine.point_table`.
 
     The kernel form of :meth:`LoopLine.at`, with ``np.interp``'s arithmetic (same values).
     """
-    s_closed, x_closed, y_closed, length = line
-    s = s % length
+    s_closed, x_closed, y_closed = line.s_closed, line.x_closed, line.y_closed
+    s = s % line.length
     if s >= s_closed[-1]:
         return x_closed[-1], y_closed[-1]
     j = np.searchsorted(s_closed, s, side="right") - 1
@@ -150,14 +209,14 @@ def point_at(s: float, line: tuple) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def lane_pose_into(lane: np.ndarray, lane_s: np.ndarray, lane_lines: tuple, line: tuple, lanes: tuple, xy: np.ndarray, heading: np.ndarray) -> None:
+def lane_pose_into(lane: np.ndarray, lane_s: np.ndarray, track: TrackTables, xy: np.ndarray, heading: np.ndarray) -> None:
     """Compiled :meth:`RingTrack.lane_pose`: points on each paper lane's centre line and the road heading there."""
     n = len(lane_s)
     for i in range(n):
-        xy[i, 0], xy[i, 1] = point_at(lane_s[i], lane_lines[lane[i]])
-    s, s_on_lane, curvature = np.empty(n), np.empty((n, len(lanes))), np.empty(n)
+        xy[i, 0], xy[i, 1] = point_at(lane_s[i], track.lane_points[lane[i]])
+    s, s_on_lane, curvature = np.empty(n), np.empty((n, len(track.lanes))), np.empty(n)
     segment, fraction, offset = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
-    road_frame_into(xy, line, lanes, s, s_on_lane, heading, curvature, segment, fraction, offset)
+    road_frame_into(xy, track, s, s_on_lane, heading, curvature, segment, fraction, offset)
 
 
 class LoopLine:
@@ -186,9 +245,9 @@ class LoopLine:
         unwrapped = np.unwrap(self.vertex_heading)
         self._heading_closed = np.append(unwrapped, unwrapped[0] + (np.unwrap(np.append(self.vertex_heading, self.vertex_heading[0]))[-1] - unwrapped[0]))
 
-    def point_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    def point_table(self) -> PointTable:
         """What :func:`point_at` reads: closed arc lengths, x, y, and the loop length."""
-        return self._s_closed, self._x_closed, self._y_closed, self.length
+        return PointTable(self._s_closed, self._x_closed, self._y_closed, self.length)
 
     def at(self, s: np.ndarray) -> np.ndarray:
         """Points at arc lengths ``s`` (any shape, wrapped onto the loop) -> shape + (2,)."""
@@ -278,17 +337,27 @@ class RingTrack:
         """Lateral offset of each paper lane's centre line from the dashed line."""
         self.lane_lengths = np.array([line.length for line in self.lane_lines])
         c = self.centre
-        self._a = c.points
-        self._v = np.ascontiguousarray(c.seg_vec)
-        self._inv_len2 = 1.0 / (c.seg_len**2)
-        self._grid = VertexGrid(c.points).tables()
-        self.lane_point_tables = tuple(line.point_table() for line in self.lane_lines)
+        line = LineTable(
+            points=c.points,
+            seg_vec=np.ascontiguousarray(c.seg_vec),
+            inv_len2=1.0 / (c.seg_len**2),
+            grid=VertexGrid(c.points).table(),
+            s_start=c.s_start,
+            seg_len=c.seg_len,
+            vertex_heading=c.vertex_heading,
+            vertex_curvature=c.vertex_curvature,
+            length=c.length,
+        )
+        self.lane_point_tables = tuple(lane.point_table() for lane in self.lane_lines)
         """Each paper lane's centre line as compiled kernels read it (see :func:`point_at`)."""
-        line = (self._a, self._v, self._inv_len2, self._grid, c.s_start, c.seg_len, c.vertex_heading, c.vertex_curvature, c.length)
-        self._kernel_tables = (line, tuple((lane.s_start, lane.seg_len) for lane in self.lane_lines))
+        self._kernel_tables = TrackTables(
+            line=line,
+            lanes=tuple(LaneTable(lane.s_start, lane.seg_len) for lane in self.lane_lines),
+            lane_points=self.lane_point_tables,
+        )
 
-    def kernel_tables(self) -> tuple[tuple, tuple]:
-        """The precomputed arrays :func:`road_frame_into` reads: the dashed line's, then (s_start, seg_len) of each paper lane."""
+    def kernel_tables(self) -> TrackTables:
+        """The precomputed arrays the compiled kernels read (:func:`road_frame_into`, :func:`lane_pose_into`, ...)."""
         return self._kernel_tables
 
     @property
@@ -302,7 +371,7 @@ class RingTrack:
         lead = xy.shape[:-1]
         p = np.ascontiguousarray(xy.reshape(-1, 2))
         segment, fraction, offset = np.empty(len(p), dtype=np.int64), np.empty(len(p)), np.empty(len(p))
-        project_onto_loop(p, self._a, self._v, self._inv_len2, self._grid, segment, fraction, offset)
+        project_onto_loop(p, self._kernel_tables.line, segment, fraction, offset)
         return Projection(self.centre, segment.reshape(lead), fraction.reshape(lead), offset.reshape(lead))
 
     def boundary_distances(self, proj: Projection) -> tuple[np.ndarray, np.ndarray]:
@@ -336,7 +405,7 @@ class RingTrack:
         lane_s = np.ascontiguousarray(np.atleast_1d(np.asarray(lane_s, dtype=float)))
         lane = np.ascontiguousarray(np.broadcast_to(np.asarray(lane, dtype=np.int64), lane_s.shape))
         xy, heading = np.empty((len(lane_s), 2)), np.empty(len(lane_s))
-        lane_pose_into(lane, lane_s, self.lane_point_tables, *self._kernel_tables, xy, heading)
+        lane_pose_into(lane, lane_s, self._kernel_tables, xy, heading)
         return xy, heading
 
     def centre_s_from_lane_s(self, lane: int, lane_s: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -29,17 +30,37 @@ def slip_angle(lr_ratio: float, delta):
     return np.arctan(lr_ratio * np.tan(delta))
 
 
+class BicycleTable(NamedTuple):
+    """The vehicle and the step as :func:`_arc_step` reads them."""
+
+    v_min: float
+    v_max: float
+    steer_max: float
+    max_speed_change: float
+    """Per step; ``_NO_LIMIT`` when not limited."""
+    max_steering_change: float
+    """Per step; ``_NO_LIMIT`` when not limited."""
+    lr: float
+    lr_ratio: float
+    """lr / (lf + lr), the factor of the slip angle."""
+    dt: float
+
+
 @njit(cache=True)
 def _arc_step(
-    x: np.ndarray, y: np.ndarray, psi: np.ndarray, v0: np.ndarray, delta0: np.ndarray, v_cmd: np.ndarray, delta_cmd: np.ndarray,
-    limits: np.ndarray, lr: float, lr_ratio: float, dt: float, out: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    psi: np.ndarray,
+    v0: np.ndarray,
+    delta0: np.ndarray,
+    v_cmd: np.ndarray,
+    delta_cmd: np.ndarray,
+    table: BicycleTable,
+    out: np.ndarray,
 ) -> None:
-    """Compiled step of every vehicle into ``out`` (5, n) = x, y, psi, v, delta.
-
-    ``limits`` = (v_min, v_max, steer_max, max speed change per step, max steering change per
-    step), the last two ``_NO_LIMIT`` when not limited.
-    """
-    v_min, v_max, steer_max, dv, dd = limits[0], limits[1], limits[2], limits[3], limits[4]
+    """Compiled step of every vehicle into ``out`` (5, n) = x, y, psi, v, delta."""
+    v_min, v_max, steer_max, dv, dd = table.v_min, table.v_max, table.steer_max, table.max_speed_change, table.max_steering_change
+    lr, lr_ratio, dt = table.lr, table.lr_ratio, table.dt
     for i in range(len(x)):
         v = min(max(v_cmd[i], v_min), v_max)
         delta = min(max(delta_cmd[i], -steer_max), steer_max)
@@ -119,8 +140,17 @@ class KinematicBicycle:
         self.p = params
         self.dt = dt
         self._lr_ratio = params.lr / (params.lf + params.lr)
-        per_step = [_NO_LIMIT if rate is None else rate * dt for rate in (params.accel_limit, params.steer_rate_limit)]
-        self._limits = np.array([params.v_min, params.v_max, params.steer_max, *per_step])
+        dv, dd = (_NO_LIMIT if rate is None else float(rate * dt) for rate in (params.accel_limit, params.steer_rate_limit))
+        self._table = BicycleTable(
+            v_min=float(params.v_min),
+            v_max=float(params.v_max),
+            steer_max=float(params.steer_max),
+            max_speed_change=dv,
+            max_steering_change=dd,
+            lr=float(params.lr),
+            lr_ratio=float(self._lr_ratio),
+            dt=float(dt),
+        )
 
     def clip_commands(self, state: BicycleState, v_cmd: np.ndarray, delta_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Commands limited to the ranges and, if configured, to the acceleration and steering-rate limits."""
@@ -148,7 +178,7 @@ class KinematicBicycle:
         n = len(state.x)
         v_cmd, delta_cmd = (_per_vehicle(cmd, n) for cmd in (v_cmd, delta_cmd))
         out = np.empty((5, n))
-        _arc_step(state.x, state.y, state.psi, state.v, state.delta, v_cmd, delta_cmd, self._limits, self.p.lr, self._lr_ratio, self.dt, out)
+        _arc_step(state.x, state.y, state.psi, state.v, state.delta, v_cmd, delta_cmd, self._table, out)
         return BicycleState(out[0], out[1], out[2], out[3], out[4])
 
     def turning_radius(self, delta: float) -> float:

@@ -12,6 +12,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -20,7 +21,7 @@ from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError, SimulationError
 from comocavs_sumo.base.lanes import N_LANES, NO_LANE, lane_at_offset
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
-from comocavs_sumo.geometry.track import RingTrack, load_track, road_frame_into
+from comocavs_sumo.geometry.track import RingTrack, TrackTables, load_track, road_frame_into
 from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle, slip_angle
 from comocavs_sumo.sim.collisions import CollisionEvents, CollisionTracker, contacts_into, corners_into
 from comocavs_sumo.sim.placement import free_places, place_vehicles
@@ -41,68 +42,92 @@ _SEGMENT, _LANE = 0, 1
 """Rows of the integer block."""
 
 
-class _SnapshotArrays:
-    """Output arrays of :func:`_snapshot_kernel` for ``n`` vehicles (the first ``n_cavs`` CAVs) and ``n_pairs`` candidate pairs.
+class SnapshotInputs(NamedTuple):
+    """What :func:`_snapshot_kernel` reads of one step besides the track."""
 
-    The road quantities cover every vehicle's centre, then the 4 corners of each CAV (``points``
-    in all); a few blocks instead of one array per quantity keep the compiled call cheap.
-    """
+    cav: np.ndarray
+    """The CAVs' bicycle state (5, n_cavs): x, y, psi, v, delta."""
+    cav_sumo_lateral: np.ndarray
+    """SUMO's lateral speed of SUMO-driven CAVs (n_cavs,)."""
+    sumo_driven: bool
+    lr_ratio: float
+    """The bicycle model's lr / (lf + lr), for the lateral speed of bicycle-model CAVs."""
+    slow_raw: np.ndarray
+    """The slow vehicles' states as SUMO reports them (converted by sumo_sim's kernel)."""
+    slow_half_length: np.ndarray
+    dims: np.ndarray
+    """(2, n): every vehicle's length and width."""
+    half_width: float
+    """Distance from the dashed line to each solid boundary."""
+    pairs: np.ndarray
+    """(2, P): the candidate pairs of the collision check."""
 
-    __slots__ = ("n", "xy", "corners", "s_on_lane", "real", "ints", "flags")
 
-    def __init__(self, n: int, n_cavs: int, n_pairs: int) -> None:
+class SnapshotBlocks(NamedTuple):
+    """Output arrays of :func:`_snapshot_kernel`: the road quantities cover every vehicle's centre, then the 4 corners of
+    each CAV; a few blocks instead of one array per quantity keep the compiled call cheap."""
+
+    xy: np.ndarray
+    corners: np.ndarray
+    s_on_lane: np.ndarray
+    real: np.ndarray
+    """Rows ``_REAL_ROWS``."""
+    ints: np.ndarray
+    """Rows segment, lane."""
+    flags: np.ndarray
+    """Road departure of each CAV, then contact of each candidate pair."""
+
+    @classmethod
+    def empty(cls, n: int, n_cavs: int, n_pairs: int) -> SnapshotBlocks:
+        """Blocks for ``n`` vehicles (the first ``n_cavs`` CAVs) and ``n_pairs`` candidate pairs."""
         points = n + 4 * n_cavs
-        self.n = n
-        self.xy, self.corners, self.s_on_lane = np.empty((n, 2)), np.empty((n, 4, 2)), np.empty((points, N_LANES))
-        self.real = np.empty((len(_REAL_ROWS), points))
-        self.ints = np.empty((2, points), dtype=np.int64)
-        self.flags = np.empty(n_cavs + n_pairs, dtype=bool)
-        """Road departure of each CAV, then contact of each candidate pair."""
-
-    def outputs(self) -> tuple[np.ndarray, ...]:
-        return self.xy, self.corners, self.s_on_lane, self.real, self.ints, self.flags
+        return cls(
+            xy=np.empty((n, 2)),
+            corners=np.empty((n, 4, 2)),
+            s_on_lane=np.empty((points, N_LANES)),
+            real=np.empty((len(_REAL_ROWS), points)),
+            ints=np.empty((2, points), dtype=np.int64),
+            flags=np.empty(n_cavs + n_pairs, dtype=bool),
+        )
 
 
 @njit(cache=True)
-def _snapshot_kernel(
-    cav: np.ndarray, cav_sumo_lateral: np.ndarray, sumo_driven: bool, lr_ratio: float, slow_raw: np.ndarray, slow_half_length: np.ndarray,
-    dims: np.ndarray, line: tuple, lanes: tuple, half_width: float, pairs: np.ndarray,
-    xy: np.ndarray, corners: np.ndarray, s_on_lane: np.ndarray, real: np.ndarray, ints: np.ndarray, flags: np.ndarray,
-) -> None:
+def _snapshot_kernel(inputs: SnapshotInputs, track: TrackTables, out: SnapshotBlocks) -> None:
     """Compiled snapshot of every vehicle (CAVs first): box corners, one projection of every centre and CAV corner,
     lanes, lateral speeds, road departures (a CAV corner beyond a solid boundary) and contacts per candidate pair.
 
-    ``cav`` is the CAVs' bicycle state (5, n_cavs) = x, y, psi, v, delta; ``slow_raw`` the slow
-    vehicles' states as SUMO reports them (converted here by sumo_sim's kernel); ``dims`` (2, n)
-    the lengths and widths; ``pairs`` (2, P) the candidate pairs.
+    See :class:`SnapshotInputs` and :class:`SnapshotBlocks`.
     """
+    cav, dims, half_width = inputs.cav, inputs.dims, inputs.half_width
+    xy, corners, real, ints, flags = out.xy, out.corners, out.real, out.ints, out.flags
+    slow_raw = inputs.slow_raw
     n_cavs = cav.shape[1]
     n = n_cavs + len(slow_raw)
     heading, speed, lateral = real[_HEADING, :n], real[_SPEED, :n], real[_LATERAL, :n]
     for i in range(n_cavs):
         xy[i, 0], xy[i, 1], heading[i], speed[i] = cav[0, i], cav[1, i], cav[2, i], cav[3, i]
     sumo_lane = np.empty(n - n_cavs, dtype=np.int64)  # SUMO's lane is not part of the snapshot (the lane comes from the geometry)
-    readback_into(slow_raw, slow_half_length, xy[n_cavs:], heading[n_cavs:], speed[n_cavs:], sumo_lane, lateral[n_cavs:])
+    readback_into(slow_raw, inputs.slow_half_length, xy[n_cavs:], heading[n_cavs:], speed[n_cavs:], sumo_lane, lateral[n_cavs:])
     corners_into(corners, xy, heading, dims[0], dims[1])
     points = np.empty((n + 4 * n_cavs, 2))
     points[:n] = xy
     points[n:] = corners[:n_cavs].reshape(-1, 2)
     offset, road_heading = real[_OFFSET], real[_ROAD_HEADING]
-    road_frame_into(points, line, lanes, real[_S], s_on_lane, road_heading, real[_ROAD_CURVATURE], ints[_SEGMENT], real[_FRACTION], offset)
+    road_frame_into(points, track, real[_S], out.s_on_lane, road_heading, real[_ROAD_CURVATURE], ints[_SEGMENT], real[_FRACTION], offset)
     for i in range(n):
         side = lane_at_offset(offset[i])
         ints[_LANE, i] = NO_LANE if abs(offset[i]) > half_width else side
-        real[_LANE_S, i] = s_on_lane[i, side]
+        real[_LANE_S, i] = out.s_on_lane[i, side]
     for i in range(n_cavs):
-        if sumo_driven:
-            lateral[i] = cav_sumo_lateral[i]
+        if inputs.sumo_driven:
+            lateral[i] = inputs.cav_sumo_lateral[i]
         else:
-            course = cav[2, i] + slip_angle(lr_ratio, cav[4, i])
+            course = cav[2, i] + slip_angle(inputs.lr_ratio, cav[4, i])
             lateral[i] = cav[3, i] * math.sin(course - road_heading[i])
         flags[i] = False
         for k in range(4):
             flags[i] |= abs(offset[n + 4 * i + k]) > half_width
-    contacts_into(flags[n_cavs:], xy, heading, dims[0], dims[1], corners, pairs[0], pairs[1])
+    contacts_into(flags[n_cavs:], xy, heading, dims[0], dims[1], corners, inputs.pairs[0], inputs.pairs[1])
 
 
 @dataclass(frozen=True)
@@ -296,11 +321,20 @@ class CoSimulation:
     def _observe(self, count_collisions: bool = True) -> tuple[Snapshot, CollisionEvents]:
         n_cavs, n = self.cfg.n_cavs, len(self.ids)
         st = self.state
-        g = _SnapshotArrays(n, n_cavs, self.tracker.pair_array.shape[1])
-        _snapshot_kernel(
-            st.as_block(), self._cav_lateral_speed, self.sumo_driven, self.bicycle.lr_ratio, *self._slow_raw,
-            self._dims, *self._kernel_tables, self.track.half_width, self.tracker.pair_array, *g.outputs(),
+        g = SnapshotBlocks.empty(n, n_cavs, self.tracker.pair_array.shape[1])
+        slow_raw, slow_half_length = self._slow_raw
+        inputs = SnapshotInputs(
+            cav=st.as_block(),
+            cav_sumo_lateral=self._cav_lateral_speed,
+            sumo_driven=self.sumo_driven,
+            lr_ratio=self.bicycle.lr_ratio,
+            slow_raw=slow_raw,
+            slow_half_length=slow_half_length,
+            dims=self._dims,
+            half_width=self.track.half_width,
+            pairs=self.tracker.pair_array,
         )
+        _snapshot_kernel(inputs, self._kernel_tables, g)
         real = g.real
         snap = Snapshot(
             step=self.step_count,

@@ -7,8 +7,25 @@ use snapshots (also hand-built ones) without a simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+
+class SnapshotArrays(NamedTuple):
+    """The per-vehicle arrays of a :class:`Snapshot` that compiled kernels read (observations, rewards, gaps)."""
+
+    xy: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    lane: np.ndarray
+    s: np.ndarray
+    offset: np.ndarray
+    s_on_lane: np.ndarray
+    road_heading: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    steering: np.ndarray
 
 
 @dataclass(slots=True)
@@ -58,3 +75,9 @@ class Snapshot:
     @property
     def is_cav(self) -> np.ndarray:
         return np.arange(self.n_vehicles) < self.n_cavs
+
+    def arrays(self) -> SnapshotArrays:
+        """The arrays the compiled kernels read, as one table."""
+        return SnapshotArrays(
+            self.xy, self.heading, self.speed, self.lane, self.s, self.offset, self.s_on_lane, self.road_heading, self.length, self.width, self.steering
+        )
