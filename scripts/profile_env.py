@@ -1,6 +1,6 @@
 """Where the step time goes: cProfile of the co-simulation core, or of the expert or gate environment.
 
-    .venv/bin/python scripts/profile_env.py [--steps 2000] [--target core|expert|gate] [--top 25]
+.venv/bin/python scripts/profile_env.py [--steps 2000] [--target core|expert|gate] [--top 25]
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ def profile_core(steps: int) -> cProfile.Profile:
 
 
 def profile_env(kind: str, steps: int) -> cProfile.Profile:
-    """The training environment ``kind`` (expert or gate) on the default scenario with random actions, as ``comocavs bench`` runs it."""
+    """The training environment ``kind`` (expert or gate) on the default scenario with random actions, as ``comocavs
+    bench`` runs it."""
     from comocavs_sumo.evaluation.bench import _env_config, _random_actions
     from comocavs_sumo.learning.kinds import PolicyEnvFactory
 

@@ -1,4 +1,5 @@
-"""Whether two result files hold the same numbers, timings aside: evaluation / compare / tables JSON, or trace CSV byte for byte.
+"""Whether two result files hold the same numbers, timings aside: evaluation / compare / tables JSON, or trace CSV byte
+for byte.
 
     .venv/bin/python scripts/same_results.py training/reports/baselines.json /tmp/new/baselines.json [more pairs ...]
 

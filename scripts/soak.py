@@ -65,10 +65,19 @@ def soak(steps: int, check_every: int, seed: int = 0) -> dict:
         env.close()
     growth = (rss_end - rss_start) / rss_start
     return {
-        "steps": steps, "agents": env.n_agents, "transitions": steps * env.n_agents, "wall_s": wall, "steps_per_s": steps / wall,
-        "rss_start_mib": rss_start, "rss_end_mib": rss_end, "rss_growth": growth,
-        "episodes_terminated": terminated, "episodes_truncated": truncated, "checks": steps // check_every,
-        "problems": problems, "ok": not problems and growth <= MAX_RSS_GROWTH,
+        "steps": steps,
+        "agents": env.n_agents,
+        "transitions": steps * env.n_agents,
+        "wall_s": wall,
+        "steps_per_s": steps / wall,
+        "rss_start_mib": rss_start,
+        "rss_end_mib": rss_end,
+        "rss_growth": growth,
+        "episodes_terminated": terminated,
+        "episodes_truncated": truncated,
+        "checks": steps // check_every,
+        "problems": problems,
+        "ok": not problems and growth <= MAX_RSS_GROWTH,
     }
 
 

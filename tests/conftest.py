@@ -1,8 +1,14 @@
 """Shared fixtures. SUMO tests use the real libsumo; libsumo allows one simulation per process,
-so every fixture closes its simulation before the next test starts one."""
+so every fixture closes its simulation before the next test starts one.
+
+Tests that run SUMO carry the ``sumo`` marker, so that ``pytest -m "not sumo"`` runs the rest
+alone in seconds; a test without the marker that starts a simulation fails (see
+:func:`sumo_only_where_marked`), so the marker cannot silently go stale.
+"""
 
 from __future__ import annotations
 
+import libsumo
 import pytest
 
 from comocavs_sumo.base.config import ScenarioConfig, SumoParams
@@ -30,3 +36,16 @@ def make_cosim():
     yield factory
     for sim in sims:
         sim.close()
+
+
+@pytest.fixture(autouse=True)
+def sumo_only_where_marked(request, monkeypatch):
+    """Refuse to start SUMO in a test that is not marked ``sumo``."""
+    if request.node.get_closest_marker("sumo") is not None:
+        return
+
+    def refuse(*_args, **_kwargs):
+        raise AssertionError(f"{request.node.nodeid} starts SUMO but is not marked @pytest.mark.sumo")
+
+    monkeypatch.setattr(libsumo.simulation, "start", refuse)
+    monkeypatch.setattr(libsumo.simulation, "load", refuse)

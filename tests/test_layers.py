@@ -45,7 +45,10 @@ def project_imports(path: Path, modules: set[str]) -> list[tuple[str, int, bool]
                 names = [alias.name for alias in child.names]
             elif isinstance(child, ast.ImportFrom) and child.module and child.level == 0:
                 # "from pkg import sub" imports the module pkg.sub when there is one, else a name of pkg.
-                names = [f"{child.module}.{alias.name}" if f"{child.module}.{alias.name}" in modules else child.module for alias in child.names]
+                names = [
+                    f"{child.module}.{alias.name}" if f"{child.module}.{alias.name}" in modules else child.module
+                    for alias in child.names
+                ]
             for name in names:
                 if name == PACKAGE or name.startswith(PACKAGE + "."):
                     while name not in modules:  # a name inside a module: the module it comes from
@@ -73,7 +76,8 @@ def test_every_module_is_in_a_layer() -> None:
 def test_no_import_goes_up_a_layer() -> None:
     graph, paths = import_graph()
     upward = [
-        f"{paths[name].relative_to(ROOT.parent)}:{line} ({LAYERS[layer_of(name)]}) imports {target} ({LAYERS[layer_of(target)]})"
+        f"{paths[name].relative_to(ROOT.parent)}:{line} ({LAYERS[layer_of(name)]}) imports {target} "
+        f"({LAYERS[layer_of(target)]})"
         for name, edges in graph.items()
         for target, line, _ in edges
         if layer_of(target) > layer_of(name)
@@ -98,7 +102,7 @@ def test_no_import_cycles() -> None:
         stack.append(node)
         for nxt in edges[node]:
             if state.get(nxt) == 1:
-                cycles.append([*stack[stack.index(nxt):], nxt])
+                cycles.append([*stack[stack.index(nxt) :], nxt])
             elif nxt not in state:
                 visit(nxt)
         stack.pop()

@@ -1,1 +1,2 @@
-"""Base (layer 1): errors, units, lane numbering, paths, atomic files and the validated scenario config; imports no other layer."""
+"""Base (layer 1): errors, units, lane numbering, paths, atomic files and the validated scenario config; imports no
+other layer."""

@@ -160,8 +160,15 @@ def validate_scenario(cfg: ScenarioConfig) -> None:
         value = getattr(c, name)
         _require(value is None or value > 0.0, f"cav.{name}", value, "> 0, or null to disable")
     s = cfg.slow
-    _require(0.0 < s.speed_min <= s.speed_max, "slow.speed_min", s.speed_min, f"0 < speed_min <= speed_max ({s.speed_max})")
-    _require(s.speed_max < c.v_max, "slow.speed_max", s.speed_max, f"< cav.v_max ({c.v_max}): slow vehicles are slower than CAVs")
+    _require(
+        0.0 < s.speed_min <= s.speed_max, "slow.speed_min", s.speed_min, f"0 < speed_min <= speed_max ({s.speed_max})"
+    )
+    _require(
+        s.speed_max < c.v_max,
+        "slow.speed_max",
+        s.speed_max,
+        f"< cav.v_max ({c.v_max}): slow vehicles are slower than CAVs",
+    )
     for name in ("length", "width", "accel", "decel", "emergency_decel", "tau"):
         _require(getattr(s, name) > 0.0, f"slow.{name}", getattr(s, name), "> 0")
     _require(s.width < 0.15, "slow.width", s.width, "< 0.15 m (the lane width)")
@@ -169,12 +176,21 @@ def validate_scenario(cfg: ScenarioConfig) -> None:
     _require(s.side_by_side_gap >= 0.0, "slow.side_by_side_gap", s.side_by_side_gap, ">= 0")
     p = cfg.spawn
     _require(p.min_gap >= 0.0, "spawn.min_gap", p.min_gap, ">= 0")
-    _require(0.0 <= p.max_offset_error <= 0.075, "spawn.max_offset_error", p.max_offset_error, "0 to 0.075 m (half a lane)")
+    _require(
+        0.0 <= p.max_offset_error <= 0.075, "spawn.max_offset_error", p.max_offset_error, "0 to 0.075 m (half a lane)"
+    )
     _require(0.0 <= p.max_heading_error <= math.pi / 4, "spawn.max_heading_error", p.max_heading_error, "0 to pi/4 rad")
-    _require(c.v_min <= p.initial_speed <= c.v_max, "spawn.initial_speed", p.initial_speed, f"cav.v_min..cav.v_max ({c.v_min}..{c.v_max})")
+    _require(
+        c.v_min <= p.initial_speed <= c.v_max,
+        "spawn.initial_speed",
+        p.initial_speed,
+        f"cav.v_min..cav.v_max ({c.v_min}..{c.v_max})",
+    )
     r = cfg.sumo.lateral_resolution
     _require(r is None or 0.005 <= r <= 0.15, "sumo.lateral_resolution", r, "0.005 to 0.15 m, or null")
-    _require(1.0 <= cfg.sumo.move_match_radius <= 10.0, "sumo.move_match_radius", cfg.sumo.move_match_radius, "1 to 10 m")
+    _require(
+        1.0 <= cfg.sumo.move_match_radius <= 10.0, "sumo.move_match_radius", cfg.sumo.move_match_radius, "1 to 10 m"
+    )
     d = cfg.sumo_driver
     for name in ("accel", "decel", "emergency_decel", "tau", "max_speed_lat", "lane_change_duration"):
         _require(getattr(d, name) > 0.0, f"sumo_driver.{name}", getattr(d, name), "> 0")
@@ -218,12 +234,16 @@ def from_dict(cls: type, data: Any, prefix: str = "") -> Any:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{prefix.rstrip('.') or 'config'} must be a mapping of keys to values, got {type(data).__name__}")
+        raise ConfigError(
+            f"{prefix.rstrip('.') or 'config'} must be a mapping of keys to values, got {type(data).__name__}"
+        )
     hints = typing.get_type_hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(data) - set(names))
     if unknown:
-        raise ConfigError(f"unknown config key {prefix}{unknown[0]}; allowed keys: {', '.join(prefix + n for n in names)}")
+        raise ConfigError(
+            f"unknown config key {prefix}{unknown[0]}; allowed keys: {', '.join(prefix + n for n in names)}"
+        )
     kwargs = {k: _coerce(v, hints[k], prefix + k) for k, v in data.items()}
     return cls(**kwargs)
 

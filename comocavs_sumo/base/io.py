@@ -14,7 +14,8 @@ from comocavs_sumo.base.errors import ComocavsError
 
 
 def check_output_path(path: Path) -> Path:
-    """Fail early (before a long run) when ``path`` cannot be written: its folder must exist, and it must not be a folder."""
+    """Fail early (before a long run) when ``path`` cannot be written: its folder must exist, and it must not be a
+    folder."""
     path = Path(path)
     if not path.parent.is_dir():
         raise ComocavsError(f"output directory does not exist: {path.parent}")
@@ -25,7 +26,8 @@ def check_output_path(path: Path) -> Path:
 
 @contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
-    """Yield a temp path beside ``path`` (same suffix, so writers that go by it still work); rename it into place on success.
+    """Yield a temp path beside ``path`` (same suffix, so writers that go by it still work); rename it into place on
+    success.
 
     On any error the temp file is removed and ``path`` is left as it was.
     """

@@ -43,7 +43,6 @@ def lane_from_offset(lateral_offset: np.ndarray) -> np.ndarray:
     return np.where(np.asarray(lateral_offset) >= 0.0, LEFT_LANE, RIGHT_LANE)
 
 
-
 def current_lanes(snap) -> np.ndarray:
     """The lane each CAV of a snapshot is in; a CAV off the road counts for the side its centre is on."""
     n = snap.n_cavs

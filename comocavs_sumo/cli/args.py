@@ -53,18 +53,27 @@ def add_net_args(p: argparse.ArgumentParser) -> None:
 
 
 def add_seeds_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seeds", type=non_negative_int, nargs="+", default=DEFAULT_SEEDS, help="scenario seeds (default: 0 1 2 3 4 5)")
+    p.add_argument(
+        "--seeds", type=non_negative_int, nargs="+", default=DEFAULT_SEEDS, help="scenario seeds (default: 0 1 2 3 4 5)"
+    )
 
 
 def add_workers_arg(p: argparse.ArgumentParser, default: int = 1) -> None:
-    p.add_argument("--workers", type=positive_int, default=default, help="run seeds in this many processes (same numbers; default: %(default)s)")
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=default,
+        help="run seeds in this many processes (same numbers; default: %(default)s)",
+    )
 
 
 def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     """Scenario, net and controller-option flags shared by every command that runs the simulation."""
     p.add_argument("--steps", type=positive_int, default=steps, help="simulation steps per seed (default: %(default)s)")
     p.add_argument("--n-cavs", type=non_negative_int, default=None, help="number of CAVs (default: the config's, 6)")
-    p.add_argument("--n-slow", type=non_negative_int, default=None, help="number of slow vehicles (default: the config's, 3)")
+    p.add_argument(
+        "--n-slow", type=non_negative_int, default=None, help="number of slow vehicles (default: the config's, 3)"
+    )
     p.add_argument("--config", type=Path, default=None, help="scenario YAML (e.g. training/configs/scenario.yaml)")
     p.add_argument("--backbone", default=None, help="gate backbone, for learned controllers")
     p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
@@ -74,7 +83,8 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
 
 
 def scenario_from_args(args: argparse.Namespace, controllers: list[str] | None = None) -> ScenarioConfig:
-    """The scenario from --config and the count flags; a controller's own defaults (e.g. experts: no slow vehicles) apply when unset."""
+    """The scenario from --config and the count flags; a controller's own defaults (e.g. experts: no slow vehicles)
+    apply when unset."""
     overrides: dict[str, Any] = {}
     for name in controllers or []:
         overrides.update(controller_class(name).scenario_defaults)

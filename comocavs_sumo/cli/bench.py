@@ -14,7 +14,9 @@ def bench_command(args: argparse.Namespace) -> int:
     from comocavs_sumo.evaluation.bench import bench_table, run_bench  # heavy (torch, SB3): imported when used
 
     check_outputs(args.json)
-    result = run_bench(quick=args.quick, progress=None if args.no_progress else lambda msg: print(f"bench: {msg} ...", file=sys.stderr))
+    result = run_bench(
+        quick=args.quick, progress=None if args.no_progress else lambda msg: print(f"bench: {msg} ...", file=sys.stderr)
+    )
     print(bench_table(result))
     write_output(args.json, result)
     return 0

@@ -1,4 +1,5 @@
-"""The ``comocavs`` command line: one sub-command group per module, each registering its own parsers next to its handlers."""
+"""The ``comocavs`` command line: one sub-command group per module, each registering its own parsers next to its
+handlers."""
 
 from __future__ import annotations
 

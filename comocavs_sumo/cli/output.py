@@ -9,7 +9,8 @@ from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 
 
 def write_output(path: Path | None, content: Any) -> None:
-    """Write ``content`` to ``path`` (text as it is, anything else as JSON) and print ``wrote PATH``; nothing when ``path`` is None."""
+    """Write ``content`` to ``path`` (text as it is, anything else as JSON) and print ``wrote PATH``; nothing when
+    ``path`` is None."""
     if path is None:
         return
     if isinstance(content, str):

@@ -7,7 +7,15 @@ from pathlib import Path
 
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH
-from comocavs_sumo.cli.args import CONTROLLER_NAMES, add_run_args, check_outputs, non_negative_int, options_from_args, positive_int, scenario_from_args
+from comocavs_sumo.cli.args import (
+    CONTROLLER_NAMES,
+    add_run_args,
+    check_outputs,
+    non_negative_int,
+    options_from_args,
+    positive_int,
+    scenario_from_args,
+)
 from comocavs_sumo.cli.output import report_written
 
 
@@ -21,16 +29,29 @@ def render_command(args: argparse.Namespace) -> int:
     check_outputs(out)
     still = out.suffix.lower() in IMAGE_SUFFIXES
     if args.frame is not None and not still:
-        raise ComocavsError(f"--frame picks the step of a .png; {out.name} is an animation (use --every to thin its frames)")
+        raise ComocavsError(
+            f"--frame picks the step of a .png; {out.name} is an animation (use --every to thin its frames)"
+        )
     frame = args.steps if args.frame is None else args.frame
     if frame > args.steps:
         raise ComocavsError(f"--frame {frame} is after the last step; allowed: 1..--steps ({args.steps})")
     wanted = [frame] if still else list(range(args.every, args.steps + 1, args.every))
     if not wanted:
-        raise ComocavsError(f"--every {args.every} is larger than --steps {args.steps}: the animation would have no frames")
+        raise ComocavsError(
+            f"--every {args.every} is larger than --steps {args.steps}: the animation would have no frames"
+        )
     cfg = scenario_from_args(args, [args.controller])
-    frames, result = record_frames(args.controller, cfg, args.seed, args.steps, wanted, options_from_args(args),
-                                   net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress)
+    frames, result = record_frames(
+        args.controller,
+        cfg,
+        args.seed,
+        args.steps,
+        wanted,
+        options_from_args(args),
+        net_dir=args.net_dir,
+        map_path=args.map,
+        progress=not args.no_progress,
+    )
     title = f"{result.controller}{f' ({result.backbone})' if result.backbone else ''}, seed {args.seed}"
     track = load_track(args.map)
     if still:
@@ -60,7 +81,9 @@ def time_space_command(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="draw the ring from above: one frame (.png) or an animation (.gif, .mp4)")
-    p.add_argument("--controller", default="rule", choices=CONTROLLER_NAMES, help="who drives the CAVs (default: %(default)s)")
+    p.add_argument(
+        "--controller", default="rule", choices=CONTROLLER_NAMES, help="who drives the CAVs (default: %(default)s)"
+    )
     p.add_argument("--seed", type=non_negative_int, default=0, help="scenario seed (default: %(default)s)")
     p.add_argument("--out", type=Path, required=True, help="output file: .png, .gif or .mp4")
     p.add_argument("--frame", type=positive_int, default=None, help="the step a .png shows (default: the last)")
@@ -69,7 +92,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_run_args(p, steps=200)
     p.set_defaults(func=render_command)
 
-    p = sub.add_parser("time-space", help="time-space diagram of a trace (arc length vs time per lane, coloured by speed)")
+    p = sub.add_parser(
+        "time-space", help="time-space diagram of a trace (arc length vs time per lane, coloured by speed)"
+    )
     p.add_argument("--trace", type=Path, required=True, help="trace CSV written by `comocavs evaluate --trace`")
     p.add_argument("--out", type=Path, required=True, help="output .png")
     p.add_argument("--seed", type=non_negative_int, default=None, help="which seed of the trace (default: the first)")

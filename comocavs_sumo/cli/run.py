@@ -22,13 +22,22 @@ from comocavs_sumo.evaluation.registry import controller_class
 
 
 def simulate_command(args: argparse.Namespace) -> int:
-    from comocavs_sumo.evaluation.runner import evaluate  # heavy (torch via the learned controllers): imported when used
+    from comocavs_sumo.evaluation.runner import (
+        evaluate,
+    )  # heavy (torch via the learned controllers): imported when used
 
     check_outputs(args.json)
     cfg = scenario_from_args(args, [args.controller])
     seed = cfg.seed if args.seed is None else args.seed
     result = evaluate(
-        args.controller, cfg, [seed], args.steps, options_from_args(args), net_dir=args.net_dir, map_path=args.map, progress=not args.no_progress
+        args.controller,
+        cfg,
+        [seed],
+        args.steps,
+        options_from_args(args),
+        net_dir=args.net_dir,
+        map_path=args.map,
+        progress=not args.no_progress,
     )
     print(result.table())
     write_output(args.json, result.to_dict())
@@ -42,8 +51,16 @@ def evaluate_command(args: argparse.Namespace) -> int:
     check_outputs(args.json, args.trace)
     cfg = scenario_from_args(args, [args.controller])
     result = evaluate(
-        args.controller, cfg, args.seeds, args.steps, options_from_args(args),
-        net_dir=args.net_dir, map_path=args.map, trace_path=args.trace, progress=not args.no_progress, workers=args.workers,
+        args.controller,
+        cfg,
+        args.seeds,
+        args.steps,
+        options_from_args(args),
+        net_dir=args.net_dir,
+        map_path=args.map,
+        trace_path=args.trace,
+        progress=not args.no_progress,
+        workers=args.workers,
     )
     print(result.table())
     write_output(args.json, result.to_dict())
@@ -68,9 +85,20 @@ def compare_command(args: argparse.Namespace) -> int:
         check_picture_path(args.plot, (".png",))
     cfg = scenario_from_args(args)
     options = options_from_args(args)
-    per_controller = {name: options if set(options.given()) <= controller_class(name).accepts else None for name in args.controllers}
-    results = compare(args.controllers, cfg, args.seeds, args.steps, per_controller, net_dir=args.net_dir, map_path=args.map,
-                      progress=not args.no_progress, workers=args.workers)
+    per_controller = {
+        name: options if set(options.given()) <= controller_class(name).accepts else None for name in args.controllers
+    }
+    results = compare(
+        args.controllers,
+        cfg,
+        args.seeds,
+        args.steps,
+        per_controller,
+        net_dir=args.net_dir,
+        map_path=args.map,
+        progress=not args.no_progress,
+        workers=args.workers,
+    )
     print(comparison_text(results))
     write_output(args.json, {"seeds": args.seeds, "steps": args.steps, "results": [r.to_dict() for r in results]})
     write_output(args.markdown, comparison_markdown(results))
@@ -82,13 +110,17 @@ def compare_command(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run a controller on one seed and print what happened")
-    p.add_argument("--controller", default="rule", choices=CONTROLLER_NAMES, help="who drives the CAVs (default: %(default)s)")
+    p.add_argument(
+        "--controller", default="rule", choices=CONTROLLER_NAMES, help="who drives the CAVs (default: %(default)s)"
+    )
     p.add_argument("--seed", type=non_negative_int, default=None, help="scenario seed (default: the config's, 0)")
     p.add_argument("--json", type=Path, default=None, help="also write the result as JSON (atomically)")
     add_run_args(p)
     p.set_defaults(func=simulate_command)
 
-    p = sub.add_parser("evaluate", help="collisions, speed and lane changes of a controller over seeds (the paper's protocol)")
+    p = sub.add_parser(
+        "evaluate", help="collisions, speed and lane changes of a controller over seeds (the paper's protocol)"
+    )
     p.add_argument("--controller", required=True, choices=CONTROLLER_NAMES, help="who drives the CAVs")
     add_seeds_arg(p)
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")

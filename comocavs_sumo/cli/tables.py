@@ -8,7 +8,15 @@ from pathlib import Path
 
 from comocavs_sumo.base.config import load_scenario
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.cli.args import add_net_args, add_seeds_arg, add_workers_arg, check_outputs, check_seeds, command_line, positive_int
+from comocavs_sumo.cli.args import (
+    add_net_args,
+    add_seeds_arg,
+    add_workers_arg,
+    check_outputs,
+    check_seeds,
+    command_line,
+    positive_int,
+)
 
 
 def tables_command(args: argparse.Namespace) -> int:
@@ -28,8 +36,17 @@ def tables_command(args: argparse.Namespace) -> int:
     check_table_checkpoints(args.checkpoints)
     cfg = load_scenario(args.config)
     announce = None if args.no_progress else lambda key: print(f"tables: evaluating {key} ...", file=sys.stderr)
-    tables = make_tables(cfg, args.seeds, args.steps, workers=args.workers, checkpoints_dir=args.checkpoints, net_dir=args.net_dir,
-                         map_path=args.map, progress=not args.no_progress, announce=announce)
+    tables = make_tables(
+        cfg,
+        args.seeds,
+        args.steps,
+        workers=args.workers,
+        checkpoints_dir=args.checkpoints,
+        net_dir=args.net_dir,
+        map_path=args.map,
+        progress=not args.no_progress,
+        announce=announce,
+    )
     markdown = tables_markdown(tables, command_line())
     print(markdown)
     write_text_atomic(paths["md"], markdown)
@@ -41,13 +58,26 @@ def tables_command(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("tables", help="the paper's two result tables (by gate backbone, by safety threshold) with the baselines, re-measured")
+    p = sub.add_parser(
+        "tables",
+        help="the paper's two result tables (by gate backbone, by safety threshold) with the baselines, re-measured",
+    )
     add_seeds_arg(p)
     p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
     add_workers_arg(p, default=2)
     p.add_argument("--config", type=Path, default=None, help="scenario YAML (default: the built-in default scenario)")
-    p.add_argument("--checkpoints", type=Path, default=None, help="folder with gate_<backbone>_t<threshold>/ and monolithic/ (default: training/checkpoints)")
-    p.add_argument("--out-dir", type=Path, default=Path("training/reports"), help="where tables.md/.json/.png and gate_training_rewards.png go (default: %(default)s)")
+    p.add_argument(
+        "--checkpoints",
+        type=Path,
+        default=None,
+        help="folder with gate_<backbone>_t<threshold>/ and monolithic/ (default: training/checkpoints)",
+    )
+    p.add_argument(
+        "--out-dir",
+        type=Path,
+        default=Path("training/reports"),
+        help="where tables.md/.json/.png and gate_training_rewards.png go (default: %(default)s)",
+    )
     add_net_args(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=tables_command)

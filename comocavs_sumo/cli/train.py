@@ -13,20 +13,26 @@ from comocavs_sumo.cli.args import add_net_args, command_line, non_negative_int,
 
 def _training_out(args: argparse.Namespace, default: Path) -> Path:
     """The output folder of a training command; refuses to resume nothing or to overwrite silently."""
-    from comocavs_sumo.learning.checkpoints import MODEL_FILE, latest_checkpoint  # heavy (torch, SB3): imported when used
+    from comocavs_sumo.learning.checkpoints import (
+        MODEL_FILE,
+        latest_checkpoint,
+    )  # heavy (torch, SB3): imported when used
 
     out = args.out if args.out is not None else default
     if args.resume and not latest_checkpoint(out).is_file():
         raise ComocavsError(f"--resume: no checkpoint to resume from in {latest_checkpoint(out).parent}")
     if not args.resume and (out / MODEL_FILE).exists() and not args.overwrite:
-        raise ComocavsError(f"{out / MODEL_FILE} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR")
+        raise ComocavsError(
+            f"{out / MODEL_FILE} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR"
+        )
     return out
 
 
 def _with_training_overrides(cfg: Any, args: argparse.Namespace, **changes: Any) -> Any:
     """A training config with the shared CLI overrides (--workers, --seed) and command-specific ``changes``."""
     return dataclasses.replace(
-        cfg, **changes,
+        cfg,
+        **changes,
         ppo=cfg.ppo if args.workers is None else dataclasses.replace(cfg.ppo, n_workers=args.workers),
         seed=cfg.seed if args.seed is None else args.seed,
     )
@@ -38,11 +44,24 @@ def _run_training(kind: str, cfg: Any, args: argparse.Namespace, what: str) -> i
     from comocavs_sumo.viz.curves import save_training_curve
 
     out = _training_out(args, default_out_dir(kind, cfg))
-    report = train(kind, cfg, out, total_steps=args.total_steps, resume=args.resume, progress=not args.no_progress,
-                   command=command_line(), net_dir=args.net_dir, map_path=args.map)
-    save_training_curve(report.curve_path, report.out_dir / "training_curve.png", f"{report.title} ({report.num_timesteps} transitions)")
-    print(f"trained {what}: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
-          f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}")
+    report = train(
+        kind,
+        cfg,
+        out,
+        total_steps=args.total_steps,
+        resume=args.resume,
+        progress=not args.no_progress,
+        command=command_line(),
+        net_dir=args.net_dir,
+        map_path=args.map,
+    )
+    save_training_curve(
+        report.curve_path, report.out_dir / "training_curve.png", f"{report.title} ({report.num_timesteps} transitions)"
+    )
+    print(
+        f"trained {what}: {report.num_timesteps} transitions in {report.wall_s:.0f} s "
+        f"({report.env_steps_per_s:.0f}/s incl. updates); wrote {report.model_path}"
+    )
     return 0
 
 
@@ -64,14 +83,20 @@ def train_gate_command(args: argparse.Namespace) -> int:
     if args.experts is not None:
         env = dataclasses.replace(env, experts_dir=str(args.experts.resolve()))
     cfg = _with_training_overrides(cfg, args, env=env, backbone=args.backbone or cfg.backbone)
-    return _run_training("gate", cfg, args, f"the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m)")
+    return _run_training(
+        "gate", cfg, args, f"the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m)"
+    )
 
 
 def train_monolithic_command(args: argparse.Namespace) -> int:
     from comocavs_sumo.learning.kinds import load_config  # heavy: imported when used
 
     cfg = load_config("monolithic", args.config, preset=args.preset)
-    env = cfg.env if args.safety_threshold is None else dataclasses.replace(cfg.env, safety_threshold=args.safety_threshold)
+    env = (
+        cfg.env
+        if args.safety_threshold is None
+        else dataclasses.replace(cfg.env, safety_threshold=args.safety_threshold)
+    )
     cfg = _with_training_overrides(cfg, args, env=env)
     return _run_training("monolithic", cfg, args, "the monolithic policy")
 
@@ -80,9 +105,19 @@ def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str
     """Flags shared by the training commands."""
     p.add_argument("--config", type=Path, default=Path(config), help="training YAML (default: %(default)s)")
     p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
-    p.add_argument("--total-steps", type=positive_int, default=None, help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)")
+    p.add_argument(
+        "--total-steps",
+        type=positive_int,
+        default=None,
+        help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)",
+    )
     p.add_argument("--seed", type=non_negative_int, default=None, help="training seed (default: the config's)")
-    p.add_argument("--workers", type=non_negative_int, default=None, help="SUMO worker processes (default: the config's ppo.n_workers)")
+    p.add_argument(
+        "--workers",
+        type=non_negative_int,
+        default=None,
+        help="SUMO worker processes (default: the config's ppo.n_workers)",
+    )
     p.add_argument("--out", type=Path, default=None, help=f"output directory (default: {out_default})")
     p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoints/latest.zip")
     p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
@@ -91,21 +126,48 @@ def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from comocavs_sumo.learning.backbones import BACKBONES  # the --backbone choices (this imports torch, as the command will)
+    from comocavs_sumo.learning.backbones import (
+        BACKBONES,
+    )  # the --backbone choices (this imports torch, as the command will)
 
     p = sub.add_parser("train-expert", help="train the low-level expert of one lane with SB3 PPO")
     p.add_argument("--lane", type=int, choices=(0, 1), required=True, help="the expert's target lane")
     _add_training_args(p, "training/configs/expert.yaml", "training/checkpoints/expert_lane<L>")
     p.set_defaults(func=train_expert_command)
 
-    p = sub.add_parser("train-gate", help="train the high-level gate (lane decisions over the frozen experts) with SB3 PPO")
-    p.add_argument("--backbone", choices=sorted(BACKBONES), default=None, help="feature extractor (default: the config's, transformer)")
-    p.add_argument("--safety-threshold", type=positive_float, default=None, help="risky-lane distance in m (default: the config's, 1.0)")
-    p.add_argument("--experts", type=Path, default=None, help="folder with expert_lane0/ and expert_lane1/ (default: training/checkpoints)")
+    p = sub.add_parser(
+        "train-gate", help="train the high-level gate (lane decisions over the frozen experts) with SB3 PPO"
+    )
+    p.add_argument(
+        "--backbone",
+        choices=sorted(BACKBONES),
+        default=None,
+        help="feature extractor (default: the config's, transformer)",
+    )
+    p.add_argument(
+        "--safety-threshold",
+        type=positive_float,
+        default=None,
+        help="risky-lane distance in m (default: the config's, 1.0)",
+    )
+    p.add_argument(
+        "--experts",
+        type=Path,
+        default=None,
+        help="folder with expert_lane0/ and expert_lane1/ (default: training/checkpoints)",
+    )
     _add_training_args(p, "training/configs/gate.yaml", "training/checkpoints/gate_<backbone>_t<threshold>")
     p.set_defaults(func=train_gate_command)
 
-    p = sub.add_parser("train-monolithic", help="train the monolithic baseline (one policy, continuous speed and steering, no gate) with SB3 PPO")
-    p.add_argument("--safety-threshold", type=positive_float, default=None, help="risky-lane distance in m (default: the config's, 1.0)")
+    p = sub.add_parser(
+        "train-monolithic",
+        help="train the monolithic baseline (one policy, continuous speed and steering, no gate) with SB3 PPO",
+    )
+    p.add_argument(
+        "--safety-threshold",
+        type=positive_float,
+        default=None,
+        help="risky-lane distance in m (default: the config's, 1.0)",
+    )
     _add_training_args(p, "training/configs/monolithic.yaml", "training/checkpoints/monolithic")
     p.set_defaults(func=train_monolithic_command)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -52,7 +53,7 @@ class Controller(ABC):
     """Which ControllerOptions fields this controller uses; giving any other is an error."""
     sumo_lane_change_model: str | None = None
     """When set ("LC2013" or "SL2015"), SUMO itself drives the CAVs and :meth:`act` only reports."""
-    scenario_defaults: dict[str, int] = {}
+    scenario_defaults: ClassVar[dict[str, int]] = {}
     """Scenario values this controller is evaluated with unless the user sets them (e.g. experts: no slow vehicles)."""
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:

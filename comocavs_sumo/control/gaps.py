@@ -33,7 +33,8 @@ class LaneGaps:
 
 
 def lane_gaps(snap: Snapshot, track: RingTrack, occupancy_margin: float, free_speed: float) -> LaneGaps:
-    """Bumper gaps and speeds of the nearest vehicle ahead and behind each CAV, per lane (compiled: :func:`_lane_gaps_kernel`)."""
+    """Bumper gaps and speeds of the nearest vehicle ahead and behind each CAV, per lane (compiled:
+    :func:`_lane_gaps_kernel`)."""
     out = np.empty((4, snap.n_cavs, N_LANES))
     _lane_gaps_kernel(snap.arrays(), track.lane_lengths, track.half_width, occupancy_margin, free_speed, out)
     return LaneGaps(out[0], out[1], out[2], out[3])
@@ -41,9 +42,11 @@ def lane_gaps(snap: Snapshot, track: RingTrack, occupancy_margin: float, free_sp
 
 @njit(cache=True)
 def _lane_gaps_kernel(
-    snap: SnapshotArrays, lane_lengths: np.ndarray, half_road: float, margin: float, free_speed: float, out: np.ndarray
+    snap: tuple, lane_lengths: np.ndarray, half_road: float, margin: float, free_speed: float, out: np.ndarray
 ) -> None:
-    """Into ``out`` (4, n_cavs, N_LANES): front gap, front speed, rear gap, rear speed (the nearest vehicle on each side; ties to the lower index)."""
+    """Into ``out`` (4, n_cavs, N_LANES): front gap, front speed, rear gap, rear speed (the nearest vehicle on each
+    side; ties to the lower index)."""
+    snap = SnapshotArrays(*snap)  # the fields of SnapshotArrays
     offset, width, length, s_on_lane, speed = snap.offset, snap.width, snap.length, snap.s_on_lane, snap.speed
     n, v = out.shape[1], len(offset)
     for lane in range(N_LANES):

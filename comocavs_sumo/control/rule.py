@@ -1,4 +1,4 @@
-"""A classical reference driver: pure-pursuit lane tracking, IDM car following, threshold lane changes.
+"""A classical reference driver: Stanley-type lane tracking, IDM car following, threshold lane changes.
 
 Vectorised over all CAVs; gaps as in :mod:`comocavs_sumo.control.gaps`.
 """
@@ -11,6 +11,7 @@ import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
+from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
 from comocavs_sumo.geometry.track import RingTrack
@@ -53,7 +54,13 @@ class RuleController(Controller):
     accepts = frozenset({"lane"})
     """``--lane L`` keeps every CAV on lane L (a pure lane tracker, to compare with the lane-L expert)."""
 
-    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None, params: RuleDriverParams | None = None) -> None:
+    def __init__(
+        self,
+        track: RingTrack,
+        cfg: ScenarioConfig,
+        options: ControllerOptions | None = None,
+        params: RuleDriverParams | None = None,
+    ) -> None:
         super().__init__(track, cfg, options)
         self.p = params or RuleDriverParams()
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
@@ -61,7 +68,9 @@ class RuleController(Controller):
 
     def reset(self, snapshot: Snapshot) -> None:
         lane = snapshot.lane[: snapshot.n_cavs]
-        self.target_lane = np.where(lane == NO_LANE, np.where(snapshot.offset[: snapshot.n_cavs] >= 0, LEFT_LANE, RIGHT_LANE), lane)
+        self.target_lane = np.where(
+            lane == NO_LANE, np.where(snapshot.offset[: snapshot.n_cavs] >= 0, LEFT_LANE, RIGHT_LANE), lane
+        )
         if self.options.lane is not None:
             self.target_lane[:] = self.options.lane
         self.hold = np.zeros(snapshot.n_cavs, dtype=int)
@@ -79,8 +88,12 @@ class RuleController(Controller):
         rows = np.arange(n)
         v = snap.speed[:n]
         cur, other = self.target_lane, 1 - self.target_lane
-        blocked = (gaps.front_gap[rows, cur] < p.change_threshold) & (gaps.front_speed[rows, cur] < p.desired_speed - 0.05)
-        front_ok = (gaps.front_gap[rows, other] > p.min_front_gap) & (gaps.front_gap[rows, other] > gaps.front_gap[rows, cur] + 0.1)
+        blocked = (gaps.front_gap[rows, cur] < p.change_threshold) & (
+            gaps.front_speed[rows, cur] < p.desired_speed - 0.05
+        )
+        front_ok = (gaps.front_gap[rows, other] > p.min_front_gap) & (
+            gaps.front_gap[rows, other] > gaps.front_gap[rows, cur] + 0.1
+        )
         closing = np.maximum(gaps.rear_speed[rows, other] - v, 0.0)
         rear_ok = gaps.rear_gap[rows, other] > p.min_rear_gap + closing * p.min_rear_time_gap
         change = blocked & front_ok & rear_ok & (self.hold <= 0)
@@ -101,7 +114,9 @@ class RuleController(Controller):
         use_target = gaps.front_gap[rows, self.target_lane] <= gaps.front_gap[rows, own]
         lead_speed = np.where(use_target, gaps.front_speed[rows, self.target_lane], gaps.front_speed[rows, own])
         dv = v - lead_speed
-        s_star = p.idm_min_gap + np.maximum(v * p.idm_headway + v * dv / (2.0 * np.sqrt(p.idm_accel * p.idm_decel)), 0.0)
+        s_star = p.idm_min_gap + np.maximum(
+            v * p.idm_headway + v * dv / (2.0 * np.sqrt(p.idm_accel * p.idm_decel)), 0.0
+        )
         gap = np.maximum(lead_gap, 1e-3)
         accel = p.idm_accel * (1.0 - (v / p.desired_speed) ** 4 - (s_star / gap) ** 2)
         accel = np.maximum(accel, -p.idm_decel * 4.0)
@@ -117,8 +132,10 @@ class RuleController(Controller):
         cav = self.cfg.cav
         beta_ff = np.arcsin(np.clip(kappa_lane * cav.lr, -1.0, 1.0))
         feed_forward = np.arctan(np.tan(beta_ff) * (cav.lf + cav.lr) / cav.lr)
-        approach = np.clip(np.arctan(p.lateral_gain * error / (v + p.soft_speed)), -p.max_approach_angle, p.max_approach_angle)
+        approach = np.clip(
+            np.arctan(p.lateral_gain * error / (v + p.soft_speed)), -p.max_approach_angle, p.max_approach_angle
+        )
         # At the centre of gravity the velocity points along heading + slip angle: aim the course, not the body.
-        heading_error = np.mod(road_heading - approach - beta_ff - snap.heading[:n] + np.pi, 2.0 * np.pi) - np.pi
+        heading_error = wrap_angle(road_heading - approach - beta_ff - snap.heading[:n])
         steering = feed_forward + p.heading_gain * heading_error
         return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())

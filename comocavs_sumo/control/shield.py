@@ -64,11 +64,23 @@ class ShieldParams:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: > 0")
         if self.lane_change_speed is not None and not self.lane_change_speed > 0:
-            raise ConfigError(f"shield.lane_change_speed = {self.lane_change_speed} is out of range; allowed: > 0 m/s, or null (off)")
+            raise ConfigError(
+                f"shield.lane_change_speed = {self.lane_change_speed} is out of range; allowed: > 0 m/s, or null (off)"
+            )
         if self.max_change_curvature is not None and not self.max_change_curvature > 0:
-            raise ConfigError(f"shield.max_change_curvature = {self.max_change_curvature} is out of range; allowed: > 0 1/m, or null (off)")
-        for name in ("min_gap", "min_front_gap", "min_rear_gap", "rear_time_gap", "occupancy_margin", "lane_change_tolerance",
-                     "curvature_preview"):
+            raise ConfigError(
+                f"shield.max_change_curvature = {self.max_change_curvature} is out of range; allowed: > 0 1/m, or null "
+                "(off)"
+            )
+        for name in (
+            "min_gap",
+            "min_front_gap",
+            "min_rear_gap",
+            "rear_time_gap",
+            "occupancy_margin",
+            "lane_change_tolerance",
+            "curvature_preview",
+        ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: >= 0")
 
@@ -123,7 +135,9 @@ class SafetyShield:
         v_safe = v_lead + (g - v_lead * p.headway) / ((v_lead + v) / (2.0 * p.decel) + p.headway)
         capped = np.minimum(np.asarray(speed, dtype=float), np.maximum(v_safe, 0.0))
         if p.lane_change_speed is not None:
-            away = np.abs(offset - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)]) > p.lane_change_tolerance
+            away = (
+                np.abs(offset - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)])
+                > p.lane_change_tolerance
+            )
             capped = np.where(away, np.minimum(capped, p.lane_change_speed), capped)
         return capped
-

@@ -27,7 +27,9 @@ class SumoLaneChangeController(Controller):
         n = snapshot.n_cavs
         lateral = snapshot.lateral_speed[:n]
         here = lane_from_offset(snapshot.offset[:n])
-        target = np.where(lateral > MOVING_ACROSS_SPEED, LEFT_LANE, np.where(lateral < -MOVING_ACROSS_SPEED, RIGHT_LANE, here))
+        target = np.where(
+            lateral > MOVING_ACROSS_SPEED, LEFT_LANE, np.where(lateral < -MOVING_ACROSS_SPEED, RIGHT_LANE, here)
+        )
         return Commands(speed=snapshot.speed[:n].copy(), steering=np.zeros(n), target_lane=target)
 
 

@@ -1,4 +1,4 @@
-"""Gymnasium / SB3 environments around the co-simulation."""
+"""Environments (layer 5): observations, actions, rewards and the gymnasium / SB3 envs around the co-simulation."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""What a continuous policy's action means: (speed, steering) commands, shared by the experts and the monolithic policy."""
+"""What a continuous policy's action means: (speed, steering) commands, for the experts and the monolithic policy."""
 
 from __future__ import annotations
 

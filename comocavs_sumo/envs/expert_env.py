@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -25,7 +25,7 @@ from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
-from comocavs_sumo.envs.rewards import ExpertRewardWeights, expert_reward_terms
+from comocavs_sumo.envs.rewards import ExpertRewards, ExpertRewardWeights
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -50,7 +50,9 @@ class ExpertEnvConfig:
 
     def __post_init__(self) -> None:
         if self.lane not in (LEFT_LANE, RIGHT_LANE):
-            raise ConfigError(f"lane = {self.lane!r} is not a lane; allowed: {LEFT_LANE} (left) or {RIGHT_LANE} (right)")
+            raise ConfigError(
+                f"lane = {self.lane!r} is not a lane; allowed: {LEFT_LANE} (left) or {RIGHT_LANE} (right)"
+            )
         if self.max_steps < 1:
             raise ConfigError(f"max_steps = {self.max_steps} is out of range; allowed: an integer >= 1")
         if self.resample_every < 1:
@@ -77,11 +79,16 @@ def load_expert_env_config(path: Path | None, **overrides: Any) -> ExpertEnvConf
 class MultiAgentExpertEnv(MultiAgentCoSimEnv):
     """All CAVs of one simulation as agents of one shared expert policy (see module docstring)."""
 
-    def __init__(self, cfg: ExpertEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+    def __init__(
+        self, cfg: ExpertEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
+    ) -> None:
         super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
         self.cfg = cfg
         self.observer = ExpertObservationBuilder(self.track, cfg.scenario, cfg.observation)
-        self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
+        self.rewards = ExpertRewards(self.track, cfg.scenario, cfg.rewards)
+        self.observation_space = gym.spaces.Box(
+            -OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.target_lane = np.full(self.n_agents, cfg.lane, dtype=int)
         self._prev_target_s = np.zeros(self.n_agents)
@@ -94,9 +101,7 @@ class MultiAgentExpertEnv(MultiAgentCoSimEnv):
         return action_to_commands(actions, self.cfg.scenario.cav)
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
-        return expert_reward_terms(
-            snap, events, self.target_lane, self._prev_target_s, self._prev_steering, self.track, self.cfg.scenario, self.cfg.rewards
-        )
+        return self.rewards.terms(snap, events, self.target_lane, self._prev_target_s, self._prev_steering)
 
     def remember(self, snap: Snapshot) -> None:
         rows = np.arange(self.n_agents)
@@ -111,9 +116,11 @@ class SingleAgentExpertEnv(gym.Env):
     which every CAV is an agent.
     """
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
-    def __init__(self, cfg: ExpertEnvConfig | None = None, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+    def __init__(
+        self, cfg: ExpertEnvConfig | None = None, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
+    ) -> None:
         self.cfg = cfg or ExpertEnvConfig()
         self.env = MultiAgentExpertEnv(self.cfg, net_dir=net_dir, map_path=map_path)
         self.observation_space = self.env.observation_space

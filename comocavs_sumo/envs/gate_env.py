@@ -40,7 +40,8 @@ class GateEnvConfig:
     safety_threshold: float = 1.0
     """A slower vehicle ahead in the target lane closer than this (m) makes the lane risky."""
     experts_dir: str = "training/checkpoints"
-    """Folder with ``expert_lane0/model.zip`` and ``expert_lane1/model.zip`` (relative paths are from the repository root)."""
+    """Folder with ``expert_lane0/model.zip`` and ``expert_lane1/model.zip`` (relative paths are from the repository
+    root)."""
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     observation: GateObservationParams = field(default_factory=GateObservationParams)
     rewards: GateRewardWeights = field(default_factory=GateRewardWeights)
@@ -58,9 +59,12 @@ class GateEnvConfig:
 
 
 class LaneDriver(Protocol):
-    """Turns the gate's lane choices into commands (:class:`comocavs_sumo.learning.policies.ExpertDriver`: shield and experts)."""
+    """Turns the gate's lane choices into commands (:class:`comocavs_sumo.learning.policies.ExpertDriver`: shield
+    and experts)."""
 
-    def drive(self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def drive(
+        self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
         ...
 
@@ -84,7 +88,9 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
         self.cfg = cfg
         self.driver = make_driver(self.track)
         self.observer = GateObservationBuilder(self.track, cfg.scenario, cfg.observation)
-        self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
+        self.observation_space = gym.spaces.Box(
+            -OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32
+        )
         self.action_space = gym.spaces.Discrete(N_LANES)
         self.target_lane = np.full(self.n_agents, LEFT_LANE, dtype=int)
         self.changed = np.zeros(self.n_agents, dtype=bool)
@@ -106,5 +112,12 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
         return gate_reward_terms(
-            snap, events, self.target_lane, self.changed, self.cfg.safety_threshold, self.track, self.cfg.rewards, self.cfg.scenario.cav.v_max
+            snap,
+            events,
+            self.target_lane,
+            self.changed,
+            self.cfg.safety_threshold,
+            self.track,
+            self.cfg.rewards,
+            self.cfg.scenario.cav.v_max,
         )

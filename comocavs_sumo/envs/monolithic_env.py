@@ -31,7 +31,7 @@ from comocavs_sumo.envs.observations import (
     ObservationSchema,
     monolithic_schema,
 )
-from comocavs_sumo.envs.rewards import ExpertRewardWeights, GateRewardWeights, expert_reward_terms, gate_reward_terms
+from comocavs_sumo.envs.rewards import ExpertRewards, ExpertRewardWeights, GateRewardWeights, gate_reward_terms
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -61,7 +61,9 @@ class MonolithicEnvConfig:
     """The same safety shield as CDGMP's; with no lane decisions to check, only its speed cap applies."""
 
     def __post_init__(self) -> None:
-        check_episode_settings("monolithic", self.max_steps, self.resample_every, self.scenario.n_cavs, self.safety_threshold)
+        check_episode_settings(
+            "monolithic", self.max_steps, self.resample_every, self.scenario.n_cavs, self.safety_threshold
+        )
 
     def schema(self) -> ObservationSchema:
         return monolithic_schema(self.expert_observation, self.gate_observation)
@@ -78,12 +80,19 @@ def shielded_speed(shield: SafetyShield, snap: Snapshot, speed: np.ndarray) -> n
 class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
     """All CAVs of one simulation as agents of one monolithic policy: Box(2) = (speed, steering) in [-1, 1]."""
 
-    def __init__(self, cfg: MonolithicEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> None:
+    def __init__(
+        self, cfg: MonolithicEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
+    ) -> None:
         super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
         self.cfg = cfg
-        self.observer = MonolithicObservationBuilder(self.track, cfg.scenario, cfg.expert_observation, cfg.gate_observation)
+        self.observer = MonolithicObservationBuilder(
+            self.track, cfg.scenario, cfg.expert_observation, cfg.gate_observation
+        )
         self.shield = SafetyShield(self.track, cfg.scenario, cfg.shield)
-        self.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32)
+        self.rewards = ExpertRewards(self.track, cfg.scenario, cfg.rewards)
+        self.observation_space = gym.spaces.Box(
+            -OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._prev_lane = np.zeros(self.n_agents, dtype=int)
         self._prev_s_on_lane = np.zeros((self.n_agents, 2))
@@ -99,11 +108,16 @@ class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
         lane = current_lanes(snap)
         rows = np.arange(self.n_agents)
-        terms = expert_reward_terms(
-            snap, events, lane, self._prev_s_on_lane[rows, lane], self._prev_steering, self.track, self.cfg.scenario, self.cfg.rewards
-        )
+        terms = self.rewards.terms(snap, events, lane, self._prev_s_on_lane[rows, lane], self._prev_steering)
         lane_terms = gate_reward_terms(
-            snap, events, lane, lane != self._prev_lane, self.cfg.safety_threshold, self.track, self.cfg.lane_rewards, self.cfg.scenario.cav.v_max
+            snap,
+            events,
+            lane,
+            lane != self._prev_lane,
+            self.cfg.safety_threshold,
+            self.track,
+            self.cfg.lane_rewards,
+            self.cfg.scenario.cav.v_max,
         )
         terms.update({k: lane_terms[k] for k in LANE_CHOICE_TERMS})
         return terms

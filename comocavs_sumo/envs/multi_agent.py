@@ -26,7 +26,9 @@ OBSERVATION_BOUND = 10.0
 """Observations are clipped to +-this (they are normalised to about +-1)."""
 
 
-def check_episode_settings(env_name: str, max_steps: int, resample_every: int, n_cavs: int, safety_threshold: float | None = None) -> None:
+def check_episode_settings(
+    env_name: str, max_steps: int, resample_every: int, n_cavs: int, safety_threshold: float | None = None
+) -> None:
     """The checks every multi-agent env config shares (raise ConfigError naming the bad value)."""
     if safety_threshold is not None and safety_threshold <= 0:
         raise ConfigError(f"safety_threshold = {safety_threshold} is out of range; allowed: > 0 m")
@@ -59,7 +61,13 @@ class MultiAgentCoSimEnv(ABC):
     render_mode = None
 
     def __init__(
-        self, scenario: ScenarioConfig, max_steps: int, resample_every: int, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
+        self,
+        scenario: ScenarioConfig,
+        max_steps: int,
+        resample_every: int,
+        seed: int = 0,
+        net_dir: Path = SUMO_NET_DIR,
+        map_path: Path = MAP_PATH,
     ) -> None:
         self.scenario = scenario
         self.max_steps = max_steps

@@ -14,8 +14,9 @@ from numba import njit
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.lanes import N_LANES, NO_LANE, current_lanes
+from comocavs_sumo.base.tables import kernel_args
 from comocavs_sumo.base.units import wrap_angle
-from comocavs_sumo.geometry.track import PointTable, RingTrack, point_at
+from comocavs_sumo.geometry.track import PointTable, RingTrack, lane_point_tables, point_at
 from comocavs_sumo.sim.snapshot import Snapshot, SnapshotArrays
 
 
@@ -58,15 +59,17 @@ class ExpertObservationParams:
 
     def schema(self) -> ObservationSchema:
         per_vehicle = 2 + 1 + 1 + 1 + 1 + 2 * self.neighbour_reference_points
-        return ObservationSchema((
-            ("ego_ring_phase", 2),
-            ("ego_heading_error", 1),
-            ("ego_speed_steering", 2),
-            ("ego_reference_path", 2 * self.reference_points),
-            ("ego_reference_distance", 1),
-            ("ego_boundaries_offset", 3),
-            ("neighbours", per_vehicle * self.neighbours),
-        ))
+        return ObservationSchema(
+            (
+                ("ego_ring_phase", 2),
+                ("ego_heading_error", 1),
+                ("ego_speed_steering", 2),
+                ("ego_reference_path", 2 * self.reference_points),
+                ("ego_reference_distance", 1),
+                ("ego_boundaries_offset", 3),
+                ("neighbours", per_vehicle * self.neighbours),
+            )
+        )
 
     def reference_distances(self, count: int | None = None) -> np.ndarray:
         count = self.reference_points if count is None else count
@@ -74,13 +77,15 @@ class ExpertObservationParams:
 
 
 NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "distance")
-"""Per-neighbour fields before its reference-path points (see ExpertObservationParams.schema); the kernels write them in this order."""
+"""Per-neighbour fields before its reference-path points (see ExpertObservationParams.schema); the kernels write them in
+this order."""
 _REL_X, _REL_Y, _REL_HEADING, _SPEED, _LANE, _DISTANCE = range(len(NEIGHBOUR_FIELDS))
 
 
 @njit(cache=True)
 def _nearest_others(xy: np.ndarray, ego: int, m: int, chosen: np.ndarray, dist: np.ndarray) -> None:
-    """The ``m`` vehicles nearest to vehicle ``ego`` (centre distance; ties to the lower index, like a stable sort) into ``chosen``/``dist``."""
+    """The ``m`` vehicles nearest to vehicle ``ego`` (centre distance; ties to the lower index, like a stable sort)
+    into ``chosen``/``dist``."""
     for r in range(m):
         best, best_d = -1, np.inf
         for j in range(xy.shape[0]):
@@ -98,26 +103,47 @@ def _nearest_others(xy: np.ndarray, ego: int, m: int, chosen: np.ndarray, dist: 
 
 
 @njit(cache=True)
-def _write_ego_point(out: np.ndarray, at: int, px: float, py: float, ox: float, oy: float, c: float, s: float, scale: float) -> None:
-    """Point (px, py) in the frame of an ego at (ox, oy) with heading cos c, sin s, divided by ``scale``, into out[at], out[at + 1]."""
+def _write_ego_point(
+    out: np.ndarray, at: int, px: float, py: float, ox: float, oy: float, c: float, s: float, scale: float
+) -> None:
+    """Point (px, py) in the frame of an ego at (ox, oy) with heading cos c, sin s, divided by ``scale``, into
+    out[at], out[at + 1]."""
     dx, dy = px - ox, py - oy
     out[at] = (c * dx + s * dy) / scale
     out[at + 1] = (c * dy - s * dx) / scale
 
 
 @njit(cache=True)
-def _write_ring_pose(o: np.ndarray, at_phase: int, at_heading_error: int, s: float, ring_length: float, heading: float, road_heading: float) -> None:
+def _write_ring_pose(
+    o: np.ndarray,
+    at_phase: int,
+    at_heading_error: int,
+    s: float,
+    ring_length: float,
+    heading: float,
+    road_heading: float,
+) -> None:
     """The ego's ring phase (cos, sin) and heading error against the road (per pi), shared by both observations."""
     phase = 2.0 * np.pi * s / ring_length
     o[at_phase], o[at_phase + 1] = math.cos(phase), math.sin(phase)
     o[at_heading_error] = wrap_angle(heading - road_heading) / np.pi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call would copy and reference-count all 11 snapshot arrays
 def _write_neighbour(
-    o: np.ndarray, at: int, i: int, j: int, d: float, snap: SnapshotArrays, c: float, sn: float, v_max: float, sensing: float
+    o: np.ndarray,
+    at: int,
+    i: int,
+    j: int,
+    d: float,
+    snap: SnapshotArrays,
+    c: float,
+    sn: float,
+    v_max: float,
+    sensing: float,
 ) -> None:
-    """The NEIGHBOUR_FIELDS of vehicle ``j`` seen from ego ``i`` (cos c, sin sn of its heading) at distance ``d``, from ``o[at]`` on."""
+    """The NEIGHBOUR_FIELDS of vehicle ``j`` seen from ego ``i`` (cos c, sin sn of its heading) at distance ``d``,
+    from ``o[at]`` on."""
     xy = snap.xy
     _write_ego_point(o, at + _REL_X, xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1], c, sn, sensing)
     o[at + _REL_HEADING] = wrap_angle(snap.heading[j] - snap.heading[i]) / np.pi
@@ -165,9 +191,14 @@ class ExpertObservationTable(NamedTuple):
 
 
 @njit(cache=True)
-def _expert_kernel(snap: SnapshotArrays, target: np.ndarray, table: ExpertObservationTable, obs: np.ndarray) -> None:
-    """Compiled :meth:`ExpertObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller."""
-    at, xy, heading, s_on_lane, offset = table.starts, snap.xy, snap.heading, snap.s_on_lane, snap.offset
+def _expert_kernel(snap: tuple, target: np.ndarray, table: tuple, obs: np.ndarray) -> None:
+    """Compiled :meth:`ExpertObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller.
+
+    ``snap`` and ``table`` have the fields of :class:`SnapshotArrays` and :class:`ExpertObservationTable`.
+    """
+    snap, table = SnapshotArrays(*snap), ExpertObservationTable(*table)
+    at, lines = ExpertFieldStarts(*table.starts), lane_point_tables(table.lane_points)
+    xy, heading, s_on_lane, offset = snap.xy, snap.heading, snap.s_on_lane, snap.offset
     lane_width, half_width, sensing = table.lane_width, table.half_width, table.sensing_range
     ref_d, nref_d, k = table.reference_distances, table.neighbour_reference_distances, table.neighbours
     n, v = obs.shape[0], xy.shape[0]
@@ -177,15 +208,21 @@ def _expert_kernel(snap: SnapshotArrays, target: np.ndarray, table: ExpertObserv
     for i in range(n):
         o = obs[i]
         c, sn = math.cos(heading[i]), math.sin(heading[i])
-        _write_ring_pose(o, at.ring_phase, at.heading_error, snap.s[i], table.ring_length, heading[i], snap.road_heading[i])
+        _write_ring_pose(
+            o, at.ring_phase, at.heading_error, snap.s[i], table.ring_length, heading[i], snap.road_heading[i]
+        )
         o[at.speed_steering], o[at.speed_steering + 1] = snap.speed[i] / table.v_max, snap.steering[i] / table.steer_max
         tl = target[i]
         for r in range(len(ref_d)):
-            px, py = point_at(s_on_lane[i, tl] + ref_d[r], table.lane_points[tl])
+            px, py = point_at(s_on_lane[i, tl] + ref_d[r], lines[tl])
             _write_ego_point(o, at.reference_path + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, table.reference_scale)
         o[at.reference_distance] = (offset[i] - table.lane_centre_offset[tl]) / lane_width
         b = at.boundaries_offset
-        o[b], o[b + 1], o[b + 2] = (half_width - offset[i]) / lane_width, (half_width + offset[i]) / lane_width, offset[i] / half_width
+        o[b], o[b + 1], o[b + 2] = (
+            (half_width - offset[i]) / lane_width,
+            (half_width + offset[i]) / lane_width,
+            offset[i] / half_width,
+        )
         for q in range(k):
             o[at.neighbours + q * per + _DISTANCE] = 1.0  # "nobody there"
         if m <= 0:
@@ -200,7 +237,7 @@ def _expert_kernel(snap: SnapshotArrays, target: np.ndarray, table: ExpertObserv
             # Each vehicle's own reference path: a CAV's target lane, a slow vehicle's lane.
             own = target[j] if j < n else (0 if snap.lane[j] == NO_LANE else snap.lane[j])
             for r in range(len(nref_d)):
-                px, py = point_at(s_on_lane[j, own] + nref_d[r], table.lane_points[own])
+                px, py = point_at(s_on_lane[j, own] + nref_d[r], lines[own])
                 _write_ego_point(o, first + len(NEIGHBOUR_FIELDS) + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, sensing)
 
 
@@ -213,24 +250,27 @@ class ExpertObservationBuilder:
         self.p = params or ExpertObservationParams()
         self.schema = self.p.schema()
         self.size = self.schema.size
-        self._table = ExpertObservationTable(
-            lane_points=track.lane_point_tables,
-            ring_length=float(track.length),
-            lane_width=float(track.lane_width),
-            half_width=float(track.half_width),
-            lane_centre_offset=track.lane_centre_offset,
-            v_max=float(cfg.cav.v_max),
-            steer_max=float(cfg.cav.steer_max),
-            reference_scale=float(self.p.reference_scale),
-            sensing_range=float(self.p.sensing_range),
-            reference_distances=self.p.reference_distances(),
-            neighbour_reference_distances=self.p.reference_distances(self.p.neighbour_reference_points),
-            neighbours=int(self.p.neighbours),
-            starts=ExpertFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+        self._table = kernel_args(
+            ExpertObservationTable(
+                lane_points=track.lane_point_tables,
+                ring_length=float(track.length),
+                lane_width=float(track.lane_width),
+                half_width=float(track.half_width),
+                lane_centre_offset=track.lane_centre_offset,
+                v_max=float(cfg.cav.v_max),
+                steer_max=float(cfg.cav.steer_max),
+                reference_scale=float(self.p.reference_scale),
+                sensing_range=float(self.p.sensing_range),
+                reference_distances=self.p.reference_distances(),
+                neighbour_reference_distances=self.p.reference_distances(self.p.neighbour_reference_points),
+                neighbours=int(self.p.neighbours),
+                starts=ExpertFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+            )
         )
 
     def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
-        """Observations of every CAV; ``target_lane`` (n_cavs,) is the lane each CAV's reference path follows (compiled: :func:`_expert_kernel`)."""
+        """Observations of every CAV; ``target_lane`` (n_cavs,) is the lane each CAV's reference path follows
+        (compiled: :func:`_expert_kernel`)."""
         obs = np.zeros((snap.n_cavs, self.size), dtype=np.float32)
         _expert_kernel(snap.arrays(), np.asarray(target_lane, dtype=np.int64), self._table, obs)
         return obs
@@ -245,17 +285,20 @@ class GateObservationParams:
     """Vehicles farther than this (m, centre to centre) are not observed; also the position scale."""
 
     def schema(self) -> ObservationSchema:
-        return ObservationSchema((
-            ("ego_ring_phase", 2),
-            ("ego_heading_error", 1),
-            ("ego_speed", 1),
-            ("ego_target_lane", 1),
-            ("neighbours", len(GATE_NEIGHBOUR_FIELDS) * self.neighbours),
-        ))
+        return ObservationSchema(
+            (
+                ("ego_ring_phase", 2),
+                ("ego_heading_error", 1),
+                ("ego_speed", 1),
+                ("ego_target_lane", 1),
+                ("neighbours", len(GATE_NEIGHBOUR_FIELDS) * self.neighbours),
+            )
+        )
 
 
 GATE_NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "distance", "is_ahead")
-"""Per-neighbour fields of the gate observation (the entity tokens of the gate's backbones); the first six as in NEIGHBOUR_FIELDS."""
+"""Per-neighbour fields of the gate observation (the entity tokens of the gate's backbones); the first six as in
+NEIGHBOUR_FIELDS."""
 _IS_AHEAD = GATE_NEIGHBOUR_FIELDS.index("is_ahead")
 
 
@@ -280,9 +323,14 @@ class GateObservationTable(NamedTuple):
 
 
 @njit(cache=True)
-def _gate_kernel(snap: SnapshotArrays, target: np.ndarray, table: GateObservationTable, obs: np.ndarray) -> None:
-    """Compiled :meth:`GateObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller."""
-    at, s, heading, ring_length, sensing, k = table.starts, snap.s, snap.heading, table.ring_length, table.sensing_range, table.neighbours
+def _gate_kernel(snap: tuple, target: np.ndarray, table: tuple, obs: np.ndarray) -> None:
+    """Compiled :meth:`GateObservationBuilder.build` into ``obs`` (n_cavs, size), zero-filled by the caller.
+
+    ``snap`` and ``table`` have the fields of :class:`SnapshotArrays` and :class:`GateObservationTable`.
+    """
+    snap, table = SnapshotArrays(*snap), GateObservationTable(*table)
+    at, s, heading = GateFieldStarts(*table.starts), snap.s, snap.heading
+    ring_length, sensing, k = table.ring_length, table.sensing_range, table.neighbours
     n, v = obs.shape[0], snap.xy.shape[0]
     per = len(GATE_NEIGHBOUR_FIELDS)
     m = min(k, v - 1)
@@ -316,12 +364,14 @@ class GateObservationBuilder:
         self.p = params or GateObservationParams()
         self.schema = self.p.schema()
         self.size = self.schema.size
-        self._table = GateObservationTable(
-            ring_length=float(track.length),
-            v_max=float(cfg.cav.v_max),
-            sensing_range=float(self.p.sensing_range),
-            neighbours=int(self.p.neighbours),
-            starts=GateFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+        self._table = kernel_args(
+            GateObservationTable(
+                ring_length=float(track.length),
+                v_max=float(cfg.cav.v_max),
+                sensing_range=float(self.p.sensing_range),
+                neighbours=int(self.p.neighbours),
+                starts=GateFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+            )
         )
 
     def build(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
@@ -345,13 +395,17 @@ def monolithic_schema(expert: ExpertObservationParams, gate: GateObservationPara
 
 
 class MonolithicObservationBuilder:
-    """The monolithic policy's observation: the low-level one towards lane 0, then towards lane 1, then the high-level one.
+    """The monolithic policy's observation: the low-level one towards lane 0, then towards lane 1, then the
+    high-level one.
 
     With the default settings its length is 57 + 57 + 33 = 147.
     """
 
     def __init__(
-        self, track: RingTrack, cfg: ScenarioConfig, expert_params: ExpertObservationParams | None = None,
+        self,
+        track: RingTrack,
+        cfg: ScenarioConfig,
+        expert_params: ExpertObservationParams | None = None,
         gate_params: GateObservationParams | None = None,
     ) -> None:
         self.low = ExpertObservationBuilder(track, cfg, expert_params)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -17,6 +16,7 @@ from numba import njit
 from numba.extending import register_jitable
 
 from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.tables import kernel_args
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.collisions import CollisionEvents
@@ -65,8 +65,14 @@ class ExpertRewardWeightValues(NamedTuple):
 
 
 REWARD_TERMS = (
-    "road_boundary_collision", "agent_collision", "too_close", "lane_centre_deviation",
-    "reference_deviation", "steering_rate", "forward_progress", "velocity",
+    "road_boundary_collision",
+    "agent_collision",
+    "too_close",
+    "lane_centre_deviation",
+    "reference_deviation",
+    "steering_rate",
+    "forward_progress",
+    "velocity",
 )
 
 
@@ -82,7 +88,8 @@ def along_road_speed(snap: Snapshot) -> np.ndarray:
 
 
 class ExpertRewardTable(NamedTuple):
-    """What :func:`_expert_reward_kernel` reads besides the snapshot and the step's events: weights, track and scales."""
+    """What :func:`_expert_reward_kernel` reads besides the snapshot and the step's events: weights, track and
+    scales."""
 
     weights: ExpertRewardWeightValues
     lane_centre_offset: np.ndarray
@@ -97,17 +104,21 @@ class ExpertRewardTable(NamedTuple):
 
 @njit(cache=True)
 def _expert_reward_kernel(
-    snap: SnapshotArrays,
+    snap: tuple,
     target: np.ndarray,
     prev_target_s: np.ndarray,
     prev_steering: np.ndarray,
     departed: np.ndarray,
     touched: np.ndarray,
-    table: ExpertRewardTable,
+    table: tuple,
     out: np.ndarray,
 ) -> None:
-    """Compiled :func:`expert_reward_terms` into ``out`` (len(REWARD_TERMS), n_cavs), one row per term in REWARD_TERMS order."""
-    w, xy, heading, offset, centre = table.weights, snap.xy, snap.heading, snap.offset, table.lane_centre_offset
+    """Compiled :meth:`ExpertRewards.terms` into ``out`` (len(REWARD_TERMS), n_cavs), one row per term in
+    REWARD_TERMS order; ``snap`` and ``table`` have the fields of :class:`SnapshotArrays` and
+    :class:`ExpertRewardTable`."""
+    snap, table = SnapshotArrays(*snap), ExpertRewardTable(*table)
+    w, xy, heading, offset = ExpertRewardWeightValues(*table.weights), snap.xy, snap.heading, snap.offset
+    centre = table.lane_centre_offset
     n = len(target)
     for i in range(n):
         c, sn = math.cos(heading[i]), math.sin(heading[i])
@@ -132,49 +143,52 @@ def _expert_reward_kernel(
         out[7, i] = w.velocity * max(_along(snap.speed[i], heading[i], snap.road_heading[i]), 0.0) / table.v_max
 
 
-@lru_cache(maxsize=16)
-def _weight_values(w: ExpertRewardWeights) -> ExpertRewardWeightValues:
-    """The weights as the kernel reads them (cached: this runs every step)."""
-    return ExpertRewardWeightValues(*(float(v) for v in dataclasses.astuple(w)))
-
-
-def expert_reward_terms(
-    snap: Snapshot,
-    events: CollisionEvents,
-    target_lane: np.ndarray,
-    prev_target_s: np.ndarray,
-    prev_steering: np.ndarray,
-    track: RingTrack,
-    cfg: ScenarioConfig,
-    w: ExpertRewardWeights,
-) -> dict[str, np.ndarray]:
-    """Signed, weighted reward terms per CAV (their sum is the reward); ``prev_target_s`` is the last step's target-lane arc length.
+class ExpertRewards:
+    """The low-level reward terms for one track, vehicle and set of weights (the kernel's table is built once).
 
     The safety ellipse term sums, over every other vehicle, how deep its centre lies inside the
     ego's ellipse; progress is arc length gained along the target lane's centre line.
     """
-    n = snap.n_cavs
-    departed = np.zeros(n)
-    touched = np.zeros(n)
-    if events.total:
-        departed[[i for i in events.road_departures if i < n]] = 1.0
-        for pair in events.cav_cav:
-            touched[list(pair)] = 1.0
-        for i, _ in events.cav_slow:
-            touched[i] = 1.0
-    max_steer_step = cfg.cav.steer_max * 2.0 if cfg.cav.steer_rate_limit is None else cfg.cav.steer_rate_limit * cfg.dt
-    out = np.empty((len(REWARD_TERMS), n))
-    table = ExpertRewardTable(
-        weights=_weight_values(w),
-        lane_centre_offset=track.lane_centre_offset,
-        lane_lengths=track.lane_lengths,
-        lane_width=float(track.lane_width),
-        max_steer_step=float(max_steer_step),
-        step_scale=float(cfg.cav.v_max * cfg.dt),
-        v_max=float(cfg.cav.v_max),
-    )
-    _expert_reward_kernel(snap.arrays(), np.asarray(target_lane, dtype=np.int64), prev_target_s, prev_steering, departed, touched, table, out)
-    return dict(zip(REWARD_TERMS, out, strict=True))
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, weights: ExpertRewardWeights) -> None:
+        steer_step = cfg.cav.steer_max * 2.0 if cfg.cav.steer_rate_limit is None else cfg.cav.steer_rate_limit * cfg.dt
+        self.weights = weights
+        self.table = ExpertRewardTable(
+            weights=ExpertRewardWeightValues(*(float(v) for v in dataclasses.astuple(weights))),
+            lane_centre_offset=track.lane_centre_offset,
+            lane_lengths=track.lane_lengths,
+            lane_width=float(track.lane_width),
+            max_steer_step=float(steer_step),
+            step_scale=float(cfg.cav.v_max * cfg.dt),
+            v_max=float(cfg.cav.v_max),
+        )
+        self._table_args = kernel_args(self.table)
+
+    def terms(
+        self,
+        snap: Snapshot,
+        events: CollisionEvents,
+        target_lane: np.ndarray,
+        prev_target_s: np.ndarray,
+        prev_steering: np.ndarray,
+    ) -> dict[str, np.ndarray]:
+        """Signed, weighted reward terms per CAV (their sum is the reward); ``prev_target_s`` is the last step's
+        target-lane arc length."""
+        n = snap.n_cavs
+        departed = np.zeros(n)
+        touched = np.zeros(n)
+        if events.total:
+            departed[[i for i in events.road_departures if i < n]] = 1.0
+            for pair in events.cav_cav:
+                touched[list(pair)] = 1.0
+            for i, _ in events.cav_slow:
+                touched[i] = 1.0
+        out = np.empty((len(REWARD_TERMS), n))
+        target = np.asarray(target_lane, dtype=np.int64)
+        _expert_reward_kernel(
+            snap.arrays(), target, prev_target_s, prev_steering, departed, touched, self._table_args, out
+        )
+        return dict(zip(REWARD_TERMS, out, strict=True))
 
 
 @dataclass(frozen=True)
@@ -186,7 +200,8 @@ class GateRewardWeights:
     lane_change: float = 0.5
     """Fixed penalty for every change of the target lane."""
     risky_lane: float = 1.0
-    """Proportional penalty: a slower vehicle ahead in the target lane closer than the safety threshold (more when closer)."""
+    """Proportional penalty: a slower vehicle ahead in the target lane closer than the safety threshold (more when
+    closer)."""
     safe_lane: float = 0.1
     """Fixed reward for a step on a target lane without such a vehicle."""
     speed: float = 0.0
@@ -205,8 +220,9 @@ def slower_leader_gap(snap: Snapshot, lanes: np.ndarray, track: RingTrack) -> np
 
 
 @njit(cache=True)
-def _slower_leader_gap_kernel(snap: SnapshotArrays, lanes: np.ndarray, lane_lengths: np.ndarray, gaps: np.ndarray) -> None:
+def _slower_leader_gap_kernel(snap: tuple, lanes: np.ndarray, lane_lengths: np.ndarray, gaps: np.ndarray) -> None:
     """Compiled :func:`slower_leader_gap`: vehicles in the lane, slower than the CAV, less than half a lap ahead."""
+    snap = SnapshotArrays(*snap)
     s_on_lane, length, lane, speed = snap.s_on_lane, snap.length, snap.lane, snap.speed
     for i in range(len(gaps)):
         own = lanes[i]
@@ -221,8 +237,14 @@ def _slower_leader_gap_kernel(snap: SnapshotArrays, lanes: np.ndarray, lane_leng
 
 
 def gate_reward_terms(
-    snap: Snapshot, events: CollisionEvents, target_lane: np.ndarray, changed: np.ndarray, safety_threshold: float,
-    track: RingTrack, w: GateRewardWeights, v_max: float,
+    snap: Snapshot,
+    events: CollisionEvents,
+    target_lane: np.ndarray,
+    changed: np.ndarray,
+    safety_threshold: float,
+    track: RingTrack,
+    w: GateRewardWeights,
+    v_max: float,
 ) -> dict[str, np.ndarray]:
     """Signed, weighted high-level reward terms per CAV (their sum is the reward)."""
     n = snap.n_cavs

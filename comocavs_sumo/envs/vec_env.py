@@ -57,13 +57,32 @@ class StepReply:
         ended = np.flatnonzero(out.terminated | out.truncated)
         names = tuple(out.terms)
         terms = np.stack([out.terms[name] for name in names]) if names else np.zeros((0, len(out.rewards)))
-        return cls(out.observations, out.rewards, out.terminated, out.truncated, ended, out.terminal_observations[ended], names, terms)
+        return cls(
+            out.observations,
+            out.rewards,
+            out.terminated,
+            out.truncated,
+            ended,
+            out.terminal_observations[ended],
+            names,
+            terms,
+        )
 
     @classmethod
     def restarted(cls, observations: np.ndarray) -> StepReply:
-        """The reply standing in for a worker that died: every agent's episode ends (truncated) where its fresh simulation starts."""
+        """The reply standing in for a worker that died: every agent's episode ends (truncated) where its fresh
+        simulation starts."""
         n = len(observations)
-        return cls(observations, np.zeros(n, np.float32), np.zeros(n, bool), np.ones(n, bool), np.arange(n), observations, (), np.zeros((0, n)))
+        return cls(
+            observations,
+            np.zeros(n, np.float32),
+            np.zeros(n, bool),
+            np.ones(n, bool),
+            np.arange(n),
+            observations,
+            (),
+            np.zeros((0, n)),
+        )
 
 
 def _handle(env: Any, cmd: str, data: Any) -> Any:
@@ -130,9 +149,13 @@ class _InProcess:
 class CoSimVecEnv(VecEnv):
     """``n_workers`` simulations x ``n_agents`` CAVs each = ``num_envs`` sub-environments (see module docstring)."""
 
-    def __init__(self, factory: EnvFactory, n_workers: int = 1, seed: int = 0, start_method: str = "forkserver") -> None:
+    def __init__(
+        self, factory: EnvFactory, n_workers: int = 1, seed: int = 0, start_method: str = "forkserver"
+    ) -> None:
         if n_workers < 0:
-            raise ComocavsError(f"n_workers = {n_workers} is out of range; allowed: 0 (in this process) or more worker processes")
+            raise ComocavsError(
+                f"n_workers = {n_workers} is out of range; allowed: 0 (in this process) or more worker processes"
+            )
         self.factory = factory
         self.closed = False
         self.n_workers = n_workers
@@ -173,7 +196,12 @@ class CoSimVecEnv(VecEnv):
     def _restart(self, k: int, reason: str) -> np.ndarray:
         """Replace worker ``k`` by a fresh simulation (new seed) and return its first observations."""
         self.restarts += 1
-        logger.warning("simulation worker %d failed (%s); restarting it with a fresh simulation (restart %d)", k, reason, self.restarts)
+        logger.warning(
+            "simulation worker %d failed (%s); restarting it with a fresh simulation (restart %d)",
+            k,
+            reason,
+            self.restarts,
+        )
         old = self._processes[k]
         if old.is_alive():
             old.terminate()
@@ -238,14 +266,21 @@ class CoSimVecEnv(VecEnv):
             for name, total in zip(part.term_names, part.terms.sum(axis=1).tolist(), strict=True):
                 self.term_sums[name] = self.term_sums.get(name, 0.0) + total
             rows = part.terms.T.tolist() if part.term_names else [[] for _ in range(self.n_agents)]
-            infos += [{"reward_terms": dict(zip(part.term_names, row, strict=True))} if part.term_names else {} for row in rows]
+            infos += [
+                {"reward_terms": dict(zip(part.term_names, row, strict=True))} if part.term_names else {}
+                for row in rows
+            ]
         for k, part in enumerate(parts):
             for agent, terminal in zip(part.ended.tolist(), part.terminal_observations, strict=True):
                 i = k * self.n_agents + agent
                 infos[i] |= {
                     "terminal_observation": terminal,
                     "TimeLimit.truncated": bool(truncated[i]),
-                    "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i]), "t": round(time.time() - self._t0, 6)},
+                    "episode": {
+                        "r": float(self._returns[i]),
+                        "l": int(self._lengths[i]),
+                        "t": round(time.time() - self._t0, 6),
+                    },
                 }
                 self._returns[i], self._lengths[i] = 0.0, 0
         for part in parts:
@@ -298,7 +333,7 @@ class CoSimVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         if seed is not None:
             self._seed = int(seed)
         return [self._worker_seed(k) for k in range(len(self._remotes)) for _ in range(self.n_agents)]

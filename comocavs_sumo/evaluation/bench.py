@@ -69,7 +69,8 @@ def _median_rate(run: Callable[[], float], repeats: int) -> float:
 
 @dataclass(frozen=True)
 class RecordedDrive:
-    """The ``rule`` driver's commands and the CAV poses they produced, step by step from ``reset(seed)`` (recorded untimed).
+    """The ``rule`` driver's commands and the CAV poses they produced, step by step from ``reset(seed)`` (recorded
+    untimed).
 
     The simulation is deterministic, so replaying either from the same reset reproduces the same
     drive: the bare loop places the CAVs at the recorded poses, the core integrates the recorded
@@ -95,7 +96,8 @@ class RecordedDrive:
             snap = sim.step(cmd.speed, cmd.steering).snapshot
             for store, value in zip(
                 (drive.speed, drive.steering, drive.xy, drive.heading, drive.cav_speed),
-                (cmd.speed, cmd.steering, snap.xy[:n], snap.heading[:n], snap.speed[:n]), strict=True,
+                (cmd.speed, cmd.steering, snap.xy[:n], snap.heading[:n], snap.speed[:n]),
+                strict=True,
             ):
                 store.append(np.array(value))
         return drive
@@ -146,7 +148,8 @@ def _random_actions(space: Any, rng: np.random.Generator, count: int, n_agents: 
 
 
 class _SumoClock:
-    """Adds up the wall time of one simulation's libsumo calls (``step`` and ``move``, i.e. simulationStep and moveToXY).
+    """Adds up the wall time of one simulation's libsumo calls (``step`` and ``move``, i.e. simulationStep and
+    moveToXY).
 
     It wraps the two methods on the instance only, so that the bench can split an environment's
     step into SUMO's part and everything the project adds (a timer costs well under 1 us a call).
@@ -216,14 +219,17 @@ DECIDING_CONTROLLERS = ("expert", "cdgmp", "monolithic")
 
 
 def _decide_ms(repeats: int = 200) -> dict[str, float | None]:
-    """Wall time (ms) of one decision for all CAVs (``Controller.act``), per learned controller; None without its checkpoint."""
+    """Wall time (ms) of one decision for all CAVs (``Controller.act``), per learned controller; None without its
+    checkpoint."""
     cfg = ScenarioConfig()
     out: dict[str, float | None] = {}
     with CoSimulation(cfg) as sim:
         snap = sim.reset(0)
         for name in DECIDING_CONTROLLERS:
             try:
-                controller = make_controller(name, sim.track, cfg, ControllerOptions(lane=0) if name == "expert" else None)
+                controller = make_controller(
+                    name, sim.track, cfg, ControllerOptions(lane=0) if name == "expert" else None
+                )
             except ComocavsError:  # checkpoint not shipped (yet)
                 out[name] = None
                 continue
@@ -248,7 +254,8 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     plan = BenchPlan.quick() if quick else BenchPlan.full()
     say = progress or (lambda _msg: None)
     out: dict[str, Any] = {
-        "quick": quick, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+        "quick": quick,
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
         "plan": plan.__dict__,
     }
     cfg = ScenarioConfig()
@@ -256,7 +263,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         say("bare SUMO loop and co-simulation core, interleaved")
         # Alternating the two keeps slow drifts of the machine's speed out of their ratio.
         drive = RecordedDrive.record(sim, plan.warmup + plan.steps)
-        pairs = [(_bare_rate(sim, drive, plan.warmup), _core_rate(sim, drive, plan.warmup)) for _ in range(plan.repeats)]
+        pairs = [
+            (_bare_rate(sim, drive, plan.warmup), _core_rate(sim, drive, plan.warmup)) for _ in range(plan.repeats)
+        ]
         # A busy machine only ever slows a run down, so the fastest repeat is the least disturbed
         # (as timeit reports it); the per-pair ratios show how much the machine wobbled.
         out["bare_steps_per_s"] = float(max(b for b, _ in pairs))
@@ -271,9 +280,13 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
             resets.append(sim.last_reset_s)
         out["reset_ms"] = 1e3 * float(np.median(resets))
     say("bare SUMO loop with SUMO's default moveToXY search radius")
-    default_radius = dataclasses.replace(cfg, sumo=dataclasses.replace(cfg.sumo, move_match_radius=SUMO_DEFAULT_MATCH_RADIUS))
+    default_radius = dataclasses.replace(
+        cfg, sumo=dataclasses.replace(cfg.sumo, move_match_radius=SUMO_DEFAULT_MATCH_RADIUS)
+    )
     with CoSimulation(default_radius) as sim:
-        out["bare_steps_per_s_sumo_default_radius"] = _median_rate(lambda: _bare_rate(sim, drive, plan.warmup), plan.repeats)
+        out["bare_steps_per_s_sumo_default_radius"] = _median_rate(
+            lambda: _bare_rate(sim, drive, plan.warmup), plan.repeats
+        )
     rss = {}
     for kind in ("expert", "gate"):
         say(f"{kind} environment")
@@ -304,40 +317,83 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
                 drive = RecordedDrive.record(sim, plan.warmup + plan.scaling_steps)
                 bare = _median_rate(lambda s=sim, d=drive: _bare_rate(s, d, plan.warmup), max(plan.repeats - 2, 1))
                 core = _median_rate(lambda s=sim, d=drive: _core_rate(s, d, plan.warmup), max(plan.repeats - 2, 1))
-            scaling.append({"n_cavs": n_cavs, "n_slow": n_slow, "bare_steps_per_s": bare, "core_steps_per_s": core,
-                            "core_ms_per_step": 1e3 / core, "bare_ms_per_step": 1e3 / bare})
+            scaling.append(
+                {
+                    "n_cavs": n_cavs,
+                    "n_slow": n_slow,
+                    "bare_steps_per_s": bare,
+                    "core_steps_per_s": core,
+                    "core_ms_per_step": 1e3 / core,
+                    "bare_ms_per_step": 1e3 / bare,
+                }
+            )
     vehicles = np.array([r["n_cavs"] + r["n_slow"] for r in scaling], dtype=float)
     cost = np.array([r["core_ms_per_step"] for r in scaling])
     out["scaling"] = {"runs": scaling, "growth": _growth(vehicles, cost)}
-    out["peak_rss_kib"] = {"this_process": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "worker": max(rss.values())}
+    out["peak_rss_kib"] = {
+        "this_process": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+        "worker": max(rss.values()),
+    }
     return out
 
 
 def _split(ms: dict[str, float], sumo_only: float) -> str:
-    return f"{ms['total']:.3f} = SUMO {ms['sumo']:.3f} + project {ms['project']:.3f}   (SUMO alone would give ratio {sumo_only:.2f})"
+    split = f"{ms['total']:.3f} = SUMO {ms['sumo']:.3f} + project {ms['project']:.3f}"
+    return f"{split}   (SUMO alone would give ratio {sumo_only:.2f})"
 
 
 def bench_table(result: dict[str, Any]) -> str:
     """The benchmark as readable text."""
     rows = [
-        ("bare SUMO loop", f"{result['bare_steps_per_s']:.0f} steps/s   "
-                           f"(with SUMO's default moveToXY radius {result['bare_steps_per_s_sumo_default_radius']:.0f} steps/s)"),
-        ("co-simulation core", f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f}; "
-                               f"pairs of repeats {result['ratio_core_range'][0]:.2f}-{result['ratio_core_range'][1]:.2f})"),
-        ("expert env, in process", f"{result['expert_env_sim_steps_per_s']:.0f} sim steps/s = "
-                                   f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env {result['ratio_expert_env']:.2f})"),
-        ("expert VecEnv, 1 / 2 workers", f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
-                                         f"{result['expert_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        (
+            "bare SUMO loop",
+            f"{result['bare_steps_per_s']:.0f} steps/s   "
+            f"(with SUMO's default moveToXY radius {result['bare_steps_per_s_sumo_default_radius']:.0f} steps/s)",
+        ),
+        (
+            "co-simulation core",
+            f"{result['core_steps_per_s']:.0f} steps/s   (ratio_core {result['ratio_core']:.2f}; "
+            f"pairs of repeats {result['ratio_core_range'][0]:.2f}-{result['ratio_core_range'][1]:.2f})",
+        ),
+        (
+            "expert env, in process",
+            f"{result['expert_env_sim_steps_per_s']:.0f} sim steps/s = "
+            f"{result['expert_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_expert_env "
+            f"{result['ratio_expert_env']:.2f})",
+        ),
+        (
+            "expert VecEnv, 1 / 2 workers",
+            f"{result['expert_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
+            f"{result['expert_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s",
+        ),
         ("expert env ms/step", _split(result["expert_env_ms_per_step"], result["ratio_expert_env_sumo_only"])),
-        ("gate env, in process", f"{result['gate_env_sim_steps_per_s']:.0f} sim steps/s = "
-                                 f"{result['gate_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_gate_env {result['ratio_gate_env']:.2f})"),
-        ("gate VecEnv, 1 / 2 workers", f"{result['gate_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
-                                       f"{result['gate_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s"),
+        (
+            "gate env, in process",
+            f"{result['gate_env_sim_steps_per_s']:.0f} sim steps/s = "
+            f"{result['gate_env_agent_steps_per_s']['in_process']:.0f} transitions/s   (ratio_gate_env "
+            f"{result['ratio_gate_env']:.2f})",
+        ),
+        (
+            "gate VecEnv, 1 / 2 workers",
+            f"{result['gate_env_agent_steps_per_s']['vec_1_workers']:.0f} / "
+            f"{result['gate_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s",
+        ),
         ("gate env ms/step", _split(result["gate_env_ms_per_step"], result["ratio_gate_env_sumo_only"])),
         ("reset", f"{result['reset_ms']:.1f} ms"),
-        *((f"{name} decision, all CAVs", "-" if ms is None else f"{ms:.2f} ms/step") for name, ms in result["decide_ms"].items()),
-        ("peak RSS", f"this process {result['peak_rss_kib']['this_process'] / 1024:.0f} MiB, a worker {result['peak_rss_kib']['worker'] / 1024:.0f} MiB"),
-        ("cost growth", f"log-log slope {result['scaling']['growth']['loglog_slope']:.2f} ({result['scaling']['growth']['verdict']})"),
+        *(
+            (f"{name} decision, all CAVs", "-" if ms is None else f"{ms:.2f} ms/step")
+            for name, ms in result["decide_ms"].items()
+        ),
+        (
+            "peak RSS",
+            f"this process {result['peak_rss_kib']['this_process'] / 1024:.0f} MiB, a worker "
+            f"{result['peak_rss_kib']['worker'] / 1024:.0f} MiB",
+        ),
+        (
+            "cost growth",
+            f"log-log slope {result['scaling']['growth']['loglog_slope']:.2f} "
+            f"({result['scaling']['growth']['verdict']})",
+        ),
     ]
     width = max(len(k) for k, _ in rows)
     lines = [f"{k:<{width}}  {v}" for k, v in rows]
@@ -347,5 +403,7 @@ def bench_table(result: dict[str, Any]) -> str:
     lines.append("n_slow \\ n_cavs " + "".join(f"{n:>16}" for n in SCALING_CAVS))
     for n_slow in SCALING_SLOW:
         cells = [r for r in runs if r["n_slow"] == n_slow]
-        lines.append(f"{n_slow:>15} " + "".join(f"{r['core_ms_per_step']:>8.2f} ({r['bare_ms_per_step']:.2f})" for r in cells))
+        lines.append(
+            f"{n_slow:>15} " + "".join(f"{r['core_ms_per_step']:>8.2f} ({r['bare_ms_per_step']:.2f})" for r in cells)
+        )
     return "\n".join(lines)

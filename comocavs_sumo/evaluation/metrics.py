@@ -1,4 +1,5 @@
-"""What one seed's run measured, step by step: collisions by kind, speed, lane changes, gaps, hesitations, lane tracking."""
+"""What one seed's run measured, step by step: collisions by kind, speed, lane changes, gaps, hesitations, lane
+tracking."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ REACHED_TOLERANCE = 0.02
 """A CAV has reached its target lane once its centre stays within this distance (m) of the lane's centre line."""
 REACH_DEADLINE_S = 3.0
 """``reach_rate`` counts lane changes completed within this time (s)."""
+
 
 def same_lane_min_gap(snap: Snapshot, lane_lengths: np.ndarray) -> float:
     """Smallest bumper-to-bumper gap (m) from any CAV to the vehicle ahead of it in the same lane.
@@ -63,7 +65,8 @@ class SeedResult:
     lateral_rms: float | None = None
     """RMS distance (m) from the target lane's centre line once a CAV has reached it; None if none did."""
     lane_reach_s: float | None = None
-    """Mean time (s) from a start on the other lane until the CAV stays within REACHED_TOLERANCE of the target centre line."""
+    """Mean time (s) from a start on the other lane until the CAV stays within REACHED_TOLERANCE of the target
+    centre line."""
     reach_rate: float | None = None
     """Share of starts on the other lane that reach the target lane within REACH_DEADLINE_S; None if there were none."""
     decide_ms: float = 0.0
@@ -80,7 +83,9 @@ TIMING_FIELDS = ("decide_ms", "wall_s", "steps_per_s", "reset_ms")
 class EpisodeMetrics:
     """Accumulates a SeedResult step by step."""
 
-    def __init__(self, seed: int, steps: int, snap: Snapshot, lane_lengths: np.ndarray, lane_centre_offset: np.ndarray, dt: float) -> None:
+    def __init__(
+        self, seed: int, steps: int, snap: Snapshot, lane_lengths: np.ndarray, lane_centre_offset: np.ndarray, dt: float
+    ) -> None:
         self.dt = dt
         self.result = SeedResult(seed, steps)
         self.lane_lengths = lane_lengths
@@ -156,7 +161,11 @@ class EpisodeMetrics:
                         attempts += 1
                         reached_in_time += int(reached and t_reach <= REACH_DEADLINE_S)
         rms = float(np.sqrt(np.mean(np.concatenate(settled) ** 2))) if settled else None
-        return rms, (float(np.mean(reach_times)) if reach_times else None), (reached_in_time / attempts if attempts else None)
+        return (
+            rms,
+            (float(np.mean(reach_times)) if reach_times else None),
+            (reached_in_time / attempts if attempts else None),
+        )
 
     def finish(self, wall_s: float, decide_s: float, reset_s: float) -> SeedResult:
         r = self.result

@@ -39,7 +39,9 @@ def controller_class(name: str) -> type[Controller]:
     return cls
 
 
-def make_controller(name: str, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> Controller:
+def make_controller(
+    name: str, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None
+) -> Controller:
     """Build controller ``name``; options it does not use are an error naming them."""
     cls = controller_class(name)
     options = options or ControllerOptions()

@@ -32,8 +32,13 @@ class EvaluationResult:
     def from_dict(cls, data: dict[str, Any]) -> EvaluationResult:
         """Rebuild a result from its JSON (e.g. to re-plot or re-tabulate without re-running)."""
         return cls(
-            data["controller"], data["backbone"], data["steps"], list(data["seeds"]), from_dict(ScenarioConfig, data["scenario"]),
-            data.get("lateral_resolution_used"), [SeedResult(**r) for r in data["per_seed"]],
+            data["controller"],
+            data["backbone"],
+            data["steps"],
+            list(data["seeds"]),
+            from_dict(ScenarioConfig, data["scenario"]),
+            data.get("lateral_resolution_used"),
+            [SeedResult(**r) for r in data["per_seed"]],
         )
 
     def summary(self) -> dict[str, Any]:
@@ -49,7 +54,9 @@ class EvaluationResult:
             "cav_slow_avg": float(np.mean([r.cav_slow for r in self.per_seed])),
             "road_departures_avg": float(np.mean([r.road_departures for r in self.per_seed])),
             "mean_speed": float(np.mean([r.mean_speed for r in self.per_seed])),
-            "lane_changes_per_cav_per_min": float(np.mean([r.lane_changes for r in self.per_seed])) / max(n_cavs, 1) / minutes,
+            "lane_changes_per_cav_per_min": float(np.mean([r.lane_changes for r in self.per_seed]))
+            / max(n_cavs, 1)
+            / minutes,
             "min_gap": min(gaps) if gaps else None,
             "hesitations_avg": float(np.mean([r.hesitations for r in self.per_seed])),
             "lateral_rms": _mean_or_none([r.lateral_rms for r in self.per_seed]),
@@ -74,10 +81,31 @@ class EvaluationResult:
 
     def table(self) -> str:
         """Per-seed rows and the summary, as aligned text."""
-        head = ("seed", "collisions", "CAV-CAV", "CAV-slow", "road dep.", "speed m/s", "lane ch.", "min gap m", "hesit.", "steps/s")
+        head = (
+            "seed",
+            "collisions",
+            "CAV-CAV",
+            "CAV-slow",
+            "road dep.",
+            "speed m/s",
+            "lane ch.",
+            "min gap m",
+            "hesit.",
+            "steps/s",
+        )
         rows = [
-            (str(r.seed), str(r.collisions), str(r.cav_cav), str(r.cav_slow), str(r.road_departures), f"{r.mean_speed:.3f}",
-             str(r.lane_changes), _fmt_gap(r.min_gap), str(r.hesitations), f"{r.steps_per_s:.0f}")
+            (
+                str(r.seed),
+                str(r.collisions),
+                str(r.cav_cav),
+                str(r.cav_slow),
+                str(r.road_departures),
+                f"{r.mean_speed:.3f}",
+                str(r.lane_changes),
+                _fmt_gap(r.min_gap),
+                str(r.hesitations),
+                f"{r.steps_per_s:.0f}",
+            )
             for r in self.per_seed
         ]
         widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(head)]
@@ -86,14 +114,18 @@ class EvaluationResult:
         s = self.summary()
         name = self.controller + (f" ({self.backbone})" if self.backbone else "")
         lines.append(
-            f"{name}: collisions avg {s['collisions_avg']:.2f} / std {s['collisions_std']:.2f} / best {s['collisions_best']} "
+            f"{name}: collisions avg {s['collisions_avg']:.2f} / std {s['collisions_std']:.2f} / best "
+            f"{s['collisions_best']} "
             f"over {len(self.per_seed)} seed(s) x {self.steps} steps; mean speed {s['mean_speed']:.3f} m/s; "
             f"{s['lane_changes_per_cav_per_min']:.2f} lane changes per CAV per min"
         )
         if s["lateral_rms"] is not None:
             reach = "-" if s["lane_reach_s"] is None else f"{s['lane_reach_s']:.2f} s"
             rate = "-" if s["reach_rate"] is None else f"{100 * s['reach_rate']:.0f} %"
-            lines.append(f"tracking: lateral RMS {s['lateral_rms']:.4f} m on the target lane; lane reached in {reach} on average, {rate} within {REACH_DEADLINE_S:.0f} s")
+            lines.append(
+                f"tracking: lateral RMS {s['lateral_rms']:.4f} m on the target lane; lane reached in {reach} on "
+                f"average, {rate} within {REACH_DEADLINE_S:.0f} s"
+            )
         return "\n".join(lines)
 
 
@@ -107,8 +139,17 @@ def _fmt_gap(gap: float | None) -> str:
 
 
 COMPARISON_COLUMNS = (
-    "controller", "collisions avg", "std", "best", "CAV-CAV", "CAV-slow", "road dep.",
-    "mean speed (m/s)", "lane changes /CAV/min", "min gap (m)", "hesitations",
+    "controller",
+    "collisions avg",
+    "std",
+    "best",
+    "CAV-CAV",
+    "CAV-slow",
+    "road dep.",
+    "mean speed (m/s)",
+    "lane changes /CAV/min",
+    "min gap (m)",
+    "hesitations",
 )
 
 
@@ -117,11 +158,21 @@ def comparison_rows(results: Sequence[EvaluationResult]) -> list[tuple[str, ...]
     for r in results:
         s = r.summary()
         name = r.controller + (f" ({r.backbone})" if r.backbone else "")
-        rows.append((
-            name, f"{s['collisions_avg']:.2f}", f"{s['collisions_std']:.2f}", str(s["collisions_best"]),
-            f"{s['cav_cav_avg']:.2f}", f"{s['cav_slow_avg']:.2f}", f"{s['road_departures_avg']:.2f}",
-            f"{s['mean_speed']:.3f}", f"{s['lane_changes_per_cav_per_min']:.2f}", _fmt_gap(s["min_gap"]), f"{s['hesitations_avg']:.1f}",
-        ))
+        rows.append(
+            (
+                name,
+                f"{s['collisions_avg']:.2f}",
+                f"{s['collisions_std']:.2f}",
+                str(s["collisions_best"]),
+                f"{s['cav_cav_avg']:.2f}",
+                f"{s['cav_slow_avg']:.2f}",
+                f"{s['road_departures_avg']:.2f}",
+                f"{s['mean_speed']:.3f}",
+                f"{s['lane_changes_per_cav_per_min']:.2f}",
+                _fmt_gap(s["min_gap"]),
+                f"{s['hesitations_avg']:.1f}",
+            )
+        )
     return rows
 
 
@@ -144,6 +195,13 @@ def comparison_text(results: Sequence[EvaluationResult]) -> str:
     """The comparison as aligned plain text for the terminal."""
     rows = comparison_rows(results)
     widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(COMPARISON_COLUMNS)]
-    lines = ["  ".join(h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(COMPARISON_COLUMNS, widths, strict=True)))]
-    lines += ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True))) for row in rows]
+    lines = [
+        "  ".join(
+            h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(COMPARISON_COLUMNS, widths, strict=True))
+        )
+    ]
+    lines += [
+        "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True)))
+        for row in rows
+    ]
     return "\n".join(lines)

@@ -97,15 +97,23 @@ def evaluate(
     track = track if track is not None else load_track(Path(map_path))
     check_capacity(track, cfg)
     controller = make_controller(controller_name, track, cfg, options)
-    sim = CoSimulation(cfg, net_dir=net_dir, map_path=map_path, track=track, cav_lane_change_model=controller.sumo_lane_change_model)
-    result = EvaluationResult(controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution)
+    sim = CoSimulation(
+        cfg, net_dir=net_dir, map_path=map_path, track=track, cav_lane_change_model=controller.sumo_lane_change_model
+    )
+    result = EvaluationResult(
+        controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution
+    )
     if workers > 1 and len(result.seeds) > 1:
         if observer is not None:
             raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")
-        result.per_seed = _evaluate_in_processes(controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers)
+        result.per_seed = _evaluate_in_processes(
+            controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers
+        )
         return result
     try:
-        with tqdm(total=len(seeds) * steps, desc=f"evaluate {controller_name}", unit="step", disable=not progress, leave=False) as bar:
+        with tqdm(
+            total=len(seeds) * steps, desc=f"evaluate {controller_name}", unit="step", disable=not progress, leave=False
+        ) as bar:
             with TraceWriter(trace_path) if trace_path is not None else _NoTrace() as trace:
 
                 def observe(seed: int, snap: Snapshot, commands: Commands, events: CollisionEvents) -> None:
@@ -122,11 +130,27 @@ def evaluate(
 
 
 def _evaluate_one_seed(
-    controller_name: str, cfg: ScenarioConfig, seed: int, steps: int, options: ControllerOptions | None,
-    net_dir: Path, map_path: Path, trace_path: Path | None,
+    controller_name: str,
+    cfg: ScenarioConfig,
+    seed: int,
+    steps: int,
+    options: ControllerOptions | None,
+    net_dir: Path,
+    map_path: Path,
+    trace_path: Path | None,
 ) -> SeedResult:
     """One seed in a worker process (module level, so that it pickles)."""
-    return evaluate(controller_name, cfg, [seed], steps, options, net_dir=net_dir, map_path=map_path, trace_path=trace_path, progress=False).per_seed[0]
+    return evaluate(
+        controller_name,
+        cfg,
+        [seed],
+        steps,
+        options,
+        net_dir=net_dir,
+        map_path=map_path,
+        trace_path=trace_path,
+        progress=False,
+    ).per_seed[0]
 
 
 def _single_threaded_worker() -> None:
@@ -136,19 +160,37 @@ def _single_threaded_worker() -> None:
 
 
 def _evaluate_in_processes(
-    controller_name: str, cfg: ScenarioConfig, seeds: list[int], steps: int, options: ControllerOptions | None,
-    net_dir: Path, map_path: Path, trace_path: Path | None, progress: bool, workers: int,
+    controller_name: str,
+    cfg: ScenarioConfig,
+    seeds: list[int],
+    steps: int,
+    options: ControllerOptions | None,
+    net_dir: Path,
+    map_path: Path,
+    trace_path: Path | None,
+    progress: bool,
+    workers: int,
 ) -> list[SeedResult]:
-    with tempfile.TemporaryDirectory(dir=None if trace_path is None else Path(trace_path).parent, prefix=".trace-parts-") as tmp:
+    with tempfile.TemporaryDirectory(
+        dir=None if trace_path is None else Path(trace_path).parent, prefix=".trace-parts-"
+    ) as tmp:
         parts = [None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds]
         with ProcessPoolExecutor(
-            max_workers=min(workers, len(seeds)), mp_context=mp.get_context("forkserver"), initializer=_single_threaded_worker
+            max_workers=min(workers, len(seeds)),
+            mp_context=mp.get_context("forkserver"),
+            initializer=_single_threaded_worker,
         ) as pool:
             futures = [
                 pool.submit(_evaluate_one_seed, controller_name, cfg, seed, steps, options, net_dir, map_path, part)
                 for seed, part in zip(seeds, parts, strict=True)
             ]
-            with tqdm(total=len(seeds) * steps, desc=f"evaluate {controller_name} ({workers} processes)", unit="step", disable=not progress, leave=False) as bar:
+            with tqdm(
+                total=len(seeds) * steps,
+                desc=f"evaluate {controller_name} ({workers} processes)",
+                unit="step",
+                disable=not progress,
+                leave=False,
+            ) as bar:
                 for future in as_completed(futures):
                     future.result()
                     bar.update(steps)
@@ -183,6 +225,16 @@ def compare(
     """Evaluate several controllers on the same seeds (the same traffic), one after the other."""
     options = options or {}
     return [
-        evaluate(name, cfg, seeds, steps, options.get(name), net_dir=net_dir, map_path=map_path, progress=progress, workers=workers)
+        evaluate(
+            name,
+            cfg,
+            seeds,
+            steps,
+            options.get(name),
+            net_dir=net_dir,
+            map_path=map_path,
+            progress=progress,
+            workers=workers,
+        )
         for name in controller_names
     ]

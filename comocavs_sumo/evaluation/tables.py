@@ -22,9 +22,18 @@ from comocavs_sumo.evaluation.runner import evaluate
 from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, gate_checkpoint, monolithic_checkpoint
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
 
-PAPER_BY_BACKBONE: dict[str, tuple[float, float, int]] = {"transformer": (6.67, 1.64, 2), "lstm": (7.17, 2.32, 5), "mlp": (8.17, 2.32, 6)}
+PAPER_BY_BACKBONE: dict[str, tuple[float, float, int]] = {
+    "transformer": (6.67, 1.64, 2),
+    "lstm": (7.17, 2.32, 5),
+    "mlp": (8.17, 2.32, 6),
+}
 """The paper's Table "Collisions over backbone networks": (avg, std, best) per 2,000 steps, 6 seeds."""
-PAPER_BY_THRESHOLD: dict[float, tuple[float, float, int]] = {2.0: (6.67, 1.64, 2), 1.5: (5.83, 3.31, 1), 1.0: (2.67, 3.20, 0), 0.5: (5.5, 1.52, 3)}
+PAPER_BY_THRESHOLD: dict[float, tuple[float, float, int]] = {
+    2.0: (6.67, 1.64, 2),
+    1.5: (5.83, 3.31, 1),
+    1.0: (2.67, 3.20, 0),
+    0.5: (5.5, 1.52, 3),
+}
 """The paper's Table "Collisions over safety thresholds" (Transformer gate)."""
 BASELINES = ("rule", "sumo-lc2013", "sumo-sl2015", "monolithic")
 TABLE_BACKBONE_THRESHOLD = DEFAULT_THRESHOLD
@@ -49,12 +58,21 @@ class Tables:
 
     def to_dict(self) -> dict[str, Any]:
         def rows(table: list[TableRow]) -> list[dict[str, Any]]:
-            return [{"label": r.label, "key": r.key, "paper": list(r.paper) if r.paper else None, "summary": self.results[r.key].summary()}
-                    for r in table]
+            return [
+                {
+                    "label": r.label,
+                    "key": r.key,
+                    "paper": list(r.paper) if r.paper else None,
+                    "summary": self.results[r.key].summary(),
+                }
+                for r in table
+            ]
 
         return {
-            "seeds": self.seeds, "steps": self.steps,
-            "by_backbone": rows(self.by_backbone), "by_threshold": rows(self.by_threshold),
+            "seeds": self.seeds,
+            "steps": self.steps,
+            "by_backbone": rows(self.by_backbone),
+            "by_threshold": rows(self.by_threshold),
             "results": {k: r.to_dict() for k, r in self.results.items()},
         }
 
@@ -65,10 +83,16 @@ def gate_key(backbone: str, threshold: float) -> str:
 
 def _gate_checkpoints(checkpoints_dir: Path | None) -> dict[str, tuple[Path, str, float]]:
     """Every gate the two tables need: key -> (checkpoint, backbone, threshold)."""
-    wanted = [(b, TABLE_BACKBONE_THRESHOLD) for b in PAPER_BY_BACKBONE] + [("transformer", t) for t in PAPER_BY_THRESHOLD]
+    wanted = [(b, TABLE_BACKBONE_THRESHOLD) for b in PAPER_BY_BACKBONE] + [
+        ("transformer", t) for t in PAPER_BY_THRESHOLD
+    ]
     out = {}
     for backbone, threshold in wanted:
-        out[gate_key(backbone, threshold)] = (gate_checkpoint(backbone, threshold, _root(checkpoints_dir)), backbone, threshold)
+        out[gate_key(backbone, threshold)] = (
+            gate_checkpoint(backbone, threshold, _root(checkpoints_dir)),
+            backbone,
+            threshold,
+        )
     return out
 
 
@@ -87,8 +111,11 @@ def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Pa
 
 def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
     """Fail before any run when a gate or the monolithic policy is missing, naming the commands that make them."""
-    missing = [f"{path} (comocavs train-gate --backbone {b} --safety-threshold {t:g} --preset fast)"
-               for path, b, t in _gate_checkpoints(checkpoints_dir).values() if not path.is_file()]
+    missing = [
+        f"{path} (comocavs train-gate --backbone {b} --safety-threshold {t:g} --preset fast)"
+        for path, b, t in _gate_checkpoints(checkpoints_dir).values()
+        if not path.is_file()
+    ]
     mono = monolithic_checkpoint(_root(checkpoints_dir))
     if not mono.is_file():
         missing.append(f"{mono} (comocavs train-monolithic)")
@@ -115,40 +142,77 @@ def make_tables(
     """Evaluate every gate of the two tables and the baselines on the same seeds."""
     check_table_checkpoints(checkpoints_dir)
     runs: dict[str, tuple[str, ControllerOptions]] = {
-        key: ("cdgmp", ControllerOptions(checkpoint=str(path))) for key, (path, _, _) in _gate_checkpoints(checkpoints_dir).items()
+        key: ("cdgmp", ControllerOptions(checkpoint=str(path)))
+        for key, (path, _, _) in _gate_checkpoints(checkpoints_dir).items()
     }
     for name in BASELINES:
-        options = ControllerOptions(checkpoint=str(monolithic_checkpoint(_root(checkpoints_dir)))) if name == "monolithic" else ControllerOptions()
+        options = (
+            ControllerOptions(checkpoint=str(monolithic_checkpoint(_root(checkpoints_dir))))
+            if name == "monolithic"
+            else ControllerOptions()
+        )
         runs[name] = (name, options)
     results = {}
     for key, (name, options) in runs.items():
         if announce is not None:
             announce(key)
-        results[key] = evaluate(name, cfg, seeds, steps, options, net_dir=net_dir, map_path=map_path, progress=progress, workers=workers)
+        results[key] = evaluate(
+            name, cfg, seeds, steps, options, net_dir=net_dir, map_path=map_path, progress=progress, workers=workers
+        )
     baselines = [TableRow(name, name) for name in BASELINES]
     return Tables(
-        [int(s) for s in seeds], steps, results,
-        [TableRow(f"CDGMP, {b} gate", gate_key(b, TABLE_BACKBONE_THRESHOLD), p) for b, p in PAPER_BY_BACKBONE.items()] + baselines,
-        [TableRow(f"CDGMP, threshold {t:g} m", gate_key("transformer", t), p) for t, p in PAPER_BY_THRESHOLD.items()] + baselines,
+        [int(s) for s in seeds],
+        steps,
+        results,
+        [TableRow(f"CDGMP, {b} gate", gate_key(b, TABLE_BACKBONE_THRESHOLD), p) for b, p in PAPER_BY_BACKBONE.items()]
+        + baselines,
+        [TableRow(f"CDGMP, threshold {t:g} m", gate_key("transformer", t), p) for t, p in PAPER_BY_THRESHOLD.items()]
+        + baselines,
     )
 
 
 TABLE_COLUMNS = (
-    "", "collisions avg", "std", "best", "paper avg / std / best", "CAV-CAV", "CAV-slow", "road dep.", "mean speed (m/s)",
-    "lane changes /CAV/min", "decide (ms/step)",
+    "",
+    "collisions avg",
+    "std",
+    "best",
+    "paper avg / std / best",
+    "CAV-CAV",
+    "CAV-slow",
+    "road dep.",
+    "mean speed (m/s)",
+    "lane changes /CAV/min",
+    "decide (ms/step)",
 )
 
 
 def _markdown_table(tables: Tables, rows: list[TableRow]) -> list[str]:
-    lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "|".join("---" if i == 0 else "---:" for i in range(len(TABLE_COLUMNS))) + "|"]
+    lines = [
+        "| " + " | ".join(TABLE_COLUMNS) + " |",
+        "|" + "|".join("---" if i == 0 else "---:" for i in range(len(TABLE_COLUMNS))) + "|",
+    ]
     for row in rows:
         s = tables.results[row.key].summary()
         paper = f"{row.paper[0]:.2f} / {row.paper[1]:.2f} / {row.paper[2]}" if row.paper else "-"
-        lines.append("| " + " | ".join((
-            row.label, f"{s['collisions_avg']:.2f}", f"{s['collisions_std']:.2f}", str(s["collisions_best"]), paper,
-            f"{s['cav_cav_avg']:.2f}", f"{s['cav_slow_avg']:.2f}", f"{s['road_departures_avg']:.2f}", f"{s['mean_speed']:.3f}",
-            f"{s['lane_changes_per_cav_per_min']:.2f}", f"{s['decide_ms']:.2f}",
-        )) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                (
+                    row.label,
+                    f"{s['collisions_avg']:.2f}",
+                    f"{s['collisions_std']:.2f}",
+                    str(s["collisions_best"]),
+                    paper,
+                    f"{s['cav_cav_avg']:.2f}",
+                    f"{s['cav_slow_avg']:.2f}",
+                    f"{s['road_departures_avg']:.2f}",
+                    f"{s['mean_speed']:.3f}",
+                    f"{s['lane_changes_per_cav_per_min']:.2f}",
+                    f"{s['decide_ms']:.2f}",
+                )
+            )
+            + " |"
+        )
     return lines
 
 
@@ -159,15 +223,25 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
     head = [
         "# The paper's result tables, re-measured",
         "",
-        f"Seeds {', '.join(map(str, tables.seeds))}; {tables.steps} steps of {sc.dt} s per seed; {sc.n_cavs} CAVs and {sc.n_slow} slow "
-        "vehicles (the default scenario). Collisions are onsets per run (CAV-CAV + CAV-slow + road departures), averaged over "
-        "the seeds; std is the population standard deviation; best is the fewest in one seed. The paper's column is its own "
+        f"Seeds {', '.join(map(str, tables.seeds))}; {tables.steps} steps of {sc.dt} s per seed; {sc.n_cavs} CAVs and "
+        f"{sc.n_slow} slow "
+        "vehicles (the default scenario). Collisions are onsets per run (CAV-CAV + CAV-slow + road departures), "
+        "averaged over "
+        "the seeds; std is the population standard deviation; best is the fewest in one seed. The paper's column is "
+        "its own "
         "result (same protocol, its simulator). decide = wall time of the controller's decision for all CAVs per step.",
         "",
     ]
     if command:
         head += [f"Made by `{command}`.", ""]
-    body = ["## Collisions by gate backbone (safety threshold 1.0 m)", "", *_markdown_table(tables, tables.by_backbone), "",
-            "## Collisions by safety threshold (Transformer gate)", "", *_markdown_table(tables, tables.by_threshold), ""]
+    body = [
+        "## Collisions by gate backbone (safety threshold 1.0 m)",
+        "",
+        *_markdown_table(tables, tables.by_backbone),
+        "",
+        "## Collisions by safety threshold (Transformer gate)",
+        "",
+        *_markdown_table(tables, tables.by_threshold),
+        "",
+    ]
     return "\n".join(head + body)
-

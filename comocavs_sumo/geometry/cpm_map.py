@@ -109,7 +109,10 @@ def read_lanelets(path: Path) -> dict[int, Lanelet]:
             bounds[side] = (_points(b, f"map file {path}: lanelet {lid} <{side}>"), b.findtext("lineMarking", ""))
         left, right = bounds["leftBound"][0], bounds["rightBound"][0]
         if len(left) != len(right):
-            raise MapError(f"map file {path}: lanelet {lid} has {len(left)} left and {len(right)} right bound points; they must match")
+            raise MapError(
+                f"map file {path}: lanelet {lid} has {len(left)} left and {len(right)} right bound points; they must "
+                "match"
+            )
         try:
             lanelets[lid] = Lanelet(
                 id=lid,
@@ -123,7 +126,9 @@ def read_lanelets(path: Path) -> dict[int, Lanelet]:
                 lanelet_type=(el.findtext("laneletType") or "").strip(),
             )
         except (TypeError, ValueError):
-            raise MapError(f"map file {path}: lanelet {lid} has a successor/adjacent ref that is not an integer") from None
+            raise MapError(
+                f"map file {path}: lanelet {lid} has a successor/adjacent ref that is not an integer"
+            ) from None
     if not lanelets:
         raise MapError(f"map file {path} contains no <lanelet> elements; expected a CommonRoad map")
     return lanelets
@@ -135,11 +140,16 @@ def _follow_lane(lanelets: dict[int, Lanelet], start: int, where: str) -> list[i
         current = lanelets[order[-1]]
         nxt = [s for s in current.successors if s in lanelets and lanelets[s].lanelet_type == RING_LANELET_TYPE]
         if len(nxt) != 1:
-            raise MapError(f"{where}: lanelet {current.id} has {len(nxt)} '{RING_LANELET_TYPE}' successors; the ring needs exactly 1")
+            raise MapError(
+                f"{where}: lanelet {current.id} has {len(nxt)} '{RING_LANELET_TYPE}' successors; the ring needs "
+                "exactly 1"
+            )
         if nxt[0] == start:
             return order
         if nxt[0] in order or len(order) > RING_PAIRS:
-            raise MapError(f"{where}: following successors from lanelet {start} does not close a ring of {RING_PAIRS} lanelets")
+            raise MapError(
+                f"{where}: following successors from lanelet {start} does not close a ring of {RING_PAIRS} lanelets"
+            )
         order.append(nxt[0])
 
 
@@ -152,13 +162,18 @@ def extract_ring(lanelets: dict[int, Lanelet], where: str = "map") -> RingPolyli
     left_order = _follow_lane(lanelets, left_start, where)
     right_order = _follow_lane(lanelets, right_start, where)
     if len(left_order) != RING_PAIRS or len(right_order) != RING_PAIRS:
-        raise MapError(f"{where}: ring lanes have {len(left_order)} and {len(right_order)} lanelets; expected {RING_PAIRS} each")
+        raise MapError(
+            f"{where}: ring lanes have {len(left_order)} and {len(right_order)} lanelets; expected {RING_PAIRS} each"
+        )
     outer, dashed, inner, starts = [], [], [], []
     n = 0
     for lid, rid in zip(left_order, right_order, strict=True):
         left, right = lanelets[lid], lanelets[rid]
         if left.adjacent_right != rid or right.adjacent_left != lid:
-            raise MapError(f"{where}: lane pair ({lid}, {rid}) missing: lanelet {lid} must have adjacentRight={rid} and {rid} adjacentLeft={lid}")
+            raise MapError(
+                f"{where}: lane pair ({lid}, {rid}) missing: lanelet {lid} must have adjacentRight={rid} and {rid} "
+                f"adjacentLeft={lid}"
+            )
         if left.right.shape != right.left.shape or np.max(np.abs(left.right - right.left)) > SHARED_BOUND_TOLERANCE:
             raise MapError(f"{where}: lanelets {lid} and {rid} do not share their dashed boundary point for point")
         starts.append(n)

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from comocavs_sumo.base.lanes import LEFT_LANE, N_LANES, RIGHT_LANE, lane_from_offset
+from comocavs_sumo.base.tables import kernel_args
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.geometry.cpm_map import RingPolylines, read_ring
 
@@ -71,7 +72,8 @@ class PointTable(NamedTuple):
 
 
 class TrackTables(NamedTuple):
-    """Everything of the ring the compiled kernels read: the centre line, and per paper lane its arc lengths and points."""
+    """Everything of the ring the compiled kernels read: the centre line, and per paper lane its arc lengths and
+    points."""
 
     line: LineTable
     lanes: tuple[LaneTable, ...]
@@ -107,7 +109,8 @@ class VertexGrid:
         self.cell = float(cell)
         self.shape = shape
         self.starts = np.concatenate([[0], np.cumsum(candidate.sum(axis=1))]).astype(np.int32)
-        self.vertices = (np.flatnonzero(candidate.ravel()) % len(points)).astype(np.int32)  # int32: a smaller table stays in cache
+        # int32: a smaller table stays in cache
+        self.vertices = (np.flatnonzero(candidate.ravel()) % len(points)).astype(np.int32)
 
     def table(self) -> GridTable:
         return GridTable(self.origin, self.cell, self.shape, self.starts, self.vertices)
@@ -115,8 +118,9 @@ class VertexGrid:
 
 @njit(cache=True)
 def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: GridTable) -> int:
-    cx = int(math.floor((px - grid.origin[0]) / grid.cell))
-    cy = int(math.floor((py - grid.origin[1]) / grid.cell))
+    """Index of the vertex of ``a`` nearest to (px, py), among the grid cell's candidates."""
+    cx = math.floor((px - grid.origin[0]) / grid.cell)  # an int64 in numba, as in Python
+    cy = math.floor((py - grid.origin[1]) / grid.cell)
     if 0 <= cx < grid.shape[0] and 0 <= cy < grid.shape[1]:
         c = cx * grid.shape[1] + cy
         candidates = grid.vertices[grid.starts[c] : grid.starts[c + 1]]
@@ -132,19 +136,15 @@ def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: GridTable) -> int
 
 
 @njit(cache=True)
-def project_onto_loop(p: np.ndarray, line: LineTable, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray) -> None:
-    """Compiled projection of points ``p`` (P, 2) onto the closed polyline ``line``.
-
-    Nearest vertex first (by ``line.grid``, see :class:`VertexGrid`), then the exact foot point on its two
-    adjacent segments (the one before it, then the one starting at it; the first wins a tie). On
-    this densely sampled, smooth ring the nearest segment always touches the nearest vertex.
-    Writes segment index, fraction along it and signed offset (+ left) per point.
-    """
+def _project(
+    p: np.ndarray, line: LineTable, grid: GridTable, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray
+) -> None:
+    """:func:`project_onto_loop` on the named tables."""
     a, v, inv_len2 = line.points, line.seg_vec, line.inv_len2
     n = a.shape[0]
     for i in range(p.shape[0]):
         px, py = p[i, 0], p[i, 1]
-        nearest = _nearest_vertex(px, py, a, line.grid)
+        nearest = _nearest_vertex(px, py, a, grid)
         best = np.inf
         for step in (-1, 0):
             k = (nearest + step) % n
@@ -159,9 +159,24 @@ def project_onto_loop(p: np.ndarray, line: LineTable, segment: np.ndarray, fract
 
 
 @njit(cache=True)
+def project_onto_loop(
+    p: np.ndarray, line: tuple, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray
+) -> None:
+    """Compiled projection of points ``p`` (P, 2) onto the closed polyline ``line`` (the fields of :class:`LineTable`).
+
+    Nearest vertex first (by ``line.grid``, see :class:`VertexGrid`), then the exact foot point on its two
+    adjacent segments (the one before it, then the one starting at it; the first wins a tie). On
+    this densely sampled, smooth ring the nearest segment always touches the nearest vertex.
+    Writes segment index, fraction along it and signed offset (+ left) per point.
+    """
+    line = LineTable(*line)
+    _project(p, line, GridTable(*line.grid), segment, fraction, offset)
+
+
+@njit(cache=True)
 def road_frame_into(
     p: np.ndarray,
-    track: TrackTables,
+    track: tuple,
     s: np.ndarray,
     s_on_lane: np.ndarray,
     heading: np.ndarray,
@@ -172,22 +187,30 @@ def road_frame_into(
 ) -> None:
     """Compiled projection of ``p`` (P, 2) plus the road quantities at each foot point, written into the output arrays.
 
-    ``track`` is :meth:`RingTrack.kernel_tables`. Per point: centre-line arc length ``s``
-    (wrapped), arc length along each paper lane ``s_on_lane`` (P, 2), road heading and curvature
-    interpolated between vertices, and the projection itself.
+    ``track`` is :meth:`RingTrack.kernel_tables` (the fields of :class:`TrackTables`). Per point:
+    centre-line arc length ``s`` (wrapped), arc length along each paper lane ``s_on_lane`` (P, 2),
+    road heading and curvature interpolated between vertices, and the projection itself.
     """
-    line = track.line
-    project_onto_loop(p, line, segment, fraction, offset)
+    tables = TrackTables(*track)
+    line = LineTable(*tables.line)
+    _project(p, line, GridTable(*line.grid), segment, fraction, offset)
+    left, right = LaneTable(*tables.lanes[LEFT_LANE]), LaneTable(*tables.lanes[RIGHT_LANE])
     n = line.points.shape[0]
     vertex_heading, vertex_curvature = line.vertex_heading, line.vertex_curvature
     for i in range(p.shape[0]):
         k, f = segment[i], fraction[i]
         nxt = (k + 1) % n
         s[i] = (line.s_start[k] + f * line.seg_len[k]) % line.length
-        for lane in range(len(track.lanes)):
-            s_on_lane[i, lane] = track.lanes[lane].s_start[k] + f * track.lanes[lane].seg_len[k]
+        s_on_lane[i, LEFT_LANE] = left.s_start[k] + f * left.seg_len[k]
+        s_on_lane[i, RIGHT_LANE] = right.s_start[k] + f * right.seg_len[k]
         heading[i] = wrap_angle(vertex_heading[k] + f * wrap_angle(vertex_heading[nxt] - vertex_heading[k]))
         curvature[i] = vertex_curvature[k] + f * (vertex_curvature[nxt] - vertex_curvature[k])
+
+
+@njit(cache=True)
+def lane_point_tables(lane_points: tuple) -> tuple[PointTable, PointTable]:
+    """The paper lanes' :class:`PointTable` s, named, from their plain form (:attr:`RingTrack.lane_point_tables`)."""
+    return PointTable(*lane_points[LEFT_LANE]), PointTable(*lane_points[RIGHT_LANE])
 
 
 @njit(cache=True)
@@ -205,16 +228,19 @@ def point_at(s: float, line: PointTable) -> tuple[float, float]:
         return x_closed[j], y_closed[j]
     ds = s - s_closed[j]
     span = s_closed[j + 1] - s_closed[j]
-    return (x_closed[j + 1] - x_closed[j]) / span * ds + x_closed[j], (y_closed[j + 1] - y_closed[j]) / span * ds + y_closed[j]
+    x = (x_closed[j + 1] - x_closed[j]) / span * ds + x_closed[j]
+    y = (y_closed[j + 1] - y_closed[j]) / span * ds + y_closed[j]
+    return x, y
 
 
 @njit(cache=True)
-def lane_pose_into(lane: np.ndarray, lane_s: np.ndarray, track: TrackTables, xy: np.ndarray, heading: np.ndarray) -> None:
+def lane_pose_into(lane: np.ndarray, lane_s: np.ndarray, track: tuple, xy: np.ndarray, heading: np.ndarray) -> None:
     """Compiled :meth:`RingTrack.lane_pose`: points on each paper lane's centre line and the road heading there."""
+    lines = lane_point_tables(TrackTables(*track).lane_points)
     n = len(lane_s)
     for i in range(n):
-        xy[i, 0], xy[i, 1] = point_at(lane_s[i], track.lane_points[lane[i]])
-    s, s_on_lane, curvature = np.empty(n), np.empty((n, len(track.lanes))), np.empty(n)
+        xy[i, 0], xy[i, 1] = point_at(lane_s[i], lines[lane[i]])
+    s, s_on_lane, curvature = np.empty(n), np.empty((n, len(lines))), np.empty(n)
     segment, fraction, offset = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
     road_frame_into(xy, track, s, s_on_lane, heading, curvature, segment, fraction, offset)
 
@@ -243,7 +269,10 @@ class LoopLine:
         self._y_closed = np.append(self.points[:, 1], self.points[0, 1])
         self._kappa_closed = np.append(self.vertex_curvature, self.vertex_curvature[0])
         unwrapped = np.unwrap(self.vertex_heading)
-        self._heading_closed = np.append(unwrapped, unwrapped[0] + (np.unwrap(np.append(self.vertex_heading, self.vertex_heading[0]))[-1] - unwrapped[0]))
+        self._heading_closed = np.append(
+            unwrapped,
+            unwrapped[0] + (np.unwrap(np.append(self.vertex_heading, self.vertex_heading[0]))[-1] - unwrapped[0]),
+        )
 
     def point_table(self) -> PointTable:
         """What :func:`point_at` reads: closed arc lengths, x, y, and the loop length."""
@@ -252,7 +281,7 @@ class LoopLine:
     def at(self, s: np.ndarray) -> np.ndarray:
         """Points at arc lengths ``s`` (any shape, wrapped onto the loop) -> shape + (2,)."""
         s = np.mod(s, self.length)
-        out = np.empty(np.shape(s) + (2,))
+        out = np.empty((*np.shape(s), 2))
         out[..., 0] = np.interp(s, self._s_closed, self._x_closed)
         out[..., 1] = np.interp(s, self._s_closed, self._y_closed)
         return out
@@ -288,7 +317,7 @@ class Projection:
     ``curvature`` only when asked for, since the step path rarely needs them.
     """
 
-    __slots__ = ("s", "offset", "segment", "fraction", "_line", "_heading", "_curvature")
+    __slots__ = ("_curvature", "_heading", "_line", "fraction", "offset", "s", "segment")
 
     def __init__(self, line: LoopLine, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray) -> None:
         self._line = line
@@ -348,16 +377,19 @@ class RingTrack:
             vertex_curvature=c.vertex_curvature,
             length=c.length,
         )
-        self.lane_point_tables = tuple(lane.point_table() for lane in self.lane_lines)
-        """Each paper lane's centre line as compiled kernels read it (see :func:`point_at`)."""
-        self._kernel_tables = TrackTables(
+        self.tables = TrackTables(
             line=line,
             lanes=tuple(LaneTable(lane.s_start, lane.seg_len) for lane in self.lane_lines),
-            lane_points=self.lane_point_tables,
+            lane_points=tuple(lane.point_table() for lane in self.lane_lines),
         )
-
-    def kernel_tables(self) -> TrackTables:
         """The precomputed arrays the compiled kernels read (:func:`road_frame_into`, :func:`lane_pose_into`, ...)."""
+        self._kernel_tables = kernel_args(self.tables)
+        self._line_args = kernel_args(self.tables.line)
+        self.lane_point_tables = kernel_args(self.tables.lane_points)
+        """Each paper lane's centre line as compiled kernels take it (see :func:`point_at`)."""
+
+    def kernel_tables(self) -> tuple:
+        """:attr:`tables` as the compiled kernels take them (:func:`~comocavs_sumo.base.tables.kernel_args`)."""
         return self._kernel_tables
 
     @property
@@ -371,7 +403,7 @@ class RingTrack:
         lead = xy.shape[:-1]
         p = np.ascontiguousarray(xy.reshape(-1, 2))
         segment, fraction, offset = np.empty(len(p), dtype=np.int64), np.empty(len(p)), np.empty(len(p))
-        project_onto_loop(p, self._kernel_tables.line, segment, fraction, offset)
+        project_onto_loop(p, self._line_args, segment, fraction, offset)
         return Projection(self.centre, segment.reshape(lead), fraction.reshape(lead), offset.reshape(lead))
 
     def boundary_distances(self, proj: Projection) -> tuple[np.ndarray, np.ndarray]:
@@ -395,13 +427,14 @@ class RingTrack:
             return self.lane_lines[LEFT_LANE].at(s)
         if not left.any():
             return self.lane_lines[RIGHT_LANE].at(s)
-        out = np.empty(s.shape + (2,))
+        out = np.empty((*s.shape, 2))
         out[left] = self.lane_lines[LEFT_LANE].at(s[left])
         out[~left] = self.lane_lines[RIGHT_LANE].at(s[~left])
         return out
 
     def lane_pose(self, lane: np.ndarray | int, lane_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Centre-line point (N, 2) and road heading (N,) of paper lane ``lane`` at arc length ``lane_s`` (compiled: :func:`lane_pose_into`)."""
+        """Centre-line point (N, 2) and road heading (N,) of paper lane ``lane`` at arc length ``lane_s``
+        (compiled: :func:`lane_pose_into`)."""
         lane_s = np.ascontiguousarray(np.atleast_1d(np.asarray(lane_s, dtype=float)))
         lane = np.ascontiguousarray(np.broadcast_to(np.asarray(lane, dtype=np.int64), lane_s.shape))
         xy, heading = np.empty((len(lane_s), 2)), np.empty(len(lane_s))

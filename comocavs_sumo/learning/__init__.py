@@ -1,1 +1,2 @@
-"""Learning (layer 6): backbones, checkpoints, inference, frozen policies, the policy kinds, PPO training and the learned controllers."""
+"""Learning (layer 6): backbones, checkpoints, inference, frozen policies, the policy kinds, PPO training and the
+learned controllers."""

@@ -22,7 +22,9 @@ EGO_SIZE = GateObservationParams().schema().to_dict()["ego_ring_phase"] + 3
 TOKEN_SIZE = len(GATE_NEIGHBOUR_FIELDS)
 
 
-def split_tokens(obs: torch.Tensor, ego_size: int = EGO_SIZE, token_size: int = TOKEN_SIZE) -> tuple[torch.Tensor, torch.Tensor]:
+def split_tokens(
+    obs: torch.Tensor, ego_size: int = EGO_SIZE, token_size: int = TOKEN_SIZE
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(batch, obs) -> ego (batch, ego_size) and vehicle tokens (batch, k, token_size)."""
     rest = obs.shape[1] - ego_size
     if rest < 0 or rest % token_size:
@@ -35,7 +37,9 @@ class MlpBackbone(BaseFeaturesExtractor):
 
     def __init__(self, observation_space: gym.spaces.Box, features_dim: int = 64, hidden: int = 128) -> None:
         super().__init__(observation_space, features_dim)
-        self.net = nn.Sequential(nn.Linear(observation_space.shape[0], hidden), nn.ReLU(), nn.Linear(hidden, features_dim), nn.ReLU())
+        self.net = nn.Sequential(
+            nn.Linear(observation_space.shape[0], hidden), nn.ReLU(), nn.Linear(hidden, features_dim), nn.ReLU()
+        )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs)
@@ -60,21 +64,32 @@ class LstmBackbone(BaseFeaturesExtractor):
 class TransformerBackbone(BaseFeaturesExtractor):
     """An encoder-only Transformer over [readout, ego, vehicles]; the readout token's output is the feature."""
 
-    def __init__(self, observation_space: gym.spaces.Box, features_dim: int = 64, heads: int = 4, layers: int = 2) -> None:
+    def __init__(
+        self, observation_space: gym.spaces.Box, features_dim: int = 64, heads: int = 4, layers: int = 2
+    ) -> None:
         super().__init__(observation_space, features_dim)
         self.ego_embed = nn.Linear(EGO_SIZE, features_dim)
         self.token_embed = nn.Linear(TOKEN_SIZE, features_dim)
         self.readout = nn.Parameter(torch.zeros(1, 1, features_dim))
-        layer = nn.TransformerEncoderLayer(features_dim, heads, dim_feedforward=2 * features_dim, dropout=0.0, batch_first=True)
+        layer = nn.TransformerEncoderLayer(
+            features_dim, heads, dim_feedforward=2 * features_dim, dropout=0.0, batch_first=True
+        )
         self.encoder = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         ego, tokens = split_tokens(obs)
-        seq = torch.cat([self.readout.expand(obs.shape[0], -1, -1), self.ego_embed(ego).unsqueeze(1), self.token_embed(tokens)], dim=1)
+        seq = torch.cat(
+            [self.readout.expand(obs.shape[0], -1, -1), self.ego_embed(ego).unsqueeze(1), self.token_embed(tokens)],
+            dim=1,
+        )
         return self.encoder(seq)[:, 0]
 
 
-BACKBONES: dict[str, type[BaseFeaturesExtractor]] = {"mlp": MlpBackbone, "lstm": LstmBackbone, "transformer": TransformerBackbone}
+BACKBONES: dict[str, type[BaseFeaturesExtractor]] = {
+    "mlp": MlpBackbone,
+    "lstm": LstmBackbone,
+    "transformer": TransformerBackbone,
+}
 
 
 def backbone_class(name: str) -> type[BaseFeaturesExtractor]:

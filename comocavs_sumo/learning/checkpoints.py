@@ -100,12 +100,15 @@ def restore_rng_state(model_path: Path) -> bool:
         np.random.set_state(state["numpy"])
         random.setstate(state["python"])
     except Exception as exc:  # a damaged file must not stop a resume; say so
-        raise ComocavsError(f"RNG state {path} cannot be read ({type(exc).__name__}: {exc}); delete it to resume without it") from None
+        raise ComocavsError(
+            f"RNG state {path} cannot be read ({type(exc).__name__}: {exc}); delete it to resume without it"
+        ) from None
     return True
 
 
 def read_metadata(path: Path, kind: str | None = None) -> dict[str, Any]:
-    """The metadata of checkpoint ``path``; missing, unreadable or foreign files (or another ``kind``) are ComocavsErrors."""
+    """The metadata of checkpoint ``path``; missing, unreadable or foreign files (or another ``kind``) are
+    ComocavsErrors."""
     path = Path(path)
     if path.is_dir():
         raise ComocavsError(f"checkpoint {path} is a directory; give the policy's .zip file")
@@ -115,7 +118,9 @@ def read_metadata(path: Path, kind: str | None = None) -> dict[str, Any]:
         raise ComocavsError(f"checkpoint {path} is not a valid SB3 .zip (truncated or corrupt)")
     meta = metadata_path(path)
     if not meta.is_file():
-        raise ComocavsError(f"checkpoint {path} has no metadata file {meta.name} beside it; was it written by comocavs?")
+        raise ComocavsError(
+            f"checkpoint {path} has no metadata file {meta.name} beside it; was it written by comocavs?"
+        )
     try:
         data = json.loads(meta.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -133,22 +138,34 @@ def _check_kind(path: Path, data: dict[str, Any], kind: str) -> None:
 
 
 def check_metadata(
-    path: Path, data: dict[str, Any], kind: str, observation_size: int, lane: int | None = None, schema: dict[str, int] | None = None
+    path: Path,
+    data: dict[str, Any],
+    kind: str,
+    observation_size: int,
+    lane: int | None = None,
+    schema: dict[str, int] | None = None,
 ) -> None:
     """Raise unless the checkpoint is a ``kind`` policy for this observation size, schema (and lane)."""
     written_by = str(data.get("version", "0"))
     if _version_tuple(written_by) > _version_tuple(__version__):
-        raise ComocavsError(f"checkpoint {path} was written by comocavs {written_by}, newer than this comocavs {__version__}; upgrade to load it")
+        raise ComocavsError(
+            f"checkpoint {path} was written by comocavs {written_by}, newer than this comocavs {__version__}; upgrade "
+            "to load it"
+        )
     _check_kind(path, data, kind)
     if data.get("observation_size") != observation_size:
         raise ComocavsError(
-            f"checkpoint {path} expects observations of size {data.get('observation_size')}; this environment's are {observation_size} "
+            f"checkpoint {path} expects observations of size {data.get('observation_size')}; this environment's are "
+            f"{observation_size} "
             "(observation settings differ)"
         )
     if lane is not None and data.get("lane") != lane:
         raise ComocavsError(f"checkpoint {path} is the lane-{data.get('lane')} expert; expected lane {lane}")
     if schema is not None and data.get("observation_schema") != schema:
-        raise ComocavsError(f"checkpoint {path} has observation fields {data.get('observation_schema')}; this environment's are {schema}")
+        raise ComocavsError(
+            f"checkpoint {path} has observation fields {data.get('observation_schema')}; this environment's are "
+            f"{schema}"
+        )
 
 
 def _version_tuple(version: str) -> tuple[int, ...]:
@@ -165,7 +182,8 @@ class _MovedModulesUnpickler(pickle.Unpickler):
 
 
 def moved_objects(path: Path) -> dict[str, Any]:
-    """SB3 ``custom_objects`` for a checkpoint whose pickled ``policy_kwargs`` name a module in MOVED_MODULES (else empty).
+    """SB3 ``custom_objects`` for a checkpoint whose pickled ``policy_kwargs`` name a module in MOVED_MODULES (else
+    empty).
 
     SB3 stores ``policy_kwargs`` with cloudpickle, which names classes by module path; read with
     the moved paths, old checkpoints load unchanged.
@@ -190,7 +208,8 @@ def load_model(path: Path, env: Any = None, **kwargs: Any) -> PPO:
 
 
 def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None) -> PPO:
-    """Load a checked SB3 PPO model for inference on the CPU (in eval mode, for :func:`~comocavs_sumo.learning.inference.deterministic_actions`)."""
+    """Load a checked SB3 PPO model for inference on the CPU (in eval mode, for
+    :func:`~comocavs_sumo.learning.inference.deterministic_actions`)."""
     data = read_metadata(path)
     check_metadata(path, data, kind, observation_size, lane)
     try:
@@ -198,6 +217,8 @@ def load_policy(path: Path, kind: str, observation_size: int, lane: int | None =
     except Exception as exc:  # SB3 raises many types for a damaged zip
         raise ComocavsError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from None
     if model.observation_space.shape != (observation_size,):
-        raise ComocavsError(f"checkpoint {path} has observation shape {model.observation_space.shape}; expected ({observation_size},)")
+        raise ComocavsError(
+            f"checkpoint {path} has observation shape {model.observation_space.shape}; expected ({observation_size},)"
+        )
     prepare_for_inference(model)
     return model

@@ -8,6 +8,7 @@ drives as it was trained.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -22,7 +23,13 @@ from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, shielded_spee
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
 from comocavs_sumo.envs.observations import GateObservationBuilder, MonolithicObservationBuilder
 from comocavs_sumo.geometry.track import RingTrack
-from comocavs_sumo.learning.checkpoints import expert_checkpoint, gate_checkpoint, load_policy, monolithic_checkpoint, read_metadata
+from comocavs_sumo.learning.checkpoints import (
+    expert_checkpoint,
+    gate_checkpoint,
+    load_policy,
+    monolithic_checkpoint,
+    read_metadata,
+)
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.policies import ExpertDriver, ExpertPolicy, load_experts
 from comocavs_sumo.sim.snapshot import Snapshot
@@ -38,7 +45,7 @@ class ExpertController(Controller):
 
     name = "expert"
     accepts = frozenset({"lane", "checkpoint"})
-    scenario_defaults = {"n_slow": 0}  # noqa: RUF012 (read-only class data, as in the base class)
+    scenario_defaults: ClassVar[dict[str, int]] = {"n_slow": 0}
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
@@ -66,7 +73,8 @@ def _env_settings(path: Path, meta: dict, cls: type, what: str):
 
 
 class CdgmpController(Controller):
-    """``cdgmp [--backbone B] [--checkpoint PATH]``: the gate picks every CAV's target lane at every step; that lane's expert drives.
+    """``cdgmp [--backbone B] [--checkpoint PATH]``: the gate picks every CAV's target lane at every step; that
+    lane's expert drives.
 
     The safety shield is on or off as the gate was trained (``env.shield`` in its metadata).
     """
@@ -76,10 +84,14 @@ class CdgmpController(Controller):
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
-        path = Path(self.options.checkpoint or gate_checkpoint(self.options.backbone or DEFAULT_BACKBONE, DEFAULT_THRESHOLD))
+        path = Path(
+            self.options.checkpoint or gate_checkpoint(self.options.backbone or DEFAULT_BACKBONE, DEFAULT_THRESHOLD)
+        )
         meta = read_metadata(path, GATE_KIND)
         if self.options.backbone is not None and meta.get("backbone") != self.options.backbone:
-            raise ComocavsError(f"checkpoint {path} is a {meta.get('backbone')!r} gate; --backbone asked for {self.options.backbone!r}")
+            raise ComocavsError(
+                f"checkpoint {path} is a {meta.get('backbone')!r} gate; --backbone asked for {self.options.backbone!r}"
+            )
         env_cfg = _env_settings(path, meta, GateEnvConfig, "gate")
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
@@ -100,7 +112,9 @@ class CdgmpController(Controller):
     def act(self, snapshot: Snapshot) -> Commands:
         obs = np.clip(self.observer.build(snapshot, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
         decisions = deterministic_actions(self.gate, obs)
-        self.target_lane, speed, steering = self.driver.drive(snapshot, self.target_lane, np.asarray(decisions, dtype=int).reshape(-1))
+        self.target_lane, speed, steering = self.driver.drive(
+            snapshot, self.target_lane, np.asarray(decisions, dtype=int).reshape(-1)
+        )
         return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())
 
 
@@ -128,4 +142,6 @@ class MonolithicController(Controller):
     def act(self, snapshot: Snapshot) -> Commands:
         obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
         speed, steering = action_to_commands(deterministic_actions(self.policy, obs), self.cfg.cav)
-        return Commands(speed=shielded_speed(self.shield, snapshot, speed), steering=steering, target_lane=current_lanes(snapshot))
+        return Commands(
+            speed=shielded_speed(self.shield, snapshot, speed), steering=steering, target_lane=current_lanes(snapshot)
+        )

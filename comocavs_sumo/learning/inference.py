@@ -26,7 +26,9 @@ def deterministic_actions(model, observations: np.ndarray) -> np.ndarray:
     with torch.no_grad():
         obs = torch.as_tensor(np.asarray(observations, dtype=np.float32).reshape(-1, *policy.observation_space.shape))
         # What ActorCriticPolicy.get_distribution computes before it builds the distribution.
-        features = policy.pi_features_extractor(preprocess_obs(obs, policy.observation_space, normalize_images=policy.normalize_images))
+        features = policy.pi_features_extractor(
+            preprocess_obs(obs, policy.observation_space, normalize_images=policy.normalize_images)
+        )
         out = policy.action_net(policy.mlp_extractor.forward_actor(features))
         if isinstance(policy.action_space, gym.spaces.Discrete):
             # The mode of SB3's categorical distribution: the argmax of torch's normalised probabilities.

@@ -128,7 +128,8 @@ class PolicyEnvFactory:
 
 
 def load_config(kind: str, path: Path | None, preset: str | None = None) -> Any:
-    """Kind ``kind``'s training config from a YAML file (and one of its presets), or the defaults when ``path`` is None."""
+    """Kind ``kind``'s training config from a YAML file (and one of its presets), or the defaults when ``path`` is
+    None."""
     return load_training_config(policy_kind(kind).config_class, path, preset)
 
 
@@ -148,7 +149,8 @@ def train(
     net_dir: Path = SUMO_NET_DIR,
     map_path: Path = MAP_PATH,
 ) -> TrainingReport:
-    """Train (or resume) a policy of kind ``kind`` with training config ``cfg`` (see :func:`~comocavs_sumo.learning.training.run_training`)."""
+    """Train (or resume) a policy of kind ``kind`` with training config ``cfg`` (see
+    :func:`~comocavs_sumo.learning.training.run_training`)."""
     k = policy_kind(kind)
     if not isinstance(cfg, k.config_class):
         raise ComocavsError(f"a {kind} policy trains with a {k.config_class.__name__}, got a {type(cfg).__name__}")

@@ -1,4 +1,4 @@
-"""Frozen trained experts and what a lane decision sets in motion (used by the gate env and the ``cdgmp`` controller)."""
+"""Frozen trained experts, and what a lane decision sets in motion (for the gate env and the ``cdgmp`` controller)."""
 
 from __future__ import annotations
 
@@ -44,7 +44,9 @@ class ExpertPolicy:
         """Speed and steering for a batch of low-level observations (one network call, no gradients)."""
         return action_to_commands(deterministic_actions(self.model, observations), self.cfg.cav)
 
-    def commands(self, snap: Snapshot, target_lane: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def commands(
+        self, snap: Snapshot, target_lane: np.ndarray, rows: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Speed and steering for the CAVs ``rows`` (all by default), whose reference paths follow ``target_lane``."""
         obs = self.observations(snap, target_lane)
         return self.predict(obs if rows is None else obs[rows])
@@ -71,7 +73,9 @@ class ExpertDriver:
         """The experts and shield a gate env config names."""
         return cls(load_experts(cfg, track, scenario), SafetyShield(track, scenario, cfg.shield))
 
-    def drive(self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def drive(
+        self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
         gaps = self.shield.gaps(snap) if self.shield.enabled else None
         target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else np.asarray(chosen, dtype=int)

@@ -81,7 +81,9 @@ class PPOParams:
         if self.clip_epsilon <= 0 or self.max_grad_norm <= 0 or self.entropy_epsilon < 0:
             raise ConfigError("ppo.clip_epsilon and ppo.max_grad_norm must be > 0 and ppo.entropy_epsilon >= 0")
         if self.frames_per_batch % self.minibatch_size:
-            raise ConfigError(f"ppo.minibatch_size = {self.minibatch_size} must divide ppo.frames_per_batch = {self.frames_per_batch}")
+            raise ConfigError(
+                f"ppo.minibatch_size = {self.minibatch_size} must divide ppo.frames_per_batch = {self.frames_per_batch}"
+            )
 
 
 @dataclass(frozen=True)
@@ -146,7 +148,9 @@ def load_training_config(cls: type, path: Path | None, preset: str | None = None
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     merged = dict(base)
     for key, value in (over or {}).items():
-        merged[key] = _deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
+        merged[key] = (
+            _deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
+        )
     return merged
 
 
@@ -166,7 +170,14 @@ class _Progress(BaseCallback):
         self.bar: tqdm | None = None
 
     def _on_training_start(self) -> None:
-        self.bar = tqdm(total=self.total, initial=self.model.num_timesteps, desc=self.desc, unit="step", disable=not self.enabled, smoothing=0.05)
+        self.bar = tqdm(
+            total=self.total,
+            initial=self.model.num_timesteps,
+            desc=self.desc,
+            unit="step",
+            disable=not self.enabled,
+            smoothing=0.05,
+        )
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)
@@ -177,7 +188,8 @@ class _Progress(BaseCallback):
 
 
 class _Statistics(BaseCallback):
-    """Per-term reward means, collision and departure rates and throughput to TensorBoard; a row per iteration to CSV."""
+    """Per-term reward means, collision and departure rates and throughput to TensorBoard; a row per iteration to
+    CSV."""
 
     def __init__(self, venv: CoSimVecEnv, log_path: Path) -> None:
         super().__init__()
@@ -201,7 +213,11 @@ class _Statistics(BaseCallback):
         for key, value in stats.items():
             self.logger.record(key, value)
         ep = [e["r"] for e in self.model.ep_info_buffer]
-        row = {"timesteps": self.model.num_timesteps, "ep_rew_mean": float(np.mean(ep)) if ep else float("nan"), **stats}
+        row = {
+            "timesteps": self.model.num_timesteps,
+            "ep_rew_mean": float(np.mean(ep)) if ep else float("nan"),
+            **stats,
+        }
         self.rows.append(row)
         new = not self.log_path.exists()
         with open(self.log_path, "a", newline="") as fh:
@@ -253,11 +269,22 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any
             f"(ppo.n_workers {max(p.n_workers, 1)} x env.scenario.n_cavs {venv.n_agents})"
         )
     return PPO(
-        "MlpPolicy", venv,
-        n_steps=p.frames_per_batch // venv.num_envs, batch_size=p.minibatch_size, n_epochs=p.num_epochs,
-        learning_rate=linear_schedule(p.lr, p.lr_min), gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_epsilon,
-        ent_coef=p.entropy_epsilon, max_grad_norm=p.max_grad_norm, seed=cfg.seed, device="cpu", verbose=0,
-        tensorboard_log=str(tb_dir), policy_kwargs=policy_kwargs,
+        "MlpPolicy",
+        venv,
+        n_steps=p.frames_per_batch // venv.num_envs,
+        batch_size=p.minibatch_size,
+        n_epochs=p.num_epochs,
+        learning_rate=linear_schedule(p.lr, p.lr_min),
+        gamma=p.gamma,
+        gae_lambda=p.gae_lambda,
+        clip_range=p.clip_epsilon,
+        ent_coef=p.entropy_epsilon,
+        max_grad_norm=p.max_grad_norm,
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=str(tb_dir),
+        policy_kwargs=policy_kwargs,
     )
 
 
@@ -268,7 +295,8 @@ def continuous_policy_kwargs(p: PPOParams) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class TrainingJob:
-    """What one training run needs besides its config: the policy kind's pieces (from :mod:`comocavs_sumo.learning.kinds`)."""
+    """What one training run needs besides its config: the policy kind's pieces (from
+    :mod:`comocavs_sumo.learning.kinds`)."""
 
     kind: str
     factory: Callable[[int], Any]
@@ -282,9 +310,16 @@ class TrainingJob:
 
 
 def run_training(
-    job: TrainingJob, cfg: Any, out_dir: Path, total_steps: int | None = None, resume: bool = False, progress: bool = True, command: str = "",
+    job: TrainingJob,
+    cfg: Any,
+    out_dir: Path,
+    total_steps: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
 ) -> TrainingReport:
-    """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and TRAINING.md."""
+    """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and
+    TRAINING.md."""
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -294,31 +329,42 @@ def run_training(
     venv = CoSimVecEnv(job.factory, n_workers=cfg.ppo.n_workers, seed=cfg.seed)
     obs_size = int(venv.observation_space.shape[0])
     metadata = {
-        "kind": job.kind, **job.metadata, "observation_size": obs_size,
-        "observation_schema": job.schema, "config": cfg.to_dict(), "command": command, "seed": cfg.seed,
+        "kind": job.kind,
+        **job.metadata,
+        "observation_size": obs_size,
+        "observation_schema": job.schema,
+        "config": cfg.to_dict(),
+        "command": command,
+        "seed": cfg.seed,
     }
     curve_path = out_dir / CURVE_FILE
     try:
         if resume:
-            check_metadata(latest, read_metadata(latest), job.kind, obs_size, job.metadata.get("lane"), schema=job.schema)
+            check_metadata(
+                latest, read_metadata(latest), job.kind, obs_size, job.metadata.get("lane"), schema=job.schema
+            )
             model = load_model(latest, env=venv, tensorboard_log=str(out_dir / "tb"))
             restore_rng_state(latest)
             if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
                 trained_envs = cfg.ppo.frames_per_batch // model.n_steps
                 raise ConfigError(
-                    f"{latest} was trained with {trained_envs} sub-environments ({model.n_steps} steps each per iteration); "
-                    f"this run has {venv.num_envs}: resume with the same --workers (sub-environments = workers x env.scenario.n_cavs)"
+                    f"{latest} was trained with {trained_envs} sub-environments ({model.n_steps} steps each per "
+                    "iteration); "
+                    f"this run has {venv.num_envs}: resume with the same --workers (sub-environments = workers x "
+                    "env.scenario.n_cavs)"
                 )
         else:
             curve_path.unlink(missing_ok=True)
             model = _ppo(cfg, venv, out_dir / "tb", job.policy_kwargs)
         remaining = max(total - model.num_timesteps, 0)
         stats = _Statistics(venv, curve_path)
-        callbacks = CallbackList([
-            _Progress(total, f"train {job.title}", progress),
-            stats,
-            _PeriodicCheckpoint(latest, cfg.ppo.checkpoint_every, metadata),
-        ])
+        callbacks = CallbackList(
+            [
+                _Progress(total, f"train {job.title}", progress),
+                stats,
+                _PeriodicCheckpoint(latest, cfg.ppo.checkpoint_every, metadata),
+            ]
+        )
         t0 = time.perf_counter()
         start_steps = model.num_timesteps
         model.set_logger(configure(str(out_dir / "tb" / "ppo"), ["tensorboard"]))
@@ -331,7 +377,9 @@ def run_training(
     finally:
         venv.close()
     steps_per_s = (model.num_timesteps - start_steps) / wall if wall > 0 else float("nan")
-    report = TrainingReport(out_dir, out_dir / MODEL_FILE, int(model.num_timesteps), wall, steps_per_s, stats.rows, job.title)
+    report = TrainingReport(
+        out_dir, out_dir / MODEL_FILE, int(model.num_timesteps), wall, steps_per_s, stats.rows, job.title
+    )
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
     return report
 
@@ -347,8 +395,10 @@ def training_summary(cfg: Any, report: TrainingReport, command: str, title: str)
         f"- seed: {cfg.seed}",
         f"- transitions: {report.num_timesteps}",
         f"- wall time (this run): {report.wall_s:.0f} s, {report.env_steps_per_s:.0f} transitions/s incl. PPO updates",
-        f"- workers: {cfg.ppo.n_workers}, CAVs per simulation: {cfg.env.scenario.n_cavs}, slow vehicles: {cfg.env.scenario.n_slow}",
-        "- config: `model.json` (key `config`); TensorBoard logs: `tb/`; per-iteration curve: `training_curve.csv` and `training_curve.png`",
+        f"- workers: {cfg.ppo.n_workers}, CAVs per simulation: {cfg.env.scenario.n_cavs}, slow vehicles: "
+        f"{cfg.env.scenario.n_slow}",
+        "- config: `model.json` (key `config`); TensorBoard logs: `tb/`; per-iteration curve: `training_curve.csv` and "
+        "`training_curve.png`",
         "",
         "| transitions | mean episode return | collisions /1k steps | departures /1k steps | env steps/s |",
         "|---:|---:|---:|---:|---:|",

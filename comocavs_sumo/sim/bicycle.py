@@ -17,6 +17,8 @@ from numba import njit
 from numba.extending import register_jitable
 
 from comocavs_sumo.base.config import VehicleParams
+from comocavs_sumo.base.tables import kernel_args
+from comocavs_sumo.base.units import wrap_angle
 
 _STRAIGHT_EPS = 1e-9
 """Yaw rates below this (rad/s) use the straight-line limit of the arc formula."""
@@ -55,11 +57,19 @@ def _arc_step(
     delta0: np.ndarray,
     v_cmd: np.ndarray,
     delta_cmd: np.ndarray,
-    table: BicycleTable,
+    table: tuple,
     out: np.ndarray,
 ) -> None:
-    """Compiled step of every vehicle into ``out`` (5, n) = x, y, psi, v, delta."""
-    v_min, v_max, steer_max, dv, dd = table.v_min, table.v_max, table.steer_max, table.max_speed_change, table.max_steering_change
+    """Compiled step of every vehicle into ``out`` (5, n) = x, y, psi, v, delta; ``table`` has the fields of
+    :class:`BicycleTable`."""
+    table = BicycleTable(*table)
+    v_min, v_max, steer_max, dv, dd = (
+        table.v_min,
+        table.v_max,
+        table.steer_max,
+        table.max_speed_change,
+        table.max_steering_change,
+    )
     lr, lr_ratio, dt = table.lr, table.lr_ratio, table.dt
     for i in range(len(x)):
         v = min(max(v_cmd[i], v_min), v_max)
@@ -80,7 +90,7 @@ def _arc_step(
             dy = v / omega * (math.cos(course) - math.cos(course + turn))
         heading = psi[i] + turn
         out[0, i], out[1, i] = x[i] + dx, y[i] + dy
-        out[2, i] = (heading + math.pi) % (2.0 * math.pi) - math.pi
+        out[2, i] = wrap_angle(heading)
         out[3, i], out[4, i] = v, delta
 
 
@@ -111,15 +121,23 @@ class BicycleState:
         return out
 
     def _block(self) -> np.ndarray | None:
-        """The (5, n) array whose rows x, y, psi, v, delta are, if they are the rows of one (as :meth:`KinematicBicycle.step` returns them)."""
+        """The (5, n) array whose rows x, y, psi, v, delta are, if they are the rows of one (as
+        :meth:`KinematicBicycle.step` returns them)."""
         base = self.x.base
-        if (base is not None and base.shape == (5, len(self.x))
-                and self.y.base is base and self.psi.base is base and self.v.base is base and self.delta.base is base):
+        if (
+            base is not None
+            and base.shape == (5, len(self.x))
+            and self.y.base is base
+            and self.psi.base is base
+            and self.v.base is base
+            and self.delta.base is base
+        ):
             return base
         return None
 
     def as_block(self) -> np.ndarray:
-        """The state as one (5, n) array (x, y, psi, v, delta), for compiled kernels; no copy when it already is one block."""
+        """The state as one (5, n) array (x, y, psi, v, delta), for compiled kernels; no copy when it already is
+        one block."""
         block = self._block()
         return block if block is not None else np.stack([self.x, self.y, self.psi, self.v, self.delta])
 
@@ -140,8 +158,10 @@ class KinematicBicycle:
         self.p = params
         self.dt = dt
         self._lr_ratio = params.lr / (params.lf + params.lr)
-        dv, dd = (_NO_LIMIT if rate is None else float(rate * dt) for rate in (params.accel_limit, params.steer_rate_limit))
-        self._table = BicycleTable(
+        dv, dd = (
+            _NO_LIMIT if rate is None else float(rate * dt) for rate in (params.accel_limit, params.steer_rate_limit)
+        )
+        self.table = BicycleTable(
             v_min=float(params.v_min),
             v_max=float(params.v_max),
             steer_max=float(params.steer_max),
@@ -151,8 +171,11 @@ class KinematicBicycle:
             lr_ratio=float(self._lr_ratio),
             dt=float(dt),
         )
+        self._table_args = kernel_args(self.table)
 
-    def clip_commands(self, state: BicycleState, v_cmd: np.ndarray, delta_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def clip_commands(
+        self, state: BicycleState, v_cmd: np.ndarray, delta_cmd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Commands limited to the ranges and, if configured, to the acceleration and steering-rate limits."""
         p = self.p
         v = np.clip(v_cmd, p.v_min, p.v_max)
@@ -174,11 +197,12 @@ class KinematicBicycle:
         return slip_angle(self._lr_ratio, delta)
 
     def step(self, state: BicycleState, v_cmd: np.ndarray, delta_cmd: np.ndarray) -> BicycleState:
-        """State after one step of ``dt`` with the (clipped) commands held constant (compiled; see :func:`_arc_step`)."""
+        """State after one step of ``dt`` with the (clipped) commands held constant (compiled; see
+        :func:`_arc_step`)."""
         n = len(state.x)
         v_cmd, delta_cmd = (_per_vehicle(cmd, n) for cmd in (v_cmd, delta_cmd))
         out = np.empty((5, n))
-        _arc_step(state.x, state.y, state.psi, state.v, state.delta, v_cmd, delta_cmd, self._table, out)
+        _arc_step(state.x, state.y, state.psi, state.v, state.delta, v_cmd, delta_cmd, self._table_args, out)
         return BicycleState(out[0], out[1], out[2], out[3], out[4])
 
     def turning_radius(self, delta: float) -> float:

@@ -41,7 +41,8 @@ def box_corners(xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: 
 
 @njit(cache=True)
 def _separated_along(ax: float, ay: float, ca: np.ndarray, cb: np.ndarray) -> bool:
-    """Whether the corners ``ca`` and ``cb`` (4, 2) project onto disjoint intervals of axis (ax, ay); touching counts as disjoint."""
+    """Whether the corners ``ca`` and ``cb`` (4, 2) project onto disjoint intervals of axis (ax, ay); touching
+    counts as disjoint."""
     min_a, max_a, min_b, max_b = np.inf, -np.inf, np.inf, -np.inf
     for k in range(4):
         pa = ax * ca[k, 0] + ay * ca[k, 1]
@@ -53,7 +54,8 @@ def _separated_along(ax: float, ay: float, ca: np.ndarray, cb: np.ndarray) -> bo
 
 @njit(cache=True)
 def box_pair_overlaps(ca: np.ndarray, ha: float, cb: np.ndarray, hb: float) -> bool:
-    """Separating axis test of two boxes (corners (4, 2), headings): the candidate axes are each box's two directions."""
+    """Separating axis test of two boxes (corners (4, 2), headings): the candidate axes are each box's two
+    directions."""
     for h in (ha, hb):
         c, s = math.cos(h), math.sin(h)
         if _separated_along(c, s, ca, cb) or _separated_along(-s, c, ca, cb):
@@ -78,7 +80,14 @@ def candidate_pairs(n_cavs: int, n_vehicles: int) -> tuple[np.ndarray, np.ndarra
 
 @njit(cache=True)
 def contacts_into(
-    contact: np.ndarray, xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray, corners: np.ndarray, i: np.ndarray, j: np.ndarray
+    contact: np.ndarray,
+    xy: np.ndarray,
+    heading: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+    corners: np.ndarray,
+    i: np.ndarray,
+    j: np.ndarray,
 ) -> None:
     """Contact per candidate pair (i[p], j[p]) into ``contact``; a cheap circle test skips the SAT for far-apart pairs.
 
@@ -88,14 +97,22 @@ def contacts_into(
         a, b = i[p], j[p]
         dx, dy = xy[a, 0] - xy[b, 0], xy[a, 1] - xy[b, 1]
         reach = 0.5 * math.hypot(length[a], width[a]) + 0.5 * math.hypot(length[b], width[b])
-        contact[p] = dx * dx + dy * dy < reach * reach and box_pair_overlaps(corners[a], heading[a], corners[b], heading[b])
+        contact[p] = dx * dx + dy * dy < reach * reach and box_pair_overlaps(
+            corners[a], heading[a], corners[b], heading[b]
+        )
 
 
 @njit(cache=True)
 def _contact_onsets(
-    contact: np.ndarray, off_road: np.ndarray, prev_contact: np.ndarray, prev_off_road: np.ndarray, pairs: np.ndarray, in_contact: np.ndarray
+    contact: np.ndarray,
+    off_road: np.ndarray,
+    prev_contact: np.ndarray,
+    prev_off_road: np.ndarray,
+    pairs: np.ndarray,
+    in_contact: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(pair indices whose contact starts now, CAVs that leave the road now); ``in_contact`` gets every CAV touching or off the road."""
+    """(pair indices whose contact starts now, CAVs that leave the road now); ``in_contact`` gets every CAV touching
+    or off the road."""
     n_cavs = len(off_road)
     n_onsets, n_departures = 0, 0
     for c in range(n_cavs):
@@ -163,7 +180,9 @@ class CollisionTracker:
 
     def update(self, contact: np.ndarray, off_road: np.ndarray) -> CollisionEvents:
         in_contact = np.empty(self.n_cavs, dtype=bool)
-        onsets, departures = _contact_onsets(contact, off_road, self._prev_contact, self._prev_off_road, self.pair_array, in_contact)
+        onsets, departures = _contact_onsets(
+            contact, off_road, self._prev_contact, self._prev_off_road, self.pair_array, in_contact
+        )
         self._prev_contact = contact
         self._prev_off_road = off_road
         events = CollisionEvents(in_contact=in_contact)

@@ -21,7 +21,8 @@ from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError, SimulationError
 from comocavs_sumo.base.lanes import N_LANES, NO_LANE, lane_at_offset
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
-from comocavs_sumo.geometry.track import RingTrack, TrackTables, load_track, road_frame_into
+from comocavs_sumo.base.tables import kernel_args
+from comocavs_sumo.geometry.track import RingTrack, load_track, road_frame_into
 from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle, slip_angle
 from comocavs_sumo.sim.collisions import CollisionEvents, CollisionTracker, contacts_into, corners_into
 from comocavs_sumo.sim.placement import free_places, place_vehicles
@@ -35,37 +36,45 @@ RESPAWN_CLEARANCE = 0.5
 """A re-spawned CAV starts at least this far (m, centre to centre) from every other vehicle."""
 
 
-_REAL_ROWS = ("s", "road_heading", "road_curvature", "fraction", "offset", "heading", "speed", "lane_s", "lateral_speed")
-"""Rows of the float block :func:`_snapshot_kernel` fills: road quantities of every centre and CAV corner, then per-vehicle states."""
+_REAL_ROWS = (
+    "s",
+    "road_heading",
+    "road_curvature",
+    "fraction",
+    "offset",
+    "heading",
+    "speed",
+    "lane_s",
+    "lateral_speed",
+)
+"""Rows of the float block :func:`_snapshot_kernel` fills: road quantities of every centre and CAV corner, then
+per-vehicle states."""
 _S, _ROAD_HEADING, _ROAD_CURVATURE, _FRACTION, _OFFSET, _HEADING, _SPEED, _LANE_S, _LATERAL = range(len(_REAL_ROWS))
 _SEGMENT, _LANE = 0, 1
 """Rows of the integer block."""
 
 
-class SnapshotInputs(NamedTuple):
-    """What :func:`_snapshot_kernel` reads of one step besides the track."""
+class VehicleTable(NamedTuple):
+    """What :func:`_snapshot_kernel` reads of the vehicles that stays the same all run."""
 
-    cav: np.ndarray
-    """The CAVs' bicycle state (5, n_cavs): x, y, psi, v, delta."""
-    cav_sumo_lateral: np.ndarray
-    """SUMO's lateral speed of SUMO-driven CAVs (n_cavs,)."""
-    sumo_driven: bool
-    lr_ratio: float
-    """The bicycle model's lr / (lf + lr), for the lateral speed of bicycle-model CAVs."""
-    slow_raw: np.ndarray
-    """The slow vehicles' states as SUMO reports them (converted by sumo_sim's kernel)."""
-    slow_half_length: np.ndarray
     dims: np.ndarray
     """(2, n): every vehicle's length and width."""
-    half_width: float
-    """Distance from the dashed line to each solid boundary."""
     pairs: np.ndarray
     """(2, P): the candidate pairs of the collision check."""
+    half_width: float
+    """Distance from the dashed line to each solid boundary."""
+    lr_ratio: float
+    """The bicycle model's lr / (lf + lr), for the lateral speed of bicycle-model CAVs."""
+    sumo_driven: bool
+    """Whether SUMO drives the CAVs (their lateral speed is then SUMO's)."""
 
 
 class SnapshotBlocks(NamedTuple):
-    """Output arrays of :func:`_snapshot_kernel`: the road quantities cover every vehicle's centre, then the 4 corners of
-    each CAV; a few blocks instead of one array per quantity keep the compiled call cheap."""
+    """Output arrays of :func:`_snapshot_kernel`.
+
+    The road quantities cover every vehicle's centre, then the 4 corners of each CAV; a few
+    blocks instead of one array per quantity keep the compiled call cheap.
+    """
 
     xy: np.ndarray
     corners: np.ndarray
@@ -92,42 +101,66 @@ class SnapshotBlocks(NamedTuple):
 
 
 @njit(cache=True)
-def _snapshot_kernel(inputs: SnapshotInputs, track: TrackTables, out: SnapshotBlocks) -> None:
+def _snapshot_kernel(
+    cav: np.ndarray,
+    cav_sumo_lateral: np.ndarray,
+    slow_raw: np.ndarray,
+    slow_half_length: np.ndarray,
+    vehicles: tuple,
+    track: tuple,
+    out: tuple,
+) -> None:
     """Compiled snapshot of every vehicle (CAVs first): box corners, one projection of every centre and CAV corner,
     lanes, lateral speeds, road departures (a CAV corner beyond a solid boundary) and contacts per candidate pair.
 
-    See :class:`SnapshotInputs` and :class:`SnapshotBlocks`.
+    ``cav`` is the CAVs' bicycle state (5, n_cavs) = x, y, psi, v, delta; ``cav_sumo_lateral`` SUMO's
+    lateral speed of SUMO-driven CAVs; ``slow_raw`` the slow vehicles' states as SUMO reports them
+    (converted here by sumo_sim's kernel). The tables have the fields of :class:`VehicleTable`,
+    :class:`~comocavs_sumo.geometry.track.TrackTables` and :class:`SnapshotBlocks`.
     """
-    cav, dims, half_width = inputs.cav, inputs.dims, inputs.half_width
+    vehicles, out = VehicleTable(*vehicles), SnapshotBlocks(*out)
+    dims, half_width = vehicles.dims, vehicles.half_width
     xy, corners, real, ints, flags = out.xy, out.corners, out.real, out.ints, out.flags
-    slow_raw = inputs.slow_raw
     n_cavs = cav.shape[1]
     n = n_cavs + len(slow_raw)
     heading, speed, lateral = real[_HEADING, :n], real[_SPEED, :n], real[_LATERAL, :n]
     for i in range(n_cavs):
         xy[i, 0], xy[i, 1], heading[i], speed[i] = cav[0, i], cav[1, i], cav[2, i], cav[3, i]
-    sumo_lane = np.empty(n - n_cavs, dtype=np.int64)  # SUMO's lane is not part of the snapshot (the lane comes from the geometry)
-    readback_into(slow_raw, inputs.slow_half_length, xy[n_cavs:], heading[n_cavs:], speed[n_cavs:], sumo_lane, lateral[n_cavs:])
+    # SUMO's lane is not part of the snapshot (the lane comes from the geometry).
+    sumo_lane = np.empty(n - n_cavs, dtype=np.int64)
+    readback_into(
+        slow_raw, slow_half_length, xy[n_cavs:], heading[n_cavs:], speed[n_cavs:], sumo_lane, lateral[n_cavs:]
+    )
     corners_into(corners, xy, heading, dims[0], dims[1])
     points = np.empty((n + 4 * n_cavs, 2))
     points[:n] = xy
     points[n:] = corners[:n_cavs].reshape(-1, 2)
     offset, road_heading = real[_OFFSET], real[_ROAD_HEADING]
-    road_frame_into(points, track, real[_S], out.s_on_lane, road_heading, real[_ROAD_CURVATURE], ints[_SEGMENT], real[_FRACTION], offset)
+    road_frame_into(
+        points,
+        track,
+        real[_S],
+        out.s_on_lane,
+        road_heading,
+        real[_ROAD_CURVATURE],
+        ints[_SEGMENT],
+        real[_FRACTION],
+        offset,
+    )
     for i in range(n):
         side = lane_at_offset(offset[i])
         ints[_LANE, i] = NO_LANE if abs(offset[i]) > half_width else side
         real[_LANE_S, i] = out.s_on_lane[i, side]
     for i in range(n_cavs):
-        if inputs.sumo_driven:
-            lateral[i] = inputs.cav_sumo_lateral[i]
+        if vehicles.sumo_driven:
+            lateral[i] = cav_sumo_lateral[i]
         else:
-            course = cav[2, i] + slip_angle(inputs.lr_ratio, cav[4, i])
+            course = cav[2, i] + slip_angle(vehicles.lr_ratio, cav[4, i])
             lateral[i] = cav[3, i] * math.sin(course - road_heading[i])
         flags[i] = False
         for k in range(4):
             flags[i] |= abs(offset[n + 4 * i + k]) > half_width
-    contacts_into(flags[n_cavs:], xy, heading, dims[0], dims[1], corners, inputs.pairs[0], inputs.pairs[1])
+    contacts_into(flags[n_cavs:], xy, heading, dims[0], dims[1], corners, vehicles.pairs[0], vehicles.pairs[1])
 
 
 @dataclass(frozen=True)
@@ -153,7 +186,9 @@ class CoSimulation:
         cav_lane_change_model: str | None = None,
     ) -> None:
         if cav_lane_change_model is not None and cav_lane_change_model not in SUMO_DRIVEN_CAV_TYPES:
-            raise ConfigError(f"unknown SUMO lane-change model {cav_lane_change_model!r}; allowed: {', '.join(SUMO_DRIVEN_CAV_TYPES)}")
+            raise ConfigError(
+                f"unknown SUMO lane-change model {cav_lane_change_model!r}; allowed: {', '.join(SUMO_DRIVEN_CAV_TYPES)}"
+            )
         self.cfg = cfg
         self.track = track if track is not None else load_track(Path(map_path))
         self.sumo_driven = cav_lane_change_model is not None
@@ -170,11 +205,13 @@ class CoSimulation:
         self.tracker = CollisionTracker(cfg.n_cavs, n)
         self._kernel_tables = self.track.kernel_tables()
         self._dims = np.stack([self._length, self._width])
+        self._vehicle_table = self._vehicles()
         self.state = BicycleState.zeros(cfg.n_cavs)
         self._cav_lateral_speed = np.zeros(cfg.n_cavs)
         """SUMO's lateral speed of SUMO-driven CAVs."""
         self._slow_raw: tuple[np.ndarray, np.ndarray] | None = None
-        """SUMO's raw states of the slow vehicles after the last step and their half lengths (see SumoSimulation.read_raw)."""
+        """SUMO's raw states of the slow vehicles after the last step and their half lengths (see
+        SumoSimulation.read_raw)."""
         self.rng = np.random.default_rng(cfg.seed)
         self.step_count = 0
         self.snapshot: Snapshot | None = None
@@ -204,7 +241,9 @@ class CoSimulation:
         else:
             for vid in self.cav_ids:
                 self.sumo.add_cav(vid)
-            self.state = self._cav_state_at(placement.cav_lane, placement.cav_lane_s, placement.cav_offset, placement.cav_heading_error)
+            self.state = self._cav_state_at(
+                placement.cav_lane, placement.cav_lane_s, placement.cav_offset, placement.cav_heading_error
+            )
             self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
             self.sumo.step()
             self.sumo.subscribe(self.slow_ids)
@@ -213,8 +252,10 @@ class CoSimulation:
             raise SimulationError(f"SUMO did not insert {', '.join(pending)} at reset (seed {seed})")
         self._read_sumo()
         self.tracker = CollisionTracker(self.cfg.n_cavs, len(self.ids))
+        self._vehicle_table = self._vehicles()
         self.step_count = 0
-        # Contacts at the start are not recorded here: a vehicle that starts in contact or off the road counts at step 1.
+        # Contacts at the start are not recorded here: a vehicle that starts in contact or off the road counts
+        # at step 1.
         self.snapshot, _ = self._observe(count_collisions=False)
         self.last_reset_s = time.perf_counter() - t0
         return self.snapshot
@@ -230,7 +271,8 @@ class CoSimulation:
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, speed_cmd: np.ndarray | None, steer_cmd: np.ndarray | None) -> StepResult:
-        """Advance by ``dt`` with one (speed m/s, steering rad) command per CAV; returns the new snapshot and collision onsets.
+        """Advance by ``dt`` with one (speed m/s, steering rad) command per CAV; returns the new snapshot and
+        collision onsets.
 
         When SUMO drives the CAVs the commands are ignored (pass None).
         """
@@ -244,7 +286,8 @@ class CoSimulation:
         return StepResult(self.snapshot, events)
 
     def respawn(self, cav_indices: np.ndarray) -> Snapshot:
-        """Move the given CAVs to free places (seeded) at ``spawn.initial_speed``, on lane centres heading along the lane,
+        """Move the given CAVs to free places (seeded) at ``spawn.initial_speed``, on lane centres heading along
+        the lane,
         give or take the ``spawn`` offset and heading errors (only SUMO-driven CAVs start exactly on the centre)."""
         cav_indices = np.asarray(cav_indices, dtype=int)
         if len(cav_indices) == 0:
@@ -254,8 +297,16 @@ class CoSimulation:
         lanes, lane_s = free_places(self.track, self.snapshot.xy[keep], len(cav_indices), RESPAWN_CLEARANCE, self.rng)
         sp, k = self.cfg.spawn, len(lanes)
         # Random numbers are drawn only when errors are enabled, so runs without them keep their exact sequence.
-        offset = self.rng.uniform(-sp.max_offset_error, sp.max_offset_error, k) if sp.max_offset_error > 0 and not self.sumo_driven else np.zeros(k)
-        heading_error = self.rng.uniform(-sp.max_heading_error, sp.max_heading_error, k) if sp.max_heading_error > 0 and not self.sumo_driven else np.zeros(k)
+        offset = (
+            self.rng.uniform(-sp.max_offset_error, sp.max_offset_error, k)
+            if sp.max_offset_error > 0 and not self.sumo_driven
+            else np.zeros(k)
+        )
+        heading_error = (
+            self.rng.uniform(-sp.max_heading_error, sp.max_heading_error, k)
+            if sp.max_heading_error > 0 and not self.sumo_driven
+            else np.zeros(k)
+        )
         fresh = self._cav_state_at(lanes, lane_s, offset, heading_error)
         for name in ("x", "y", "psi", "v", "delta"):
             getattr(self.state, name)[cav_indices] = getattr(fresh, name)
@@ -268,7 +319,9 @@ class CoSimulation:
         self.snapshot, _ = self._observe(count_collisions=False)
         return self.snapshot
 
-    def set_cav_poses(self, cav_indices: np.ndarray, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray) -> Snapshot:
+    def set_cav_poses(
+        self, cav_indices: np.ndarray, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray
+    ) -> Snapshot:
         """Teleport CAVs to given box-centre poses (tests, scripted scenarios); steering is reset to 0."""
         cav_indices = np.asarray(cav_indices, dtype=int)
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
@@ -276,7 +329,9 @@ class CoSimulation:
         self.state.psi[cav_indices] = heading
         self.state.v[cav_indices] = speed
         self.state.delta[cav_indices] = 0.0
-        self.sumo.move([self.cav_ids[i] for i in cav_indices], xy, self.state.psi[cav_indices], self.state.v[cav_indices])
+        self.sumo.move(
+            [self.cav_ids[i] for i in cav_indices], xy, self.state.psi[cav_indices], self.state.v[cav_indices]
+        )
         self.tracker.forget(cav_indices)
         self.snapshot, _ = self._observe(count_collisions=False)
         return self.snapshot
@@ -310,7 +365,9 @@ class CoSimulation:
         self._cav_lateral_speed = rb.lateral_speed
         self._slow_raw = raw[n:], half[n:]
 
-    def _cav_state_at(self, lanes: np.ndarray, lane_s: np.ndarray, offset: np.ndarray, heading_error: np.ndarray) -> BicycleState:
+    def _cav_state_at(
+        self, lanes: np.ndarray, lane_s: np.ndarray, offset: np.ndarray, heading_error: np.ndarray
+    ) -> BicycleState:
         n = len(lanes)
         xy, heading = self.track.lane_pose(lanes, lane_s) if n else (np.zeros((0, 2)), np.zeros(0))
         normal = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
@@ -318,23 +375,32 @@ class CoSimulation:
         v = np.full(n, self.cfg.spawn.initial_speed)
         return BicycleState(xy[:, 0].copy(), xy[:, 1].copy(), heading + heading_error, v, np.zeros(n))
 
+    def _vehicles(self) -> tuple:
+        """:class:`VehicleTable` of this simulation (and its collision tracker), as the snapshot kernel takes it."""
+        return kernel_args(
+            VehicleTable(
+                dims=self._dims,
+                pairs=self.tracker.pair_array,
+                half_width=float(self.track.half_width),
+                lr_ratio=float(self.bicycle.lr_ratio),
+                sumo_driven=self.sumo_driven,
+            )
+        )
+
     def _observe(self, count_collisions: bool = True) -> tuple[Snapshot, CollisionEvents]:
         n_cavs, n = self.cfg.n_cavs, len(self.ids)
         st = self.state
         g = SnapshotBlocks.empty(n, n_cavs, self.tracker.pair_array.shape[1])
         slow_raw, slow_half_length = self._slow_raw
-        inputs = SnapshotInputs(
-            cav=st.as_block(),
-            cav_sumo_lateral=self._cav_lateral_speed,
-            sumo_driven=self.sumo_driven,
-            lr_ratio=self.bicycle.lr_ratio,
-            slow_raw=slow_raw,
-            slow_half_length=slow_half_length,
-            dims=self._dims,
-            half_width=self.track.half_width,
-            pairs=self.tracker.pair_array,
+        _snapshot_kernel(
+            st.as_block(),
+            self._cav_lateral_speed,
+            slow_raw,
+            slow_half_length,
+            self._vehicle_table,
+            self._kernel_tables,
+            tuple(g),
         )
-        _snapshot_kernel(inputs, self._kernel_tables, g)
         real = g.real
         snap = Snapshot(
             step=self.step_count,

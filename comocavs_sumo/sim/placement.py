@@ -17,7 +17,7 @@ from numba import njit
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError, SimulationError
 from comocavs_sumo.base.lanes import N_LANES
-from comocavs_sumo.geometry.track import RingTrack, point_at
+from comocavs_sumo.geometry.track import RingTrack, lane_point_tables, point_at
 
 RESPAWN_CANDIDATES = 256
 """Random places tried for a re-spawn; the one farthest from every vehicle wins."""
@@ -51,7 +51,8 @@ def check_capacity(track: RingTrack, cfg: ScenarioConfig) -> None:
     if cfg.n_cavs + cfg.n_slow > capacity:
         raise ConfigError(
             f"n_cavs + n_slow = {cfg.n_cavs + cfg.n_slow} vehicles do not fit on the ring; allowed: at most {capacity} "
-            f"(vehicle length {slot_length(cfg) - cfg.spawn.min_gap} m plus spawn.min_gap {cfg.spawn.min_gap} m per slot)"
+            f"(vehicle length {slot_length(cfg) - cfg.spawn.min_gap} m plus spawn.min_gap {cfg.spawn.min_gap} m per "
+            "slot)"
         )
 
 
@@ -82,7 +83,8 @@ def place_vehicles(track: RingTrack, cfg: ScenarioConfig, rng: np.random.Generat
         slow_slots.append(int(k))
     if len(slow_slots) < cfg.n_slow:
         raise ConfigError(
-            f"n_slow = {cfg.n_slow} slow vehicles cannot be placed with slow.side_by_side_gap = {cfg.slow.side_by_side_gap} m; "
+            f"n_slow = {cfg.n_slow} slow vehicles cannot be placed with slow.side_by_side_gap = "
+            f"{cfg.slow.side_by_side_gap} m; "
             f"allowed: fewer slow vehicles or a smaller side_by_side_gap"
         )
     taken = set(slow_slots)
@@ -117,15 +119,21 @@ def free_places(
         cand_s = rng.uniform(0.0, 1.0, RESPAWN_CANDIDATES) * track.lane_lengths[cand_lane]
         best, clear, best_xy = _farthest_candidate(cand_lane, cand_s, lines, occupied)
         if clear < clearance:
-            raise SimulationError(f"no free place on the ring with {clearance} m clearance for a re-spawn; the ring is too full")
+            raise SimulationError(
+                f"no free place on the ring with {clearance} m clearance for a re-spawn; the ring is too full"
+            )
         lanes[k], lane_s[k] = cand_lane[best], cand_s[best]
         occupied = np.vstack([occupied, best_xy[None]])
     return lanes, lane_s
 
 
 @njit(cache=True)
-def _farthest_candidate(cand_lane: np.ndarray, cand_s: np.ndarray, lines: tuple, occupied: np.ndarray) -> tuple[int, float, np.ndarray]:
-    """(index, distance to the nearest vehicle, point) of the candidate place farthest from every occupied point (first on ties)."""
+def _farthest_candidate(
+    cand_lane: np.ndarray, cand_s: np.ndarray, lines: tuple, occupied: np.ndarray
+) -> tuple[int, float, np.ndarray]:
+    """(index, distance to the nearest vehicle, point) of the candidate place farthest from every occupied point
+    (first on ties)."""
+    lines = lane_point_tables(lines)  # named once, outside the loop
     best, best_d, best_xy = 0, -1.0, np.zeros(2)
     for c in range(len(cand_s)):
         x, y = point_at(cand_s[c], lines[cand_lane[c]])

@@ -76,8 +76,19 @@ class Snapshot:
     def is_cav(self) -> np.ndarray:
         return np.arange(self.n_vehicles) < self.n_cavs
 
-    def arrays(self) -> SnapshotArrays:
-        """The arrays the compiled kernels read, as one table."""
-        return SnapshotArrays(
-            self.xy, self.heading, self.speed, self.lane, self.s, self.offset, self.s_on_lane, self.road_heading, self.length, self.width, self.steering
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays the compiled kernels read: the fields of :class:`SnapshotArrays`, as the plain tuple
+        kernels take."""
+        return (
+            self.xy,
+            self.heading,
+            self.speed,
+            self.lane,
+            self.s,
+            self.offset,
+            self.s_on_lane,
+            self.road_heading,
+            self.length,
+            self.width,
+            self.steering,
         )

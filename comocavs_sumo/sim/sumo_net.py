@@ -24,6 +24,7 @@ SUMO_DRIVEN_CAV_TYPES = {"LC2013": "cav_lc2013", "SL2015": "cav_sl2015"}
 EDGE_SPEED_LIMIT = 2.0
 """Lab m/s: above every vehicle's own maximum, so each vehicle's vType/maxSpeed decides."""
 
+
 @dataclass(frozen=True)
 class NetFiles:
     """Paths of the generated SUMO files of one net directory."""
@@ -66,22 +67,33 @@ class NetFiles:
             raise NetError(f"SUMO net directory not found: {self.directory}; run `comocavs build-net` first")
         missing = [p.name for p in self.all() if not p.is_file()]
         if missing:
-            raise NetError(f"SUMO net files missing in {self.directory}: {', '.join(missing)}; run `comocavs build-net` first")
+            raise NetError(
+                f"SUMO net files missing in {self.directory}: {', '.join(missing)}; run `comocavs build-net` first"
+            )
         try:
             root = ET.parse(self.net).getroot()
         except ET.ParseError as exc:
             raise NetError(f"SUMO net file {self.net} is not well-formed XML: {exc}") from None
         edges = {e.get("id"): e for e in root.iter("edge") if e.get("function") != "internal"}
         if set(edges) != set(EDGE_IDS):
-            raise NetError(f"SUMO net file {self.net} has edges {sorted(edges)}; expected the ring edges {list(EDGE_IDS)} (rebuild with `comocavs build-net`)")
+            raise NetError(
+                f"SUMO net file {self.net} has edges {sorted(edges)}; expected the ring edges {list(EDGE_IDS)} "
+                "(rebuild with `comocavs build-net`)"
+            )
         for eid, edge in edges.items():
             n_lanes = len(edge.findall("lane"))
             if n_lanes != 2:
-                raise NetError(f"SUMO net file {self.net}: edge {eid} has {n_lanes} lane(s); expected 2 (rebuild with `comocavs build-net`)")
+                raise NetError(
+                    f"SUMO net file {self.net}: edge {eid} has {n_lanes} lane(s); expected 2 (rebuild with `comocavs "
+                    "build-net`)"
+                )
         try:
             types = {t.get("id") for t in ET.parse(self.routes).getroot().iter("vType")}
         except ET.ParseError as exc:
             raise NetError(f"SUMO route file {self.routes} is not well-formed XML: {exc}") from None
         missing_types = sorted({CAV_TYPE, SLOW_TYPE, *SUMO_DRIVEN_CAV_TYPES.values()} - types)
         if missing_types:
-            raise NetError(f"SUMO route file {self.routes} lacks vType(s) {', '.join(missing_types)}; rebuild with `comocavs build-net`")
+            raise NetError(
+                f"SUMO route file {self.routes} lacks vType(s) {', '.join(missing_types)}; rebuild with `comocavs "
+                "build-net`"
+            )

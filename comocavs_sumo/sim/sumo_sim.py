@@ -31,12 +31,22 @@ _VARS = (_C.VAR_POSITION, _C.VAR_ANGLE, _C.VAR_SPEED, _C.VAR_LANE_INDEX, _C.VAR_
 
 
 _RAW_FIELDS = 6
-"""Per vehicle in :meth:`SumoSimulation.read_raw`: front x, front y, angle, speed, SUMO lane index (-1: junction or off road), lateral speed."""
+"""Per vehicle in :meth:`SumoSimulation.read_raw`: front x, front y, angle, speed, SUMO lane index (-1: junction or off
+road), lateral speed."""
 
 
 @njit(cache=True)
-def readback_into(raw: np.ndarray, half_length: np.ndarray, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, lane: np.ndarray, lateral: np.ndarray) -> None:
-    """Compiled conversion of SUMO's raw states (see ``_RAW_FIELDS``) to lab units and box centres (also called by the snapshot kernel)."""
+def readback_into(
+    raw: np.ndarray,
+    half_length: np.ndarray,
+    xy: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    lane: np.ndarray,
+    lateral: np.ndarray,
+) -> None:
+    """Compiled conversion of SUMO's raw states (see ``_RAW_FIELDS``) to lab units and box centres (also called by
+    the snapshot kernel)."""
     for i in range(raw.shape[0]):
         h = sumo_angle_to_heading(raw[i, 2])
         heading[i] = h
@@ -92,17 +102,28 @@ class SumoSimulation:
     # -- lifecycle -------------------------------------------------------------------------
     def _args(self, seed: int) -> list[str]:
         args = [
-            "-c", str(self.files.sumocfg),
-            "--step-length", repr(self.cfg.dt),
-            "--seed", str(seed),
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            "--time-to-teleport", "-1",
-            "--collision.action", "warn" if self.cfg.sumo.sumo_collision_check else "none",
-            "--collision.mingap-factor", "0",
-            "--collision.check-junctions", "true",
-            "--default.speeddev", "0",
+            "-c",
+            str(self.files.sumocfg),
+            "--step-length",
+            repr(self.cfg.dt),
+            "--seed",
+            str(seed),
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--duration-log.disable",
+            "true",
+            "--time-to-teleport",
+            "-1",
+            "--collision.action",
+            "warn" if self.cfg.sumo.sumo_collision_check else "none",
+            "--collision.mingap-factor",
+            "0",
+            "--collision.check-junctions",
+            "true",
+            "--default.speeddev",
+            "0",
         ]
         resolution = self.lateral_resolution
         if resolution is not None:
@@ -203,15 +224,22 @@ class SumoSimulation:
         front = centre_xy + 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
         return self._road_position(front)[0] not in EDGE_IDS
 
-    def _add_driven(self, vid: str, type_id: str, length: float, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
+    def _add_driven(
+        self, vid: str, type_id: str, length: float, lane: int, centre_xy: np.ndarray, heading: float, speed: float
+    ) -> None:
         """Insert a vehicle that SUMO drives, in paper lane ``lane`` with its box centre at ``centre_xy``."""
         front = centre_xy + 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
         edge, pos, _ = self._road_position(front)
         if edge not in EDGE_IDS:
             raise SimulationError(f"vehicle {vid} would start with its front on junction {edge}; choose another place")
         libsumo.vehicle.add(
-            vid, self._route_from(edge), typeID=type_id, depart="now",
-            departLane=str(int(paper_to_sumo_lane(lane))), departPos=f"{pos:.4f}", departSpeed=f"{to_sumo_length(speed):.4f}",
+            vid,
+            self._route_from(edge),
+            typeID=type_id,
+            depart="now",
+            departLane=str(int(paper_to_sumo_lane(lane))),
+            departPos=f"{pos:.4f}",
+            departSpeed=f"{to_sumo_length(speed):.4f}",
         )
         self._lengths[vid] = length
         self._half_cache = {}
@@ -219,7 +247,9 @@ class SumoSimulation:
         # placing the vehicle inserts it at exactly this pose on the next step, and SUMO drives it from then on.
         self.move([vid], centre_xy.reshape(1, 2), np.array([heading]), np.array([speed]))
 
-    def add_slow(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float, max_speed: float) -> None:
+    def add_slow(
+        self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float, max_speed: float
+    ) -> None:
         """Insert a slow background vehicle that keeps its lane (lane-change mode 0) and ``max_speed``."""
         self._add_driven(vid, SLOW_TYPE, self.cfg.slow.length, lane, centre_xy, heading, speed)
         libsumo.vehicle.setMaxSpeed(vid, to_sumo_length(max_speed))
@@ -228,7 +258,10 @@ class SumoSimulation:
     def add_cav(self, vid: str) -> None:
         """Insert a CAV that :meth:`move` places exactly (speed and lane-change logic of SUMO off)."""
         if self.cav_type != CAV_TYPE:
-            raise SimulationError(f"add_cav is for moved CAVs; this simulation's CAVs are driven by SUMO ({self.cav_type}): use add_sumo_cav")
+            raise SimulationError(
+                f"add_cav is for moved CAVs; this simulation's CAVs are driven by SUMO ({self.cav_type}): use "
+                "add_sumo_cav"
+            )
         libsumo.vehicle.add(vid, self._route_from(EDGE_IDS[0]), typeID=CAV_TYPE, depart="now")
         libsumo.vehicle.setSpeedMode(vid, 0)
         libsumo.vehicle.setLaneChangeMode(vid, 0)
@@ -271,7 +304,8 @@ class SumoSimulation:
         libsumo.simulationStep()
 
     subscription_results = staticmethod(libsumo.vehicle.getAllSubscriptionResults)
-    """libsumo's subscription results of every subscribed vehicle (the bench's bare loop reads them as the step path does)."""
+    """libsumo's subscription results of every subscribed vehicle (the bench's bare loop reads them as the step path
+    does)."""
 
     def subscribe(self, ids: list[str]) -> None:
         """Subscribe once to the state variables read back each step."""
@@ -280,7 +314,8 @@ class SumoSimulation:
         self._subscribed = list(ids)
 
     def read_raw(self, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
-        """States of ``ids`` after the last step from the subscriptions, in SUMO's units (rows of ``_RAW_FIELDS``), and their half lengths.
+        """States of ``ids`` after the last step from the subscriptions, in SUMO's units (rows of
+        ``_RAW_FIELDS``), and their half lengths.
 
         :func:`readback_into` (in a kernel) or :func:`convert_readback` converts them.
         """
@@ -301,7 +336,10 @@ class SumoSimulation:
         xy = np.array([v.getPosition(i) for i in ids], dtype=float).reshape(-1, 2)
         heading = sumo_angle_to_heading(np.array([v.getAngle(i) for i in ids]))
         speed = from_sumo_length(np.array([v.getSpeed(i) for i in ids]))
-        lane = np.array([-1 if v.getRoadID(i).startswith(":") or v.getRoadID(i) == "" else v.getLaneIndex(i) for i in ids], dtype=int)
+        lane = np.array(
+            [-1 if v.getRoadID(i).startswith(":") or v.getRoadID(i) == "" else v.getLaneIndex(i) for i in ids],
+            dtype=int,
+        )
         half = np.array([self._lengths[i] for i in ids]) / 2.0
         centre = from_sumo_length(xy) - half[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
         lateral = from_sumo_length(np.array([v.getLateralSpeed(i) for i in ids], dtype=float))

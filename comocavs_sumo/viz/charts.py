@@ -21,7 +21,11 @@ def save_comparison_plot(results: Sequence[EvaluationResult], out: Path) -> None
         x = np.arange(len(results))
         colours = plt.get_cmap("tab10")(np.arange(len(results)) % 10)
         panels = (
-            ("collisions per run (avg, std)", [s["collisions_avg"] for s in summaries], [s["collisions_std"] for s in summaries]),
+            (
+                "collisions per run (avg, std)",
+                [s["collisions_avg"] for s in summaries],
+                [s["collisions_std"] for s in summaries],
+            ),
             ("mean CAV speed (m/s)", [s["mean_speed"] for s in summaries], None),
             ("lane changes per CAV per minute", [s["lane_changes_per_cav_per_min"] for s in summaries], None),
         )
@@ -35,15 +39,24 @@ def save_comparison_plot(results: Sequence[EvaluationResult], out: Path) -> None
             for xi, v in zip(x, values, strict=True):
                 ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
         r0 = results[0]
-        fig.suptitle(f"seeds {', '.join(map(str, r0.seeds))}, {r0.steps} steps, {r0.scenario.n_cavs} CAVs, {r0.scenario.n_slow} slow vehicles")
+        fig.suptitle(
+            f"seeds {', '.join(map(str, r0.seeds))}, {r0.steps} steps, {r0.scenario.n_cavs} CAVs, {r0.scenario.n_slow} "
+            "slow vehicles"
+        )
         fig.tight_layout()
 
 
 def save_tables_plot(tables: Tables, out: Path) -> None:
     """Both result tables as bars (collisions avg +- std per row), the paper's averages as black marks (PNG)."""
     with png_figure(out, nrows=1, ncols=2, figsize=(14, 4.6), dpi=110) as (fig, axes):
-        for ax, (title, rows) in zip(axes, (("by gate backbone (threshold 1.0 m)", tables.by_backbone),
-                                            ("by safety threshold (Transformer gate)", tables.by_threshold)), strict=True):
+        for ax, (title, rows) in zip(
+            axes,
+            (
+                ("by gate backbone (threshold 1.0 m)", tables.by_backbone),
+                ("by safety threshold (Transformer gate)", tables.by_threshold),
+            ),
+            strict=True,
+        ):
             summaries = [tables.results[r.key].summary() for r in rows]
             x = np.arange(len(rows))
             avg = np.array([s["collisions_avg"] for s in summaries])
@@ -52,10 +65,22 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
             ax.bar(x, avg, yerr=std, color=colours, capsize=4, label="this project")
             paper = [(xi, r.paper[0]) for xi, r in zip(x, rows, strict=True) if r.paper]
             if paper:
-                ax.scatter(*zip(*paper, strict=True), marker="_", s=600, color="black", linewidths=2.5, label="paper (avg)", zorder=3)
+                ax.scatter(
+                    *zip(*paper, strict=True),
+                    marker="_",
+                    s=600,
+                    color="black",
+                    linewidths=2.5,
+                    label="paper (avg)",
+                    zorder=3,
+                )
             for xi, v in zip(x, avg, strict=True):
                 ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
-            ax.set_xticks(x, [r.label.replace("CDGMP, threshold ", "CDGMP\n").replace("CDGMP, ", "CDGMP\n") for r in rows], fontsize=8)
+            ax.set_xticks(
+                x,
+                [r.label.replace("CDGMP, threshold ", "CDGMP\n").replace("CDGMP, ", "CDGMP\n") for r in rows],
+                fontsize=8,
+            )
             ax.set_ylabel(f"collisions per {tables.steps} steps")
             ax.set_title(title)
             ax.set_ylim(0.0, max(1.15 * float(np.max(avg + std)), 9.0))

@@ -1,4 +1,4 @@
-"""Training curves: a run's learning curve from its CSV, and reward curves of several runs from their TensorBoard logs."""
+"""Training curves: a run's learning curve from its CSV, and the reward curves of runs from their TensorBoard logs."""
 
 from __future__ import annotations
 
@@ -33,7 +33,10 @@ def read_tensorboard_scalars(run_dir: Path, tag: str) -> tuple[np.ndarray, np.nd
 
 def save_reward_curves(groups: dict[str, dict[str, Path]], out: Path, tag: str = "rollout/ep_rew_mean") -> None:
     """One panel per group, one line per run: ``tag`` from each run's TensorBoard logs against transitions (PNG)."""
-    with png_figure(out, nrows=1, ncols=len(groups), figsize=(6.5 * len(groups), 4.2), dpi=110, squeeze=False) as (fig, axes):
+    with png_figure(out, nrows=1, ncols=len(groups), figsize=(6.5 * len(groups), 4.2), dpi=110, squeeze=False) as (
+        fig,
+        axes,
+    ):
         for ax, (title, runs) in zip(axes[0], groups.items(), strict=True):
             for label, run_dir in runs.items():
                 steps, values = read_tensorboard_scalars(run_dir, tag)
@@ -55,6 +58,7 @@ def save_training_curve(curve_csv: Path, out: Path, title: str) -> None:
         raise ComocavsError(f"{curve_csv} holds no training iterations")
     steps = np.array([float(r["timesteps"]) for r in rows]) / 1e6
     with png_figure(out, nrows=1, ncols=2, figsize=(12, 4.2), dpi=110) as (fig, axes):
+
         def smooth(values: list[float], window: int = 10) -> np.ndarray:
             """Trailing mean over the last ``window`` iterations, skipping NaN (no finished episode yet)."""
             v = np.array(values, dtype=float)
@@ -68,7 +72,10 @@ def save_training_curve(curve_csv: Path, out: Path, title: str) -> None:
         axes[0].plot(steps, ret, color="tab:blue", alpha=0.25)
         axes[0].plot(steps, smooth(ret), color="tab:blue")
         axes[0].set_title("mean episode return (faint: per iteration, bold: mean of 10)")
-        events = (("rates/departures_per_1k_steps", "road departures", "tab:red"), ("rates/collisions_per_1k_steps", "collisions with vehicles", "tab:orange"))
+        events = (
+            ("rates/departures_per_1k_steps", "road departures", "tab:red"),
+            ("rates/collisions_per_1k_steps", "collisions with vehicles", "tab:orange"),
+        )
         for key, label, colour in events:
             axes[1].plot(steps, smooth([float(r[key]) for r in rows]), label=label, color=colour)
         axes[1].set_yscale("symlog", linthresh=1.0)

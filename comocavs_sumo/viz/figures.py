@@ -22,7 +22,10 @@ def check_picture_path(path: Path, suffixes: Sequence[str]) -> Path:
     """``path`` if its suffix is one of ``suffixes`` (and, for .mp4, ffmpeg exists); else a ComocavsError."""
     path = Path(path)
     if path.suffix.lower() not in suffixes:
-        raise ComocavsError(f"cannot write {path.name}: unknown picture type {path.suffix or '(none)'!r}; allowed: {', '.join(suffixes)}")
+        raise ComocavsError(
+            f"cannot write {path.name}: unknown picture type {path.suffix or '(none)'!r}; allowed: "
+            f"{', '.join(suffixes)}"
+        )
     if path.suffix.lower() == ".mp4":
         ffmpeg_path()
     return path
@@ -36,7 +39,9 @@ def ffmpeg_path() -> str:
     try:
         import imageio_ffmpeg  # optional (the `video` extra): only .mp4 needs it
     except ImportError:
-        raise ComocavsError("writing .mp4 needs ffmpeg: install it (or `pip install imageio-ffmpeg==0.8.1`), or write a .gif instead") from None
+        raise ComocavsError(
+            "writing .mp4 needs ffmpeg: install it (or `pip install imageio-ffmpeg==0.8.1`), or write a .gif instead"
+        ) from None
     return imageio_ffmpeg.get_ffmpeg_exe()
 
 
@@ -51,7 +56,8 @@ def closing(fig: Figure) -> Iterator[Figure]:
 
 @contextmanager
 def png_figure(out: Path, *, bbox_inches: str | None = None, **subplots: Any) -> Iterator[tuple[Figure, Any]]:
-    """``plt.subplots(**subplots)`` for the block to draw on; saved as PNG to ``out`` atomically when it succeeds, closed always."""
+    """``plt.subplots(**subplots)`` for the block to draw on; saved as PNG to ``out`` atomically when it succeeds,
+    closed always."""
     fig, axes = plt.subplots(**subplots)
     with closing(fig):
         yield fig, axes

@@ -63,13 +63,25 @@ class RingPicture:
         self.fig, self.ax = plt.subplots(figsize=(7.5, 7.0), dpi=110)
         self._draw_road()
         colours = cav_colours(n_cavs)
-        self._face = np.array([colours[i] if i < n_cavs else matplotlib.colors.to_rgba(SLOW_COLOUR) for i in range(n_vehicles)])
+        self._face = np.array(
+            [colours[i] if i < n_cavs else matplotlib.colors.to_rgba(SLOW_COLOUR) for i in range(n_vehicles)]
+        )
         self._edge = np.array([matplotlib.colors.to_rgba("black")] * n_vehicles)
         self.boxes = PolyCollection(np.zeros((n_vehicles, 4, 2)), zorder=4, linewidths=0.8)
         self.ax.add_collection(self.boxes)
-        self.labels = [self.ax.text(0, 0, "", fontsize=6, ha="center", va="center", zorder=6, fontweight="bold", rotation_mode="anchor") for _ in range(n_vehicles)]
-        self.paths = self.ax.scatter(np.zeros(n_cavs * len(REFERENCE_POINTS_AHEAD)), np.zeros(n_cavs * len(REFERENCE_POINTS_AHEAD)), s=7, zorder=3,
-                                     c=np.repeat(np.array(colours).reshape(-1, 4), len(REFERENCE_POINTS_AHEAD), axis=0) if n_cavs else None)
+        self.labels = [
+            self.ax.text(
+                0, 0, "", fontsize=6, ha="center", va="center", zorder=6, fontweight="bold", rotation_mode="anchor"
+            )
+            for _ in range(n_vehicles)
+        ]
+        self.paths = self.ax.scatter(
+            np.zeros(n_cavs * len(REFERENCE_POINTS_AHEAD)),
+            np.zeros(n_cavs * len(REFERENCE_POINTS_AHEAD)),
+            s=7,
+            zorder=3,
+            c=np.repeat(np.array(colours).reshape(-1, 4), len(REFERENCE_POINTS_AHEAD), axis=0) if n_cavs else None,
+        )
         self.caption = self.ax.text(0.5, 1.01, "", transform=self.ax.transAxes, ha="center", va="bottom", fontsize=10)
         self._legend()
 
@@ -91,11 +103,23 @@ class RingPicture:
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-        ax.text(0.01, 0.01, "lane 0: left (outer)   lane 1: right (inner)   driving clockwise", transform=ax.transAxes, fontsize=7, color="#555555")
+        ax.text(
+            0.01,
+            0.01,
+            "lane 0: left (outer)   lane 1: right (inner)   driving clockwise",
+            transform=ax.transAxes,
+            fontsize=7,
+            color="#555555",
+        )
 
     def _legend(self) -> None:
         handles = [
-            Polygon(np.zeros((1, 2)), facecolor=cav_colours(1)[0] if self.n_cavs else "white", edgecolor="black", label="CAV (own colour)"),
+            Polygon(
+                np.zeros((1, 2)),
+                facecolor=cav_colours(1)[0] if self.n_cavs else "white",
+                edgecolor="black",
+                label="CAV (own colour)",
+            ),
             Polygon(np.zeros((1, 2)), facecolor=SLOW_COLOUR, edgecolor="black", label="slow vehicle (SUMO)"),
             Polygon(np.zeros((1, 2)), facecolor="white", edgecolor=COLLISION_COLOUR, lw=2, label="collision this step"),
             plt.Line2D([], [], ls="", marker="o", ms=3, color="black", label="target-lane reference path"),
@@ -124,7 +148,9 @@ class RingPicture:
             lane_s = snap.s_on_lane[np.arange(n), target]
             points = self.track.lane_points_ahead(target, lane_s, REFERENCE_POINTS_AHEAD)
             self.paths.set_offsets(points.reshape(-1, 2))
-        self.caption.set_text(f"{self.title}   step {snap.step}   t = {snap.time:.1f} s   collisions so far: {frame.collisions_so_far}")
+        self.caption.set_text(
+            f"{self.title}   step {snap.step}   t = {snap.time:.1f} s   collisions so far: {frame.collisions_so_far}"
+        )
 
 
 def save_frame(track: RingTrack, frame: Frame, title: str, out: Path) -> None:
@@ -149,7 +175,9 @@ def save_animation(track: RingTrack, frames: Sequence[Frame], title: str, out: P
             writer: animation.AbstractMovieWriter = animation.PillowWriter(fps=fps)
         else:
             matplotlib.rcParams["animation.ffmpeg_path"] = ffmpeg_path()
-            writer = animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
+            writer = animation.FFMpegWriter(
+                fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"]
+            )
         with atomic_path(out) as tmp:
             anim.save(str(tmp), writer=writer, dpi=ANIMATION_DPI)
 
@@ -174,10 +202,20 @@ def record_frames(
         nonlocal total
         total += events.total
         if snap.step in wanted:
-            colliding = sorted({i for pair in (*events.cav_cav, *events.cav_slow) for i in pair} | set(events.road_departures))
+            colliding = sorted(
+                {i for pair in (*events.cav_cav, *events.cav_slow) for i in pair} | set(events.road_departures)
+            )
             frames.append(Frame(snap, commands.target_lane.copy(), np.array(colliding, dtype=int), total))
 
-    result = evaluate(controller_name, cfg, [seed], steps, options, net_dir=net_dir, map_path=map_path, observer=observe, progress=progress)
+    result = evaluate(
+        controller_name,
+        cfg,
+        [seed],
+        steps,
+        options,
+        net_dir=net_dir,
+        map_path=map_path,
+        observer=observe,
+        progress=progress,
+    )
     return frames, result
-
-

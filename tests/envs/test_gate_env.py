@@ -13,6 +13,8 @@ from comocavs_sumo.envs.rewards import GATE_REWARD_TERMS, slower_leader_gap
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.learning.kinds import PolicyEnvFactory
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 
 def gate_env(cfg: GateEnvConfig, seed: int = 0) -> MultiAgentGateEnv:
     """The gate env as training builds it: the config's experts behind its shield."""
@@ -45,11 +47,17 @@ def test_decisions_drive_through_the_experts_batched(env, monkeypatch):
     calls = []
     for expert in env.driver.experts:
         original = expert.predict
-        monkeypatch.setattr(expert, "predict", lambda o, original=original, lane=expert.lane: calls.append((lane, len(o))) or original(o))
+        monkeypatch.setattr(
+            expert,
+            "predict",
+            lambda o, original=original, lane=expert.lane: calls.append((lane, len(o))) or original(o),
+        )
     start_lanes = env.target_lane.copy()
     keep = env.step(start_lanes)
     assert not np.any(keep.terms["lane_change"])  # keeping the lane costs nothing
-    assert sorted(calls) == sorted((lane, int(np.sum(start_lanes == lane))) for lane in (0, 1) if np.any(start_lanes == lane))
+    assert sorted(calls) == sorted(
+        (lane, int(np.sum(start_lanes == lane))) for lane in (0, 1) if np.any(start_lanes == lane)
+    )
     assert set(keep.terms) == set(GATE_REWARD_TERMS)
     assert np.allclose(keep.rewards, np.sum([keep.terms[k] for k in GATE_REWARD_TERMS], axis=0), atol=1e-6)
     before = env.target_lane.copy()
@@ -126,12 +134,14 @@ def test_bad_actions_and_missing_experts_are_clear_errors(env, tmp_path):
 
 
 def test_gate_vec_env_in_a_worker_process():
-    venv = CoSimVecEnv(PolicyEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=2))), n_workers=1, seed=0)
+    venv = CoSimVecEnv(
+        PolicyEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=2))), n_workers=1, seed=0
+    )
     try:
         obs = venv.reset()
         assert obs.shape == (3, 33)
         for _ in range(20):
-            obs, rewards, dones, infos = venv.step(np.random.default_rng(0).integers(0, 2, 3))
+            obs, _, _, infos = venv.step(np.random.default_rng(0).integers(0, 2, 3))
         assert obs.shape == (3, 33) and set(infos[0]["reward_terms"]) == set(GATE_REWARD_TERMS)
     finally:
         venv.close()

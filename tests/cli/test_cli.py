@@ -12,6 +12,8 @@ import pytest
 
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 COMOCAVS = [sys.executable, "-m", "comocavs_sumo.cli"]
 
 
@@ -39,7 +41,21 @@ def test_simulate_rule_runs_and_writes_json(tmp_path):
 
 def test_evaluate_writes_json_and_trace(tmp_path):
     out, trace = tmp_path / "eval.json", tmp_path / "trace.csv"
-    res = run("evaluate", "--controller", "sumo-lc2013", "--seeds", "0", "1", "--steps", "60", "--json", str(out), "--trace", str(trace), "--no-progress")
+    res = run(
+        "evaluate",
+        "--controller",
+        "sumo-lc2013",
+        "--seeds",
+        "0",
+        "1",
+        "--steps",
+        "60",
+        "--json",
+        str(out),
+        "--trace",
+        str(trace),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     assert "sumo-lc2013: collisions avg" in res.stdout
     data = json.loads(out.read_text())
@@ -49,8 +65,23 @@ def test_evaluate_writes_json_and_trace(tmp_path):
 
 def test_compare_writes_table_json_and_plot(tmp_path):
     md, js, png = tmp_path / "cmp.md", tmp_path / "cmp.json", tmp_path / "cmp.png"
-    res = run("compare", "--controllers", "rule", "sumo-sl2015", "--seeds", "2", "--steps", "60",
-              "--markdown", str(md), "--json", str(js), "--plot", str(png), "--no-progress")
+    res = run(
+        "compare",
+        "--controllers",
+        "rule",
+        "sumo-sl2015",
+        "--seeds",
+        "2",
+        "--steps",
+        "60",
+        "--markdown",
+        str(md),
+        "--json",
+        str(js),
+        "--plot",
+        str(png),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     table = md.read_text()
     assert "| rule |" in table and "| sumo-sl2015 |" in table and "collisions avg" in table
@@ -61,8 +92,21 @@ def test_compare_writes_table_json_and_plot(tmp_path):
 @pytest.mark.parametrize("suffix, magic", [(".png", b"\x89PNG"), (".gif", b"GIF8"), (".mp4", b"ftyp")])
 def test_render_writes_pictures(tmp_path, suffix, magic):
     out = tmp_path / f"ring{suffix}"
-    res = run("render", "--controller", "rule", "--seed", "1", "--steps", "6", "--every", "2", *([] if suffix != ".png" else ["--frame", "3"]),
-              "--out", str(out), "--no-progress")
+    res = run(
+        "render",
+        "--controller",
+        "rule",
+        "--seed",
+        "1",
+        "--steps",
+        "6",
+        "--every",
+        "2",
+        *([] if suffix != ".png" else ["--frame", "3"]),
+        "--out",
+        str(out),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     assert magic in out.read_bytes()[:16]
     assert f"({1 if suffix == '.png' else 3} frame(s))" in res.stdout
@@ -70,7 +114,12 @@ def test_render_writes_pictures(tmp_path, suffix, magic):
 
 def test_time_space_from_trace(tmp_path):
     trace, out = tmp_path / "trace.csv", tmp_path / "ts.png"
-    assert run("evaluate", "--controller", "rule", "--seeds", "4", "--steps", "50", "--trace", str(trace), "--no-progress").returncode == 0
+    assert (
+        run(
+            "evaluate", "--controller", "rule", "--seeds", "4", "--steps", "50", "--trace", str(trace), "--no-progress"
+        ).returncode
+        == 0
+    )
     res = run("time-space", "--trace", str(trace), "--out", str(out))
     assert res.returncode == 0, res.stderr
     assert out.read_bytes()[:4] == b"\x89PNG"
@@ -117,48 +166,161 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
 # (case id, argument builder, text the single error line must contain)
 BAD_INPUT = [
     ("missing map", lambda t: ["build-net", "--map", str(t / "nope.xml"), "--out", str(t)], "map file not found"),
-    ("broken map xml", lambda t: ["build-net", "--map", str(_bad_map(t, lambda s: s[: len(s) // 2])), "--out", str(t)], "not well-formed XML"),
-    ("lanelet without bounds", lambda t: ["build-net", "--map", str(_bad_map(t, _drop_first_left_bound)), "--out", str(t)], "has no <leftBound>"),
-    ("lane pair missing", lambda t: ["build-net", "--map", str(_bad_map(t, _break_pair_4_3)), "--out", str(t)], "lane pair (4, 3) missing"),
-    ("missing net dir", lambda t: ["simulate", "--steps", "5", "--net-dir", str(t / "none")], "SUMO net directory not found"),
-    ("malformed net", lambda t: ["simulate", "--steps", "5", "--net-dir", str(_bad_net_dir(t, _truncate_net))], "not well-formed XML"),
-    ("one-lane net", lambda t: ["simulate", "--steps", "5", "--net-dir", str(_bad_net_dir(t, _one_lane))], "expected 2"),
+    (
+        "broken map xml",
+        lambda t: ["build-net", "--map", str(_bad_map(t, lambda s: s[: len(s) // 2])), "--out", str(t)],
+        "not well-formed XML",
+    ),
+    (
+        "lanelet without bounds",
+        lambda t: ["build-net", "--map", str(_bad_map(t, _drop_first_left_bound)), "--out", str(t)],
+        "has no <leftBound>",
+    ),
+    (
+        "lane pair missing",
+        lambda t: ["build-net", "--map", str(_bad_map(t, _break_pair_4_3)), "--out", str(t)],
+        "lane pair (4, 3) missing",
+    ),
+    (
+        "missing net dir",
+        lambda t: ["simulate", "--steps", "5", "--net-dir", str(t / "none")],
+        "SUMO net directory not found",
+    ),
+    (
+        "malformed net",
+        lambda t: ["simulate", "--steps", "5", "--net-dir", str(_bad_net_dir(t, _truncate_net))],
+        "not well-formed XML",
+    ),
+    (
+        "one-lane net",
+        lambda t: ["simulate", "--steps", "5", "--net-dir", str(_bad_net_dir(t, _one_lane))],
+        "expected 2",
+    ),
     ("unknown controller", lambda t: ["simulate", "--controller", "nobody"], "invalid choice: 'nobody'"),
     ("negative cavs", lambda t: ["simulate", "--n-cavs", "-1"], "-1 is negative"),
     ("zero steps", lambda t: ["simulate", "--steps", "0"], "0 is not allowed"),
     ("seed not an integer", lambda t: ["simulate", "--seed", "1.5"], "'1.5' is not an integer"),
     ("too many vehicles", lambda t: ["simulate", "--n-cavs", "50", "--n-slow", "20"], "do not fit on the ring"),
     ("missing config", lambda t: ["simulate", "--config", str(t / "none.yaml")], "config file not found"),
-    ("malformed yaml", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "n_cavs: [1, 2\n"))], "not valid YAML"),
+    (
+        "malformed yaml",
+        lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "n_cavs: [1, 2\n"))],
+        "not valid YAML",
+    ),
     ("dt zero", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "dt: 0\n"))], "dt = 0.0 is out of range"),
-    ("dt not a number", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "dt: fast\n"))], "dt = 'fast' is not a finite number"),
-    ("unknown key", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "cav:\n  lenght: 0.3\n"))], "unknown config key cav.lenght"),
-    ("slow faster than cavs", lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "slow:\n  speed_max: 2.0\n"))], "slow.speed_max"),
-    ("bad sumo driver", lambda t: ["evaluate", "--controller", "sumo-lc2013", "--config", str(_write(t, "c.yaml", "sumo_driver:\n  tau: 0\n"))], "sumo_driver.tau"),
+    (
+        "dt not a number",
+        lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "dt: fast\n"))],
+        "dt = 'fast' is not a finite number",
+    ),
+    (
+        "unknown key",
+        lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "cav:\n  lenght: 0.3\n"))],
+        "unknown config key cav.lenght",
+    ),
+    (
+        "slow faster than cavs",
+        lambda t: ["simulate", "--config", str(_write(t, "c.yaml", "slow:\n  speed_max: 2.0\n"))],
+        "slow.speed_max",
+    ),
+    (
+        "bad sumo driver",
+        lambda t: [
+            "evaluate",
+            "--controller",
+            "sumo-lc2013",
+            "--config",
+            str(_write(t, "c.yaml", "sumo_driver:\n  tau: 0\n")),
+        ],
+        "sumo_driver.tau",
+    ),
     ("evaluate unknown controller", lambda t: ["evaluate", "--controller", "nobody"], "invalid choice: 'nobody'"),
-    ("evaluate seeds not integers", lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "x"], "'x' is not an integer"),
+    (
+        "evaluate seeds not integers",
+        lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "x"],
+        "'x' is not an integer",
+    ),
     ("evaluate repeated seed", lambda t: ["evaluate", "--controller", "rule", "--seeds", "1", "1"], "repeats a seed"),
-    ("evaluate json in missing dir", lambda t: ["evaluate", "--controller", "rule", "--json", str(t / "no" / "r.json")], "output directory does not exist"),
+    (
+        "evaluate json in missing dir",
+        lambda t: ["evaluate", "--controller", "rule", "--json", str(t / "no" / "r.json")],
+        "output directory does not exist",
+    ),
     ("evaluate trace is a dir", lambda t: ["evaluate", "--controller", "rule", "--trace", str(t)], "is a directory"),
-    ("option the controller lacks", lambda t: ["evaluate", "--controller", "rule", "--backbone", "mlp", "--steps", "5"], "takes no --backbone"),
+    (
+        "option the controller lacks",
+        lambda t: ["evaluate", "--controller", "rule", "--backbone", "mlp", "--steps", "5"],
+        "takes no --backbone",
+    ),
     ("lane out of range", lambda t: ["evaluate", "--controller", "rule", "--lane", "2"], "invalid choice: 2"),
-    ("compare unknown controller", lambda t: ["compare", "--controllers", "rule", "nobody"], "invalid choice: 'nobody'"),
+    (
+        "compare unknown controller",
+        lambda t: ["compare", "--controllers", "rule", "nobody"],
+        "invalid choice: 'nobody'",
+    ),
     ("compare twice", lambda t: ["compare", "--controllers", "rule", "rule"], "names a controller twice"),
-    ("compare plot not png", lambda t: ["compare", "--controllers", "rule", "--plot", str(t / "p.jpg")], "unknown picture type '.jpg'"),
+    (
+        "compare plot not png",
+        lambda t: ["compare", "--controllers", "rule", "--plot", str(t / "p.jpg")],
+        "unknown picture type '.jpg'",
+    ),
     ("render unknown type", lambda t: ["render", "--out", str(t / "r.bmp")], "unknown picture type '.bmp'"),
-    ("render frame after end", lambda t: ["render", "--out", str(t / "r.png"), "--steps", "10", "--frame", "11"], "after the last step"),
+    (
+        "render frame after end",
+        lambda t: ["render", "--out", str(t / "r.png"), "--steps", "10", "--frame", "11"],
+        "after the last step",
+    ),
     ("render frame of a gif", lambda t: ["render", "--out", str(t / "r.gif"), "--frame", "3"], "is an animation"),
-    ("render every too large", lambda t: ["render", "--out", str(t / "r.gif"), "--steps", "5", "--every", "6"], "no frames"),
-    ("time-space missing trace", lambda t: ["time-space", "--trace", str(t / "none.csv"), "--out", str(t / "o.png")], "trace file not found"),
-    ("train missing config", lambda t: ["train-expert", "--lane", "0", "--config", str(t / "none.yaml"), "--out", str(t / "o")], "config file not found"),
+    (
+        "render every too large",
+        lambda t: ["render", "--out", str(t / "r.gif"), "--steps", "5", "--every", "6"],
+        "no frames",
+    ),
+    (
+        "time-space missing trace",
+        lambda t: ["time-space", "--trace", str(t / "none.csv"), "--out", str(t / "o.png")],
+        "trace file not found",
+    ),
+    (
+        "train missing config",
+        lambda t: ["train-expert", "--lane", "0", "--config", str(t / "none.yaml"), "--out", str(t / "o")],
+        "config file not found",
+    ),
     ("train lane out of range", lambda t: ["train-expert", "--lane", "2"], "invalid choice: 2"),
-    ("train unknown preset", lambda t: ["train-expert", "--lane", "0", "--preset", "fastest", "--out", str(t / "o")], "preset 'fastest' is not in"),
-    ("train unknown key", lambda t: ["train-expert", "--lane", "0", "--config", str(_write(t, "e.yaml", "ppo:\n  n_iter: 3\n")), "--out", str(t / "o")],
-     "unknown config key ppo.n_iter"),
+    (
+        "train unknown preset",
+        lambda t: ["train-expert", "--lane", "0", "--preset", "fastest", "--out", str(t / "o")],
+        "preset 'fastest' is not in",
+    ),
+    (
+        "train unknown key",
+        lambda t: [
+            "train-expert",
+            "--lane",
+            "0",
+            "--config",
+            str(_write(t, "e.yaml", "ppo:\n  n_iter: 3\n")),
+            "--out",
+            str(t / "o"),
+        ],
+        "unknown config key ppo.n_iter",
+    ),
     ("train zero steps", lambda t: ["train-expert", "--lane", "0", "--total-steps", "0"], "0 is not allowed"),
-    ("bench json in missing dir", lambda t: ["bench", "--quick", "--json", str(t / "no" / "b.json")], "output directory does not exist"),
-    ("expert without lane", lambda t: ["evaluate", "--controller", "expert", "--steps", "5"], "needs --lane 0 or --lane 1"),
-    ("time-space not a trace", lambda t: ["time-space", "--trace", str(_write(t, "x.csv", "a,b\n1,2\n")), "--out", str(t / "o.png")], "not a comocavs trace"),
+    (
+        "bench json in missing dir",
+        lambda t: ["bench", "--quick", "--json", str(t / "no" / "b.json")],
+        "output directory does not exist",
+    ),
+    (
+        "expert without lane",
+        lambda t: ["evaluate", "--controller", "expert", "--steps", "5"],
+        "needs --lane 0 or --lane 1",
+    ),
+    (
+        "time-space not a trace",
+        lambda t: ["time-space", "--trace", str(_write(t, "x.csv", "a,b\n1,2\n")), "--out", str(t / "o.png")],
+        "not a comocavs trace",
+    ),
 ]
 
 
@@ -170,7 +332,9 @@ def test_bad_input_is_one_clear_line(tmp_path, case, build_args, message):
     assert len(lines) == 1, res.stderr
     assert message in lines[0]
     assert "Traceback" not in res.stderr
-    assert not [p for p in tmp_path.rglob("*") if p.suffix in (".json", ".png", ".gif", ".mp4") or ".tmp" in p.name]  # nothing half-written
+    assert not [
+        p for p in tmp_path.rglob("*") if p.suffix in (".json", ".png", ".gif", ".mp4") or ".tmp" in p.name
+    ]  # nothing half-written
 
 
 def test_failed_build_leaves_committed_files_alone(tmp_path):

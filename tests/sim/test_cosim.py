@@ -11,6 +11,8 @@ from comocavs_sumo.base.lanes import NO_LANE
 from comocavs_sumo.sim.cosim import CoSimulation
 from comocavs_sumo.sim.placement import Placement, place_vehicles
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 
 def test_reset_places_every_vehicle_on_its_lane(make_cosim):
     sim = make_cosim()
@@ -29,7 +31,9 @@ def test_slow_vehicles_do_not_block_both_lanes_at_start(track):
     cfg = ScenarioConfig(n_slow=5)
     for seed in range(20):
         p = place_vehicles(track, cfg, np.random.default_rng(seed))
-        s = track.centre_s_from_lane_s(0, p.slow_lane_s) * (p.slow_lane == 0) + track.centre_s_from_lane_s(1, p.slow_lane_s) * (p.slow_lane == 1)
+        s = track.centre_s_from_lane_s(0, p.slow_lane_s) * (p.slow_lane == 0) + track.centre_s_from_lane_s(
+            1, p.slow_lane_s
+        ) * (p.slow_lane == 1)
         for a in range(5):
             for b in range(a + 1, 5):
                 if p.slow_lane[a] != p.slow_lane[b]:
@@ -168,7 +172,8 @@ def test_slow_vehicle_placed_at_a_junction_is_inserted_just_past_it(make_cosim, 
 
 
 def _sumo_lanes_and_slow_states(make_cosim, radius: float, steps: int, steering_noise: float) -> list[tuple]:
-    """SUMO's lane of every vehicle and the slow vehicles' positions per step, CAVs driven by the rule driver (plus steering noise)."""
+    """SUMO's lane of every vehicle and the slow vehicles' positions per step, CAVs driven by the rule driver (plus
+    steering noise)."""
     from comocavs_sumo.base.config import SumoParams
     from comocavs_sumo.control.rule import RuleController
 
@@ -184,7 +189,7 @@ def _sumo_lanes_and_slow_states(make_cosim, radius: float, steps: int, steering_
         hit = res.events.involved_cavs()
         if len(hit):
             rule.on_respawn(hit, sim.respawn(hit))
-        states.append((tuple(sim.sumo_lane_ids()), tuple(sim.snapshot.xy[sim.cfg.n_cavs:].ravel())))
+        states.append((tuple(sim.sumo_lane_ids()), tuple(sim.snapshot.xy[sim.cfg.n_cavs :].ravel())))
     sim.close()
     return states
 

@@ -30,9 +30,24 @@ def placed(lanes: list[int], s: list[float], speeds: list[float], n_cavs: int = 
     v = len(lanes)
     zeros = np.zeros(v)
     return Snapshot(
-        step=0, time=0.0, n_cavs=n_cavs, ids=tuple(f"v{i}" for i in range(v)), xy=np.zeros((v, 2)), heading=zeros, speed=np.array(speeds, dtype=float),
-        lane=lanes_a, s=frac * TRACK.length, offset=centre_offset, lane_s=s_own, s_on_lane=s_on_lane, road_heading=zeros, road_curvature=zeros,
-        lateral_speed=zeros, length=np.full(v, CFG.cav.length), width=np.full(v, CFG.cav.width), corners=np.zeros((v, 4, 2)),
+        step=0,
+        time=0.0,
+        n_cavs=n_cavs,
+        ids=tuple(f"v{i}" for i in range(v)),
+        xy=np.zeros((v, 2)),
+        heading=zeros,
+        speed=np.array(speeds, dtype=float),
+        lane=lanes_a,
+        s=frac * TRACK.length,
+        offset=centre_offset,
+        lane_s=s_own,
+        s_on_lane=s_on_lane,
+        road_heading=zeros,
+        road_curvature=zeros,
+        lateral_speed=zeros,
+        length=np.full(v, CFG.cav.length),
+        width=np.full(v, CFG.cav.width),
+        corners=np.zeros((v, 4, 2)),
         steering=np.zeros(n_cavs),
     )
 
@@ -57,8 +72,13 @@ def test_speed_cap_brakes_behind_a_slow_leader_and_leaves_free_road_alone():
 
 def test_lane_check_refuses_a_change_beside_a_vehicle_and_allows_a_free_lane():
     shield = SafetyShield(TRACK, CFG, ShieldParams(max_change_curvature=None))  # bends: see the next test
-    # CAV 0 on the left lane with a vehicle right beside it on the right lane; CAV 1 on the right lane, nobody on its left.
-    snap = placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, 2.0 * TRACK.lane_lengths[RIGHT_LANE] / TRACK.lane_lengths[LEFT_LANE]], [0.8, 0.8, 0.3])
+    # CAV 0 on the left lane with a vehicle right beside it on the right lane; CAV 1 on the right lane, nobody on
+    # its left.
+    snap = placed(
+        [LEFT_LANE, RIGHT_LANE, RIGHT_LANE],
+        [2.0, 7.0, 2.0 * TRACK.lane_lengths[RIGHT_LANE] / TRACK.lane_lengths[LEFT_LANE]],
+        [0.8, 0.8, 0.3],
+    )
     gaps = shield.gaps(snap)
     current = np.array([LEFT_LANE, RIGHT_LANE])
     chosen = np.array([RIGHT_LANE, LEFT_LANE])
@@ -67,7 +87,9 @@ def test_lane_check_refuses_a_change_beside_a_vehicle_and_allows_a_free_lane():
     assert shield.lanes(snap, gaps, current, current).tolist() == current.tolist()
     # A fast vehicle closing from behind in the new lane needs more room than a slow one.
     ego_on_right = 2.0 * TRACK.lane_lengths[RIGHT_LANE] / TRACK.lane_lengths[LEFT_LANE]
-    far_enough_slow = placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, ego_on_right - CFG.cav.length - 0.25], [0.5, 0.8, 0.3])
+    far_enough_slow = placed(
+        [LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, ego_on_right - CFG.cav.length - 0.25], [0.5, 0.8, 0.3]
+    )
     assert shield.lanes(far_enough_slow, shield.gaps(far_enough_slow), current, chosen)[0] == RIGHT_LANE
     closing_fast = dataclasses.replace(far_enough_slow, speed=np.array([0.5, 0.8, 1.0]))
     assert shield.lanes(closing_fast, shield.gaps(closing_fast), current, chosen)[0] == LEFT_LANE
@@ -79,10 +101,18 @@ def test_no_lane_change_starts_before_a_tight_bend():
     bend = np.abs(TRACK.centre.curvature_at_s(s_grid))
     lane_s = lambda ring_s: ring_s / TRACK.length * TRACK.lane_lengths[LEFT_LANE]  # noqa: E731
     in_bend = float(s_grid[np.argmax(bend)])
-    straight = float(s_grid[np.argmin([np.abs(TRACK.centre.curvature_at_s(np.array([x, x + 0.3, x + 0.6]))).max() for x in s_grid])])
+    straight = float(
+        s_grid[np.argmin([np.abs(TRACK.centre.curvature_at_s(np.array([x, x + 0.3, x + 0.6]))).max() for x in s_grid])]
+    )
     for ring_s, allowed in ((in_bend, False), (straight, True)):
-        snap = placed([LEFT_LANE, LEFT_LANE, LEFT_LANE], [lane_s(ring_s), lane_s(ring_s) + 5.0, lane_s(ring_s) + 8.0], [0.8, 0.8, 0.3])
-        lanes = shield.lanes(snap, shield.gaps(snap), np.array([LEFT_LANE, LEFT_LANE]), np.array([RIGHT_LANE, LEFT_LANE]))
+        snap = placed(
+            [LEFT_LANE, LEFT_LANE, LEFT_LANE],
+            [lane_s(ring_s), lane_s(ring_s) + 5.0, lane_s(ring_s) + 8.0],
+            [0.8, 0.8, 0.3],
+        )
+        lanes = shield.lanes(
+            snap, shield.gaps(snap), np.array([LEFT_LANE, LEFT_LANE]), np.array([RIGHT_LANE, LEFT_LANE])
+        )
         assert (lanes[0] == RIGHT_LANE) == allowed, ring_s
 
 

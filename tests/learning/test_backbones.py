@@ -1,4 +1,5 @@
-"""Gate backbones: token split, output shapes, gradients, permutation behaviour, and one real PPO update on the gate env."""
+"""Gate backbones: token split, output shapes, gradients, permutation behaviour, and one real PPO update on the gate
+env."""
 
 from __future__ import annotations
 
@@ -8,7 +9,14 @@ import pytest
 import torch
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.learning.backbones import BACKBONES, EGO_SIZE, TOKEN_SIZE, backbone_class, parameter_count, split_tokens
+from comocavs_sumo.learning.backbones import (
+    BACKBONES,
+    EGO_SIZE,
+    TOKEN_SIZE,
+    backbone_class,
+    parameter_count,
+    split_tokens,
+)
 
 SPACE = gym.spaces.Box(-10, 10, (33,), np.float32)
 
@@ -49,6 +57,7 @@ def test_unknown_backbone_is_a_clear_error():
         backbone_class("cnn")
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("name", list(BACKBONES))
 def test_one_ppo_update_on_the_gate_env(name):
     from stable_baselines3 import PPO
@@ -58,10 +67,23 @@ def test_one_ppo_update_on_the_gate_env(name):
     from comocavs_sumo.envs.vec_env import CoSimVecEnv
     from comocavs_sumo.learning.kinds import PolicyEnvFactory
 
-    venv = CoSimVecEnv(PolicyEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=2, n_slow=1))), n_workers=0, seed=0)
+    venv = CoSimVecEnv(
+        PolicyEnvFactory("gate", GateEnvConfig(scenario=ScenarioConfig(n_cavs=2, n_slow=1))), n_workers=0, seed=0
+    )
     try:
-        model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu",
-                    policy_kwargs={"features_extractor_class": backbone_class(name), "features_extractor_kwargs": {"features_dim": 32}})
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=16,
+            batch_size=16,
+            n_epochs=1,
+            seed=0,
+            device="cpu",
+            policy_kwargs={
+                "features_extractor_class": backbone_class(name),
+                "features_extractor_kwargs": {"features_dim": 32},
+            },
+        )
         model.learn(32)
         assert model.num_timesteps == 32
         actions, _ = model.predict(venv.reset(), deterministic=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from comocavs_sumo.base.config import SumoParams
 from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
@@ -63,6 +64,7 @@ def _place(sim, track, lanes, lane_s, speed, offset=None, heading_delta=None):
     return sim.set_cav_poses(np.arange(len(lanes)), xy, heading, np.asarray(speed, dtype=float))
 
 
+@pytest.mark.sumo
 def test_staged_rear_end_into_slow_vehicle(make_cosim, track):
     sim = make_cosim(n_cavs=1, n_slow=1, sumo=SUBLANES)
     snap = sim.reset(0)
@@ -80,6 +82,7 @@ def test_staged_rear_end_into_slow_vehicle(make_cosim, track):
     assert sumo_seen  # SUMO's own check agrees
 
 
+@pytest.mark.sumo
 def test_staged_side_swipe_while_changing_lanes(make_cosim, track):
     sim = make_cosim(n_cavs=2, n_slow=0, sumo=SUBLANES)
     sim.reset(0)
@@ -97,6 +100,7 @@ def test_staged_side_swipe_while_changing_lanes(make_cosim, track):
     assert sumo_seen
 
 
+@pytest.mark.sumo
 def test_staged_road_departure(make_cosim, track):
     sim = make_cosim(n_cavs=1, n_slow=0)
     sim.reset(0)
@@ -110,6 +114,7 @@ def test_staged_road_departure(make_cosim, track):
     assert departures and res.snapshot.offset[0] < 0.15  # the box leaves before the centre does
 
 
+@pytest.mark.sumo
 def test_crossing_the_dashed_line_is_legal(make_cosim, track):
     sim = make_cosim(n_cavs=1, n_slow=0)
     sim.reset(0)
@@ -125,6 +130,7 @@ def test_crossing_the_dashed_line_is_legal(make_cosim, track):
     assert total == 0 and sim.snapshot.lane[0] == RIGHT_LANE
 
 
+@pytest.mark.sumo
 def test_near_miss_does_not_count(make_cosim, track):
     sim = make_cosim(n_cavs=2, n_slow=0, sumo=SUBLANES)
     sim.reset(0)

@@ -1,4 +1,5 @@
-"""`comocavs tables` end to end on tiny real checkpoints: both tables, the baselines, the paper's numbers, atomic outputs."""
+"""`comocavs tables` end to end on tiny real checkpoints: both tables, the baselines, the paper's numbers, atomic
+outputs."""
 
 from __future__ import annotations
 
@@ -12,9 +13,12 @@ import pytest
 
 from comocavs_sumo.evaluation.tables import PAPER_BY_BACKBONE, PAPER_BY_THRESHOLD
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 TINY_GATE = """
 seed: 1
-ppo: {n_iters: 1, frames_per_batch: 32, num_epochs: 1, minibatch_size: 16, n_workers: 1, checkpoint_every: 1, net_arch: [16]}
+ppo: {n_iters: 1, frames_per_batch: 32, num_epochs: 1, minibatch_size: 16, n_workers: 1, checkpoint_every: 1,
+  net_arch: [16]}
 env:
   max_steps: 8
   scenario: {n_cavs: 2, n_slow: 1}
@@ -23,34 +27,68 @@ TINY_MONOLITHIC = TINY_GATE.replace("net_arch: [16]", "net_arch: [16, 16]")
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory) -> Path:
-    """Every gate of the two tables (one tiny trained gate per backbone, thresholds copied) and a tiny monolithic policy."""
+    """Every gate of the two tables (one tiny trained gate per backbone, thresholds copied) and a tiny monolithic
+    policy."""
     root = tmp_path_factory.mktemp("tables")
     (root / "gate.yaml").write_text(TINY_GATE)
     (root / "mono.yaml").write_text(TINY_MONOLITHIC)
     ckpt = root / "checkpoints"
     for backbone in PAPER_BY_BACKBONE:
-        res = cli("train-gate", "--backbone", backbone, "--config", str(root / "gate.yaml"), "--out", str(ckpt / f"gate_{backbone}_t1"), "--no-progress")
+        res = cli(
+            "train-gate",
+            "--backbone",
+            backbone,
+            "--config",
+            str(root / "gate.yaml"),
+            "--out",
+            str(ckpt / f"gate_{backbone}_t1"),
+            "--no-progress",
+        )
         assert res.returncode == 0, res.stderr
     for threshold in PAPER_BY_THRESHOLD:
         if threshold != 1.0:
             shutil.copytree(ckpt / "gate_transformer_t1", ckpt / f"gate_transformer_t{threshold:g}")
-    res = cli("train-monolithic", "--config", str(root / "mono.yaml"), "--out", str(ckpt / "monolithic"), "--no-progress")
+    res = cli(
+        "train-monolithic", "--config", str(root / "mono.yaml"), "--out", str(ckpt / "monolithic"), "--no-progress"
+    )
     assert res.returncode == 0, res.stderr
     return ckpt
 
 
 def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints, tmp_path):
     out = tmp_path / "reports"
-    res = cli("tables", "--seeds", "0", "1", "--steps", "30", "--workers", "2", "--checkpoints", str(checkpoints), "--out-dir", str(out), "--no-progress")
+    res = cli(
+        "tables",
+        "--seeds",
+        "0",
+        "1",
+        "--steps",
+        "30",
+        "--workers",
+        "2",
+        "--checkpoints",
+        str(checkpoints),
+        "--out-dir",
+        str(out),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     md = (out / "tables.md").read_text()
     assert "## Collisions by gate backbone" in md and "## Collisions by safety threshold" in md
-    for label in ("CDGMP, transformer gate", "CDGMP, lstm gate", "CDGMP, mlp gate", "CDGMP, threshold 0.5 m", "CDGMP, threshold 2 m"):
+    for label in (
+        "CDGMP, transformer gate",
+        "CDGMP, lstm gate",
+        "CDGMP, mlp gate",
+        "CDGMP, threshold 0.5 m",
+        "CDGMP, threshold 2 m",
+    ):
         assert f"| {label} |" in md
     assert md.count("| sumo-lc2013 |") == 2 and md.count("| monolithic |") == 2
     assert "| 6.67 / 1.64 / 2 |" in md and "| 2.67 / 3.20 / 0 |" in md

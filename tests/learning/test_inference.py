@@ -28,10 +28,11 @@ def test_same_actions_as_sb3_predict(name):
 
 
 def test_checkpoints_written_before_the_layered_package_load_with_their_classes_moved():
-    """The shipped gates name ``comocavs_sumo.backbones`` inside their pickled policy_kwargs: plain SB3 cannot load them, ours can."""
+    """The shipped gates name ``comocavs_sumo.backbones`` inside their pickled policy_kwargs: plain SB3 cannot load
+    them, ours can."""
     path = CHECKPOINT_DIR / "gate_transformer_t1" / MODEL_FILE
     assert "comocavs_sumo.backbones" in MOVED_MODULES
-    with pytest.raises(ModuleNotFoundError, match="comocavs_sumo.backbones"):
+    with pytest.raises(ModuleNotFoundError, match=r"comocavs_sumo\.backbones"):
         PPO.load(path, device="cpu")
     kwargs = moved_objects(path)["policy_kwargs"]
     assert kwargs["features_extractor_class"].__module__ == "comocavs_sumo.learning.backbones"

@@ -13,9 +13,12 @@ import pytest
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.learning.checkpoints import load_policy, read_metadata
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 TINY = """
 seed: 3
-ppo: {n_iters: 2, frames_per_batch: 64, num_epochs: 2, minibatch_size: 32, n_workers: 1, checkpoint_every: 1, net_arch: [16, 16]}
+ppo: {n_iters: 2, frames_per_batch: 64, num_epochs: 2, minibatch_size: 32, n_workers: 1, checkpoint_every: 1,
+  net_arch: [16, 16]}
 env:
   max_steps: 50
   scenario: {n_cavs: 2, n_slow: 1}
@@ -23,7 +26,9 @@ env:
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +60,19 @@ def test_training_writes_model_metadata_logs_and_summary(trained):
 
 def test_resume_continues_the_step_counter(trained, tmp_path):
     config, out = trained
-    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out), "--resume", "--total-steps", "192", "--no-progress")
+    res = cli(
+        "train-expert",
+        "--lane",
+        "1",
+        "--config",
+        str(config),
+        "--out",
+        str(out),
+        "--resume",
+        "--total-steps",
+        "192",
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     assert read_metadata(out / "model.zip")["num_timesteps"] == 192
     assert load_policy(out / "model.zip", "expert", 57, lane=1).num_timesteps == 192
@@ -63,15 +80,31 @@ def test_resume_continues_the_step_counter(trained, tmp_path):
 
 def test_expert_controller_evaluates_the_checkpoint(trained, tmp_path):
     _, out = trained
-    res = cli("evaluate", "--controller", "expert", "--lane", "1", "--checkpoint", str(out / "model.zip"), "--seeds", "0",
-              "--steps", "30", "--json", str(tmp_path / "e.json"), "--no-progress")
+    res = cli(
+        "evaluate",
+        "--controller",
+        "expert",
+        "--lane",
+        "1",
+        "--checkpoint",
+        str(out / "model.zip"),
+        "--seeds",
+        "0",
+        "--steps",
+        "30",
+        "--json",
+        str(tmp_path / "e.json"),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     data = json.loads((tmp_path / "e.json").read_text())
     assert data["scenario"]["n_slow"] == 0  # experts are evaluated without slow vehicles unless asked
     assert {"lateral_rms", "lane_reach_s", "reach_rate"} <= set(data["per_seed"][0])
 
 
-@pytest.mark.parametrize("case", ["wrong lane", "missing", "corrupt", "no metadata", "wrong kind", "wrong size", "newer version"])
+@pytest.mark.parametrize(
+    "case", ["wrong lane", "missing", "corrupt", "no metadata", "wrong kind", "wrong size", "newer version"]
+)
 def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
     _, out = trained
     model = out / "model.zip"
@@ -87,8 +120,12 @@ def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
             message = "not a valid SB3 .zip"
         else:
             path.write_bytes(model.read_bytes())
-            message = {"no metadata": "no metadata file", "wrong kind": "holds a 'gate' policy", "wrong size": "expects observations of size 33",
-                       "newer version": "newer than this comocavs"}[case]
+            message = {
+                "no metadata": "no metadata file",
+                "wrong kind": "holds a 'gate' policy",
+                "wrong size": "expects observations of size 33",
+                "newer version": "newer than this comocavs",
+            }[case]
         if case == "newer version":
             meta["version"] = "99.0.0"
             path.with_suffix(".json").write_text(json.dumps(meta))
@@ -98,13 +135,38 @@ def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
             path.with_suffix(".json").write_text(json.dumps(meta))
     with pytest.raises(ComocavsError, match=message.replace("(", r"\(")):
         load_policy(path, "expert", 57, lane=lane)
-    res = cli("evaluate", "--controller", "expert", "--lane", str(lane), "--checkpoint", str(path), "--steps", "5", "--seeds", "0")
+    res = cli(
+        "evaluate",
+        "--controller",
+        "expert",
+        "--lane",
+        str(lane),
+        "--checkpoint",
+        str(path),
+        "--steps",
+        "5",
+        "--seeds",
+        "0",
+    )
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
 def test_resume_refuses_a_different_number_of_workers(trained):
     config, out = trained
-    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out), "--resume", "--workers", "2", "--total-steps", "256")
+    res = cli(
+        "train-expert",
+        "--lane",
+        "1",
+        "--config",
+        str(config),
+        "--out",
+        str(out),
+        "--resume",
+        "--workers",
+        "2",
+        "--total-steps",
+        "256",
+    )
     assert res.returncode == 2 and "resume with the same --workers" in res.stderr, res.stderr
 
 
@@ -148,10 +210,14 @@ def test_training_with_a_fixed_seed_is_reproducible(trained, tmp_path):
     outs = []
     for k in range(2):
         out = tmp_path / f"run{k}"
-        res = cli("train-expert", "--lane", "0", "--config", str(config), "--out", str(out), "--workers", "1", "--no-progress")
+        res = cli(
+            "train-expert", "--lane", "0", "--config", str(config), "--out", str(out), "--workers", "1", "--no-progress"
+        )
         assert res.returncode == 0, res.stderr
         outs.append(out)
-    assert _curve_without_timings(outs[0] / "training_curve.csv") == _curve_without_timings(outs[1] / "training_curve.csv")
+    assert _curve_without_timings(outs[0] / "training_curve.csv") == _curve_without_timings(
+        outs[1] / "training_curve.csv"
+    )
     a, b = (load_policy(o / "model.zip", "expert", 57, lane=0).policy.state_dict() for o in outs)
     assert all(torch.equal(a[name], b[name]) for name in a)
 
@@ -164,11 +230,29 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     config = tmp_path / "long.yaml"
     config.write_text(TINY.replace("n_iters: 2", "n_iters: 60").replace("checkpoint_every: 1", "checkpoint_every: 3"))
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", "train-expert", "--lane", "0", "--config", str(config), "--out", str(out),
-                             "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "comocavs_sumo.cli",
+            "train-expert",
+            "--lane",
+            "0",
+            "--config",
+            str(config),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     latest = out / "checkpoints" / "latest.json"
     deadline = time.time() + 240
-    while time.time() < deadline and not (latest.is_file() and json.loads(latest.read_text())["num_timesteps"] >= 6 * 64):
+    while time.time() < deadline and not (
+        latest.is_file() and json.loads(latest.read_text())["num_timesteps"] >= 6 * 64
+    ):
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)  # the trainer and its SUMO worker
     proc.wait()
@@ -187,7 +271,8 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
 TINY_GATE = """
 seed: 1
 backbone: lstm
-ppo: {n_iters: 2, frames_per_batch: 32, num_epochs: 2, minibatch_size: 16, n_workers: 1, checkpoint_every: 1, net_arch: [16]}
+ppo: {n_iters: 2, frames_per_batch: 32, num_epochs: 2, minibatch_size: 16, n_workers: 1, checkpoint_every: 1,
+  net_arch: [16]}
 env:
   max_steps: 40
   scenario: {n_cavs: 2, n_slow: 1}
@@ -198,7 +283,18 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
     config = tmp_path / "gate.yaml"
     config.write_text(TINY_GATE)
     out = tmp_path / "gate"
-    res = cli("train-gate", "--backbone", "transformer", "--safety-threshold", "1.5", "--config", str(config), "--out", str(out), "--no-progress")
+    res = cli(
+        "train-gate",
+        "--backbone",
+        "transformer",
+        "--safety-threshold",
+        "1.5",
+        "--config",
+        str(config),
+        "--out",
+        str(out),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     meta = read_metadata(out / "model.zip")
     assert meta["kind"] == "gate" and meta["backbone"] == "transformer" and meta["safety_threshold"] == 1.5
@@ -209,11 +305,26 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
         load_policy(out / "model.zip", "expert", 57)
     assert (out / "training_curve.png").is_file() and "Gate (transformer" in (out / "TRAINING.md").read_text()
     ev = tmp_path / "cdgmp.json"
-    res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(out / "model.zip"), "--seeds", "0", "--steps", "40", "--json", str(ev), "--no-progress")
+    res = cli(
+        "evaluate",
+        "--controller",
+        "cdgmp",
+        "--checkpoint",
+        str(out / "model.zip"),
+        "--seeds",
+        "0",
+        "--steps",
+        "40",
+        "--json",
+        str(ev),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     data = json.loads(ev.read_text())
     assert data["controller"] == "cdgmp" and data["backbone"] == "transformer" and data["per_seed"][0]["decide_ms"] > 0
-    res = cli("evaluate", "--controller", "cdgmp", "--backbone", "mlp", "--checkpoint", str(out / "model.zip"), "--steps", "5")
+    res = cli(
+        "evaluate", "--controller", "cdgmp", "--backbone", "mlp", "--checkpoint", str(out / "model.zip"), "--steps", "5"
+    )
     assert res.returncode == 2 and "is a 'transformer' gate; --backbone asked for 'mlp'" in res.stderr
     res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(tmp_path / "lane_expert.zip"), "--steps", "5")
     assert res.returncode == 2 and "checkpoint not found" in res.stderr
@@ -225,7 +336,8 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
 
 TINY_MONOLITHIC = """
 seed: 2
-ppo: {n_iters: 2, frames_per_batch: 32, num_epochs: 2, minibatch_size: 16, n_workers: 1, checkpoint_every: 1, net_arch: [16]}
+ppo: {n_iters: 2, frames_per_batch: 32, num_epochs: 2, minibatch_size: 16, n_workers: 1, checkpoint_every: 1,
+  net_arch: [16]}
 env:
   max_steps: 40
   scenario: {n_cavs: 2, n_slow: 1}
@@ -240,15 +352,40 @@ def test_train_monolithic_writes_a_checked_checkpoint_the_controller_drives_with
     assert res.returncode == 0, res.stderr
     meta = read_metadata(out / "model.zip")
     assert meta["kind"] == "monolithic" and meta["observation_size"] == 57 + 57 + 33 and meta["num_timesteps"] == 64
-    assert list(meta["observation_schema"])[0] == "lane0_ego_ring_phase" and list(meta["observation_schema"])[-1] == "gate_neighbours"
+    assert (
+        next(iter(meta["observation_schema"])) == "lane0_ego_ring_phase"
+        and list(meta["observation_schema"])[-1] == "gate_neighbours"
+    )
     assert "Monolithic policy" in (out / "TRAINING.md").read_text()
     ev = tmp_path / "mono.json"
-    res = cli("evaluate", "--controller", "monolithic", "--checkpoint", str(out / "model.zip"), "--seeds", "0", "--steps", "40",
-              "--json", str(ev), "--no-progress")
+    res = cli(
+        "evaluate",
+        "--controller",
+        "monolithic",
+        "--checkpoint",
+        str(out / "model.zip"),
+        "--seeds",
+        "0",
+        "--steps",
+        "40",
+        "--json",
+        str(ev),
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     data = json.loads(ev.read_text())
     assert data["controller"] == "monolithic" and data["per_seed"][0]["decide_ms"] > 0
-    res = cli("evaluate", "--controller", "monolithic", "--backbone", "mlp", "--checkpoint", str(out / "model.zip"), "--steps", "5")
+    res = cli(
+        "evaluate",
+        "--controller",
+        "monolithic",
+        "--backbone",
+        "mlp",
+        "--checkpoint",
+        str(out / "model.zip"),
+        "--steps",
+        "5",
+    )
     assert res.returncode == 2 and "takes no --backbone" in res.stderr
     res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(out / "model.zip"), "--steps", "5")
     assert res.returncode == 2 and "holds a 'monolithic' policy" in res.stderr, res.stderr

@@ -16,6 +16,8 @@ from comocavs_sumo.envs.rewards import REWARD_TERMS, ExpertRewardWeights
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.learning.kinds import PolicyEnvFactory
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 
 def test_default_schema_is_the_papers_57():
     schema = ExpertObservationParams().schema()
@@ -64,7 +66,9 @@ def test_observations_rewards_and_respawns(env):
         assert np.allclose(out.rewards, np.sum([out.terms[k] for k in REWARD_TERMS], axis=0), atol=1e-5)
         assert not np.any(out.terminated & out.truncated)
         # a collision or departure ends exactly that agent's episode, with the fixed penalty
-        assert np.array_equal(out.terminated, (out.terms["road_boundary_collision"] < 0) | (out.terms["agent_collision"] < 0))
+        assert np.array_equal(
+            out.terminated, (out.terms["road_boundary_collision"] < 0) | (out.terms["agent_collision"] < 0)
+        )
         ended += int(out.terminated.sum())
     assert ended > 0  # random steering leaves the road
     assert len(env.sim.sumo.vehicle_ids()) == 8 + 2  # re-spawned, never lost or duplicated
@@ -126,7 +130,9 @@ def test_vec_env_one_simulation_per_worker_process():
         seen_done = False
         for _ in range(60):
             obs, rewards, dones, infos = venv.step(np.random.default_rng(1).uniform(-1, 1, (6, 2)))
-            assert all(abs(sum(info["reward_terms"].values()) - r) < 1e-4 for info, r in zip(infos, rewards, strict=True))
+            assert all(
+                abs(sum(info["reward_terms"].values()) - r) < 1e-4 for info, r in zip(infos, rewards, strict=True)
+            )
             for i in np.flatnonzero(dones):
                 seen_done = True
                 assert infos[i]["terminal_observation"].shape == (57,) and "episode" in infos[i]
@@ -149,11 +155,11 @@ def test_vec_env_restarts_a_killed_worker():
         venv.step(actions)
         os.kill(venv._processes[1].pid, signal.SIGKILL)
         venv._processes[1].join(timeout=10)
-        obs, rewards, dones, infos = venv.step(actions)  # the dead worker is replaced, its agents' episodes end
+        obs, _, dones, infos = venv.step(actions)  # the dead worker is replaced, its agents' episodes end
         assert venv.restarts == 1
         assert obs.shape == (4, 57) and np.all(dones[2:]) and all("terminal_observation" in infos[i] for i in (2, 3))
         for _ in range(5):
-            obs, rewards, dones, infos = venv.step(actions)  # and training goes on
+            obs, _, dones, infos = venv.step(actions)  # and training goes on
         assert venv.restarts == 1 and venv._processes[1].is_alive()
         assert venv.pop_statistics()["workers/restarts"] == 1.0
     finally:

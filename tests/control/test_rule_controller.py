@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.evaluation.runner import evaluate
+
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
 
 def test_rule_driver_default_scenario_is_collision_free_and_fast():

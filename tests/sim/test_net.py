@@ -12,6 +12,8 @@ from comocavs_sumo.base.units import from_sumo_length
 from comocavs_sumo.sim.net_builder import build_net
 from comocavs_sumo.sim.sumo_net import EDGE_IDS, NetFiles
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 
 @pytest.fixture(scope="module")
 def fresh(tmp_path_factory):

@@ -5,7 +5,11 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
-SOAK = Path(__file__).resolve().parents[1] / "scripts" / "soak.py"
+import pytest
+
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
+SOAK = Path(__file__).resolve().parents[2] / "scripts" / "soak.py"
 
 
 def test_short_soak_keeps_every_vehicle_and_the_clock():

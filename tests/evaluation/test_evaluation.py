@@ -18,7 +18,20 @@ from comocavs_sumo.evaluation.runner import evaluate
 from comocavs_sumo.evaluation.trace import TRACE_COLUMNS, read_trace
 from comocavs_sumo.sim.cosim import CoSimulation
 
-PER_SEED_KEYS = {"seed", "collisions", "cav_cav", "cav_slow", "road_departures", "mean_speed", "lane_changes", "min_gap", "hesitations", "wall_s"}
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
+PER_SEED_KEYS = {
+    "seed",
+    "collisions",
+    "cav_cav",
+    "cav_slow",
+    "road_departures",
+    "mean_speed",
+    "lane_changes",
+    "min_gap",
+    "hesitations",
+    "wall_s",
+}
 SUMMARY_KEYS = {"collisions_avg", "collisions_std", "collisions_best", "mean_speed", "lane_changes_per_cav_per_min"}
 
 
@@ -73,7 +86,12 @@ def recompute_from_trace(trace, seed: int, cfg: ScenarioConfig, track) -> dict:
         r = rows.select(rows.step == step)
         ids, kinds = list(r.veh_id), list(r.kind)
         boxes = [
-            _corners(r.x[i], r.y[i], r.heading[i], *((cfg.cav.length, cfg.cav.width) if kinds[i] == "cav" else (cfg.slow.length, cfg.slow.width)))
+            _corners(
+                r.x[i],
+                r.y[i],
+                r.heading[i],
+                *((cfg.cav.length, cfg.cav.width) if kinds[i] == "cav" else (cfg.slow.length, cfg.slow.width)),
+            )
             for i in range(len(ids))
         ]
         contact, off = set(), set()
@@ -94,7 +112,13 @@ def recompute_from_trace(trace, seed: int, cfg: ScenarioConfig, track) -> dict:
         for i in range(len(ids)):
             if kinds[i] == "cav":
                 before = prev_lane.get(ids[i])
-                if before is not None and ids[i] not in respawned and before >= 0 and r.lane[i] >= 0 and before != r.lane[i]:
+                if (
+                    before is not None
+                    and ids[i] not in respawned
+                    and before >= 0
+                    and r.lane[i] >= 0
+                    and before != r.lane[i]
+                ):
                     counts["lane_changes"] += 1
                 prev_lane[ids[i]] = r.lane[i]
         respawned = {v for pair in new_pairs for v in pair if v.startswith("cav")} | new_off
@@ -124,7 +148,9 @@ def test_json_schema(tmp_path):
     result = evaluate("rule", ScenarioConfig(), [2, 3], steps=100, progress=False)
     data = json.loads(json.dumps(result.to_dict()))  # JSON-serialisable as written
     assert {"controller", "backbone", "steps", "seeds", "scenario", "per_seed", "summary"} <= set(data)
-    assert data["controller"] == "rule" and data["backbone"] is None and data["steps"] == 100 and data["seeds"] == [2, 3]
+    assert (
+        data["controller"] == "rule" and data["backbone"] is None and data["steps"] == 100 and data["seeds"] == [2, 3]
+    )
     assert data["scenario"]["n_cavs"] == 6 and data["scenario"]["dt"] == 0.1
     assert [r["seed"] for r in data["per_seed"]] == [2, 3]
     for r in data["per_seed"]:
@@ -212,7 +238,9 @@ def test_hesitation_counts_a_reverted_decision():
         metrics = EpisodeMetrics(0, 10, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, 0.1)
         from comocavs_sumo.sim.collisions import CollisionEvents
 
-        for step, lane in enumerate([0, 1, 0, 0, 0, 0, 1, 1, 1, 1, 1, 0], start=1):  # 1->0 after 1 step: hesitation; 0->1->0 after 5: not
+        for step, lane in enumerate(
+            [0, 1, 0, 0, 0, 0, 1, 1, 1, 1, 1, 0], start=1
+        ):  # 1->0 after 1 step: hesitation; 0->1->0 after 5: not
             metrics.update(step, snap, CollisionEvents(), np.array([lane]))
         assert HESITATION_WINDOW == 3
         assert metrics.result.hesitations == 1
@@ -222,7 +250,9 @@ def test_worker_processes_give_identical_numbers_and_traces(tmp_path):
     runs = []
     for workers in (1, 2):
         trace = tmp_path / f"t{workers}.csv"
-        data = evaluate("rule", ScenarioConfig(), [0, 3, 5], steps=150, trace_path=trace, progress=False, workers=workers).to_dict()
+        data = evaluate(
+            "rule", ScenarioConfig(), [0, 3, 5], steps=150, trace_path=trace, progress=False, workers=workers
+        ).to_dict()
         for r in data["per_seed"]:
             for key in TIMING_FIELDS:
                 r.pop(key)

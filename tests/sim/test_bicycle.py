@@ -52,7 +52,9 @@ def test_vectorised_matches_one_by_one():
     model = KinematicBicycle(VehicleParams(), dt=0.1)
     rng = np.random.default_rng(0)
     n = 7
-    s = BicycleState(rng.normal(size=n), rng.normal(size=n), rng.uniform(-3, 3, n), rng.uniform(0, 1, n), rng.uniform(-0.3, 0.3, n))
+    s = BicycleState(
+        rng.normal(size=n), rng.normal(size=n), rng.uniform(-3, 3, n), rng.uniform(0, 1, n), rng.uniform(-0.3, 0.3, n)
+    )
     v_cmd, d_cmd = rng.uniform(-1, 2, n), rng.uniform(-1, 1, n)
     batch = model.step(s, v_cmd, d_cmd)
     for i in range(n):

@@ -7,20 +7,39 @@ import math
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 
 def test_quick_bench_writes_well_formed_json(tmp_path):
     out = tmp_path / "bench.json"
-    res = subprocess.run([sys.executable, "-m", "comocavs_sumo.cli", "bench", "--quick", "--json", str(out), "--no-progress"],
-                         capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [sys.executable, "-m", "comocavs_sumo.cli", "bench", "--quick", "--json", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stderr
     assert "ratio_core" in res.stdout and "scaling" in res.stdout
     data = json.loads(out.read_text())
-    for key in ("bare_steps_per_s", "bare_steps_per_s_sumo_default_radius", "core_steps_per_s", "ratio_core", "ratio_expert_env", "ratio_gate_env", "reset_ms",
-                "expert_env_sim_steps_per_s", "gate_env_sim_steps_per_s"):
+    for key in (
+        "bare_steps_per_s",
+        "bare_steps_per_s_sumo_default_radius",
+        "core_steps_per_s",
+        "ratio_core",
+        "ratio_expert_env",
+        "ratio_gate_env",
+        "reset_ms",
+        "expert_env_sim_steps_per_s",
+        "gate_env_sim_steps_per_s",
+    ):
         assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
     low, high = data["ratio_core_range"]
     assert 0 < low <= high
-    assert data["bare_steps_per_s"] == max(data["repeats_steps_per_s"]["bare"]) and data["core_steps_per_s"] == max(data["repeats_steps_per_s"]["core"])
+    assert data["bare_steps_per_s"] == max(data["repeats_steps_per_s"]["bare"]) and data["core_steps_per_s"] == max(
+        data["repeats_steps_per_s"]["core"]
+    )
     for kind in ("expert", "gate"):
         assert set(data[f"{kind}_env_agent_steps_per_s"]) == {"in_process", "vec_1_workers", "vec_2_workers"}
         ms = data[f"{kind}_env_ms_per_step"]
@@ -37,7 +56,8 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
 
 
 def test_recorded_drive_replays_to_the_same_poses(make_cosim):
-    # The bench's premise: the core, integrating the recorded commands from the same reset, drives exactly the recorded poses.
+    # The bench's premise: the core, integrating the recorded commands from the same reset, drives exactly the
+    # recorded poses.
     import numpy as np
 
     from comocavs_sumo.evaluation.bench import RecordedDrive
