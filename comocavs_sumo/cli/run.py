@@ -22,9 +22,8 @@ from comocavs_sumo.evaluation.registry import controller_class
 
 
 def simulate_command(args: argparse.Namespace) -> int:
-    from comocavs_sumo.evaluation.runner import (
-        evaluate,
-    )  # heavy (torch via the learned controllers): imported when used
+    # Heavy (torch via the learned controllers): imported when used.
+    from comocavs_sumo.evaluation.runner import evaluate
 
     check_outputs(args.json)
     cfg = scenario_from_args(args, [args.controller])

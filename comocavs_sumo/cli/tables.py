@@ -8,6 +8,7 @@ from pathlib import Path
 
 from comocavs_sumo.base.config import load_scenario
 from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 from comocavs_sumo.cli.args import (
     add_net_args,
     add_seeds_arg,
@@ -21,7 +22,6 @@ from comocavs_sumo.cli.args import (
 
 def tables_command(args: argparse.Namespace) -> int:
     # Heavy (torch, matplotlib, tensorboard): imported when used.
-    from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
     from comocavs_sumo.evaluation.tables import check_table_checkpoints, make_tables, tables_markdown, training_runs
     from comocavs_sumo.viz.charts import save_tables_plot
     from comocavs_sumo.viz.curves import save_reward_curves

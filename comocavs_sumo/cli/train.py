@@ -13,10 +13,8 @@ from comocavs_sumo.cli.args import add_net_args, command_line, non_negative_int,
 
 def _training_out(args: argparse.Namespace, default: Path) -> Path:
     """The output folder of a training command; refuses to resume nothing or to overwrite silently."""
-    from comocavs_sumo.learning.checkpoints import (
-        MODEL_FILE,
-        latest_checkpoint,
-    )  # heavy (torch, SB3): imported when used
+    # Heavy (torch, SB3): imported when used.
+    from comocavs_sumo.learning.checkpoints import MODEL_FILE, latest_checkpoint
 
     out = args.out if args.out is not None else default
     if args.resume and not latest_checkpoint(out).is_file():
@@ -126,9 +124,8 @@ def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from comocavs_sumo.learning.backbones import (
-        BACKBONES,
-    )  # the --backbone choices (this imports torch, as the command will)
+    # The --backbone choices (this imports torch, as the command will).
+    from comocavs_sumo.learning.backbones import BACKBONES
 
     p = sub.add_parser("train-expert", help="train the low-level expert of one lane with SB3 PPO")
     p.add_argument("--lane", type=int, choices=(0, 1), required=True, help="the expert's target lane")

@@ -175,7 +175,7 @@ def sumocfg_xml(files: NetFiles) -> str:
 def netconvert_binary() -> str:
     """Path of netconvert from the eclipse-sumo wheel, else from PATH."""
     try:
-        import sumo  # eclipse-sumo wheel
+        import sumo  # the eclipse-sumo wheel, which may be missing: then netconvert comes from PATH
 
         candidate = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
         if candidate.is_file():

@@ -1,5 +1,5 @@
 # The default scenario (the paper's evaluation setting), in lab metres and seconds.
-# Every key is optional; see comocavs_sumo/config.py for the meaning of each.
+# Every key is optional; see comocavs_sumo/base/config.py for the meaning of each.
 scenario:
   n_cavs: 6
   n_slow: 3
