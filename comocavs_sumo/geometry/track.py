@@ -71,12 +71,17 @@ class PointTable(NamedTuple):
     length: float
 
 
-class TrackTables(NamedTuple):
-    """Everything of the ring the compiled kernels read: the centre line, and per paper lane its arc lengths and
-    points."""
+class RoadFrameTables(NamedTuple):
+    """What :func:`road_frame_into` reads: the centre line, and each paper lane's arc lengths on its vertices."""
 
     line: LineTable
     lanes: tuple[LaneTable, ...]
+
+
+class TrackTables(NamedTuple):
+    """Everything of the ring the compiled kernels read: the road frame, and each paper lane's centre-line points."""
+
+    frame: RoadFrameTables
     lane_points: tuple[PointTable, ...]
 
 
@@ -116,7 +121,7 @@ class VertexGrid:
         return GridTable(self.origin, self.cell, self.shape, self.starts, self.vertices)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # once per projected point
 def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: GridTable) -> int:
     """Index of the vertex of ``a`` nearest to (px, py), among the grid cell's candidates."""
     cx = math.floor((px - grid.origin[0]) / grid.cell)  # an int64 in numba, as in Python
@@ -176,7 +181,7 @@ def project_onto_loop(
 @njit(cache=True)
 def road_frame_into(
     p: np.ndarray,
-    track: tuple,
+    frame: tuple,
     s: np.ndarray,
     s_on_lane: np.ndarray,
     heading: np.ndarray,
@@ -187,11 +192,11 @@ def road_frame_into(
 ) -> None:
     """Compiled projection of ``p`` (P, 2) plus the road quantities at each foot point, written into the output arrays.
 
-    ``track`` is :meth:`RingTrack.kernel_tables` (the fields of :class:`TrackTables`). Per point:
+    ``frame`` is :meth:`RingTrack.frame_tables` (the fields of :class:`RoadFrameTables`). Per point:
     centre-line arc length ``s`` (wrapped), arc length along each paper lane ``s_on_lane`` (P, 2),
     road heading and curvature interpolated between vertices, and the projection itself.
     """
-    tables = TrackTables(*track)
+    tables = RoadFrameTables(*frame)
     line = LineTable(*tables.line)
     _project(p, line, GridTable(*line.grid), segment, fraction, offset)
     left, right = LaneTable(*tables.lanes[LEFT_LANE]), LaneTable(*tables.lanes[RIGHT_LANE])
@@ -213,7 +218,7 @@ def lane_point_tables(lane_points: tuple) -> tuple[PointTable, PointTable]:
     return PointTable(*lane_points[LEFT_LANE]), PointTable(*lane_points[RIGHT_LANE])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # called in the kernels' inner loops: inlined, a call costs more than its work
 def point_at(s: float, line: PointTable) -> tuple[float, float]:
     """Point at arc length ``s`` (wrapped) of a loop line given as :meth:`LoopLine.point_table`.
 
@@ -236,13 +241,14 @@ def point_at(s: float, line: PointTable) -> tuple[float, float]:
 @njit(cache=True)
 def lane_pose_into(lane: np.ndarray, lane_s: np.ndarray, track: tuple, xy: np.ndarray, heading: np.ndarray) -> None:
     """Compiled :meth:`RingTrack.lane_pose`: points on each paper lane's centre line and the road heading there."""
-    lines = lane_point_tables(TrackTables(*track).lane_points)
+    tables = TrackTables(*track)
+    lines = lane_point_tables(tables.lane_points)
     n = len(lane_s)
     for i in range(n):
         xy[i, 0], xy[i, 1] = point_at(lane_s[i], lines[lane[i]])
     s, s_on_lane, curvature = np.empty(n), np.empty((n, len(lines))), np.empty(n)
     segment, fraction, offset = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
-    road_frame_into(xy, track, s, s_on_lane, heading, curvature, segment, fraction, offset)
+    road_frame_into(xy, tables.frame, s, s_on_lane, heading, curvature, segment, fraction, offset)
 
 
 class LoopLine:
@@ -377,20 +383,25 @@ class RingTrack:
             vertex_curvature=c.vertex_curvature,
             length=c.length,
         )
+        lanes = tuple(LaneTable(lane.s_start, lane.seg_len) for lane in self.lane_lines)
         self.tables = TrackTables(
-            line=line,
-            lanes=tuple(LaneTable(lane.s_start, lane.seg_len) for lane in self.lane_lines),
+            frame=RoadFrameTables(line=line, lanes=lanes),
             lane_points=tuple(lane.point_table() for lane in self.lane_lines),
         )
         """The precomputed arrays the compiled kernels read (:func:`road_frame_into`, :func:`lane_pose_into`, ...)."""
         self._kernel_tables = kernel_args(self.tables)
-        self._line_args = kernel_args(self.tables.line)
+        self._frame_args = kernel_args(self.tables.frame)
+        self._line_args = kernel_args(line)
         self.lane_point_tables = kernel_args(self.tables.lane_points)
-        """Each paper lane's centre line as compiled kernels take it (see :func:`point_at`)."""
+        """Each paper lane's centre line as compiled kernels take it (see :func:`lane_point_tables`)."""
 
     def kernel_tables(self) -> tuple:
         """:attr:`tables` as the compiled kernels take them (:func:`~comocavs_sumo.base.tables.kernel_args`)."""
         return self._kernel_tables
+
+    def frame_tables(self) -> tuple:
+        """:attr:`tables`' road frame as :func:`road_frame_into` takes it (the snapshot kernel needs no more)."""
+        return self._frame_args
 
     @property
     def length(self) -> float:

@@ -90,13 +90,14 @@ class SnapshotBlocks(NamedTuple):
     def empty(cls, n: int, n_cavs: int, n_pairs: int) -> SnapshotBlocks:
         """Blocks for ``n`` vehicles (the first ``n_cavs`` CAVs) and ``n_pairs`` candidate pairs."""
         points = n + 4 * n_cavs
+        # Positional, in field order: this runs every step, and keywords cost a third more.
         return cls(
-            xy=np.empty((n, 2)),
-            corners=np.empty((n, 4, 2)),
-            s_on_lane=np.empty((points, N_LANES)),
-            real=np.empty((len(_REAL_ROWS), points)),
-            ints=np.empty((2, points), dtype=np.int64),
-            flags=np.empty(n_cavs + n_pairs, dtype=bool),
+            np.empty((n, 2)),
+            np.empty((n, 4, 2)),
+            np.empty((points, N_LANES)),
+            np.empty((len(_REAL_ROWS), points)),
+            np.empty((2, points), dtype=np.int64),
+            np.empty(n_cavs + n_pairs, dtype=bool),
         )
 
 
@@ -107,7 +108,7 @@ def _snapshot_kernel(
     slow_raw: np.ndarray,
     slow_half_length: np.ndarray,
     vehicles: tuple,
-    track: tuple,
+    frame: tuple,
     out: tuple,
 ) -> None:
     """Compiled snapshot of every vehicle (CAVs first): box corners, one projection of every centre and CAV corner,
@@ -116,7 +117,7 @@ def _snapshot_kernel(
     ``cav`` is the CAVs' bicycle state (5, n_cavs) = x, y, psi, v, delta; ``cav_sumo_lateral`` SUMO's
     lateral speed of SUMO-driven CAVs; ``slow_raw`` the slow vehicles' states as SUMO reports them
     (converted here by sumo_sim's kernel). The tables have the fields of :class:`VehicleTable`,
-    :class:`~comocavs_sumo.geometry.track.TrackTables` and :class:`SnapshotBlocks`.
+    :class:`~comocavs_sumo.geometry.track.RoadFrameTables` and :class:`SnapshotBlocks`.
     """
     vehicles, out = VehicleTable(*vehicles), SnapshotBlocks(*out)
     dims, half_width = vehicles.dims, vehicles.half_width
@@ -138,7 +139,7 @@ def _snapshot_kernel(
     offset, road_heading = real[_OFFSET], real[_ROAD_HEADING]
     road_frame_into(
         points,
-        track,
+        frame,
         real[_S],
         out.s_on_lane,
         road_heading,
@@ -203,7 +204,7 @@ class CoSimulation:
         self._width = np.array([cfg.cav.width] * cfg.n_cavs + [cfg.slow.width] * cfg.n_slow)
         self._index = {vid: i for i, vid in enumerate(self.ids)}
         self.tracker = CollisionTracker(cfg.n_cavs, n)
-        self._kernel_tables = self.track.kernel_tables()
+        self._frame_tables = self.track.frame_tables()
         self._dims = np.stack([self._length, self._width])
         self._vehicle_table = self._vehicles()
         self.state = BicycleState.zeros(cfg.n_cavs)
@@ -398,7 +399,7 @@ class CoSimulation:
             slow_raw,
             slow_half_length,
             self._vehicle_table,
-            self._kernel_tables,
+            self._frame_tables,
             tuple(g),
         )
         real = g.real
