@@ -16,11 +16,13 @@ and says what the ratio would be if the project added nothing to them (``*_sumo_
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing as mp
 import os
 import platform
 import resource
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -218,6 +220,26 @@ DECIDING_CONTROLLERS = ("expert", "cdgmp", "monolithic")
 """Learned controllers whose decision time per step is measured, when their shipped checkpoints exist."""
 
 
+def _spin(seconds: float) -> None:
+    """A CPU-bound process that competes for a core (module level, so that it pickles)."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+@contextmanager
+def _competing_load(seconds: float = 120.0) -> Iterator[None]:
+    """One other CPU-bound process running while the block runs, as when an evaluation shares the machine."""
+    proc = mp.get_context("forkserver").Process(target=_spin, args=(seconds,), daemon=True)
+    proc.start()
+    try:
+        time.sleep(0.2)  # let it get going
+        yield
+    finally:
+        proc.terminate()
+        proc.join(timeout=10)
+
+
 def _decide_ms(repeats: int = 200) -> dict[str, float | None]:
     """Wall time (ms) of one decision for all CAVs (``Controller.act``), per learned controller; None without its
     checkpoint."""
@@ -308,6 +330,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         out[f"ratio_{kind}_env_sumo_only"] = 1e3 / out["bare_steps_per_s"] / out[f"{kind}_env_ms_per_step"]["sumo"]
     say("decision latency")
     out["decide_ms"] = _decide_ms()
+    say("decision latency beside one CPU-bound process")
+    with _competing_load():
+        out["decide_ms_under_load"] = _decide_ms()
     say("scaling")
     scaling = []
     for n_slow in SCALING_SLOW:
@@ -340,6 +365,12 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
 def _split(ms: dict[str, float], sumo_only: float) -> str:
     split = f"{ms['total']:.3f} = SUMO {ms['sumo']:.3f} + project {ms['project']:.3f}"
     return f"{split}   (SUMO alone would give ratio {sumo_only:.2f})"
+
+
+def _decide(ms: float | None, loaded: float | None) -> str:
+    if ms is None:
+        return "-"
+    return f"{ms:.2f} ms/step   (beside one CPU-bound process: {loaded:.2f} ms/step)"
 
 
 def bench_table(result: dict[str, Any]) -> str:
@@ -381,7 +412,7 @@ def bench_table(result: dict[str, Any]) -> str:
         ("gate env ms/step", _split(result["gate_env_ms_per_step"], result["ratio_gate_env_sumo_only"])),
         ("reset", f"{result['reset_ms']:.1f} ms"),
         *(
-            (f"{name} decision, all CAVs", "-" if ms is None else f"{ms:.2f} ms/step")
+            (f"{name} decision, all CAVs", _decide(ms, result["decide_ms_under_load"][name]))
             for name, ms in result["decide_ms"].items()
         ),
         (

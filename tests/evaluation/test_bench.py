@@ -49,6 +49,8 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     # The shipped expert always; the gate and monolithic policies once their checkpoints ship (None before).
     assert set(data["decide_ms"]) == {"expert", "cdgmp", "monolithic"} and data["decide_ms"]["expert"] > 0
     assert all(v is None or v > 0 for v in data["decide_ms"].values())
+    assert set(data["decide_ms_under_load"]) == set(data["decide_ms"])
+    assert all(v is None or v > 0 for v in data["decide_ms_under_load"].values())
     runs = data["scaling"]["runs"]
     assert {(r["n_cavs"], r["n_slow"]) for r in runs} == {(c, s) for c in (2, 4, 8, 16) for s in (0, 3, 8)}
     assert data["scaling"]["growth"]["verdict"] in ("linear or better", "worse than linear")

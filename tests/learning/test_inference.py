@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from stable_baselines3 import PPO
 
 from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, MODEL_FILE, MOVED_MODULES, load_model, moved_objects
-from comocavs_sumo.learning.inference import deterministic_actions, prepare_for_inference
+from comocavs_sumo.learning.inference import SMALL_BATCH, deterministic_actions, prepare_for_inference
 
 
 @pytest.mark.parametrize("name", ["expert_lane0", "gate_transformer_t1", "gate_lstm_t1", "monolithic"])
@@ -38,3 +39,23 @@ def test_checkpoints_written_before_the_layered_package_load_with_their_classes_
     assert kwargs["features_extractor_class"].__module__ == "comocavs_sumo.learning.backbones"
     assert type(load_model(path).policy.features_extractor).__name__ == "TransformerBackbone"
     assert moved_objects(CHECKPOINT_DIR / "expert_lane0" / MODEL_FILE) == {}  # nothing to map in an expert
+
+
+@pytest.mark.parametrize(("rows", "threads_inside"), [(6, 1), (SMALL_BATCH, 1), (SMALL_BATCH + 1, 2)])
+def test_small_batches_run_on_one_thread_and_the_count_is_restored(rows, threads_inside):
+    """One decision for every CAV runs on one torch thread (torch's threads spin against other processes); large
+    batches keep the process's count, and the count is the same after the call."""
+    model = load_model(CHECKPOINT_DIR / "expert_lane0" / MODEL_FILE)
+    prepare_for_inference(model)
+    seen = []
+    hook = model.policy.action_net.register_forward_hook(lambda *_: seen.append(torch.get_num_threads()))
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        obs = np.zeros((rows, model.observation_space.shape[0]), dtype=np.float32)
+        got = deterministic_actions(model, obs)
+        assert seen == [threads_inside] and torch.get_num_threads() == 2
+        np.testing.assert_array_equal(got, model.policy.predict(obs, deterministic=True)[0])
+    finally:
+        hook.remove()
+        torch.set_num_threads(before)
