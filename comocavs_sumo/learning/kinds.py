@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
 from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
 from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, MultiAgentMonolithicEnv
@@ -56,7 +56,6 @@ class PolicyKind:
     env_config_class: type
     make_env: Callable[[Any, int, Path, Path], MultiAgentCoSimEnv]
     """(env config, seed, net dir, map path) -> the multi-agent env one worker runs."""
-    default_config: Path
     checkpoint_dir: Callable[[Any], str]
     """Folder name of the trained policy under ``training/checkpoints/`` (or ``--out``'s parent)."""
     schema: Callable[[Any], dict[str, int]]
@@ -71,7 +70,6 @@ POLICY_KINDS: dict[str, PolicyKind] = {
         config_class=ExpertTrainingConfig,
         env_config_class=ExpertEnvConfig,
         make_env=MultiAgentExpertEnv,
-        default_config=REPO_ROOT / "training" / "configs" / "expert.yaml",
         checkpoint_dir=lambda cfg: expert_dir(cfg.env.lane),
         schema=lambda cfg: cfg.env.observation.schema().to_dict(),
         metadata=lambda cfg: {"lane": cfg.env.lane},
@@ -83,7 +81,6 @@ POLICY_KINDS: dict[str, PolicyKind] = {
         config_class=GateTrainingConfig,
         env_config_class=GateEnvConfig,
         make_env=_gate_env,
-        default_config=REPO_ROOT / "training" / "configs" / "gate.yaml",
         checkpoint_dir=lambda cfg: gate_dir(cfg.backbone, cfg.env.safety_threshold),
         schema=lambda cfg: cfg.env.observation.schema().to_dict(),
         metadata=lambda cfg: {"backbone": cfg.backbone, "safety_threshold": cfg.env.safety_threshold},
@@ -95,7 +92,6 @@ POLICY_KINDS: dict[str, PolicyKind] = {
         config_class=MonolithicTrainingConfig,
         env_config_class=MonolithicEnvConfig,
         make_env=MultiAgentMonolithicEnv,
-        default_config=REPO_ROOT / "training" / "configs" / "monolithic.yaml",
         checkpoint_dir=lambda cfg: MONOLITHIC_DIR,
         schema=lambda cfg: cfg.env.schema().to_dict(),
         metadata=lambda cfg: {"safety_threshold": cfg.env.safety_threshold},
