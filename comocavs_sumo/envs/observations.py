@@ -158,16 +158,10 @@ def lane_code(lane: int) -> float:
     return 0.0 if lane == NO_LANE else 1.0 - 2.0 * lane
 
 
-class ExpertFieldStarts(NamedTuple):
-    """Where each field of ExpertObservationParams.schema starts in the flat vector (in schema order)."""
-
-    ring_phase: int
-    heading_error: int
-    speed_steering: int
-    reference_path: int
-    reference_distance: int
-    boundaries_offset: int
-    neighbours: int
+ExpertFieldStarts = NamedTuple(
+    "ExpertFieldStarts", [(name, int) for name, _ in ExpertObservationParams().schema().fields]
+)
+"""Where each field of :meth:`ExpertObservationParams.schema` starts in the flat vector (named as the schema)."""
 
 
 class ExpertObservationTable(NamedTuple):
@@ -209,15 +203,18 @@ def _expert_kernel(snap: tuple, target: np.ndarray, table: tuple, obs: np.ndarra
         o = obs[i]
         c, sn = math.cos(heading[i]), math.sin(heading[i])
         _write_ring_pose(
-            o, at.ring_phase, at.heading_error, snap.s[i], table.ring_length, heading[i], snap.road_heading[i]
+            o, at.ego_ring_phase, at.ego_heading_error, snap.s[i], table.ring_length, heading[i], snap.road_heading[i]
         )
-        o[at.speed_steering], o[at.speed_steering + 1] = snap.speed[i] / table.v_max, snap.steering[i] / table.steer_max
+        o[at.ego_speed_steering], o[at.ego_speed_steering + 1] = (
+            snap.speed[i] / table.v_max,
+            snap.steering[i] / table.steer_max,
+        )
         tl = target[i]
         for r in range(len(ref_d)):
             px, py = point_at(s_on_lane[i, tl] + ref_d[r], lines[tl])
-            _write_ego_point(o, at.reference_path + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, table.reference_scale)
-        o[at.reference_distance] = (offset[i] - table.lane_centre_offset[tl]) / lane_width
-        b = at.boundaries_offset
+            _write_ego_point(o, at.ego_reference_path + 2 * r, px, py, xy[i, 0], xy[i, 1], c, sn, table.reference_scale)
+        o[at.ego_reference_distance] = (offset[i] - table.lane_centre_offset[tl]) / lane_width
+        b = at.ego_boundaries_offset
         o[b], o[b + 1], o[b + 2] = (
             (half_width - offset[i]) / lane_width,
             (half_width + offset[i]) / lane_width,
@@ -264,7 +261,7 @@ class ExpertObservationBuilder:
                 reference_distances=self.p.reference_distances(),
                 neighbour_reference_distances=self.p.reference_distances(self.p.neighbour_reference_points),
                 neighbours=int(self.p.neighbours),
-                starts=ExpertFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+                starts=ExpertFieldStarts(**{name: sl.start for name, sl in self.schema.slices().items()}),
             )
         )
 
@@ -302,14 +299,8 @@ NEIGHBOUR_FIELDS."""
 _IS_AHEAD = GATE_NEIGHBOUR_FIELDS.index("is_ahead")
 
 
-class GateFieldStarts(NamedTuple):
-    """Where each field of GateObservationParams.schema starts in the flat vector (in schema order)."""
-
-    ring_phase: int
-    heading_error: int
-    speed: int
-    target_lane: int
-    neighbours: int
+GateFieldStarts = NamedTuple("GateFieldStarts", [(name, int) for name, _ in GateObservationParams().schema().fields])
+"""Where each field of :meth:`GateObservationParams.schema` starts in the flat vector (named as the schema's fields)."""
 
 
 class GateObservationTable(NamedTuple):
@@ -338,9 +329,11 @@ def _gate_kernel(snap: tuple, target: np.ndarray, table: tuple, obs: np.ndarray)
     for i in range(n):
         o = obs[i]
         c, sn = math.cos(heading[i]), math.sin(heading[i])
-        _write_ring_pose(o, at.ring_phase, at.heading_error, s[i], ring_length, heading[i], snap.road_heading[i])
-        o[at.speed] = snap.speed[i] / table.v_max
-        o[at.target_lane] = lane_code(target[i])
+        _write_ring_pose(
+            o, at.ego_ring_phase, at.ego_heading_error, s[i], ring_length, heading[i], snap.road_heading[i]
+        )
+        o[at.ego_speed] = snap.speed[i] / table.v_max
+        o[at.ego_target_lane] = lane_code(target[i])
         for q in range(k):
             o[at.neighbours + q * per + _DISTANCE] = 1.0  # "nobody there"
         if m <= 0:
@@ -370,7 +363,7 @@ class GateObservationBuilder:
                 v_max=float(cfg.cav.v_max),
                 sensing_range=float(self.p.sensing_range),
                 neighbours=int(self.p.neighbours),
-                starts=GateFieldStarts(*(sl.start for sl in self.schema.slices().values())),
+                starts=GateFieldStarts(**{name: sl.start for name, sl in self.schema.slices().items()}),
             )
         )
 

@@ -49,19 +49,10 @@ class ExpertRewardWeights:
     """Half-width (m) of the safety ellipse across the ego (below the 0.15 m lane spacing)."""
 
 
-class ExpertRewardWeightValues(NamedTuple):
-    """:class:`ExpertRewardWeights` as the compiled kernel reads them (the same fields, in the same order)."""
-
-    road_boundary_collision: float
-    agent_collision: float
-    too_close: float
-    lane_centre_deviation: float
-    reference_deviation: float
-    steering_rate: float
-    forward_progress: float
-    velocity: float
-    close_longitudinal: float
-    close_lateral: float
+ExpertRewardWeightValues = NamedTuple(
+    "ExpertRewardWeightValues", [(f.name, float) for f in dataclasses.fields(ExpertRewardWeights)]
+)
+""":class:`ExpertRewardWeights` as the compiled kernel reads them: a NamedTuple made from its fields, in their order."""
 
 
 REWARD_TERMS = (
@@ -152,7 +143,6 @@ class ExpertRewards:
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, weights: ExpertRewardWeights) -> None:
         steer_step = cfg.cav.steer_max * 2.0 if cfg.cav.steer_rate_limit is None else cfg.cav.steer_rate_limit * cfg.dt
-        self.weights = weights
         self.table = ExpertRewardTable(
             weights=ExpertRewardWeightValues(*(float(v) for v in dataclasses.astuple(weights))),
             lane_centre_offset=track.lane_centre_offset,

@@ -390,14 +390,11 @@ class RingTrack:
         )
         """The precomputed arrays the compiled kernels read (:func:`road_frame_into`, :func:`lane_pose_into`, ...)."""
         self._kernel_tables = kernel_args(self.tables)
-        self._frame_args = kernel_args(self.tables.frame)
-        self._line_args = kernel_args(line)
-        self.lane_point_tables = kernel_args(self.tables.lane_points)
+        plain = TrackTables(*self._kernel_tables)  # the same plain tuples, reached by name
+        self._frame_args = plain.frame
+        self._line_args = RoadFrameTables(*plain.frame).line
+        self.lane_point_tables = plain.lane_points
         """Each paper lane's centre line as compiled kernels take it (see :func:`lane_point_tables`)."""
-
-    def kernel_tables(self) -> tuple:
-        """:attr:`tables` as the compiled kernels take them (:func:`~comocavs_sumo.base.tables.kernel_args`)."""
-        return self._kernel_tables
 
     def frame_tables(self) -> tuple:
         """:attr:`tables`' road frame as :func:`road_frame_into` takes it (the snapshot kernel needs no more)."""

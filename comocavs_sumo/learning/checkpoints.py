@@ -34,6 +34,8 @@ MODEL_FILE = "model.zip"
 LATEST_FILE = "latest.zip"
 """Periodic checkpoint inside ``<out>/checkpoints/``; ``--resume`` continues from it."""
 MONOLITHIC_DIR = "monolithic"
+EXPERT_KIND, GATE_KIND, MONOLITHIC_KIND = "expert", "gate", "monolithic"
+"""The ``kind`` a checkpoint's metadata records (and the keys of :data:`comocavs_sumo.learning.kinds.POLICY_KINDS`)."""
 
 
 def expert_dir(lane: int) -> str:

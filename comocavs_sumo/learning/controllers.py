@@ -24,6 +24,8 @@ from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
 from comocavs_sumo.envs.observations import GateObservationBuilder, MonolithicObservationBuilder
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.learning.checkpoints import (
+    GATE_KIND,
+    MONOLITHIC_KIND,
     expert_checkpoint,
     gate_checkpoint,
     load_policy,
@@ -31,11 +33,9 @@ from comocavs_sumo.learning.checkpoints import (
     read_metadata,
 )
 from comocavs_sumo.learning.inference import deterministic_actions
-from comocavs_sumo.learning.policies import ExpertDriver, ExpertPolicy, load_experts
+from comocavs_sumo.learning.policies import ExpertDriver, ExpertPolicy
 from comocavs_sumo.sim.snapshot import Snapshot
 
-GATE_KIND = "gate"
-MONOLITHIC_KIND = "monolithic"
 DEFAULT_BACKBONE = "transformer"
 DEFAULT_THRESHOLD = 1.0
 
@@ -96,7 +96,7 @@ class CdgmpController(Controller):
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
         self.gate = load_policy(path, GATE_KIND, self.observer.size)
-        self.driver = ExpertDriver(load_experts(env_cfg, track, cfg), SafetyShield(track, cfg, env_cfg.shield))
+        self.driver = ExpertDriver.for_gate(env_cfg, track, cfg)
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
 
     @property

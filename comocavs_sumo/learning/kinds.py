@@ -20,7 +20,15 @@ from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
 from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, MultiAgentMonolithicEnv
 from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
 from comocavs_sumo.learning.backbones import backbone_class
-from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, MONOLITHIC_DIR, expert_dir, gate_dir
+from comocavs_sumo.learning.checkpoints import (
+    CHECKPOINT_DIR,
+    EXPERT_KIND,
+    GATE_KIND,
+    MONOLITHIC_DIR,
+    MONOLITHIC_KIND,
+    expert_dir,
+    gate_dir,
+)
 from comocavs_sumo.learning.policies import ExpertDriver
 from comocavs_sumo.learning.training import (
     ExpertTrainingConfig,
@@ -65,39 +73,42 @@ class PolicyKind:
 
 
 POLICY_KINDS: dict[str, PolicyKind] = {
-    "expert": PolicyKind(
-        name="expert",
-        config_class=ExpertTrainingConfig,
-        env_config_class=ExpertEnvConfig,
-        make_env=MultiAgentExpertEnv,
-        checkpoint_dir=lambda cfg: expert_dir(cfg.env.lane),
-        schema=lambda cfg: cfg.env.observation.schema().to_dict(),
-        metadata=lambda cfg: {"lane": cfg.env.lane},
-        policy_kwargs=lambda cfg: continuous_policy_kwargs(cfg.ppo),
-        title=lambda cfg: f"expert for lane {cfg.env.lane}",
-    ),
-    "gate": PolicyKind(
-        name="gate",
-        config_class=GateTrainingConfig,
-        env_config_class=GateEnvConfig,
-        make_env=_gate_env,
-        checkpoint_dir=lambda cfg: gate_dir(cfg.backbone, cfg.env.safety_threshold),
-        schema=lambda cfg: cfg.env.observation.schema().to_dict(),
-        metadata=lambda cfg: {"backbone": cfg.backbone, "safety_threshold": cfg.env.safety_threshold},
-        policy_kwargs=_gate_policy_kwargs,
-        title=lambda cfg: f"gate ({cfg.backbone}, safety threshold {cfg.env.safety_threshold} m)",
-    ),
-    "monolithic": PolicyKind(
-        name="monolithic",
-        config_class=MonolithicTrainingConfig,
-        env_config_class=MonolithicEnvConfig,
-        make_env=MultiAgentMonolithicEnv,
-        checkpoint_dir=lambda cfg: MONOLITHIC_DIR,
-        schema=lambda cfg: cfg.env.schema().to_dict(),
-        metadata=lambda cfg: {"safety_threshold": cfg.env.safety_threshold},
-        policy_kwargs=lambda cfg: continuous_policy_kwargs(cfg.ppo),
-        title=lambda cfg: "monolithic policy",
-    ),
+    kind.name: kind
+    for kind in (
+        PolicyKind(
+            name=EXPERT_KIND,
+            config_class=ExpertTrainingConfig,
+            env_config_class=ExpertEnvConfig,
+            make_env=MultiAgentExpertEnv,
+            checkpoint_dir=lambda cfg: expert_dir(cfg.env.lane),
+            schema=lambda cfg: cfg.env.observation.schema().to_dict(),
+            metadata=lambda cfg: {"lane": cfg.env.lane},
+            policy_kwargs=lambda cfg: continuous_policy_kwargs(cfg.ppo),
+            title=lambda cfg: f"expert for lane {cfg.env.lane}",
+        ),
+        PolicyKind(
+            name=GATE_KIND,
+            config_class=GateTrainingConfig,
+            env_config_class=GateEnvConfig,
+            make_env=_gate_env,
+            checkpoint_dir=lambda cfg: gate_dir(cfg.backbone, cfg.env.safety_threshold),
+            schema=lambda cfg: cfg.env.observation.schema().to_dict(),
+            metadata=lambda cfg: {"backbone": cfg.backbone, "safety_threshold": cfg.env.safety_threshold},
+            policy_kwargs=_gate_policy_kwargs,
+            title=lambda cfg: f"gate ({cfg.backbone}, safety threshold {cfg.env.safety_threshold} m)",
+        ),
+        PolicyKind(
+            name=MONOLITHIC_KIND,
+            config_class=MonolithicTrainingConfig,
+            env_config_class=MonolithicEnvConfig,
+            make_env=MultiAgentMonolithicEnv,
+            checkpoint_dir=lambda cfg: MONOLITHIC_DIR,
+            schema=lambda cfg: cfg.env.schema().to_dict(),
+            metadata=lambda cfg: {"safety_threshold": cfg.env.safety_threshold},
+            policy_kwargs=lambda cfg: continuous_policy_kwargs(cfg.ppo),
+            title=lambda cfg: "monolithic policy",
+        ),
+    )
 }
 
 

@@ -15,11 +15,9 @@ from comocavs_sumo.envs.gate_env import GateEnvConfig
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
 from comocavs_sumo.geometry.track import RingTrack
-from comocavs_sumo.learning.checkpoints import expert_checkpoint, load_policy, read_metadata
+from comocavs_sumo.learning.checkpoints import EXPERT_KIND, expert_checkpoint, load_policy, read_metadata
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.sim.snapshot import Snapshot
-
-EXPERT_KIND = "expert"
 
 
 class ExpertPolicy:

@@ -7,6 +7,7 @@ use snapshots (also hand-built ones) without a simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import NamedTuple
 
 import numpy as np
@@ -77,18 +78,10 @@ class Snapshot:
         return np.arange(self.n_vehicles) < self.n_cavs
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        """The arrays the compiled kernels read: the fields of :class:`SnapshotArrays`, as the plain tuple
-        kernels take."""
-        return (
-            self.xy,
-            self.heading,
-            self.speed,
-            self.lane,
-            self.s,
-            self.offset,
-            self.s_on_lane,
-            self.road_heading,
-            self.length,
-            self.width,
-            self.steering,
-        )
+        """The arrays the compiled kernels read: the fields of :class:`SnapshotArrays`, as the plain tuple kernels
+        take."""
+        return _KERNEL_ARRAYS(self)
+
+
+_KERNEL_ARRAYS = attrgetter(*SnapshotArrays._fields)
+"""A snapshot's :class:`SnapshotArrays` fields in one C call (this runs several times per step)."""
