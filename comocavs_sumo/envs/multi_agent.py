@@ -80,6 +80,10 @@ class MultiAgentCoSimEnv(ABC):
         self.agent_steps = np.zeros(self.n_agents, dtype=int)
         self.sim_steps = 0
         self.snapshot: Snapshot | None = None
+        self.observations = np.zeros((self.n_agents, 0), dtype=np.float32)
+        """The agents' current observations (what the next action answers): set by every reset and step."""
+        self.episode_starts = np.ones(self.n_agents, dtype=bool)
+        """Agents whose current observation is the first of an episode (PPO's ``episode_starts``)."""
 
     # -- what subclasses define ------------------------------------------------------------------
     @abstractmethod
@@ -112,7 +116,9 @@ class MultiAgentCoSimEnv(ABC):
         self.snapshot = snap
         self.on_new_episodes(np.arange(self.n_agents), snap)
         self.remember(snap)
-        return self.observe(snap)
+        self.observations = self.observe(snap)
+        self.episode_starts = np.ones(self.n_agents, dtype=bool)
+        return self.observations
 
     def step(self, actions: np.ndarray) -> MultiAgentStep:
         """Apply one action per agent; ended episodes restart at once (re-spawn or a new scenario)."""
@@ -143,6 +149,8 @@ class MultiAgentCoSimEnv(ABC):
                 obs = self.observe(snap)
             self.snapshot = snap
             self.remember(snap)
+        self.observations = obs
+        self.episode_starts = terminated | truncated
         return MultiAgentStep(obs, rewards.astype(np.float32), terminated, truncated, terminal, terms, snap, events)
 
     def close(self) -> None:

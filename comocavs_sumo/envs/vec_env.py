@@ -32,6 +32,12 @@ EnvFactory = Callable[[int], MultiAgentCoSimEnv]
 """Builds one simulation's multi-agent env from its seed; picklable, since it is called inside the worker process
 (:class:`comocavs_sumo.learning.kinds.PolicyEnvFactory` is the project's)."""
 
+EnvFunction = Callable[[MultiAgentCoSimEnv, Any], Any]
+"""A picklable function that :meth:`CoSimVecEnv.call` runs on each worker's env (with that worker's argument)."""
+
+EVENT_TERMS = {"collisions": "agent_collision", "departures": "road_boundary_collision"}
+"""The reward terms whose negative values count the events of the training statistics."""
+
 
 @dataclass(frozen=True)
 class StepReply:
@@ -95,6 +101,9 @@ def _handle(env: Any, cmd: str, data: Any) -> Any:
         return env.observation_space, env.action_space, env.n_agents
     if cmd == "get_attr":
         return getattr(env, data)
+    if cmd == "call":
+        function, argument = data
+        return function(env, argument)
     if cmd == "close":
         env.close()
         return None
@@ -183,6 +192,11 @@ class CoSimVecEnv(VecEnv):
         self.restarts = 0
         """Worker processes replaced after they died or raised."""
 
+    @property
+    def n_simulations(self) -> int:
+        """Simulations behind this VecEnv: one per worker, or the one in this process."""
+        return len(self._remotes)
+
     def _worker_seed(self, k: int) -> int:
         return self._seed + k * WORKER_SEED_STRIDE
 
@@ -257,39 +271,76 @@ class CoSimVecEnv(VecEnv):
         terminated = np.concatenate([p.terminated for p in parts])
         truncated = np.concatenate([p.truncated for p in parts])
         dones = terminated | truncated
-        self._returns += rewards
-        self._lengths += 1
-        self.term_steps += self.num_envs
-        # Per-agent reward breakdown (the weighted terms; their sum is the reward), and their running sums.
+        # Per-agent reward breakdown (the weighted terms; their sum is the reward).
         infos: list[dict[str, Any]] = []
         for part in parts:
-            for name, total in zip(part.term_names, part.terms.sum(axis=1).tolist(), strict=True):
-                self.term_sums[name] = self.term_sums.get(name, 0.0) + total
             rows = part.terms.T.tolist() if part.term_names else [[] for _ in range(self.n_agents)]
             infos += [
                 {"reward_terms": dict(zip(part.term_names, row, strict=True))} if part.term_names else {}
                 for row in rows
             ]
+        episodes = dict(self.account(rewards[None], dones[None], [(p.term_names, p.terms[:, None]) for p in parts]))
         for k, part in enumerate(parts):
             for agent, terminal in zip(part.ended.tolist(), part.terminal_observations, strict=True):
                 i = k * self.n_agents + agent
                 infos[i] |= {
                     "terminal_observation": terminal,
                     "TimeLimit.truncated": bool(truncated[i]),
-                    "episode": {
-                        "r": float(self._returns[i]),
-                        "l": int(self._lengths[i]),
-                        "t": round(time.time() - self._t0, 6),
-                    },
+                    "episode": episodes[i],
                 }
-                self._returns[i], self._lengths[i] = 0.0, 0
-        for part in parts:
-            names = part.term_names
-            for event, term in (("collisions", "agent_collision"), ("departures", "road_boundary_collision")):
-                if term in names:
-                    self.event_counts[event] += int((part.terms[names.index(term)] < 0).sum())
-        self.event_counts["episodes"] += int(dones.sum())
         return obs, rewards, dones, infos
+
+    def account(
+        self,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+        terms: Sequence[tuple[Sequence[str], np.ndarray]],
+    ) -> list[tuple[int, dict[str, float]]]:
+        """Book ``T`` steps of every sub-environment: episode returns and lengths, reward-term sums and event counts.
+
+        ``rewards`` and ``dones`` are (T, num_envs); ``terms`` has one (names, (len(names), T, n_agents) weighted
+        terms) per worker. Returns (sub-environment, SB3 ``episode`` info {"r", "l", "t"}) for every episode that
+        ended in these steps, in order.
+        """
+        episodes: list[tuple[int, dict[str, float]]] = []
+        for t in range(len(rewards)):
+            self._returns += rewards[t]
+            self._lengths += 1
+            for i in np.flatnonzero(dones[t]).tolist():
+                info = {"r": float(self._returns[i]), "l": int(self._lengths[i]), "t": round(time.time() - self._t0, 6)}
+                episodes.append((i, info))
+                self._returns[i], self._lengths[i] = 0.0, 0
+        self.term_steps += rewards.size
+        for names, values in terms:
+            if not names:  # a restarted worker's stand-in reply
+                continue
+            for name, total in zip(names, values.reshape(len(names), -1).sum(axis=1).tolist(), strict=True):
+                self.term_sums[name] = self.term_sums.get(name, 0.0) + total
+            for event, term in EVENT_TERMS.items():
+                if term in names:
+                    self.event_counts[event] += int((values[list(names).index(term)] < 0).sum())
+        self.event_counts["episodes"] += int(dones.sum())
+        return episodes
+
+    def call(self, function: EnvFunction, arguments: Sequence[Any]) -> list[Any]:
+        """``function(env, arguments[k])`` in every worker k, at once; a worker that dies or raises is replaced by a
+        fresh simulation (as in :meth:`step_wait`) and asked again."""
+        for k, remote in enumerate(self._remotes):
+            try:
+                remote.send(("call", (function, arguments[k])))
+            except (BrokenPipeError, OSError):
+                pass  # a dead worker: noticed below
+        results = []
+        for k in range(len(self._remotes)):
+            try:
+                results.append(self._receive(k))
+            except ComocavsError as exc:
+                if not self._processes:
+                    raise
+                self._restart(k, str(exc))
+                self._remotes[k].send(("call", (function, arguments[k])))
+                results.append(self._receive(k))
+        return results
 
     def pop_statistics(self) -> dict[str, float]:
         """Mean reward terms per transition and event rates since the last call (for TensorBoard)."""

@@ -13,6 +13,7 @@ import gymnasium as gym
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
+from torch.nn import functional as F
 
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.envs.observations import GATE_NEIGHBOUR_FIELDS, GateObservationParams
@@ -62,7 +63,13 @@ class LstmBackbone(BaseFeaturesExtractor):
 
 
 class TransformerBackbone(BaseFeaturesExtractor):
-    """An encoder-only Transformer over [readout, ego, vehicles]; the readout token's output is the feature."""
+    """An encoder-only Transformer over [readout, ego, vehicles]; the readout token's output is the feature.
+
+    In training mode the same layers (``self.encoder``'s parameters) run through
+    :func:`readout_encoding`, about twice as fast as ``nn.TransformerEncoder``'s training path on
+    these short sequences; in eval mode (rollouts, controllers) ``nn.TransformerEncoder`` runs its
+    fused inference path as before. Both compute the same function (to about 1e-6).
+    """
 
     def __init__(
         self, observation_space: gym.spaces.Box, features_dim: int = 64, heads: int = 4, layers: int = 2
@@ -82,7 +89,50 @@ class TransformerBackbone(BaseFeaturesExtractor):
             [self.readout.expand(obs.shape[0], -1, -1), self.ego_embed(ego).unsqueeze(1), self.token_embed(tokens)],
             dim=1,
         )
+        if self.training:
+            return readout_encoding(self.encoder, seq)
         return self.encoder(seq)[:, 0]
+
+
+def readout_encoding(encoder: nn.TransformerEncoder, seq: torch.Tensor) -> torch.Tensor:
+    """``encoder(seq)[:, 0]``, computed only as far as token 0's output needs: the last layer attends from token 0
+    alone (a sixth of its work here), and attention is two batched products instead of
+    ``nn.MultiheadAttention``'s general path (whose CPU kernel is slow for sequences of 6 tokens).
+
+    Supports what :class:`TransformerBackbone` builds: post-norm layers, ReLU, no dropout, no masks.
+    """
+    x = seq
+    last = len(encoder.layers) - 1
+    for i, layer in enumerate(encoder.layers):
+        x = _post_norm_layer(layer, x, readout_only=i == last)
+    return x[:, 0]
+
+
+def _post_norm_layer(layer: nn.TransformerEncoderLayer, x: torch.Tensor, readout_only: bool) -> torch.Tensor:
+    """One ``nn.TransformerEncoderLayer`` (norm_first=False, ReLU, dropout 0) on ``x`` (batch, tokens, width); with
+    ``readout_only``, the output of token 0 alone (batch, 1, width)."""
+    attention = layer.self_attn
+    batch, tokens, width = x.shape
+    heads = attention.num_heads
+    head_width = width // heads
+    weight, bias = attention.in_proj_weight, attention.in_proj_bias
+    if readout_only:
+        queries = F.linear(x[:, :1], weight[:width], bias[:width])
+        keys, values = F.linear(x, weight[width:], bias[width:]).split(width, dim=-1)
+        residual = x[:, :1]
+    else:
+        queries, keys, values = F.linear(x, weight, bias).split(width, dim=-1)
+        residual = x
+    n_queries = queries.shape[1]
+    queries = queries.reshape(batch, n_queries, heads, head_width).transpose(1, 2)
+    keys = keys.reshape(batch, tokens, heads, head_width).transpose(1, 2)
+    values = values.reshape(batch, tokens, heads, head_width).transpose(1, 2)
+    # Scores as (key, query): torch's softmax over the second-last axis is twice as fast as over a last axis of 6.
+    scores = (keys * head_width**-0.5) @ queries.transpose(-2, -1)
+    mixed = torch.softmax(scores, dim=-2).transpose(-2, -1) @ values
+    attended = attention.out_proj(mixed.transpose(1, 2).reshape(batch, n_queries, width))
+    h = layer.norm1(residual + attended)
+    return layer.norm2(h + layer.linear2(F.relu(layer.linear1(h))))
 
 
 BACKBONES: dict[str, type[BaseFeaturesExtractor]] = {

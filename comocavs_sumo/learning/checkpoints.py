@@ -204,9 +204,9 @@ def moved_objects(path: Path) -> dict[str, Any]:
     return {"policy_kwargs": _MovedModulesUnpickler(io.BytesIO(raw)).load()}
 
 
-def load_model(path: Path, env: Any = None, **kwargs: Any) -> PPO:
-    """``PPO.load`` on the CPU, old module paths mapped (see :func:`moved_objects`)."""
-    return PPO.load(path, env=env, device="cpu", custom_objects=moved_objects(path), **kwargs)
+def load_model(path: Path, env: Any = None, algorithm: type[PPO] = PPO, **kwargs: Any) -> PPO:
+    """``algorithm.load`` (SB3 PPO or a subclass) on the CPU, old module paths mapped (see :func:`moved_objects`)."""
+    return algorithm.load(path, env=env, device="cpu", custom_objects=moved_objects(path), **kwargs)
 
 
 def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None) -> PPO:

@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from tqdm import tqdm
@@ -42,6 +41,7 @@ from comocavs_sumo.learning.checkpoints import (
     restore_rng_state,
     save_checkpoint,
 )
+from comocavs_sumo.learning.rollouts import CoSimPPO
 
 
 @dataclass(frozen=True)
@@ -261,14 +261,14 @@ class TrainingReport:
 CURVE_FILE = "training_curve.csv"
 
 
-def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any]) -> PPO:
+def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any]) -> CoSimPPO:
     p = cfg.ppo
     if p.frames_per_batch % venv.num_envs:
         raise ConfigError(
             f"ppo.frames_per_batch = {p.frames_per_batch} is not a multiple of the {venv.num_envs} sub-environments "
             f"(ppo.n_workers {max(p.n_workers, 1)} x env.scenario.n_cavs {venv.n_agents})"
         )
-    return PPO(
+    return CoSimPPO(
         "MlpPolicy",
         venv,
         n_steps=p.frames_per_batch // venv.num_envs,
@@ -343,7 +343,7 @@ def run_training(
             check_metadata(
                 latest, read_metadata(latest), job.kind, obs_size, job.metadata.get("lane"), schema=job.schema
             )
-            model = load_model(latest, env=venv, tensorboard_log=str(out_dir / "tb"))
+            model = load_model(latest, env=venv, algorithm=CoSimPPO, tensorboard_log=str(out_dir / "tb"))
             restore_rng_state(latest)
             if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
                 trained_envs = cfg.ppo.frames_per_batch // model.n_steps

@@ -52,6 +52,26 @@ def test_transformer_ignores_the_order_of_vehicles():
     assert torch.allclose(net(obs), net(swapped), atol=1e-5)
 
 
+def test_transformer_training_path_computes_what_the_encoder_computes():
+    torch.manual_seed(0)
+    net = backbone_class("transformer")(SPACE)
+    with torch.no_grad():  # a readout token that is not zero, so that every path matters
+        net.readout.normal_()
+    obs = torch.randn(64, 33)
+    fast = net.train()(obs)
+    ego, tokens = split_tokens(obs)
+    seq = torch.cat([net.readout.expand(64, -1, -1), net.ego_embed(ego).unsqueeze(1), net.token_embed(tokens)], dim=1)
+    reference = net.encoder(seq)[:, 0]  # nn.TransformerEncoder's own training path
+    assert torch.allclose(fast, reference, atol=1e-5)
+    with torch.no_grad():
+        assert torch.allclose(net.eval()(obs), reference, atol=1e-5)
+    params = [p for p in net.parameters() if p.requires_grad]
+    fast_grads = torch.autograd.grad(fast.square().sum(), params)
+    reference_grads = torch.autograd.grad(reference.square().sum(), params)
+    for a, b in zip(fast_grads, reference_grads, strict=True):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-4)
+
+
 def test_unknown_backbone_is_a_clear_error():
     with pytest.raises(ComocavsError, match="unknown backbone 'cnn'; allowed: mlp, lstm, transformer"):
         backbone_class("cnn")

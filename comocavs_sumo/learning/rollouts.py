@@ -1,0 +1,211 @@
+"""PPO rollouts sampled inside the simulation workers, one message per worker and iteration.
+
+SB3's ``collect_rollouts`` runs the policy in the trainer and sends the actions to the workers
+every step: two pipe messages and a wake-up per step and worker, and the workers wait while the
+trainer decides. Measured on 2 cores (expert env, 8 CAVs): the step costs 0.73 ms in one process
+but 1.59 ms through one worker, and a training iteration's rollout took 0.76 s for 4,096
+transitions with 2 workers. Here every worker runs a copy of the policy for its own agents for
+the whole rollout and sends it back at once; the trainer only fills SB3's rollout buffer.
+
+What PPO learns from is unchanged: the same buffer contents (observations, actions before
+clipping, rewards with the value of the last observation added where an episode is truncated,
+episode starts, values, log-probabilities) and the same advantages. Only the random numbers that
+draw the actions differ: each worker draws from its own generator, seeded by the training seed,
+the worker and the iteration, so a run is the same for the same seed and worker count, resumed
+or not.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import pickle
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.distributions import CategoricalDistribution, DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import VecEnv
+from torch.distributions import Distribution
+
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
+from comocavs_sumo.envs.vec_env import CoSimVecEnv
+
+
+@dataclass(frozen=True)
+class RolloutRequest:
+    """What a worker needs to sample one rollout of its agents (pickled once per iteration)."""
+
+    policy: bytes
+    """The current policy, pickled without its optimizer (see :func:`pickled_policy`)."""
+    n_steps: int
+    gamma: float
+    seed: int
+    """Seeds the worker's action noise for this rollout (see :func:`rollout_seed`)."""
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One worker's rollout: arrays of shape (n_steps, n_agents, ...)."""
+
+    observations: np.ndarray
+    actions: np.ndarray
+    """As sampled (before clipping to the action box); (n_steps, n_agents) for a discrete action."""
+    rewards: np.ndarray
+    """The environment's rewards (episode returns add these)."""
+    bootstrap: np.ndarray
+    """gamma x value of the last observation, where an episode was truncated (PPO learns from rewards + this)."""
+    episode_starts: np.ndarray
+    values: np.ndarray
+    log_probs: np.ndarray
+    dones: np.ndarray
+    last_observations: np.ndarray
+    """(n_agents, obs size): the observations after the last step."""
+    last_values: np.ndarray
+    term_names: tuple[str, ...]
+    terms: np.ndarray
+    """(len(term_names), n_steps, n_agents): the weighted reward terms."""
+
+
+def rollout_seed(seed: int, worker: int, iteration: int) -> int:
+    """The action-noise seed of ``worker`` in ``iteration`` of a run seeded ``seed`` (independent streams)."""
+    return int(np.random.SeedSequence([seed, worker, iteration]).generate_state(1)[0])
+
+
+def pickled_policy(policy: ActorCriticPolicy) -> bytes:
+    """The policy's modules and weights as plain pickle bytes: without the optimizer (as much again to send) and the
+    last update's distribution (tensors of the autograd graph)."""
+    clone = copy.copy(policy)  # shallow: shares the modules, owns its attribute dict
+    clone.optimizer = None
+    clone.action_dist = copy.copy(policy.action_dist)
+    clone.action_dist.distribution = None
+    return pickle.dumps(clone, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _act(policy: ActorCriticPolicy, obs: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+    """(actions, values, log-probabilities) as ``ActorCriticPolicy.forward`` computes them, drawn from ``generator``."""
+    features = policy.extract_features(obs)
+    if policy.share_features_extractor:
+        latent_pi, latent_vf = policy.mlp_extractor(features)
+    else:
+        latent_pi = policy.mlp_extractor.forward_actor(features[0])
+        latent_vf = policy.mlp_extractor.forward_critic(features[1])
+    values = policy.value_net(latent_vf).flatten()
+    dist = policy._get_action_dist_from_latent(latent_pi)
+    if isinstance(dist, DiagGaussianDistribution):
+        normal = dist.distribution
+        actions = normal.mean + normal.stddev * torch.randn(normal.mean.shape, generator=generator)
+    elif isinstance(dist, CategoricalDistribution):
+        actions = torch.multinomial(dist.distribution.probs, 1, generator=generator).squeeze(-1)
+    else:
+        raise ComocavsError(f"worker rollouts support Gaussian and categorical actions, not {type(dist).__name__}")
+    return actions, values, dist.log_prob(actions)
+
+
+@contextmanager
+def torch_settings(threads: int) -> Iterator[None]:
+    """Run the block on ``threads`` torch threads and without torch.distributions' argument checks (a third of a
+    rollout step's policy time: SB3 builds a distribution on every call; the values are the same)."""
+    before = torch.get_num_threads(), Distribution._validate_args
+    torch.set_num_threads(threads)
+    Distribution.set_default_validate_args(False)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before[0])
+        Distribution.set_default_validate_args(before[1])
+
+
+def sample_rollout(env: MultiAgentCoSimEnv, request: RolloutRequest) -> Rollout:
+    """Run ``request.policy`` on every agent of ``env`` for ``request.n_steps`` steps (in the worker holding
+    ``env``)."""
+    policy, n = pickle.loads(request.policy), request.n_steps
+    space = policy.action_space
+    generator = torch.Generator().manual_seed(request.seed)
+    # A batch of one simulation's agents: one thread is fastest (see learning.inference).
+    with torch_settings(threads=1):
+        obs, starts = env.observations, env.episode_starts
+        steps: list[tuple[Any, ...]] = []
+        with torch.inference_mode():
+            for _ in range(n):
+                actions, values, log_probs = _act(policy, torch.as_tensor(obs), generator)
+                actions = actions.numpy()
+                env_actions = np.clip(actions, space.low, space.high) if isinstance(space, spaces.Box) else actions
+                out = env.step(env_actions)
+                truncated = np.flatnonzero(out.truncated)
+                bootstrap = np.zeros(env.n_agents, np.float32)
+                if len(truncated):
+                    terminal = torch.as_tensor(out.terminal_observations[truncated])
+                    bootstrap[truncated] = request.gamma * policy.predict_values(terminal).flatten().numpy()
+                names = tuple(out.terms)
+                steps.append(
+                    (obs, actions, out.rewards, bootstrap, starts, values.numpy(), log_probs.numpy(),
+                     out.terminated | out.truncated, np.stack([out.terms[k] for k in names]) if names else None)
+                )  # fmt: skip
+                obs, starts = out.observations, env.episode_starts
+            last_values = policy.predict_values(torch.as_tensor(obs)).flatten().numpy()
+    columns = list(zip(*steps, strict=True))
+    terms = np.stack(columns[8], axis=1) if names else np.zeros((0, n, env.n_agents))
+    return Rollout(*(np.stack(c) for c in columns[:8]), obs, last_values, names, terms)
+
+
+class CoSimPPO(PPO):
+    """SB3 PPO whose rollouts are sampled in the simulation workers of a :class:`CoSimVecEnv` (see the module
+    docstring); any other VecEnv gets SB3's own rollouts. The update is SB3's, on every core: the simulation workers
+    wait meanwhile."""
+
+    def train(self) -> None:
+        with torch_settings(threads=len(os.sched_getaffinity(0))):
+            super().train()
+
+    def collect_rollouts(
+        self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
+    ) -> bool:
+        if not isinstance(env, CoSimVecEnv) or self.use_sde:
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        self.policy.set_training_mode(False)
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        iteration = self.num_timesteps // (n_rollout_steps * env.num_envs)
+        policy = pickled_policy(self.policy)
+        requests = [
+            RolloutRequest(policy, n_rollout_steps, self.gamma, rollout_seed(self.seed or 0, k, iteration))
+            for k in range(env.n_simulations)
+        ]
+        parts: list[Rollout] = env.call(sample_rollout, requests)
+
+        def joined(name: str) -> np.ndarray:
+            """(n_steps, num_envs, ...): the workers' agents side by side, in sub-environment order."""
+            return np.concatenate([getattr(p, name) for p in parts], axis=1)
+
+        obs, actions, rewards, dones = joined("observations"), joined("actions"), joined("rewards"), joined("dones")
+        learned_rewards = rewards + joined("bootstrap")
+        starts, values, log_probs = joined("episode_starts"), joined("values"), joined("log_probs")
+        episodes = env.account(rewards, dones, [(p.term_names, p.terms) for p in parts])
+        self.ep_info_buffer.extend(info for _, info in episodes)
+        if isinstance(self.action_space, spaces.Discrete):
+            actions = actions[..., None]
+        for t in range(n_rollout_steps):
+            rollout_buffer.add(
+                obs[t], actions[t], learned_rewards[t], starts[t], torch.as_tensor(values[t]),
+                torch.as_tensor(log_probs[t]),
+            )  # fmt: skip
+            self.num_timesteps += env.num_envs
+            if not callback.on_step():
+                return False
+        self._last_obs = np.concatenate([p.last_observations for p in parts])
+        self._last_episode_starts = dones[-1]
+        last_values = torch.as_tensor(np.concatenate([p.last_values for p in parts]))
+        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones[-1])
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
