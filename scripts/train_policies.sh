@@ -2,8 +2,9 @@
 # Re-train every policy that ships in training/checkpoints/, with the commands that made them.
 # Each run writes to $RUNS/<name>/ (default runs/); copy model.zip/.json, TRAINING.md,
 # training_curve.* and tb/ into training/checkpoints/<name>/ to ship a new one.
-# Wall times on the 2-core development machine: experts ~11 min each, gates ~9 min each,
-# the monolithic policy ~40 min (alone; runs in parallel share the cores).
+# Wall times on the 2-core development machine, each run alone (rollouts in the SUMO workers,
+# issue 16): experts ~5.5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less),
+# the monolithic policy ~13 min. Runs in parallel share the cores.
 #   bash scripts/train_policies.sh [experts] [gates] [monolithic]   (default: all three)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -8,4 +8,6 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SUMO_NET_DIR = Path(os.environ.get("COMOCAVS_SUMO_NET_DIR", REPO_ROOT / "sumo_net"))
 MAP_PATH = SUMO_NET_DIR / "source" / "cpm.xml"
+TRAINING_CONFIG_DIR = REPO_ROOT / "training" / "configs"
+"""The training YAMLs (``expert.yaml``, ``gate.yaml``, ``monolithic.yaml``) and their presets."""
 NET_BASENAME = "cpm_ring"

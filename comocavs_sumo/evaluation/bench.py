@@ -30,12 +30,15 @@ import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR, TRAINING_CONFIG_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.evaluation.registry import make_controller
-from comocavs_sumo.learning.kinds import PolicyEnvFactory, policy_kind
+from comocavs_sumo.learning.checkpoints import EXPERT_KIND, expert_checkpoint, load_policy
+from comocavs_sumo.learning.inference import deterministic_actions
+from comocavs_sumo.learning.kinds import PolicyEnvFactory, load_config, policy_kind, training_job
+from comocavs_sumo.learning.training import training_rate
 from comocavs_sumo.sim.cosim import CoSimulation
 
 
@@ -48,16 +51,20 @@ class BenchPlan:
     warmup: int
     scaling_steps: int
     vec_steps: int
+    train_iterations: int
+    """PPO iterations timed per training figure (after one warm-up iteration)."""
 
     @classmethod
     def quick(cls) -> BenchPlan:
-        return cls(steps=200, repeats=3, warmup=20, scaling_steps=100, vec_steps=60)
+        return cls(steps=200, repeats=3, warmup=20, scaling_steps=100, vec_steps=60, train_iterations=1)
 
     @classmethod
     def full(cls) -> BenchPlan:
-        return cls(steps=2000, repeats=7, warmup=100, scaling_steps=1000, vec_steps=500)
+        return cls(steps=2000, repeats=7, warmup=100, scaling_steps=1000, vec_steps=500, train_iterations=4)
 
 
+TRAINING_PRESETS = {"expert": "tuned_starts", "gate": "fast"}
+"""The presets of the shipped experts and gates (training/checkpoints/README.md), whose training the bench times."""
 SUMO_DEFAULT_MATCH_RADIUS = 10.0
 """Lab metres: SUMO's own moveToXY search radius (100 SUMO m), for the bare loop as SUMO ships it."""
 SCALING_CAVS = (2, 4, 8, 16)
@@ -181,12 +188,16 @@ class EnvRate:
     """Wall time of the libsumo calls (simulationStep, moveToXY) per simulation step."""
 
 
-def _env_rate(kind: str, steps: int, warmup: int, seed: int = 0) -> EnvRate:
-    """Rates and SUMO's share of a training environment with random actions, in this process."""
-    env = PolicyEnvFactory(kind, _env_config(kind))(seed)
+def _env_rate(
+    kind: str, env_cfg: Any, steps: int, warmup: int, seed: int = 0, actions: np.ndarray | None = None
+) -> EnvRate:
+    """Rates and SUMO's share of a training environment in this process, with random actions or the recorded
+    ``actions`` (replayed from the same reset, so the env takes the recorded drive)."""
+    env = PolicyEnvFactory(kind, env_cfg)(seed)
     try:
         env.reset()
-        actions = _random_actions(env.action_space, np.random.default_rng(seed), warmup + steps, env.n_agents)
+        if actions is None:
+            actions = _random_actions(env.action_space, np.random.default_rng(seed), warmup + steps, env.n_agents)
         for k in range(warmup):
             env.step(actions[k])
         clock = _SumoClock(env.sim.sumo)
@@ -199,9 +210,28 @@ def _env_rate(kind: str, steps: int, warmup: int, seed: int = 0) -> EnvRate:
         env.close()
 
 
-def _vec_env_rate(kind: str, n_workers: int, steps: int, warmup: int) -> tuple[float, int]:
+def _shipped_expert_actions(env_cfg: Any, steps: int, seed: int = 0) -> np.ndarray | None:
+    """The shipped lane-0 expert's actions in the expert env, step by step from ``reset`` (recorded untimed); None
+    without its checkpoint."""
+    path = expert_checkpoint(0)
+    if not path.is_file():
+        return None
+    env = PolicyEnvFactory(EXPERT_KIND, env_cfg)(seed)
+    try:
+        model = load_policy(path, EXPERT_KIND, env.observation_space.shape[0], lane=0)
+        obs = env.reset()
+        actions = []
+        for _ in range(steps):
+            actions.append(deterministic_actions(model, obs))
+            obs = env.step(actions[-1]).observations
+        return np.stack(actions)
+    finally:
+        env.close()
+
+
+def _vec_env_rate(kind: str, env_cfg: Any, n_workers: int, steps: int, warmup: int) -> tuple[float, int]:
     """(agent transitions/s, peak RSS in KiB of a worker) of the SB3 VecEnv with random actions."""
-    venv = CoSimVecEnv(PolicyEnvFactory(kind, _env_config(kind)), n_workers=n_workers, seed=0)
+    venv = CoSimVecEnv(PolicyEnvFactory(kind, env_cfg), n_workers=n_workers, seed=0)
     try:
         venv.reset()
         actions = _random_actions(venv.action_space, np.random.default_rng(0), warmup + steps, venv.num_envs)
@@ -265,6 +295,26 @@ def _decide_ms(repeats: int = 200) -> dict[str, float | None]:
     return out
 
 
+def _training_figures(kind: str, preset: str, plan: BenchPlan, say: Callable[[str], None]) -> dict[str, Any]:
+    """PPO training throughput with the shipped preset, beside the throughput of its environment alone (the same
+    config, random actions) in this process and through the VecEnv; their ratio says what training adds."""
+    cfg = load_config(kind, TRAINING_CONFIG_DIR / f"{kind}.yaml", preset=preset)
+    workers = cfg.ppo.n_workers
+    say(f"{kind} training ({preset}), and its environment alone")
+    in_process = [_env_rate(kind, cfg.env, plan.steps, plan.warmup) for _ in range(plan.repeats)]
+    env_rates = {
+        "in_process": float(np.median([r.agent_steps_per_s for r in in_process])),
+        f"vec_{workers}_workers": _vec_env_rate(kind, cfg.env, workers, plan.vec_steps, plan.warmup)[0],
+    }
+    rate = training_rate(training_job(kind, cfg), cfg, plan.train_iterations)
+    return {
+        f"train_{kind}_transitions_per_s": rate.transitions_per_s,
+        f"train_{kind}_rollout_share": rate.rollout_share,
+        f"train_{kind}_env_transitions_per_s": env_rates,
+        f"ratio_train_{kind}": rate.transitions_per_s / max(env_rates.values()),
+    }
+
+
 def _growth(n_vehicles: np.ndarray, cost: np.ndarray) -> dict[str, Any]:
     """Log-log slope of per-step cost against the number of vehicles (1 = linear)."""
     slope = float(np.polyfit(np.log(n_vehicles), np.log(cost), 1)[0])
@@ -292,8 +342,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         # (as timeit reports it); the per-pair ratios show how much the machine wobbled.
         out["bare_steps_per_s"] = float(max(b for b, _ in pairs))
         out["core_steps_per_s"] = float(max(c for _, c in pairs))
+        # Each pair ran back to back, so its ratio saw the same machine; the median pair is the headline.
         ratios = [c / b for b, c in pairs]
-        out["ratio_core"] = out["core_steps_per_s"] / out["bare_steps_per_s"]
+        out["ratio_core"] = float(np.median(ratios))
         out["ratio_core_range"] = [float(min(ratios)), float(max(ratios))]
         out["repeats_steps_per_s"] = {"bare": [float(b) for b, _ in pairs], "core": [float(c) for _, c in pairs]}
         resets = []
@@ -312,7 +363,7 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     rss = {}
     for kind in ("expert", "gate"):
         say(f"{kind} environment")
-        rates = [_env_rate(kind, plan.steps, plan.warmup) for _ in range(plan.repeats)]
+        rates = [_env_rate(kind, _env_config(kind), plan.steps, plan.warmup) for _ in range(plan.repeats)]
         rate = float(np.median([r.sim_steps_per_s for r in rates]))
         sumo_ms = 1e3 * float(np.median([r.sumo_s_per_step for r in rates]))
         out[f"{kind}_env_sim_steps_per_s"] = rate
@@ -320,11 +371,25 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         out[f"{kind}_env_ms_per_step"] = {"total": 1e3 / rate, "sumo": sumo_ms, "project": 1e3 / rate - sumo_ms}
         for workers in (1, 2):
             say(f"{kind} VecEnv, {workers} worker(s)")
-            rate, peak = _vec_env_rate(kind, workers, plan.vec_steps, plan.warmup)
+            rate, peak = _vec_env_rate(kind, _env_config(kind), workers, plan.vec_steps, plan.warmup)
             out[f"{kind}_env_agent_steps_per_s"][f"vec_{workers}_workers"] = rate
             rss[f"{kind}_vec_{workers}_workers"] = peak
     out["ratio_expert_env"] = out["expert_env_sim_steps_per_s"] / out["bare_steps_per_s"]
     out["ratio_gate_env"] = out["gate_env_sim_steps_per_s"] / out["bare_steps_per_s"]
+    say("expert environment driven by the shipped expert")
+    expert_cfg = _env_config(EXPERT_KIND)
+    expert_actions = _shipped_expert_actions(expert_cfg, plan.warmup + plan.steps)
+    if expert_actions is None:
+        out["expert_env_trained_sim_steps_per_s"] = out["ratio_expert_env_trained"] = None
+    else:
+        trained = [
+            _env_rate(EXPERT_KIND, expert_cfg, plan.steps, plan.warmup, actions=expert_actions)
+            for _ in range(plan.repeats)
+        ]
+        out["expert_env_trained_sim_steps_per_s"] = float(np.median([r.sim_steps_per_s for r in trained]))
+        out["ratio_expert_env_trained"] = out["expert_env_trained_sim_steps_per_s"] / out["bare_steps_per_s"]
+    for kind, preset in TRAINING_PRESETS.items():
+        out |= _training_figures(kind, preset, plan, say)
     for kind in ("expert", "gate"):
         # What the ratio would be if the project added nothing to SUMO's own calls in that environment.
         out[f"ratio_{kind}_env_sumo_only"] = 1e3 / out["bare_steps_per_s"] / out[f"{kind}_env_ms_per_step"]["sumo"]
@@ -373,6 +438,25 @@ def _decide(ms: float | None, loaded: float | None) -> str:
     return f"{ms:.2f} ms/step   (beside one CPU-bound process: {loaded:.2f} ms/step)"
 
 
+def _trained_env(result: dict[str, Any]) -> str:
+    if result["expert_env_trained_sim_steps_per_s"] is None:
+        return "- (no shipped expert)"
+    return (
+        f"{result['expert_env_trained_sim_steps_per_s']:.0f} sim steps/s   "
+        f"(ratio_expert_env_trained {result['ratio_expert_env_trained']:.2f})"
+    )
+
+
+def _training(result: dict[str, Any], kind: str) -> str:
+    env = result[f"train_{kind}_env_transitions_per_s"]
+    alone = " / ".join(f"{v:.0f} {k.replace('_', ' ')}" for k, v in env.items())
+    return (
+        f"{result[f'train_{kind}_transitions_per_s']:.0f} transitions/s incl. updates, "
+        f"{100 * result[f'train_{kind}_rollout_share']:.0f} % in rollouts   (ratio_train_{kind} "
+        f"{result[f'ratio_train_{kind}']:.2f}; env alone {alone})"
+    )
+
+
 def bench_table(result: dict[str, Any]) -> str:
     """The benchmark as readable text."""
     rows = [
@@ -398,6 +482,7 @@ def bench_table(result: dict[str, Any]) -> str:
             f"{result['expert_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s",
         ),
         ("expert env ms/step", _split(result["expert_env_ms_per_step"], result["ratio_expert_env_sumo_only"])),
+        ("expert env, shipped expert's actions", _trained_env(result)),
         (
             "gate env, in process",
             f"{result['gate_env_sim_steps_per_s']:.0f} sim steps/s = "
@@ -410,6 +495,7 @@ def bench_table(result: dict[str, Any]) -> str:
             f"{result['gate_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s",
         ),
         ("gate env ms/step", _split(result["gate_env_ms_per_step"], result["ratio_gate_env_sumo_only"])),
+        *((f"{kind} training ({preset})", _training(result, kind)) for kind, preset in TRAINING_PRESETS.items()),
         ("reset", f"{result['reset_ms']:.1f} ms"),
         *(
             (f"{name} decision, all CAVs", _decide(ms, result["decide_ms_under_load"][name]))

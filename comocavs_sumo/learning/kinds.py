@@ -158,10 +158,16 @@ def train(
 ) -> TrainingReport:
     """Train (or resume) a policy of kind ``kind`` with training config ``cfg`` (see
     :func:`~comocavs_sumo.learning.training.run_training`)."""
+    job = training_job(kind, cfg, net_dir, map_path)
+    return run_training(job, cfg, out_dir, total_steps, resume, progress, command)
+
+
+def training_job(kind: str, cfg: Any, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> TrainingJob:
+    """What training a policy of kind ``kind`` with config ``cfg`` needs besides the config (checked against it)."""
     k = policy_kind(kind)
     if not isinstance(cfg, k.config_class):
         raise ComocavsError(f"a {kind} policy trains with a {k.config_class.__name__}, got a {type(cfg).__name__}")
-    job = TrainingJob(
+    return TrainingJob(
         kind=kind,
         factory=PolicyEnvFactory(kind, cfg.env, net_dir, map_path),
         schema=k.schema(cfg),
@@ -169,4 +175,3 @@ def train(
         policy_kwargs=k.policy_kwargs(cfg),
         title=k.title(cfg),
     )
-    return run_training(job, cfg, out_dir, total_steps, resume, progress, command)

@@ -261,7 +261,7 @@ class TrainingReport:
 CURVE_FILE = "training_curve.csv"
 
 
-def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any]) -> CoSimPPO:
+def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[str, Any]) -> CoSimPPO:
     p = cfg.ppo
     if p.frames_per_batch % venv.num_envs:
         raise ConfigError(
@@ -283,7 +283,7 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path, policy_kwargs: dict[str, Any
         seed=cfg.seed,
         device="cpu",
         verbose=0,
-        tensorboard_log=str(tb_dir),
+        tensorboard_log=None if tb_dir is None else str(tb_dir),
         policy_kwargs=policy_kwargs,
     )
 
@@ -382,6 +382,52 @@ def run_training(
     )
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
     return report
+
+
+class _PhaseClock(BaseCallback):
+    """Adds up the wall time of the rollouts (the rest of an iteration is the update)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.rollout_s = 0.0
+        self._t = 0.0
+
+    def _on_rollout_start(self) -> None:
+        self._t = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.rollout_s += time.perf_counter() - self._t
+
+
+@dataclass(frozen=True)
+class TrainingRate:
+    """Throughput of PPO training (rollouts and updates), measured by :func:`training_rate`."""
+
+    transitions_per_s: float
+    rollout_share: float
+    """Share of the wall time spent in rollouts; the rest is the PPO update."""
+    iterations: int
+
+
+def training_rate(job: TrainingJob, cfg: Any, iterations: int, warmup_iterations: int = 1) -> TrainingRate:
+    """Transitions per second of a real training run with ``cfg``, timed over ``iterations`` PPO iterations after
+    ``warmup_iterations`` (worker start-up, first compilations); writes nothing."""
+    torch.set_num_threads(1)
+    frames = cfg.ppo.frames_per_batch
+    venv = CoSimVecEnv(job.factory, n_workers=cfg.ppo.n_workers, seed=cfg.seed)
+    try:
+        model = _ppo(cfg, venv, None, job.policy_kwargs)
+        model.learn(warmup_iterations * frames)
+        clock = _PhaseClock()
+        t0 = time.perf_counter()
+        model.learn(iterations * frames, callback=clock, reset_num_timesteps=False)
+        wall = time.perf_counter() - t0
+    finally:
+        venv.close()
+    return TrainingRate(iterations * frames / wall, clock.rollout_s / wall, iterations)
 
 
 def training_summary(cfg: Any, report: TrainingReport, command: str, title: str) -> str:

@@ -36,7 +36,7 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     ):
         assert isinstance(data[key], float) and math.isfinite(data[key]) and data[key] > 0, key
     low, high = data["ratio_core_range"]
-    assert 0 < low <= high
+    assert 0 < low <= data["ratio_core"] <= high  # the median of the pairs' ratios
     assert data["bare_steps_per_s"] == max(data["repeats_steps_per_s"]["bare"]) and data["core_steps_per_s"] == max(
         data["repeats_steps_per_s"]["core"]
     )
@@ -46,6 +46,18 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
         # SUMO's share is a part of the measured step: positive, and total = SUMO + project.
         assert 0 < ms["sumo"] < ms["total"] and math.isclose(ms["total"], ms["sumo"] + ms["project"])
         assert data[f"ratio_{kind}_env_sumo_only"] > data[f"ratio_{kind}_env"]
+    # Driven by the shipped expert, the expert env runs the recorded drive.
+    assert data["expert_env_trained_sim_steps_per_s"] > 0
+    assert math.isclose(
+        data["ratio_expert_env_trained"], data["expert_env_trained_sim_steps_per_s"] / data["bare_steps_per_s"]
+    )
+    # Training throughput with the shipped presets, against its environment alone (same config).
+    for kind in ("expert", "gate"):
+        rate, env = data[f"train_{kind}_transitions_per_s"], data[f"train_{kind}_env_transitions_per_s"]
+        assert set(env) == {"in_process", "vec_2_workers"} and all(v > 0 for v in env.values())
+        assert rate > 0 and math.isclose(data[f"ratio_train_{kind}"], rate / max(env.values()))
+        assert 0 < data[f"train_{kind}_rollout_share"] < 1
+    assert "ratio_train_expert" in res.stdout and "ratio_expert_env_trained" in res.stdout
     # The shipped expert always; the gate and monolithic policies once their checkpoints ship (None before).
     assert set(data["decide_ms"]) == {"expert", "cdgmp", "monolithic"} and data["decide_ms"]["expert"] > 0
     assert all(v is None or v > 0 for v in data["decide_ms"].values())

@@ -64,3 +64,9 @@ presets:
       clip_epsilon: 0.2
       gae_lambda: 0.95
       entropy_epsilon: 0.01
+  paper:
+    # The paper's setting as the paper ran it: the top level above (its hyper-parameters, 200
+    # iterations x 70 epochs, and its reward table) with the safety shield off.
+    env:
+      shield:
+        enabled: false
