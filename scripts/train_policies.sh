@@ -5,7 +5,10 @@
 # Wall times on the 2-core development machine, each run alone (rollouts in the SUMO workers,
 # issue 16): experts ~5.5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less),
 # the monolithic policy ~13 min. Runs in parallel share the cores.
-#   bash scripts/train_policies.sh [experts] [gates] [monolithic]   (default: all three)
+# `paper` trains the paper's own setting (top level of gate.yaml, shield off; ~30 min each):
+# the Transformer gate at the four thresholds and the LSTM and MLP gates at 2.0 m, the
+# threshold at which the paper compared its backbones.
+#   bash scripts/train_policies.sh [experts] [gates] [monolithic] [paper]   (default: the first three)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=${COMOCAVS:-.venv/bin/comocavs}
@@ -26,7 +29,12 @@ for part in "${parts[@]}"; do
       done ;;
     monolithic)
       $C train-monolithic --out "$RUNS/monolithic" ;;
+    paper)
+      for spec in "transformer 2" "lstm 2" "mlp 2" "transformer 1.5" "transformer 1" "transformer 0.5"; do
+        set -- $spec
+        $C train-gate --backbone "$1" --safety-threshold "$2" --preset paper --out "$RUNS/paper_$1_t$2"
+      done ;;
     *)
-      echo "unknown part '$part'; allowed: experts, gates, monolithic" >&2; exit 2 ;;
+      echo "unknown part '$part'; allowed: experts, gates, monolithic, paper" >&2; exit 2 ;;
   esac
 done

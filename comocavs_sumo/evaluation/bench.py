@@ -1,16 +1,21 @@
-"""``comocavs bench``: throughput of the environment against the bare SUMO loop, in one run.
+"""``comocavs bench``: throughput of the environment against the bare SUMO loop, and of training against its
+environment, in one run.
 
-Every figure is the median of several timed repeats after a warm-up, measured in this process
-(plus worker processes for the VecEnv figures); the bare loop and the core, whose ratio is the
-headline, report their fastest repeat. The floor is libsumo itself: one
+Every figure is the median of several timed repeats after a warm-up (the bare loop's and the
+core's steps/s: their fastest repeat), measured in this process (plus worker processes for the
+VecEnv and training figures). The floor is libsumo itself: one
 ``simulationStep`` plus one ``moveToXY`` per CAV; everything the project adds is overhead.
 
 The bare loop and the core replay one recorded drive (:class:`RecordedDrive`), so that SUMO does
-the same work in both and their ratio is the project's overhead alone; they run alternately.
+the same work in both and their ratio is the project's overhead alone; they run alternately,
+and ``ratio_core`` is the median of the pairs' ratios (each pair saw the same machine).
 The training environments run with random actions, as PPO's first iterations do; there the
 CAVs collide and leave the road all the time, which makes SUMO's own calls dearer than in the
 bare loop, so the bench also times those calls inside each environment (``*_env_ms_per_step``)
-and says what the ratio would be if the project added nothing to them (``*_sumo_only``).
+and says what the ratio would be if the project added nothing to them (``*_sumo_only``), and
+times the expert environment driven by the shipped expert (``ratio_expert_env_trained``), the
+regime of most of training. Training runs a few PPO iterations of the shipped presets and is
+compared with the same config's environment alone (``ratio_train_*``).
 """
 
 from __future__ import annotations

@@ -5,14 +5,15 @@ every step: two pipe messages and a wake-up per step and worker, and the workers
 trainer decides. Measured on 2 cores (expert env, 8 CAVs): the step costs 0.73 ms in one process
 but 1.59 ms through one worker, and a training iteration's rollout took 0.76 s for 4,096
 transitions with 2 workers. Here every worker runs a copy of the policy for its own agents for
-the whole rollout and sends it back at once; the trainer only fills SB3's rollout buffer.
+the whole rollout and sends it back at once (0.31-0.39 s for that rollout); the trainer only
+fills SB3's rollout buffer.
 
 What PPO learns from is unchanged: the same buffer contents (observations, actions before
 clipping, rewards with the value of the last observation added where an episode is truncated,
 episode starts, values, log-probabilities) and the same advantages. Only the random numbers that
 draw the actions differ: each worker draws from its own generator, seeded by the training seed,
-the worker and the iteration, so a run is the same for the same seed and worker count, resumed
-or not.
+the worker and the iteration, so a run is the same for the same seed and worker count. With a trained policy fixed, both ways give the same buffer statistics within their
+standard errors (training/checkpoints/README.md, "Re-trained with the rollouts in the workers").
 """
 
 from __future__ import annotations

@@ -415,7 +415,8 @@ class TrainingRate:
 def training_rate(job: TrainingJob, cfg: Any, iterations: int, warmup_iterations: int = 1) -> TrainingRate:
     """Transitions per second of a real training run with ``cfg``, timed over ``iterations`` PPO iterations after
     ``warmup_iterations`` (worker start-up, first compilations); writes nothing."""
-    torch.set_num_threads(1)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as in run_training: the update takes every core itself
     frames = cfg.ppo.frames_per_batch
     venv = CoSimVecEnv(job.factory, n_workers=cfg.ppo.n_workers, seed=cfg.seed)
     try:
@@ -427,6 +428,7 @@ def training_rate(job: TrainingJob, cfg: Any, iterations: int, warmup_iterations
         wall = time.perf_counter() - t0
     finally:
         venv.close()
+        torch.set_num_threads(threads)
     return TrainingRate(iterations * frames / wall, clock.rollout_s / wall, iterations)
 
 

@@ -39,8 +39,8 @@ env:
 # Presets (`--preset NAME`) are merged over the settings above.
 presets:
   fast:
-    # The paper's 70 epochs make a PPO update take ~25 s per iteration on 2 CPU cores (about
-    # 90 min per gate); 10 epochs at a higher rate, a small entropy bonus (the paper's 0.1 is as
+    # Made when the paper's 70 epochs took ~25 s of PPO update per iteration on 2 CPU cores
+    # (about 90 min per gate; about 9 s since issue 16); 10 epochs at a higher rate, a small entropy bonus (the paper's 0.1 is as
     # large as the whole safe-lane reward for a two-way choice), 100 iterations (409,600
     # transitions) and a reward for speed along the road. See training/checkpoints/README.md.
     ppo:
