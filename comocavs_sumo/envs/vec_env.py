@@ -4,6 +4,10 @@ libsumo holds one simulation per process, so each simulation lives in its own wo
 (``n_workers`` of them); ``n_workers=0`` runs a single simulation in this process (tests,
 debugging). Agents' episodes end and restart independently inside their simulation, so the
 VecEnv never resets a worker after the first reset.
+
+``step`` is SB3's VecEnv API (one pipe round trip per step and worker). Training does not use
+it: :meth:`CoSimVecEnv.call` runs a function on every worker's env at once, and
+:mod:`comocavs_sumo.learning.rollouts` samples a whole rollout that way.
 """
 
 from __future__ import annotations

@@ -31,6 +31,7 @@ from comocavs_sumo.learning.checkpoints import (
 )
 from comocavs_sumo.learning.policies import ExpertDriver
 from comocavs_sumo.learning.training import (
+    ADAM_KWARGS,
     ExpertTrainingConfig,
     GateTrainingConfig,
     MonolithicTrainingConfig,
@@ -52,6 +53,7 @@ def _gate_policy_kwargs(cfg: GateTrainingConfig) -> dict[str, Any]:
         "features_extractor_class": backbone_class(cfg.backbone),
         "features_extractor_kwargs": {"features_dim": cfg.features_dim},
         "net_arch": {"pi": list(cfg.ppo.net_arch), "vf": list(cfg.ppo.net_arch)},
+        "optimizer_kwargs": dict(ADAM_KWARGS),
     }
 
 

@@ -288,9 +288,19 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
     )
 
 
+ADAM_KWARGS: dict[str, Any] = {"eps": 1e-5, "fused": True}
+"""The optimizer settings of every policy: SB3's Adam for PPO (eps 1e-5, which SB3 sets only when it is given no
+optimizer settings) as torch's fused CPU kernel. The same algorithm; measured per minibatch of 512, paired over 12
+rounds: 0.86 of the time for an expert's MLPs, 0.92 for the Transformer gate, 0.93 for the LSTM gate."""
+
+
 def continuous_policy_kwargs(p: PPOParams) -> dict[str, Any]:
     """Separate policy and value MLPs and the initial log-std of the Gaussian (speed, steering) actions."""
-    return {"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": p.log_std_init}
+    return {
+        "net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)},
+        "log_std_init": p.log_std_init,
+        "optimizer_kwargs": dict(ADAM_KWARGS),
+    }
 
 
 @dataclass(frozen=True)
