@@ -3,7 +3,7 @@
 # Each run writes to $RUNS/<name>/ (default runs/); copy model.zip/.json, TRAINING.md,
 # training_curve.* and tb/ into training/checkpoints/<name>/ to ship a new one.
 # Wall times on the 2-core development machine, each run alone (rollouts in the SUMO workers,
-# issue 16): experts ~5.5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less),
+# issue 16): experts ~5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less),
 # the monolithic policy ~13 min. Runs in parallel share the cores.
 # `paper` trains the paper's own setting (top level of gate.yaml, shield off; ~30 min each):
 # the Transformer gate at the four thresholds and the LSTM and MLP gates at 2.0 m, the
