@@ -25,7 +25,6 @@ import pickle
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import torch
@@ -130,34 +129,46 @@ def torch_settings(threads: int) -> Iterator[None]:
 def sample_rollout(env: MultiAgentCoSimEnv, request: RolloutRequest) -> Rollout:
     """Run ``request.policy`` on every agent of ``env`` for ``request.n_steps`` steps (in the worker holding
     ``env``)."""
-    policy, n = pickle.loads(request.policy), request.n_steps
+    policy = pickle.loads(request.policy)
     space = policy.action_space
     generator = torch.Generator().manual_seed(request.seed)
+    steps: dict[str, list[np.ndarray]] = {name: [] for name in _PER_STEP}
     # A batch of one simulation's agents: one thread is fastest (see learning.inference).
-    with torch_settings(threads=1):
+    with torch_settings(threads=1), torch.inference_mode():
         obs, starts = env.observations, env.episode_starts
-        steps: list[tuple[Any, ...]] = []
-        with torch.inference_mode():
-            for _ in range(n):
-                actions, values, log_probs = _act(policy, torch.as_tensor(obs), generator)
-                actions = actions.numpy()
-                env_actions = np.clip(actions, space.low, space.high) if isinstance(space, spaces.Box) else actions
-                out = env.step(env_actions)
-                truncated = np.flatnonzero(out.truncated)
-                bootstrap = np.zeros(env.n_agents, np.float32)
-                if len(truncated):
-                    terminal = torch.as_tensor(out.terminal_observations[truncated])
-                    bootstrap[truncated] = request.gamma * policy.predict_values(terminal).flatten().numpy()
-                names = tuple(out.terms)
-                steps.append(
-                    (obs, actions, out.rewards, bootstrap, starts, values.numpy(), log_probs.numpy(),
-                     out.terminated | out.truncated, np.stack([out.terms[k] for k in names]) if names else None)
-                )  # fmt: skip
-                obs, starts = out.observations, env.episode_starts
-            last_values = policy.predict_values(torch.as_tensor(obs)).flatten().numpy()
-    columns = list(zip(*steps, strict=True))
-    terms = np.stack(columns[8], axis=1) if names else np.zeros((0, n, env.n_agents))
-    return Rollout(*(np.stack(c) for c in columns[:8]), obs, last_values, names, terms)
+        for _ in range(request.n_steps):
+            actions, values, log_probs = _act(policy, torch.as_tensor(obs), generator)
+            actions = actions.numpy()
+            out = env.step(np.clip(actions, space.low, space.high) if isinstance(space, spaces.Box) else actions)
+            truncated = np.flatnonzero(out.truncated)
+            bootstrap = np.zeros(env.n_agents, np.float32)
+            if len(truncated):
+                terminal = torch.as_tensor(out.terminal_observations[truncated])
+                bootstrap[truncated] = request.gamma * policy.predict_values(terminal).flatten().numpy()
+            names = tuple(out.terms)
+            for name, value in zip(
+                _PER_STEP,
+                (obs, actions, out.rewards, bootstrap, starts, values.numpy(), log_probs.numpy(),
+                 out.terminated | out.truncated, np.stack([out.terms[k] for k in names])),
+                strict=True,
+            ):  # fmt: skip
+                steps[name].append(value)
+            obs, starts = out.observations, env.episode_starts
+        last_values = policy.predict_values(torch.as_tensor(obs)).flatten().numpy()
+    terms = np.stack(steps.pop("terms"), axis=1)
+    return Rollout(
+        **{name: np.stack(values) for name, values in steps.items()},
+        last_observations=obs,
+        last_values=last_values,
+        term_names=names,
+        terms=terms,
+    )
+
+
+_PER_STEP = (
+    "observations", "actions", "rewards", "bootstrap", "episode_starts", "values", "log_probs", "dones", "terms",
+)  # fmt: skip
+"""The :class:`Rollout` fields recorded at every step (``terms`` per term, stacked on the term axis)."""
 
 
 class CoSimPPO(PPO):
