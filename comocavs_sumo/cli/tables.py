@@ -70,7 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--checkpoints",
         type=Path,
         default=None,
-        help="folder with gate_<backbone>_t<threshold>/ and monolithic/ (default: training/checkpoints)",
+        help="folder with gate_<backbone>_t<threshold>/, paper_<backbone>_t<threshold>/ and monolithic/ "
+        "(default: training/checkpoints)",
     )
     p.add_argument(
         "--out-dir",

@@ -3,7 +3,9 @@
 Every row runs the paper's protocol (``evaluate``: the same seeds, 2,000 steps each, the default
 scenario). Each table also gets the baselines (the rule driver, SUMO's LC2013 and SL2015, the
 monolithic policy), columns for speed and lane-change rate, and the paper's own numbers beside
-ours. Each distinct controller runs once; the Transformer gate at 1.0 m appears in both tables.
+ours. Two families of gates have rows: the paper's setting (as the paper trained them, beside its numbers) and this
+project's (the gates the controllers use). Each distinct controller runs once; a family's Transformer gate at its
+backbone threshold appears in both tables.
 """
 
 from __future__ import annotations
@@ -19,7 +21,13 @@ from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import evaluate
-from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, gate_checkpoint, monolithic_checkpoint
+from comocavs_sumo.learning.checkpoints import (
+    CHECKPOINT_DIR,
+    GATE_FAMILY,
+    PAPER_GATE_FAMILY,
+    gate_checkpoint,
+    monolithic_checkpoint,
+)
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
 
 PAPER_BY_BACKBONE: dict[str, tuple[float, float, int]] = {
@@ -35,8 +43,33 @@ PAPER_BY_THRESHOLD: dict[float, tuple[float, float, int]] = {
     0.5: (5.5, 1.52, 3),
 }
 """The paper's Table "Collisions over safety thresholds" (Transformer gate)."""
+PAPER_BACKBONE_THRESHOLD = 2.0
+"""The paper's backbone table repeats the Transformer numbers of its 2.0 m row: it compared the backbones at 2.0 m."""
 BASELINES = ("rule", "sumo-lc2013", "sumo-sl2015", "monolithic")
-TABLE_BACKBONE_THRESHOLD = DEFAULT_THRESHOLD
+
+
+@dataclass(frozen=True)
+class GateSetting:
+    """One family of shipped gates, all trained the same way; each table shows the rows of every family."""
+
+    name: str
+    family: str
+    """Checkpoint folder prefix (``<family>_<backbone>_t<threshold>/``)."""
+    preset: str
+    """The ``train-gate --preset`` that makes them."""
+    backbone_threshold: float
+    """The safety threshold at which this family's backbones are compared."""
+    key: str
+    """Prefix of its keys in :attr:`Tables.results`."""
+    with_paper_numbers: bool
+    """Whether the paper's own numbers stand beside its rows (they belong to the paper's setting only)."""
+
+
+PAPER_SETTING = GateSetting("paper setting", PAPER_GATE_FAMILY, "paper", PAPER_BACKBONE_THRESHOLD, "cdgmp-paper", True)
+"""The paper's hyper-parameters and reward table, shield off, backbones at 2.0 m (as the paper ran them)."""
+THIS_PROJECT = GateSetting("this project", GATE_FAMILY, "fast", DEFAULT_THRESHOLD, "cdgmp", False)
+"""The gates the controllers use: shield on, the ``fast`` preset, backbones at the project's default threshold."""
+SETTINGS = (PAPER_SETTING, THIS_PROJECT)
 
 
 @dataclass(frozen=True)
@@ -45,6 +78,8 @@ class TableRow:
     """What the row shows (a backbone, a threshold or a baseline's name)."""
     key: str
     """Which evaluation it shows (a key of :attr:`Tables.results`)."""
+    setting: str
+    """The :class:`GateSetting` name of a gate's row, "baseline" otherwise."""
     paper: tuple[float, float, int] | None = None
 
 
@@ -62,6 +97,7 @@ class Tables:
                 {
                     "label": r.label,
                     "key": r.key,
+                    "setting": r.setting,
                     "paper": list(r.paper) if r.paper else None,
                     "summary": self.results[r.key].summary(),
                 }
@@ -77,43 +113,48 @@ class Tables:
         }
 
 
-def gate_key(backbone: str, threshold: float) -> str:
-    return f"cdgmp/{backbone}/t{threshold:g}"
+def gate_key(setting: GateSetting, backbone: str, threshold: float) -> str:
+    return f"{setting.key}/{backbone}/t{threshold:g}"
 
 
-def _gate_checkpoints(checkpoints_dir: Path | None) -> dict[str, tuple[Path, str, float]]:
-    """Every gate the two tables need: key -> (checkpoint, backbone, threshold)."""
-    wanted = [(b, TABLE_BACKBONE_THRESHOLD) for b in PAPER_BY_BACKBONE] + [
+def _table_gates(setting: GateSetting) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
+    """(backbone, threshold) of a setting's rows in the backbone table and in the threshold table."""
+    return [(b, setting.backbone_threshold) for b in PAPER_BY_BACKBONE], [
         ("transformer", t) for t in PAPER_BY_THRESHOLD
     ]
+
+
+def _gate_checkpoints(checkpoints_dir: Path | None) -> dict[str, tuple[Path, GateSetting, str, float]]:
+    """Every gate the two tables need, each once: key -> (checkpoint, setting, backbone, threshold)."""
     out = {}
-    for backbone, threshold in wanted:
-        out[gate_key(backbone, threshold)] = (
-            gate_checkpoint(backbone, threshold, _root(checkpoints_dir)),
-            backbone,
-            threshold,
-        )
+    for setting in SETTINGS:
+        by_backbone, by_threshold = _table_gates(setting)
+        for backbone, threshold in by_backbone + by_threshold:
+            path = gate_checkpoint(backbone, threshold, _root(checkpoints_dir), setting.family)
+            out[gate_key(setting, backbone, threshold)] = (path, setting, backbone, threshold)
     return out
 
 
 def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Path]]:
-    """The gates' training folders (with their TensorBoard logs), grouped as in the two tables."""
+    """The gates' training folders (with their TensorBoard logs), grouped as in the tables, a group per setting."""
     gates = _gate_checkpoints(checkpoints_dir)
-    return {
-        "by gate backbone (threshold 1.0 m)": {
-            b: gates[gate_key(b, TABLE_BACKBONE_THRESHOLD)][0].parent for b in PAPER_BY_BACKBONE
-        },
-        "by safety threshold (Transformer gate)": {
-            f"{t:g} m": gates[gate_key("transformer", t)][0].parent for t in PAPER_BY_THRESHOLD
-        },
-    }
+    groups = {}
+    for setting in SETTINGS:
+        by_backbone, by_threshold = _table_gates(setting)
+        groups[f"{setting.name}: by gate backbone ({setting.backbone_threshold:g} m)"] = {
+            b: gates[gate_key(setting, b, t)][0].parent for b, t in by_backbone
+        }
+        groups[f"{setting.name}: by safety threshold (Transformer gate)"] = {
+            f"{t:g} m": gates[gate_key(setting, b, t)][0].parent for b, t in by_threshold
+        }
+    return groups
 
 
 def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
     """Fail before any run when a gate or the monolithic policy is missing, naming the commands that make them."""
     missing = [
-        f"{path} (comocavs train-gate --backbone {b} --safety-threshold {t:g} --preset fast)"
-        for path, b, t in _gate_checkpoints(checkpoints_dir).values()
+        f"{path} (comocavs train-gate --backbone {b} --safety-threshold {t:g} --preset {setting.preset})"
+        for path, setting, b, t in _gate_checkpoints(checkpoints_dir).values()
         if not path.is_file()
     ]
     mono = monolithic_checkpoint(_root(checkpoints_dir))
@@ -126,6 +167,25 @@ def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
 def _root(checkpoints_dir: Path | None) -> Path:
     """The folder the policies are read from: ``training/checkpoints`` unless ``--checkpoints`` names another."""
     return CHECKPOINT_DIR if checkpoints_dir is None else Path(checkpoints_dir)
+
+
+def _table_rows(by_threshold: bool) -> list[TableRow]:
+    """One table's rows: each setting's gates (the paper's numbers beside the paper setting's), then the baselines."""
+    rows = []
+    for setting in SETTINGS:
+        gates = _table_gates(setting)[by_threshold]
+        for backbone, threshold in gates:
+            paper = PAPER_BY_THRESHOLD[threshold] if by_threshold else PAPER_BY_BACKBONE[backbone]
+            label = f"CDGMP, threshold {threshold:g} m" if by_threshold else f"CDGMP, {backbone} gate, {threshold:g} m"
+            rows.append(
+                TableRow(
+                    label,
+                    gate_key(setting, backbone, threshold),
+                    setting.name,
+                    paper if setting.with_paper_numbers else None,
+                )
+            )
+    return rows + [TableRow(name, name, "baseline") for name in BASELINES]
 
 
 def make_tables(
@@ -143,7 +203,7 @@ def make_tables(
     check_table_checkpoints(checkpoints_dir)
     runs: dict[str, tuple[str, ControllerOptions]] = {
         key: ("cdgmp", ControllerOptions(checkpoint=str(path)))
-        for key, (path, _, _) in _gate_checkpoints(checkpoints_dir).items()
+        for key, (path, _, _, _) in _gate_checkpoints(checkpoints_dir).items()
     }
     for name in BASELINES:
         options = (
@@ -159,20 +219,12 @@ def make_tables(
         results[key] = evaluate(
             name, cfg, seeds, steps, options, net_dir=net_dir, map_path=map_path, progress=progress, workers=workers
         )
-    baselines = [TableRow(name, name) for name in BASELINES]
-    return Tables(
-        [int(s) for s in seeds],
-        steps,
-        results,
-        [TableRow(f"CDGMP, {b} gate", gate_key(b, TABLE_BACKBONE_THRESHOLD), p) for b, p in PAPER_BY_BACKBONE.items()]
-        + baselines,
-        [TableRow(f"CDGMP, threshold {t:g} m", gate_key("transformer", t), p) for t, p in PAPER_BY_THRESHOLD.items()]
-        + baselines,
-    )
+    return Tables([int(s) for s in seeds], steps, results, _table_rows(False), _table_rows(True))
 
 
 TABLE_COLUMNS = (
     "",
+    "setting",
     "collisions avg",
     "std",
     "best",
@@ -199,6 +251,7 @@ def _markdown_table(tables: Tables, rows: list[TableRow]) -> list[str]:
             + " | ".join(
                 (
                     row.label,
+                    row.setting,
                     f"{s['collisions_avg']:.2f}",
                     f"{s['collisions_std']:.2f}",
                     str(s["collisions_best"]),
@@ -231,11 +284,18 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
         "its own "
         "result (same protocol, its simulator). decide = wall time of the controller's decision for all CAVs per step.",
         "",
+        f"Two families of gates. *{PAPER_SETTING.name}*: trained as the paper ran them (`--preset "
+        f"{PAPER_SETTING.preset}`: its hyper-parameters and reward table, safety shield off), backbones compared at "
+        f"{PAPER_SETTING.backbone_threshold:g} m as the paper's backbone table was (its Transformer row repeats the "
+        f"{PAPER_BACKBONE_THRESHOLD:g} m row of its threshold table); the paper's numbers stand beside these rows. "
+        f"*{THIS_PROJECT.name}*: the gates the `cdgmp` controller uses (`--preset {THIS_PROJECT.preset}`, shield on), "
+        f"backbones at the project's default threshold, {THIS_PROJECT.backbone_threshold:g} m.",
+        "",
     ]
     if command:
         head += [f"Made by `{command}`.", ""]
     body = [
-        "## Collisions by gate backbone (safety threshold 1.0 m)",
+        "## Collisions by gate backbone",
         "",
         *_markdown_table(tables, tables.by_backbone),
         "",

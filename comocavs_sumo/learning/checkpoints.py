@@ -43,17 +43,25 @@ def expert_dir(lane: int) -> str:
     return f"expert_lane{lane}"
 
 
-def gate_dir(backbone: str, safety_threshold: float) -> str:
-    """Folder name of a gate: its backbone and safety threshold."""
-    return f"gate_{backbone}_t{safety_threshold:g}"
+GATE_FAMILY, PAPER_GATE_FAMILY = "gate", "paper"
+"""Folder prefixes of the shipped gates: the project's own (``gate_``: shield, ``fast`` preset) and the paper's
+setting (``paper_``: its hyper-parameters and rewards, shield off)."""
+
+
+def gate_dir(backbone: str, safety_threshold: float, family: str = GATE_FAMILY) -> str:
+    """Folder name of a gate: its family (:data:`GATE_FAMILY` or :data:`PAPER_GATE_FAMILY`), backbone and
+    safety threshold."""
+    return f"{family}_{backbone}_t{safety_threshold:g}"
 
 
 def expert_checkpoint(lane: int, root: Path = CHECKPOINT_DIR) -> Path:
     return Path(root) / expert_dir(lane) / MODEL_FILE
 
 
-def gate_checkpoint(backbone: str, safety_threshold: float, root: Path = CHECKPOINT_DIR) -> Path:
-    return Path(root) / gate_dir(backbone, safety_threshold) / MODEL_FILE
+def gate_checkpoint(
+    backbone: str, safety_threshold: float, root: Path = CHECKPOINT_DIR, family: str = GATE_FAMILY
+) -> Path:
+    return Path(root) / gate_dir(backbone, safety_threshold, family) / MODEL_FILE
 
 
 def monolithic_checkpoint(root: Path = CHECKPOINT_DIR) -> Path:

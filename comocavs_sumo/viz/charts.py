@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from comocavs_sumo.evaluation.results import EvaluationResult
-from comocavs_sumo.evaluation.tables import Tables
+from comocavs_sumo.evaluation.tables import PAPER_SETTING, THIS_PROJECT, Tables
 from comocavs_sumo.viz.figures import png_figure
 
 
@@ -46,23 +46,25 @@ def save_comparison_plot(results: Sequence[EvaluationResult], out: Path) -> None
         fig.tight_layout()
 
 
+SETTING_COLOURS = {PAPER_SETTING.name: "tab:blue", THIS_PROJECT.name: "tab:green", "baseline": "tab:gray"}
+
+
 def save_tables_plot(tables: Tables, out: Path) -> None:
-    """Both result tables as bars (collisions avg +- std per row), the paper's averages as black marks (PNG)."""
-    with png_figure(out, nrows=1, ncols=2, figsize=(14, 4.6), dpi=110) as (fig, axes):
+    """Both result tables as bars (collisions avg +- std per row, coloured by setting), the paper's averages as
+    black marks (PNG)."""
+    with png_figure(out, nrows=1, ncols=2, figsize=(16, 4.8), dpi=110) as (fig, axes):
         for ax, (title, rows) in zip(
             axes,
-            (
-                ("by gate backbone (threshold 1.0 m)", tables.by_backbone),
-                ("by safety threshold (Transformer gate)", tables.by_threshold),
-            ),
+            (("by gate backbone", tables.by_backbone), ("by safety threshold (Transformer gate)", tables.by_threshold)),
             strict=True,
         ):
             summaries = [tables.results[r.key].summary() for r in rows]
             x = np.arange(len(rows))
             avg = np.array([s["collisions_avg"] for s in summaries])
             std = np.array([s["collisions_std"] for s in summaries])
-            colours = ["tab:blue" if r.paper else "tab:gray" for r in rows]
-            ax.bar(x, avg, yerr=std, color=colours, capsize=4, label="this project")
+            for setting, colour in SETTING_COLOURS.items():
+                at = [i for i, r in enumerate(rows) if r.setting == setting]
+                ax.bar(x[at], avg[at], yerr=std[at], color=colour, capsize=4, label=setting)
             paper = [(xi, r.paper[0]) for xi, r in zip(x, rows, strict=True) if r.paper]
             if paper:
                 ax.scatter(
@@ -71,15 +73,18 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
                     s=600,
                     color="black",
                     linewidths=2.5,
-                    label="paper (avg)",
+                    label="the paper (avg)",
                     zorder=3,
                 )
             for xi, v in zip(x, avg, strict=True):
                 ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
             ax.set_xticks(
                 x,
-                [r.label.replace("CDGMP, threshold ", "CDGMP\n").replace("CDGMP, ", "CDGMP\n") for r in rows],
-                fontsize=8,
+                [
+                    r.label.replace("CDGMP, threshold ", "").replace("CDGMP, ", "").replace(" gate, ", "\n")
+                    for r in rows
+                ],
+                fontsize=7,
             )
             ax.set_ylabel(f"collisions per {tables.steps} steps")
             ax.set_title(title)

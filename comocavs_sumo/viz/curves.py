@@ -32,12 +32,17 @@ def read_tensorboard_scalars(run_dir: Path, tag: str) -> tuple[np.ndarray, np.nd
 
 
 def save_reward_curves(groups: dict[str, dict[str, Path]], out: Path, tag: str = "rollout/ep_rew_mean") -> None:
-    """One panel per group, one line per run: ``tag`` from each run's TensorBoard logs against transitions (PNG)."""
-    with png_figure(out, nrows=1, ncols=len(groups), figsize=(6.5 * len(groups), 4.2), dpi=110, squeeze=False) as (
+    """One panel per group (two per row), one line per run: ``tag`` from each run's TensorBoard logs against
+    transitions (PNG)."""
+    ncols = min(2, len(groups))
+    nrows = -(-len(groups) // ncols)
+    with png_figure(out, nrows=nrows, ncols=ncols, figsize=(6.5 * ncols, 4.2 * nrows), dpi=110, squeeze=False) as (
         fig,
         axes,
     ):
-        for ax, (title, runs) in zip(axes[0], groups.items(), strict=True):
+        for ax in axes.flat[len(groups) :]:
+            ax.set_visible(False)
+        for ax, (title, runs) in zip(axes.flat[: len(groups)], groups.items(), strict=True):
             for label, run_dir in runs.items():
                 steps, values = read_tensorboard_scalars(run_dir, tag)
                 ax.plot(steps / 1e6, values, label=label)

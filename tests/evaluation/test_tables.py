@@ -1,5 +1,5 @@
-"""`comocavs tables` end to end on tiny real checkpoints: both tables, the baselines, the paper's numbers, atomic
-outputs."""
+"""`comocavs tables` end to end on tiny real checkpoints: both tables with both families of gates (the paper's
+setting, this project's), the baselines, the paper's numbers beside the paper setting's rows, atomic outputs."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from comocavs_sumo.evaluation.tables import PAPER_BY_BACKBONE, PAPER_BY_THRESHOLD
+from comocavs_sumo.evaluation.tables import PAPER_BY_BACKBONE, PAPER_BY_THRESHOLD, PAPER_SETTING, THIS_PROJECT
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -34,8 +34,8 @@ def cli(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory) -> Path:
-    """Every gate of the two tables (one tiny trained gate per backbone, thresholds copied) and a tiny monolithic
-    policy."""
+    """Every gate of the two tables (one tiny trained gate per backbone, copied to the other thresholds and to the
+    paper setting's folders) and a tiny monolithic policy."""
     root = tmp_path_factory.mktemp("tables")
     (root / "gate.yaml").write_text(TINY_GATE)
     (root / "mono.yaml").write_text(TINY_MONOLITHIC)
@@ -52,9 +52,14 @@ def checkpoints(tmp_path_factory) -> Path:
             "--no-progress",
         )
         assert res.returncode == 0, res.stderr
-    for threshold in PAPER_BY_THRESHOLD:
-        if threshold != 1.0:
-            shutil.copytree(ckpt / "gate_transformer_t1", ckpt / f"gate_transformer_t{threshold:g}")
+    for setting in (PAPER_SETTING, THIS_PROJECT):
+        wanted = [(b, setting.backbone_threshold) for b in PAPER_BY_BACKBONE] + [
+            ("transformer", t) for t in PAPER_BY_THRESHOLD
+        ]
+        for backbone, threshold in wanted:
+            folder = ckpt / f"{setting.family}_{backbone}_t{threshold:g}"
+            if not folder.exists():
+                shutil.copytree(ckpt / f"gate_{backbone}_t1", folder)
     res = cli(
         "train-monolithic", "--config", str(root / "mono.yaml"), "--out", str(ckpt / "monolithic"), "--no-progress"
     )
@@ -82,26 +87,43 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     assert res.returncode == 0, res.stderr
     md = (out / "tables.md").read_text()
     assert "## Collisions by gate backbone" in md and "## Collisions by safety threshold" in md
-    for label in (
-        "CDGMP, transformer gate",
-        "CDGMP, lstm gate",
-        "CDGMP, mlp gate",
-        "CDGMP, threshold 0.5 m",
-        "CDGMP, threshold 2 m",
+    for label, setting in (
+        ("CDGMP, transformer gate, 2 m", "paper setting"),
+        ("CDGMP, lstm gate, 2 m", "paper setting"),
+        ("CDGMP, mlp gate, 2 m", "paper setting"),
+        ("CDGMP, transformer gate, 1 m", "this project"),
+        ("CDGMP, lstm gate, 1 m", "this project"),
+        ("CDGMP, mlp gate, 1 m", "this project"),
     ):
-        assert f"| {label} |" in md
-    assert md.count("| sumo-lc2013 |") == 2 and md.count("| monolithic |") == 2
-    assert "| 6.67 / 1.64 / 2 |" in md and "| 2.67 / 3.20 / 0 |" in md
+        assert md.count(f"| {label} | {setting} |") == 1
+    for threshold in ("0.5", "1", "1.5", "2"):
+        for setting in ("paper setting", "this project"):
+            assert md.count(f"| CDGMP, threshold {threshold} m | {setting} |") == 1
+    assert md.count("| sumo-lc2013 | baseline |") == 2 and md.count("| monolithic | baseline |") == 2
+    # The paper's numbers stand beside the paper setting's rows only: its backbone table is its 2.0 m row.
+    assert md.count("| 6.67 / 1.64 / 2 |") == 2 and md.count("| 2.67 / 3.20 / 0 |") == 1
     data = json.loads((out / "tables.json").read_text())
     assert data["seeds"] == [0, 1] and data["steps"] == 30
-    # 6 gates (the Transformer at 1.0 m is in both tables but runs once) + 4 baselines.
-    assert len(data["results"]) == 6 + 4
-    rows = {r["label"]: r for r in data["by_threshold"]}
-    assert rows["CDGMP, threshold 1 m"]["key"] == data["by_backbone"][0]["key"]
+    # 12 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 4 baselines.
+    assert len(data["results"]) == 12 + 4
+    paper_rows = [r for r in data["by_backbone"] + data["by_threshold"] if r["setting"] == "paper setting"]
+    assert all(r["paper"] for r in paper_rows) and len(paper_rows) == 3 + 4
+    assert not any(r["paper"] for r in data["by_backbone"] + data["by_threshold"] if r["setting"] != "paper setting")
+    by_threshold = {(r["label"], r["setting"]): r["key"] for r in data["by_threshold"]}
+    by_backbone = {(r["label"], r["setting"]): r["key"] for r in data["by_backbone"]}
+    assert (
+        by_threshold["CDGMP, threshold 2 m", "paper setting"]
+        == by_backbone["CDGMP, transformer gate, 2 m", "paper setting"]
+    )
+    assert (
+        by_threshold["CDGMP, threshold 1 m", "this project"]
+        == by_backbone["CDGMP, transformer gate, 1 m", "this project"]
+    )
     for r in data["by_backbone"] + data["by_threshold"]:
         result = data["results"][r["key"]]
         assert r["summary"] == result["summary"] and len(result["per_seed"]) == 2
     assert data["results"]["cdgmp/lstm/t1"]["backbone"] == "lstm"
+    assert data["results"]["cdgmp-paper/mlp/t2"]["backbone"] == "mlp"
     assert (out / "tables.png").stat().st_size > 10_000 and (out / "gate_training_rewards.png").stat().st_size > 10_000
     assert not list(out.glob("*.tmp*"))
 
@@ -110,7 +132,11 @@ def test_tables_refuse_missing_checkpoints_before_running(checkpoints, tmp_path)
     partial = tmp_path / "ckpt"
     shutil.copytree(checkpoints, partial)
     shutil.rmtree(partial / "gate_mlp_t1")
+    shutil.rmtree(partial / "paper_mlp_t2")
     res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
-    assert "gate_mlp_t1/model.zip (comocavs train-gate --backbone mlp --safety-threshold 1" in res.stderr
+    assert "gate_mlp_t1/model.zip (comocavs train-gate --backbone mlp --safety-threshold 1 --preset fast)" in res.stderr
+    assert (
+        "paper_mlp_t2/model.zip (comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper)" in res.stderr
+    )
     assert not (tmp_path / "r" / "tables.md").exists()
