@@ -172,6 +172,7 @@ class SumoSimulation:
         vt.setMaxSpeed(CAV_TYPE, L(2.0 * c.v_max))
         vt.setLength(SLOW_TYPE, L(s.length))
         vt.setWidth(SLOW_TYPE, L(s.width))
+        vt.setMaxSpeed(SLOW_TYPE, L(s.speed_max))  # SUMO refuses a departure faster than its vType's maxSpeed
         vt.setMinGap(SLOW_TYPE, L(s.min_gap))
         vt.setAccel(SLOW_TYPE, L(s.accel))
         vt.setDecel(SLOW_TYPE, L(s.decel))

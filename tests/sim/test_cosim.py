@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import libsumo
 import numpy as np
 import pytest
 
-from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.config import ScenarioConfig, SlowTrafficParams, SumoDriverParams, VehicleParams
 from comocavs_sumo.base.errors import SimulationError
 from comocavs_sumo.base.lanes import NO_LANE
+from comocavs_sumo.base.units import to_sumo_length
 from comocavs_sumo.sim.cosim import CoSimulation
 from comocavs_sumo.sim.placement import Placement, place_vehicles
+from comocavs_sumo.sim.sumo_net import CAV_TYPE, SLOW_TYPE, SUMO_DRIVEN_CAV_TYPES
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -200,3 +203,62 @@ def test_small_move_match_radius_gives_sumo_the_same_lanes_as_its_default(make_c
     # (With 0.5 m SUMO puts a CAV on another lane at step 5 of the noise-free run.)
     default = _sumo_lanes_and_slow_states(make_cosim, ScenarioConfig().sumo.move_match_radius, 400, steering_noise)
     assert default == _sumo_lanes_and_slow_states(make_cosim, 10.0, 400, steering_noise)
+
+
+@pytest.mark.parametrize("lane_change_model", [None, "LC2013"])
+def test_sumo_vtypes_take_the_runtime_config_not_the_net_files_defaults(lane_change_model):
+    """Every vType value a scenario config sets reaches SUMO, even where the route file holds other numbers (the
+    net is built once from the defaults); slow vehicles faster than the default maximum depart and keep their speed."""
+    cfg = ScenarioConfig(
+        n_cavs=2,
+        n_slow=2,
+        cav=VehicleParams(length=0.2, width=0.1, v_max=1.4),
+        slow=SlowTrafficParams(
+            speed_min=0.55,
+            speed_max=0.6,
+            length=0.25,
+            width=0.11,
+            accel=0.7,
+            decel=1.2,
+            emergency_decel=4.0,
+            min_gap=0.08,
+            tau=0.8,
+        ),
+        sumo_driver=SumoDriverParams(accel=1.2, decel=1.8, emergency_decel=4.5, tau=0.6, min_gap=0.12),
+    )
+    sim = CoSimulation(cfg, cav_lane_change_model=lane_change_model)
+    try:
+        sim.reset(0)
+        vt, L = libsumo.vehicletype, to_sumo_length
+        s = cfg.slow
+        expected = {
+            (SLOW_TYPE, "getMaxSpeed"): L(s.speed_max),
+            (SLOW_TYPE, "getLength"): L(s.length),
+            (SLOW_TYPE, "getWidth"): L(s.width),
+            (SLOW_TYPE, "getAccel"): L(s.accel),
+            (SLOW_TYPE, "getDecel"): L(s.decel),
+            (SLOW_TYPE, "getEmergencyDecel"): L(s.emergency_decel),
+            (SLOW_TYPE, "getMinGap"): L(s.min_gap),
+            (SLOW_TYPE, "getTau"): s.tau,
+            (CAV_TYPE, "getLength"): L(cfg.cav.length),
+            (CAV_TYPE, "getWidth"): L(cfg.cav.width),
+        }
+        if lane_change_model is not None:
+            d, driven = cfg.sumo_driver, SUMO_DRIVEN_CAV_TYPES[lane_change_model]
+            expected |= {
+                (driven, "getMaxSpeed"): L(cfg.cav.v_max),
+                (driven, "getLength"): L(cfg.cav.length),
+                (driven, "getWidth"): L(cfg.cav.width),
+                (driven, "getAccel"): L(d.accel),
+                (driven, "getDecel"): L(d.decel),
+                (driven, "getEmergencyDecel"): L(d.emergency_decel),
+                (driven, "getMinGap"): L(d.min_gap),
+                (driven, "getTau"): d.tau,
+            }
+        for (type_id, getter), value in expected.items():
+            assert getattr(vt, getter)(type_id) == pytest.approx(value), (type_id, getter)
+        for _ in range(5):
+            res = sim.step(np.zeros(2), np.zeros(2)) if lane_change_model is None else sim.step(None, None)
+        assert np.all(res.snapshot.speed[2:] >= s.speed_min - 1e-6)
+    finally:
+        sim.close()
