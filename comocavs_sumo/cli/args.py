@@ -89,7 +89,18 @@ def scenario_from_args(args: argparse.Namespace, controllers: list[str] | None =
     for name in controllers or []:
         overrides.update(controller_class(name).scenario_defaults)
     given = {"n_cavs": args.n_cavs, "n_slow": args.n_slow}
-    return load_scenario(args.config, **{**overrides, **{k: v for k, v in given.items() if v is not None}})
+    cfg = load_scenario(args.config, **{**overrides, **{k: v for k, v in given.items() if v is not None}})
+    require_cavs(cfg)
+    return cfg
+
+
+def require_cavs(cfg: ScenarioConfig) -> None:
+    """Every command that runs a controller needs a CAV for it to drive (0 would report a speed of nobody)."""
+    if cfg.n_cavs < 1:
+        raise ComocavsError(
+            f"n_cavs = {cfg.n_cavs}: there is no CAV for the controller to drive; allowed: at least 1 "
+            "(--n-cavs N, or n_cavs in --config)"
+        )
 
 
 def options_from_args(args: argparse.Namespace) -> ControllerOptions:

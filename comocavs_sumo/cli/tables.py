@@ -17,6 +17,7 @@ from comocavs_sumo.cli.args import (
     check_seeds,
     command_line,
     positive_int,
+    require_cavs,
 )
 
 
@@ -33,8 +34,9 @@ def tables_command(args: argparse.Namespace) -> int:
     paths = {suffix: args.out_dir / f"tables.{suffix}" for suffix in ("md", "json", "png")}
     paths["curves"] = args.out_dir / "gate_training_rewards.png"
     check_outputs(*paths.values())
-    check_table_checkpoints(args.checkpoints)
     cfg = load_scenario(args.config)
+    require_cavs(cfg)
+    check_table_checkpoints(args.checkpoints)
     announce = None if args.no_progress else lambda key: print(f"tables: evaluating {key} ...", file=sys.stderr)
     tables = make_tables(
         cfg,

@@ -199,6 +199,23 @@ BAD_INPUT = [
     ("unknown controller", lambda t: ["simulate", "--controller", "nobody"], "invalid choice: 'nobody'"),
     ("negative cavs", lambda t: ["simulate", "--n-cavs", "-1"], "-1 is negative"),
     ("zero steps", lambda t: ["simulate", "--steps", "0"], "0 is not allowed"),
+    ("simulate no cavs", lambda t: ["simulate", "--n-cavs", "0"], "n_cavs = 0: there is no CAV"),
+    (
+        "evaluate no cavs",
+        lambda t: ["evaluate", "--controller", "rule", "--n-cavs", "0"],
+        "n_cavs = 0: there is no CAV",
+    ),
+    (
+        "compare no cavs in config",
+        lambda t: ["compare", "--controllers", "rule", "--config", str(_write(t, "c.yaml", "n_cavs: 0\n"))],
+        "n_cavs = 0: there is no CAV",
+    ),
+    ("render no cavs", lambda t: ["render", "--out", str(t / "r.png"), "--n-cavs", "0"], "n_cavs = 0: there is no CAV"),
+    (
+        "tables no cavs",
+        lambda t: ["tables", "--config", str(_write(t, "c.yaml", "n_cavs: 0\n")), "--out-dir", str(t / "r")],
+        "n_cavs = 0: there is no CAV",
+    ),
     ("seed not an integer", lambda t: ["simulate", "--seed", "1.5"], "'1.5' is not an integer"),
     ("too many vehicles", lambda t: ["simulate", "--n-cavs", "50", "--n-slow", "20"], "do not fit on the ring"),
     ("missing config", lambda t: ["simulate", "--config", str(t / "none.yaml")], "config file not found"),
