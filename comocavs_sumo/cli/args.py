@@ -78,6 +78,11 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     p.add_argument("--backbone", default=None, help="gate backbone, for learned controllers")
     p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
     p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
+    p.add_argument(
+        "--allow-mismatch",
+        action="store_true",
+        help="run a learned policy with another time step or vehicle than it was trained for (marked in the JSON)",
+    )
     add_net_args(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -104,7 +109,9 @@ def require_cavs(cfg: ScenarioConfig) -> None:
 
 
 def options_from_args(args: argparse.Namespace) -> ControllerOptions:
-    return ControllerOptions(backbone=args.backbone, checkpoint=args.checkpoint, lane=args.lane)
+    return ControllerOptions(
+        backbone=args.backbone, checkpoint=args.checkpoint, lane=args.lane, allow_mismatch=args.allow_mismatch
+    )
 
 
 def check_outputs(*paths: Path | None) -> None:

@@ -36,9 +36,12 @@ class ControllerOptions:
     """Policy file or directory (learned controllers)."""
     lane: int | None = None
     """Target lane of a single expert."""
+    allow_mismatch: bool = False
+    """Run a learned policy outside the time step and vehicle it was trained for (marked in the results)."""
 
     def given(self) -> list[str]:
-        return [name for name in ("backbone", "checkpoint", "lane") if getattr(self, name) is not None]
+        names = [name for name in ("backbone", "checkpoint", "lane") if getattr(self, name) is not None]
+        return names + (["allow_mismatch"] if self.allow_mismatch else [])
 
 
 class Controller(ABC):
@@ -60,6 +63,9 @@ class Controller(ABC):
         self.track = track
         self.cfg = cfg
         self.options = options or ControllerOptions()
+        self.contract_mismatches: list[str] = []
+        """Where a learned policy's training contract (time step, vehicle) differs from this run (allowed by
+        ``--allow-mismatch``); empty otherwise."""
 
     @abstractmethod
     def reset(self, snapshot: Snapshot) -> None:

@@ -45,8 +45,8 @@ def make_controller(
     """Build controller ``name``; options it does not use are an error naming them."""
     cls = controller_class(name)
     options = options or ControllerOptions()
-    unused = [f"--{opt}" for opt in options.given() if opt not in cls.accepts]
+    unused = [f"--{opt.replace('_', '-')}" for opt in options.given() if opt not in cls.accepts]
     if unused:
-        accepted = ", ".join("--" + a for a in sorted(cls.accepts)) or "no options"
+        accepted = ", ".join("--" + a.replace("_", "-") for a in sorted(cls.accepts)) or "no options"
         raise ComocavsError(f"controller {name!r} takes no {', '.join(unused)}; it accepts: {accepted}")
     return cls(track, cfg, options)

@@ -27,6 +27,9 @@ class EvaluationResult:
     scenario: ScenarioConfig
     lateral_resolution_used: float | None
     per_seed: list[SeedResult] = field(default_factory=list)
+    contract_mismatches: list[str] = field(default_factory=list)
+    """What of a learned policy's training contract (time step, vehicle) this run changed, under
+    ``--allow-mismatch``; written to the JSON only when there is any."""
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EvaluationResult:
@@ -39,6 +42,7 @@ class EvaluationResult:
             from_dict(ScenarioConfig, data["scenario"]),
             data.get("lateral_resolution_used"),
             [SeedResult(**r) for r in data["per_seed"]],
+            list(data.get("allowed_contract_mismatches", [])),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -67,6 +71,7 @@ class EvaluationResult:
         }
 
     def to_dict(self) -> dict[str, Any]:
+        mismatches = {"allowed_contract_mismatches": list(self.contract_mismatches)} if self.contract_mismatches else {}
         return {
             "version": __version__,
             "controller": self.controller,
@@ -75,6 +80,7 @@ class EvaluationResult:
             "seeds": list(self.seeds),
             "scenario": self.scenario.to_dict(),
             "lateral_resolution_used": self.lateral_resolution_used,
+            **mismatches,
             "per_seed": [asdict(r) for r in self.per_seed],
             "summary": self.summary(),
         }
@@ -125,6 +131,10 @@ class EvaluationResult:
             lines.append(
                 f"tracking: lateral RMS {s['lateral_rms']:.4f} m on the target lane; lane reached in {reach} on "
                 f"average, {rate} within {REACH_DEADLINE_S:.0f} s"
+            )
+        if self.contract_mismatches:
+            lines.append(
+                "run outside the policy's training contract (--allow-mismatch): " + "; ".join(self.contract_mismatches)
             )
         return "\n".join(lines)
 

@@ -103,6 +103,7 @@ def evaluate(
     result = EvaluationResult(
         controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution
     )
+    result.contract_mismatches = list(controller.contract_mismatches)
     if workers > 1 and len(result.seeds) > 1:
         if observer is not None:
             raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")

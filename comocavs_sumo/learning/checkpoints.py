@@ -11,9 +11,11 @@ from __future__ import annotations
 import base64
 import io
 import json
+import math
 import pickle
 import random
 import zipfile
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,7 @@ import torch
 from stable_baselines3 import PPO
 
 from comocavs_sumo import __version__
+from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import atomic_path, write_json_atomic
 from comocavs_sumo.base.paths import REPO_ROOT
@@ -176,6 +179,54 @@ def check_metadata(
             f"checkpoint {path} has observation fields {data.get('observation_schema')}; this environment's are "
             f"{schema}"
         )
+
+
+CONTRACT_KEYS = ("dt", "cav")
+"""The scenario keys a policy is trained for, and refused outside of: its time step and its vehicle (dimensions,
+limits). Traffic (vehicle counts, slow vehicles, spawning) is not part of it: generalising over traffic is the aim."""
+
+
+def contract_mismatches(path: Path, data: dict[str, Any], cfg: ScenarioConfig) -> list[str]:
+    """Each contract value (:data:`CONTRACT_KEYS`) where the run's scenario differs from the policy's training
+    scenario, as ``"key: trained T, this run R"``."""
+    try:
+        trained = data["config"]["env"]["scenario"]
+    except (KeyError, TypeError):
+        raise ComocavsError(f"checkpoint metadata of {path} has no training scenario (env.scenario)") from None
+    flat_trained = _flatten({k: trained.get(k) for k in CONTRACT_KEYS})
+    flat_run = _flatten({k: getattr(cfg, k) if k == "dt" else asdict(getattr(cfg, k)) for k in CONTRACT_KEYS})
+    return [
+        f"{key}: trained {flat_trained.get(key)!r}, this run {value!r}"
+        for key, value in flat_run.items()
+        if not _same(flat_trained.get(key), value)
+    ]
+
+
+def check_contract(path: Path, data: dict[str, Any], cfg: ScenarioConfig, allow_mismatch: bool = False) -> list[str]:
+    """:func:`contract_mismatches`; raise on any unless ``allow_mismatch`` (then return them, for the report)."""
+    mismatches = contract_mismatches(path, data, cfg)
+    if mismatches and not allow_mismatch:
+        raise ComocavsError(
+            f"checkpoint {path} was trained for another time step or vehicle ({'; '.join(mismatches)}); "
+            "--allow-mismatch runs it anyway"
+        )
+    return mismatches
+
+
+def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _same(trained: Any, run: Any) -> bool:
+    if isinstance(trained, (int, float)) and isinstance(run, (int, float)):
+        return math.isclose(float(trained), float(run), rel_tol=1e-9, abs_tol=1e-12)
+    return trained == run
 
 
 def _version_tuple(version: str) -> tuple[int, ...]:

@@ -26,6 +26,7 @@ from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.learning.checkpoints import (
     GATE_KIND,
     MONOLITHIC_KIND,
+    check_contract,
     expert_checkpoint,
     gate_checkpoint,
     load_policy,
@@ -44,7 +45,7 @@ class ExpertController(Controller):
     """``expert --lane L [--checkpoint PATH]``: every CAV follows the lane-L expert."""
 
     name = "expert"
-    accepts = frozenset({"lane", "checkpoint"})
+    accepts = frozenset({"lane", "checkpoint", "allow_mismatch"})
     scenario_defaults: ClassVar[dict[str, int]] = {"n_slow": 0}
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
@@ -53,7 +54,8 @@ class ExpertController(Controller):
             raise ComocavsError("controller 'expert' needs --lane 0 or --lane 1 (the expert's target lane)")
         lane = int(self.options.lane)
         path = self.options.checkpoint or expert_checkpoint(lane)
-        self.policy = ExpertPolicy(Path(path), lane, track, cfg)
+        self.policy = ExpertPolicy(Path(path), lane, track, cfg, self.options.allow_mismatch)
+        self.contract_mismatches = [f"{Path(path).parent.name} {m}" for m in self.policy.contract_mismatches]
         self.target = np.full(cfg.n_cavs, lane, dtype=int)
 
     def reset(self, snapshot: Snapshot) -> None:
@@ -80,7 +82,7 @@ class CdgmpController(Controller):
     """
 
     name = "cdgmp"
-    accepts = frozenset({"backbone", "checkpoint"})
+    accepts = frozenset({"backbone", "checkpoint", "allow_mismatch"})
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
@@ -92,11 +94,16 @@ class CdgmpController(Controller):
             raise ComocavsError(
                 f"checkpoint {path} is a {meta.get('backbone')!r} gate; --backbone asked for {self.options.backbone!r}"
             )
+        allow = self.options.allow_mismatch
+        gate_mismatches = check_contract(path, meta, cfg, allow)
         env_cfg = _env_settings(path, meta, GateEnvConfig, "gate")
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
         self.gate = load_policy(path, GATE_KIND, self.observer.size)
-        self.driver = ExpertDriver.for_gate(env_cfg, track, cfg)
+        self.driver = ExpertDriver.for_gate(env_cfg, track, cfg, allow)
+        self.contract_mismatches = [f"gate {m}" for m in gate_mismatches] + [
+            f"expert_lane{e.lane} {m}" for e in self.driver.experts for m in e.contract_mismatches
+        ]
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
 
     @property
@@ -125,12 +132,15 @@ class MonolithicController(Controller):
     """
 
     name = "monolithic"
-    accepts = frozenset({"checkpoint"})
+    accepts = frozenset({"checkpoint", "allow_mismatch"})
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
         path = Path(self.options.checkpoint or monolithic_checkpoint())
         meta = read_metadata(path, MONOLITHIC_KIND)
+        self.contract_mismatches = [
+            f"monolithic {m}" for m in check_contract(path, meta, cfg, self.options.allow_mismatch)
+        ]
         env_cfg = _env_settings(path, meta, MonolithicEnvConfig, "monolithic")
         self.observer = MonolithicObservationBuilder(track, cfg, env_cfg.expert_observation, env_cfg.gate_observation)
         self.policy = load_policy(path, MONOLITHIC_KIND, self.observer.size)

@@ -15,7 +15,13 @@ from comocavs_sumo.envs.gate_env import GateEnvConfig
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
 from comocavs_sumo.geometry.track import RingTrack
-from comocavs_sumo.learning.checkpoints import EXPERT_KIND, expert_checkpoint, load_policy, read_metadata
+from comocavs_sumo.learning.checkpoints import (
+    EXPERT_KIND,
+    check_contract,
+    expert_checkpoint,
+    load_policy,
+    read_metadata,
+)
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -23,8 +29,11 @@ from comocavs_sumo.sim.snapshot import Snapshot
 class ExpertPolicy:
     """A frozen expert: observations of a batch of CAVs -> (speed, steering), no gradients."""
 
-    def __init__(self, path: Path, lane: int, track: RingTrack, cfg: ScenarioConfig) -> None:
+    def __init__(
+        self, path: Path, lane: int, track: RingTrack, cfg: ScenarioConfig, allow_mismatch: bool = False
+    ) -> None:
         meta = read_metadata(path, EXPERT_KIND)
+        self.contract_mismatches = check_contract(path, meta, cfg, allow_mismatch)
         try:
             obs_params = from_dict(ExpertObservationParams, meta["config"]["env"]["observation"])
         except (KeyError, TypeError):
@@ -50,10 +59,14 @@ class ExpertPolicy:
         return self.predict(obs if rows is None else obs[rows])
 
 
-def load_experts(cfg: GateEnvConfig, track: RingTrack, scenario: ScenarioConfig) -> list[ExpertPolicy]:
+def load_experts(
+    cfg: GateEnvConfig, track: RingTrack, scenario: ScenarioConfig, allow_mismatch: bool = False
+) -> list[ExpertPolicy]:
     """The frozen lane experts of ``cfg.experts_dir``, in lane order; their observation settings must agree."""
     root = cfg.experts_path()
-    experts = [ExpertPolicy(expert_checkpoint(lane, root), lane, track, scenario) for lane in range(N_LANES)]
+    experts = [
+        ExpertPolicy(expert_checkpoint(lane, root), lane, track, scenario, allow_mismatch) for lane in range(N_LANES)
+    ]
     if experts[0].builder.p != experts[1].builder.p:
         raise ComocavsError(f"the experts in {root} were trained with different observation settings; retrain one")
     return experts
@@ -67,9 +80,11 @@ class ExpertDriver:
         self.shield = shield
 
     @classmethod
-    def for_gate(cls, cfg: GateEnvConfig, track: RingTrack, scenario: ScenarioConfig) -> ExpertDriver:
+    def for_gate(
+        cls, cfg: GateEnvConfig, track: RingTrack, scenario: ScenarioConfig, allow_mismatch: bool = False
+    ) -> ExpertDriver:
         """The experts and shield a gate env config names."""
-        return cls(load_experts(cfg, track, scenario), SafetyShield(track, scenario, cfg.shield))
+        return cls(load_experts(cfg, track, scenario, allow_mismatch), SafetyShield(track, scenario, cfg.shield))
 
     def drive(
         self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray

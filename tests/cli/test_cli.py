@@ -63,6 +63,51 @@ def test_evaluate_writes_json_and_trace(tmp_path):
     assert len(trace.read_text().splitlines()) == 1 + 2 * 60 * 9
 
 
+def test_allow_mismatch_runs_a_policy_outside_its_contract_and_marks_the_json(tmp_path):
+    """Traffic is not part of a policy's contract (no mark); its time step is, and --allow-mismatch runs it marked."""
+    (tmp_path / "dt.yaml").write_text("dt: 0.2\nn_slow: 5\n")
+    out = tmp_path / "r.json"
+    res = run(
+        "evaluate",
+        "--controller",
+        "cdgmp",
+        "--config",
+        str(tmp_path / "dt.yaml"),
+        "--steps",
+        "10",
+        "--seeds",
+        "0",
+        "--allow-mismatch",
+        "--json",
+        str(out),
+        "--no-progress",
+    )
+    assert res.returncode == 0, res.stderr
+    assert "outside the policy's training contract (--allow-mismatch): gate dt: trained 0.1, this run 0.2" in res.stdout
+    data = json.loads(out.read_text())
+    assert data["allowed_contract_mismatches"] == [
+        f"{who} dt: trained 0.1, this run 0.2" for who in ("gate", "expert_lane0", "expert_lane1")
+    ]
+    res = run(
+        "evaluate",
+        "--controller",
+        "cdgmp",
+        "--n-slow",
+        "5",
+        "--n-cavs",
+        "9",
+        "--steps",
+        "10",
+        "--seeds",
+        "0",
+        "--json",
+        str(out),
+        "--no-progress",
+    )
+    assert res.returncode == 0, res.stderr
+    assert "allowed_contract_mismatches" not in json.loads(out.read_text())
+
+
 def test_compare_writes_table_json_and_plot(tmp_path):
     md, js, png = tmp_path / "cmp.md", tmp_path / "cmp.json", tmp_path / "cmp.png"
     res = run(
@@ -270,6 +315,40 @@ BAD_INPUT = [
         "takes no --backbone",
     ),
     ("lane out of range", lambda t: ["evaluate", "--controller", "rule", "--lane", "2"], "invalid choice: 2"),
+    (
+        "gate at another time step",
+        lambda t: ["evaluate", "--controller", "cdgmp", "--config", str(_write(t, "c.yaml", "dt: 0.5\n"))],
+        "was trained for another time step or vehicle (dt: trained 0.1, this run 0.5); --allow-mismatch runs it",
+    ),
+    (
+        "monolithic with another vehicle",
+        lambda t: [
+            "evaluate",
+            "--controller",
+            "monolithic",
+            "--config",
+            str(_write(t, "c.yaml", "cav: {v_max: 1.5}\n")),
+        ],
+        "(cav.v_max: trained 1.0, this run 1.5)",
+    ),
+    (
+        "expert with another vehicle",
+        lambda t: [
+            "evaluate",
+            "--controller",
+            "expert",
+            "--lane",
+            "1",
+            "--config",
+            str(_write(t, "c.yaml", "cav: {length: 0.2}\n")),
+        ],
+        "(cav.length: trained 0.22, this run 0.2)",
+    ),
+    (
+        "allow mismatch on a rule-based controller",
+        lambda t: ["evaluate", "--controller", "rule", "--allow-mismatch"],
+        "takes no --allow-mismatch",
+    ),
     (
         "compare unknown controller",
         lambda t: ["compare", "--controllers", "rule", "nobody"],
