@@ -108,7 +108,8 @@ class SumoDriverParams:
     max_speed_lat: float = 0.2
     """Largest lateral speed while changing lanes (m/s; SL2015)."""
     lane_change_duration: float = 0.75
-    """Time a LC2013 lane change takes (s); SUMO's default (0) would jump across in one step."""
+    """Time a LC2013 lane change takes (s); SUMO's default (0) would jump across in one step. (LC2013 runs
+    without the sublane model whatever ``sumo.lateral_resolution`` says: SUMO does not combine them.)"""
     sl2015_lateral_resolution: float = 0.05
     """Sublane resolution used for SL2015 when ``sumo.lateral_resolution`` is null (m)."""
 

@@ -134,8 +134,12 @@ class SumoSimulation:
 
     @property
     def lateral_resolution(self) -> float | None:
-        """Sublane resolution in use (lab m), or None when the sublane model is off; SL2015 always needs one."""
+        """Sublane resolution in use (lab m), or None when the sublane model is off. SL2015 always needs one; LC2013
+        never runs with one (SUMO: "not compatible with sublane simulation"), so the LC2013 baseline runs without
+        (evaluations record the resolution used)."""
         resolution = self.cfg.sumo.lateral_resolution
+        if self.cav_type == SUMO_DRIVEN_CAV_TYPES["LC2013"]:
+            return None
         if resolution is None and self.cav_type == SUMO_DRIVEN_CAV_TYPES["SL2015"]:
             resolution = self.cfg.sumo_driver.sl2015_lateral_resolution
         return resolution
