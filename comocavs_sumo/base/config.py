@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.paths import SCENARIO_DIR
 
 
 @dataclass(frozen=True)
@@ -265,6 +266,19 @@ def load_yaml(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"config file {path} must hold a mapping of keys to values, got {type(data).__name__}")
     return data
+
+
+def scenario_names(directory: Path = SCENARIO_DIR) -> list[str]:
+    """The named scenarios (``<name>.yaml`` in ``directory``), sorted."""
+    return sorted(p.stem for p in Path(directory).glob("*.yaml"))
+
+
+def named_scenario_path(name: str, directory: Path = SCENARIO_DIR) -> Path:
+    """The file of scenario ``name``; an unknown name is a ConfigError listing the known ones."""
+    path = Path(directory) / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown scenario {name!r}; allowed: {', '.join(scenario_names(directory))}")
+    return path
 
 
 def load_scenario(path: Path | None = None, **overrides: Any) -> ScenarioConfig:

@@ -9,5 +9,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 SUMO_NET_DIR = Path(os.environ.get("COMOCAVS_SUMO_NET_DIR", REPO_ROOT / "sumo_net"))
 MAP_PATH = SUMO_NET_DIR / "source" / "cpm.xml"
 TRAINING_CONFIG_DIR = REPO_ROOT / "training" / "configs"
+SCENARIO_DIR = TRAINING_CONFIG_DIR / "scenarios"
+"""The named scenarios of the suite (``--scenario NAME`` reads ``NAME.yaml`` here)."""
 """The training YAMLs (``expert.yaml``, ``gate.yaml``, ``monolithic.yaml``) and their presets."""
 NET_BASENAME = "cpm_ring"

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from comocavs_sumo.base.config import ScenarioConfig, load_scenario
+from comocavs_sumo.base.config import ScenarioConfig, load_scenario, named_scenario_path, scenario_names
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import check_output_path
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
@@ -74,7 +74,7 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     p.add_argument(
         "--n-slow", type=non_negative_int, default=None, help="number of slow vehicles (default: the config's, 3)"
     )
-    p.add_argument("--config", type=Path, default=None, help="scenario YAML (e.g. training/configs/scenario.yaml)")
+    add_scenario_args(p)
     p.add_argument("--backbone", default=None, help="gate backbone, for learned controllers")
     p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
     p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
@@ -87,6 +87,23 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    """``--config FILE`` or ``--scenario NAME`` (a file of the suite), not both."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--config", type=Path, default=None, help="scenario YAML (e.g. training/configs/scenario.yaml)")
+    group.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME",
+        help=f"a named scenario of the suite ({', '.join(scenario_names())}; training/configs/scenarios/NAME.yaml)",
+    )
+
+
+def scenario_file(args: argparse.Namespace) -> Path | None:
+    """The scenario YAML that --config or --scenario names (None: the built-in defaults)."""
+    return named_scenario_path(args.scenario) if args.scenario is not None else args.config
+
+
 def scenario_from_args(args: argparse.Namespace, controllers: list[str] | None = None) -> ScenarioConfig:
     """The scenario from --config and the count flags; a controller's own defaults (e.g. experts: no slow vehicles)
     apply when unset."""
@@ -94,7 +111,7 @@ def scenario_from_args(args: argparse.Namespace, controllers: list[str] | None =
     for name in controllers or []:
         overrides.update(controller_class(name).scenario_defaults)
     given = {"n_cavs": args.n_cavs, "n_slow": args.n_slow}
-    cfg = load_scenario(args.config, **{**overrides, **{k: v for k, v in given.items() if v is not None}})
+    cfg = load_scenario(scenario_file(args), **{**overrides, **{k: v for k, v in given.items() if v is not None}})
     require_cavs(cfg)
     return cfg
 

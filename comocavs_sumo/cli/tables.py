@@ -11,6 +11,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 from comocavs_sumo.cli.args import (
     add_net_args,
+    add_scenario_args,
     add_seeds_arg,
     add_workers_arg,
     check_outputs,
@@ -18,6 +19,7 @@ from comocavs_sumo.cli.args import (
     command_line,
     positive_int,
     require_cavs,
+    scenario_file,
 )
 
 
@@ -34,7 +36,7 @@ def tables_command(args: argparse.Namespace) -> int:
     paths = {suffix: args.out_dir / f"tables.{suffix}" for suffix in ("md", "json", "png")}
     paths["curves"] = args.out_dir / "gate_training_rewards.png"
     check_outputs(*paths.values())
-    cfg = load_scenario(args.config)
+    cfg = load_scenario(scenario_file(args))
     require_cavs(cfg)
     check_table_checkpoints(args.checkpoints)
     announce = None if args.no_progress else lambda key: print(f"tables: evaluating {key} ...", file=sys.stderr)
@@ -67,7 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_seeds_arg(p)
     p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
     add_workers_arg(p, default=2)
-    p.add_argument("--config", type=Path, default=None, help="scenario YAML (default: the built-in default scenario)")
+    add_scenario_args(p)
     p.add_argument(
         "--checkpoints",
         type=Path,

@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from comocavs_sumo.evaluation.results import EvaluationResult
+from comocavs_sumo.evaluation.suite import Suite
 from comocavs_sumo.evaluation.tables import PAPER_SETTING, THIS_PROJECT, Tables
 from comocavs_sumo.viz.figures import png_figure
 
@@ -93,3 +94,38 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
             ax.legend(fontsize=8, loc="upper right")
         fig.suptitle(f"seeds {', '.join(map(str, tables.seeds))}, {tables.steps} steps each")
         fig.tight_layout()
+
+
+def save_suite_plot(suite: Suite, out: Path) -> None:
+    """One panel per scenario: mean CAV speed against collisions, a point per controller (up and left is better)."""
+    n = len(suite.scenarios)
+    ncols = min(4, n)
+    nrows = -(-n // ncols)
+    colours = plt.get_cmap("tab10")(np.arange(len(suite.entries)) % 10)
+    with png_figure(out, nrows=nrows, ncols=ncols, figsize=(4.2 * ncols, 3.6 * nrows), dpi=110, squeeze=False) as (
+        fig,
+        axes,
+    ):
+        for ax in axes.flat[n:]:
+            ax.set_visible(False)
+        for ax, name in zip(axes.flat[:n], suite.scenarios, strict=True):
+            cells = [suite.cell(name, e.label) for e in suite.entries]
+            for entry, cell, colour in zip(suite.entries, cells, colours, strict=True):
+                ax.errorbar(
+                    cell["collisions_avg"],
+                    cell["mean_speed"],
+                    xerr=cell["collisions_std"],
+                    fmt="o",
+                    color=colour,
+                    capsize=3,
+                    label=entry.label,
+                )
+            ax.set_xlim(-0.3, max(1.0, 1.2 * max(c["collisions_avg"] + c["collisions_std"] for c in cells)))
+            ax.set_title(name, fontsize=10)
+            ax.set_xlabel("collisions per run (avg, std)")
+            ax.set_ylabel("mean CAV speed (m/s)")
+            ax.grid(alpha=0.3)
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9)
+        fig.suptitle(f"the scenario suite: seeds {', '.join(map(str, suite.seeds))}, {suite.steps} steps each")
+        fig.tight_layout(rect=(0, 0.06, 1, 1))

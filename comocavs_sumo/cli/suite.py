@@ -1,0 +1,98 @@
+"""``comocavs suite``: every controller on every scenario of the suite, beside SUMO's LC2013."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from comocavs_sumo.base.config import named_scenario_path, scenario_names
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.cli.args import (
+    CONTROLLER_NAMES,
+    add_net_args,
+    add_seeds_arg,
+    add_workers_arg,
+    check_outputs,
+    check_seeds,
+    command_line,
+    positive_int,
+)
+from comocavs_sumo.cli.output import report_written, write_output
+
+DEFAULT_CONTROLLERS = ("cdgmp", "sumo-lc2013", "sumo-sl2015", "rule")
+
+
+def suite_command(args: argparse.Namespace) -> int:
+    # Heavy (torch, matplotlib): imported when used.
+    from comocavs_sumo.evaluation.suite import run_suite, suite_entries, suite_markdown, suite_text
+    from comocavs_sumo.learning.backbones import backbone_class
+    from comocavs_sumo.viz.charts import save_suite_plot
+    from comocavs_sumo.viz.figures import check_picture_path
+
+    check_seeds(args.seeds)
+    check_outputs(args.json, args.markdown, args.plot)
+    if args.plot is not None:
+        check_picture_path(args.plot, (".png",))
+    if len(set(args.controllers)) != len(args.controllers):
+        raise ComocavsError(f"--controllers {' '.join(args.controllers)} names a controller twice")
+    if len(set(args.backbones)) != len(args.backbones):
+        raise ComocavsError(f"--backbones {' '.join(args.backbones)} names a backbone twice")
+    for backbone in args.backbones:
+        backbone_class(backbone)  # unknown names fail before any run
+    for name in args.scenarios:
+        named_scenario_path(name)
+    announce = None if args.no_progress else lambda what: print(f"suite: {what} ...", file=sys.stderr)
+    suite = run_suite(
+        suite_entries(args.controllers, args.backbones),
+        args.scenarios,
+        args.seeds,
+        args.steps,
+        workers=args.workers,
+        net_dir=args.net_dir,
+        map_path=args.map,
+        progress=not args.no_progress,
+        announce=announce,
+    )
+    print(suite_text(suite))
+    write_output(args.json, suite.to_dict())
+    write_output(args.markdown, suite_markdown(suite, command_line()))
+    if args.plot is not None:
+        save_suite_plot(suite, args.plot)
+        report_written(args.plot)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "suite", help="every controller on every named scenario, on the same seeds, with the speed ratio to LC2013"
+    )
+    p.add_argument(
+        "--controllers",
+        nargs="+",
+        choices=CONTROLLER_NAMES,
+        default=list(DEFAULT_CONTROLLERS),
+        help="controllers (sumo-lc2013, the reference, is added when missing; default: %(default)s)",
+    )
+    p.add_argument(
+        "--backbones",
+        nargs="+",
+        default=["transformer"],
+        help="the shipped CDGMP gates to run, by backbone (default: %(default)s)",
+    )
+    p.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=scenario_names(),
+        metavar="NAME",
+        help="named scenarios of training/configs/scenarios/ (default: all: %(default)s)",
+    )
+    add_seeds_arg(p)
+    p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
+    add_workers_arg(p, default=2)
+    p.add_argument("--json", type=Path, default=None, help="write every cell and evaluation as JSON (atomically)")
+    p.add_argument("--markdown", type=Path, default=None, help="write the suite's tables as Markdown (atomically)")
+    p.add_argument("--plot", type=Path, default=None, help="write speed against collisions per scenario (.png)")
+    add_net_args(p)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=suite_command)

@@ -1,0 +1,239 @@
+"""The scenario suite: every controller on every named scenario, on the same seeds, beside SUMO's LC2013.
+
+One scenario is one file of ``training/configs/scenarios/``; each cell of the suite is one
+:func:`~comocavs_sumo.evaluation.runner.evaluate` (the paper's protocol) of one controller on one
+scenario. The speed ratio is a cell's mean CAV speed over sumo-lc2013's on the same scenario and
+seeds; the targets say where CDGMP is worth choosing over SUMO's own model.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from comocavs_sumo.base.config import load_scenario, named_scenario_path
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.evaluation.results import EvaluationResult
+from comocavs_sumo.evaluation.runner import evaluate
+
+REFERENCE = "sumo-lc2013"
+"""The controller every cell's speed is compared with."""
+TARGETS = {"collisions_max": 0.5, "speed_ratio_min": 1.05}
+"""CDGMP's targets per scenario: collisions avg <= sumo-lc2013's and <= 0.5, no road departure, mean speed >= 1.05 x
+sumo-lc2013's."""
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    """One column of the suite: a controller, and the gate backbone for CDGMP."""
+
+    controller: str
+    backbone: str | None = None
+
+    @property
+    def label(self) -> str:
+        return self.controller + (f" ({self.backbone})" if self.backbone else "")
+
+    def options(self) -> ControllerOptions:
+        return ControllerOptions(backbone=self.backbone)
+
+
+def suite_entries(controllers: Sequence[str], backbones: Sequence[str]) -> list[SuiteEntry]:
+    """The suite's columns: ``cdgmp`` once per backbone, every other controller once; sumo-lc2013 is added (the
+    reference of the speed ratio) when missing."""
+    entries: list[SuiteEntry] = []
+    for name in controllers:
+        if name == "cdgmp":
+            entries += [SuiteEntry(name, b) for b in backbones]
+        else:
+            entries.append(SuiteEntry(name))
+    if REFERENCE not in controllers:
+        entries.append(SuiteEntry(REFERENCE))
+    return entries
+
+
+@dataclass
+class Suite:
+    seeds: list[int]
+    steps: int
+    scenarios: list[str]
+    entries: list[SuiteEntry]
+    results: dict[str, dict[str, EvaluationResult]]
+    """scenario -> entry label -> its evaluation."""
+
+    def cell(self, scenario: str, label: str) -> dict[str, Any]:
+        """One cell's summary plus its speed ratio to sumo-lc2013 on the same scenario."""
+        summary = self.results[scenario][label].summary()
+        reference = self.results[scenario][REFERENCE].summary()["mean_speed"]
+        return {**summary, "speed_ratio_to_lc2013": summary["mean_speed"] / reference if reference > 0 else None}
+
+    def meets_targets(self, scenario: str, label: str) -> dict[str, bool]:
+        """The issue's targets for one cell (meant for CDGMP)."""
+        cell, reference = self.cell(scenario, label), self.cell(scenario, REFERENCE)
+        ratio = cell["speed_ratio_to_lc2013"]
+        return {
+            "collisions": cell["collisions_avg"] <= min(reference["collisions_avg"], TARGETS["collisions_max"]),
+            "road_departures": cell["road_departures_avg"] == 0.0,
+            "speed": ratio is not None and ratio >= TARGETS["speed_ratio_min"],
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "seeds": self.seeds,
+            "steps": self.steps,
+            "reference": REFERENCE,
+            "targets": TARGETS,
+            "scenarios": {
+                name: {
+                    "scenario": next(iter(self.results[name].values())).scenario.to_dict(),
+                    "cells": {e.label: self.cell(name, e.label) for e in self.entries},
+                    "cdgmp_targets": {
+                        e.label: self.meets_targets(name, e.label) for e in self.entries if e.controller == "cdgmp"
+                    },
+                    "results": {label: r.to_dict() for label, r in self.results[name].items()},
+                }
+                for name in self.scenarios
+            },
+        }
+
+
+def run_suite(
+    entries: Sequence[SuiteEntry],
+    scenarios: Sequence[str],
+    seeds: Sequence[int],
+    steps: int,
+    workers: int = 1,
+    net_dir: Path = SUMO_NET_DIR,
+    map_path: Path = MAP_PATH,
+    progress: bool = True,
+    announce: Callable[[str], None] | None = None,
+) -> Suite:
+    """Evaluate every entry on every scenario on the same seeds; scenario files are all read (and checked) first."""
+    if len(set(scenarios)) != len(scenarios):
+        raise ComocavsError(f"--scenarios {' '.join(scenarios)} names a scenario twice")
+    configs = {name: load_scenario(named_scenario_path(name)) for name in scenarios}
+    results: dict[str, dict[str, EvaluationResult]] = {}
+    for name, cfg in configs.items():
+        results[name] = {}
+        for entry in entries:
+            if announce is not None:
+                announce(f"{name}: {entry.label}")
+            results[name][entry.label] = evaluate(
+                entry.controller,
+                cfg,
+                seeds,
+                steps,
+                entry.options(),
+                net_dir=net_dir,
+                map_path=map_path,
+                progress=progress,
+                workers=workers,
+            )
+    return Suite([int(s) for s in seeds], steps, list(scenarios), list(entries), results)
+
+
+SUITE_COLUMNS = (
+    "scenario",
+    "controller",
+    "collisions avg",
+    "std",
+    "best",
+    "CAV-CAV",
+    "CAV-slow",
+    "road dep.",
+    "mean speed (m/s)",
+    "speed / LC2013",
+    "lane changes /CAV/min",
+    "min gap (m)",
+)
+
+
+def _suite_row(suite: Suite, scenario: str, entry: SuiteEntry) -> list[str]:
+    c = suite.cell(scenario, entry.label)
+    ratio = c["speed_ratio_to_lc2013"]
+    return [
+        scenario,
+        entry.label,
+        f"{c['collisions_avg']:.2f}",
+        f"{c['collisions_std']:.2f}",
+        str(c["collisions_best"]),
+        f"{c['cav_cav_avg']:.2f}",
+        f"{c['cav_slow_avg']:.2f}",
+        f"{c['road_departures_avg']:.2f}",
+        f"{c['mean_speed']:.3f}",
+        "-" if ratio is None else f"{ratio:.2f}",
+        f"{c['lane_changes_per_cav_per_min']:.2f}",
+        "-" if c["min_gap"] is None else f"{c['min_gap']:.3f}",
+    ]
+
+
+def _scenario_line(suite: Suite, name: str) -> str:
+    sc = next(iter(suite.results[name].values())).scenario
+    slow = (
+        f"{sc.n_slow} slow vehicles at {sc.slow.speed_min:g}-{sc.slow.speed_max:g} m/s"
+        if sc.n_slow
+        else "no slow vehicle"
+    )
+    return f"`{name}`: {sc.n_cavs} CAVs, {slow}"
+
+
+def suite_markdown(suite: Suite, command: str = "") -> str:
+    """The suite as Markdown: the scenarios, CDGMP's targets per scenario, and every cell."""
+    lines = [
+        "# The scenario suite",
+        "",
+        f"Seeds {', '.join(map(str, suite.seeds))}; {suite.steps} steps per seed. Collisions are onsets per run "
+        "(CAV-CAV + CAV-slow + road departures), averaged over the seeds (std: population). speed / LC2013 is the "
+        "mean CAV speed over sumo-lc2013's on the same scenario and seeds.",
+        "",
+    ]
+    if command:
+        lines += [f"Made by `{command}`.", ""]
+    lines += ["Scenarios (`training/configs/scenarios/`):", ""]
+    lines += [f"- {_scenario_line(suite, name)}" for name in suite.scenarios]
+    cdgmp = [e for e in suite.entries if e.controller == "cdgmp"]
+    if cdgmp:
+        lines += [
+            "",
+            f"## CDGMP against its targets (collisions <= sumo-lc2013's and <= {TARGETS['collisions_max']:g}, no road "
+            f"departure, speed >= {TARGETS['speed_ratio_min']:g} x sumo-lc2013's)",
+            "",
+            "| scenario | " + " | ".join(e.label for e in cdgmp) + " |",
+            "|---|" + "|".join(":---:" for _ in cdgmp) + "|",
+        ]
+        for name in suite.scenarios:
+            marks = []
+            for e in cdgmp:
+                met = suite.meets_targets(name, e.label)
+                missed = [k for k, ok in met.items() if not ok]
+                ratio = suite.cell(name, e.label)["speed_ratio_to_lc2013"]
+                speed = "-" if ratio is None else f"{ratio:.2f}x"
+                marks.append(("met" if not missed else "missed: " + ", ".join(missed)) + f" ({speed})")
+            lines.append(f"| {name} | " + " | ".join(marks) + " |")
+    lines += [
+        "",
+        "## Every cell",
+        "",
+        "| " + " | ".join(SUITE_COLUMNS) + " |",
+        "|" + "|".join("---" if i < 2 else "---:" for i in range(len(SUITE_COLUMNS))) + "|",
+    ]
+    for name in suite.scenarios:
+        lines += ["| " + " | ".join(_suite_row(suite, name, e)) + " |" for e in suite.entries]
+    return "\n".join(lines) + "\n"
+
+
+def suite_text(suite: Suite) -> str:
+    """Every cell as aligned plain text for the terminal."""
+    rows = [_suite_row(suite, name, e) for name in suite.scenarios for e in suite.entries]
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(SUITE_COLUMNS)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(
+            c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        )
+
+    return "\n".join([line(SUITE_COLUMNS), *(line(r) for r in rows)])

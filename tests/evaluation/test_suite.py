@@ -1,0 +1,102 @@
+"""`comocavs suite` end to end: named scenarios, every controller on each, the ratio to LC2013, CDGMP's targets."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from comocavs_sumo.base.config import load_scenario, named_scenario_path, scenario_names
+from comocavs_sumo.base.paths import SCENARIO_DIR
+
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=600
+    )
+
+
+def test_the_suite_spans_the_traffic_the_issue_asks_for():
+    """The default plus at least six more, together 4-16 CAVs, 0-8 slow vehicles, slow speeds from 0.1 to 0.6 m/s."""
+    names = scenario_names()
+    assert "default" in names and len(names) >= 7
+    configs = [load_scenario(SCENARIO_DIR / f"{n}.yaml") for n in names]
+    assert load_scenario(named_scenario_path("default")) == load_scenario()
+    assert min(c.n_cavs for c in configs) <= 4 and max(c.n_cavs for c in configs) >= 16
+    assert min(c.n_slow for c in configs) == 0 and max(c.n_slow for c in configs) >= 8
+    with_slow = [c for c in configs if c.n_slow]
+    assert min(c.slow.speed_min for c in with_slow) <= 0.1 and max(c.slow.speed_max for c in with_slow) >= 0.6
+
+
+def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tmp_path):
+    md, js, png = tmp_path / "suite.md", tmp_path / "suite.json", tmp_path / "suite.png"
+    res = cli(
+        "suite",
+        "--controllers",
+        "cdgmp",
+        "rule",
+        "--backbones",
+        "transformer",
+        "mlp",
+        "--scenarios",
+        "free_road",
+        "fast_background",
+        "--seeds",
+        "3",
+        "--steps",
+        "40",
+        "--workers",
+        "1",
+        "--json",
+        str(js),
+        "--markdown",
+        str(md),
+        "--plot",
+        str(png),
+        "--no-progress",
+    )
+    assert res.returncode == 0, res.stderr
+    data = json.loads(js.read_text())
+    assert list(data["scenarios"]) == ["free_road", "fast_background"] and data["seeds"] == [3]
+    for scenario in data["scenarios"].values():
+        # sumo-lc2013 is added as the reference when not asked for.
+        assert list(scenario["cells"]) == ["cdgmp (transformer)", "cdgmp (mlp)", "rule", "sumo-lc2013"]
+        assert scenario["scenario"] == scenario["results"]["rule"]["scenario"]
+        reference = scenario["cells"]["sumo-lc2013"]["mean_speed"]
+        for label, cell in scenario["cells"].items():
+            assert cell["speed_ratio_to_lc2013"] == pytest.approx(cell["mean_speed"] / reference)
+            assert cell["collisions_avg"] == scenario["results"][label]["summary"]["collisions_avg"]
+        targets = scenario["cdgmp_targets"]["cdgmp (transformer)"]
+        cell = scenario["cells"]["cdgmp (transformer)"]
+        assert targets["speed"] == (cell["speed_ratio_to_lc2013"] >= 1.05)
+        assert targets["road_departures"] == (cell["road_departures_avg"] == 0)
+        assert scenario["results"]["cdgmp (mlp)"]["backbone"] == "mlp"
+    assert data["scenarios"]["free_road"]["scenario"]["n_slow"] == 0
+    assert data["scenarios"]["fast_background"]["scenario"]["slow"]["speed_max"] == 0.6
+    table = md.read_text()
+    assert "## CDGMP against its targets" in table and "| free_road | cdgmp (mlp) |" in table
+    assert "`free_road`: 4 CAVs, no slow vehicle" in table
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--scenarios", "default", "nowhere"], "unknown scenario 'nowhere'; allowed: "),
+        (["--scenarios", "default", "default"], "names a scenario twice"),
+        (["--backbones", "cnn"], "unknown backbone 'cnn'"),
+        (["--controllers", "rule", "rule"], "names a controller twice"),
+        (["--plot", "suite.jpg"], "unknown picture type '.jpg'"),
+    ],
+)
+def test_suite_bad_input_is_one_line_before_any_run(tmp_path, args, message):
+    res = subprocess.run(
+        [sys.executable, "-m", "comocavs_sumo.cli", "suite", *args], capture_output=True, text=True, cwd=tmp_path
+    )
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and message in lines[0] and "Traceback" not in res.stderr
+    assert not list(tmp_path.iterdir())
