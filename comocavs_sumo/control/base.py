@@ -24,6 +24,20 @@ class Commands:
     """Steering command (rad, + = left)."""
     target_lane: np.ndarray
     """Paper lane the CAV is heading for (0 left, 1 right)."""
+    shield: ShieldReport | None = None
+    """What the safety shield changed this step (controllers with a shield only)."""
+
+
+@dataclass(frozen=True)
+class ShieldReport:
+    """Per CAV (arrays of shape (n_cavs,)): which of the shield's rules acted on this step's commands."""
+
+    capped_by_safe_speed: np.ndarray
+    """The safe speed behind a leader lowered the policy's speed."""
+    capped_by_lane_change_speed: np.ndarray
+    """The lane-change speed cap lowered it (while the CAV is away from its target lane's centre line)."""
+    vetoed: np.ndarray
+    """A gate decision to change the target lane was kept from taking effect."""
 
 
 @dataclass(frozen=True)

@@ -118,8 +118,15 @@ class SafetyShield:
 
     def speed(self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray) -> np.ndarray:
         """``speed`` capped by the safe speed behind the nearest leader in the occupied lanes and the target lane."""
+        return self.capped_speed(snap, gaps, target_lane, speed)[0]
+
+    def capped_speed(
+        self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`speed`, and per CAV whether the safe speed and the lane-change speed lowered the command."""
         if not self.p.enabled:
-            return np.asarray(speed, dtype=float)
+            none = np.zeros(snap.n_cavs, dtype=bool)
+            return np.asarray(speed, dtype=float), none, none
         p, n = self.p, snap.n_cavs
         half_w = 0.5 * snap.width[:n]
         offset = snap.offset[:n]
@@ -133,11 +140,15 @@ class SafetyShield:
         v_lead = np.where(np.isfinite(gaps.front_speed[rows, leader]), gaps.front_speed[rows, leader], 0.0)
         v = snap.speed[:n]
         v_safe = v_lead + (g - v_lead * p.headway) / ((v_lead + v) / (2.0 * p.decel) + p.headway)
-        capped = np.minimum(np.asarray(speed, dtype=float), np.maximum(v_safe, 0.0))
+        asked = np.asarray(speed, dtype=float)
+        capped = np.minimum(asked, np.maximum(v_safe, 0.0))
+        by_safe_speed = capped < asked
+        by_lane_change = np.zeros(n, dtype=bool)
         if p.lane_change_speed is not None:
             away = (
                 np.abs(offset - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)])
                 > p.lane_change_tolerance
             )
+            by_lane_change = away & (capped > p.lane_change_speed)
             capped = np.where(away, np.minimum(capped, p.lane_change_speed), capped)
-        return capped
+        return capped, by_safe_speed, by_lane_change

@@ -3,11 +3,12 @@ tracking."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
+from comocavs_sumo.control.base import ShieldReport
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -17,6 +18,33 @@ REACHED_TOLERANCE = 0.02
 """A CAV has reached its target lane once its centre stays within this distance (m) of the lane's centre line."""
 REACH_DEADLINE_S = 3.0
 """``reach_rate`` counts lane changes completed within this time (s)."""
+REGIMES = ("changing_lanes", "shield_capped", "following", "free_road")
+"""Where a CAV's time goes, one regime per CAV and step, the first that applies: away from its target lane's centre
+line (CHANGING_TOLERANCE), its speed lowered by the safety shield, a leader in its lane within FOLLOWING_TIME_S at
+full speed, else free road."""
+CHANGING_TOLERANCE = 0.03
+"""m from the target lane's centre line (the shield's ``lane_change_tolerance``)."""
+FOLLOWING_TIME_S = 1.0
+"""A CAV follows a leader whose bumper is nearer than this many seconds at ``cav.v_max``."""
+
+
+def same_lane_front_gaps(snap: Snapshot, lane_lengths: np.ndarray) -> np.ndarray:
+    """Per CAV, the bumper-to-bumper gap (m) to the nearest vehicle ahead in its lane (``inf`` when none)."""
+    n = snap.n_cavs
+    half = 0.5 * snap.length
+    out = np.full(n, np.inf)
+    others = np.arange(snap.n_vehicles)
+    for lane in (LEFT_LANE, RIGHT_LANE):
+        members = snap.lane == lane
+        cavs = np.flatnonzero(members[:n])
+        if len(cavs) == 0 or members.sum() < 2:
+            continue
+        s = snap.s_on_lane[:, lane]
+        ahead = np.mod(s[None, members] - s[cavs, None], lane_lengths[lane])
+        gap = ahead - half[cavs, None] - half[None, members]
+        gap[others[members][None, :] == cavs[:, None]] = np.inf
+        out[cavs] = gap.min(axis=1)
+    return out
 
 
 def same_lane_min_gap(snap: Snapshot, lane_lengths: np.ndarray) -> float:
@@ -74,6 +102,16 @@ class SeedResult:
     wall_s: float = 0.0
     steps_per_s: float = 0.0
     reset_ms: float = 0.0
+    regime_share: dict[str, float] = field(default_factory=dict)
+    """Share of CAV time in each of :data:`REGIMES`."""
+    regime_speed: dict[str, float | None] = field(default_factory=dict)
+    """Mean CAV speed (m/s) in each regime; None where a regime never occurred."""
+    shield_capped_by_safe_speed: float = 0.0
+    """Share of CAV time in which the shield's safe speed lowered the policy's speed."""
+    shield_capped_by_lane_change_speed: float = 0.0
+    """Share of CAV time in which the shield's lane-change speed cap lowered it."""
+    shield_vetoes: int = 0
+    """Gate decisions to change lanes that the shield's lane-change check kept from taking effect."""
 
 
 TIMING_FIELDS = ("decide_ms", "wall_s", "steps_per_s", "reset_ms")
@@ -84,9 +122,20 @@ class EpisodeMetrics:
     """Accumulates a SeedResult step by step."""
 
     def __init__(
-        self, seed: int, steps: int, snap: Snapshot, lane_lengths: np.ndarray, lane_centre_offset: np.ndarray, dt: float
+        self,
+        seed: int,
+        steps: int,
+        snap: Snapshot,
+        lane_lengths: np.ndarray,
+        lane_centre_offset: np.ndarray,
+        dt: float,
+        following_distance: float = np.inf,
     ) -> None:
         self.dt = dt
+        self.following_distance = following_distance
+        self.regime_steps = np.zeros(len(REGIMES))
+        self.regime_speed_sum = np.zeros(len(REGIMES))
+        self.capped_counts = np.zeros(2)
         self.result = SeedResult(seed, steps)
         self.lane_lengths = lane_lengths
         n = snap.n_cavs
@@ -104,10 +153,19 @@ class EpisodeMetrics:
         self.breaks: list[np.ndarray] = []
         """Per step: which CAVs were re-spawned after it (their life ends there)."""
 
-    def update(self, step: int, snap: Snapshot, events: CollisionEvents, target_lane: np.ndarray) -> None:
+    def update(
+        self,
+        step: int,
+        snap: Snapshot,
+        events: CollisionEvents,
+        target_lane: np.ndarray,
+        shield: ShieldReport | None = None,
+    ) -> None:
         r, n = self.result, self.n
         target = np.asarray(target_lane, dtype=int)
-        self.deviation.append(snap.offset[:n] - self.lane_centre_offset[target])
+        deviation = snap.offset[:n] - self.lane_centre_offset[target]
+        self.deviation.append(deviation)
+        self._book_regimes(snap, deviation, shield)
         self.targets.append(target.copy())
         self.lanes.append(snap.lane[:n].copy())
         self.breaks.append(np.zeros(n, dtype=bool))
@@ -126,6 +184,21 @@ class EpisodeMetrics:
         self.change_from = np.where(changed, self.prev_target, self.change_from)
         self.change_step = np.where(changed, step, self.change_step)
         self.prev_target = np.asarray(target_lane).copy()
+
+    def _book_regimes(self, snap: Snapshot, deviation: np.ndarray, shield: ShieldReport | None) -> None:
+        n = self.n
+        if n == 0:
+            return
+        capped = np.zeros(n, dtype=bool)
+        if shield is not None:
+            capped = shield.capped_by_safe_speed | shield.capped_by_lane_change_speed
+            self.capped_counts += (shield.capped_by_safe_speed.sum(), shield.capped_by_lane_change_speed.sum())
+            self.result.shield_vetoes += int(shield.vetoed.sum())
+        following = same_lane_front_gaps(snap, self.lane_lengths) < self.following_distance
+        # The first regime of REGIMES that applies; free road (the last) when none does.
+        regime = np.select([np.abs(deviation) > CHANGING_TOLERANCE, capped, following], [0, 1, 2], default=3)
+        self.regime_steps += np.bincount(regime, minlength=len(REGIMES))
+        self.regime_speed_sum += np.bincount(regime, weights=snap.speed[:n], minlength=len(REGIMES))
 
     def on_respawn(self, cav_indices: np.ndarray, snap: Snapshot) -> None:
         """A re-spawn is neither a lane change nor a lane decision."""
@@ -177,4 +250,13 @@ class EpisodeMetrics:
         r.steps_per_s = r.steps / wall_s if wall_s > 0 else float("nan")
         r.decide_ms = 1e3 * decide_s / r.steps
         r.reset_ms = 1e3 * reset_s
+        cav_steps = max(float(self.regime_steps.sum()), 1.0)
+        r.regime_share = {name: float(k) / cav_steps for name, k in zip(REGIMES, self.regime_steps, strict=True)}
+        r.regime_speed = {
+            name: (float(v / k) if k else None)
+            for name, k, v in zip(REGIMES, self.regime_steps, self.regime_speed_sum, strict=True)
+        }
+        r.shield_capped_by_safe_speed, r.shield_capped_by_lane_change_speed = (
+            float(c / cav_steps) for c in self.capped_counts
+        )
         return r

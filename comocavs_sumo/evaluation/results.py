@@ -13,7 +13,7 @@ import numpy as np
 
 from comocavs_sumo import __version__
 from comocavs_sumo.base.config import ScenarioConfig, from_dict
-from comocavs_sumo.evaluation.metrics import REACH_DEADLINE_S, SeedResult
+from comocavs_sumo.evaluation.metrics import REACH_DEADLINE_S, REGIMES, SeedResult
 
 
 @dataclass
@@ -68,6 +68,27 @@ class EvaluationResult:
             "reach_rate": _mean_or_none([r.reach_rate for r in self.per_seed]),
             "decide_ms": float(np.mean([r.decide_ms for r in self.per_seed])),
             "steps_per_s": float(np.mean([r.steps_per_s for r in self.per_seed])),
+            **self._regime_summary(),
+        }
+
+    def _regime_summary(self) -> dict[str, Any]:
+        """Regime shares and speeds over all seeds (every seed has the same CAV time, so shares average exactly)."""
+        if not self.per_seed or any(not r.regime_share for r in self.per_seed):
+            return {}  # results written before the regimes were measured
+        share = {name: float(np.mean([r.regime_share[name] for r in self.per_seed])) for name in REGIMES}
+        speed = {}
+        for name in REGIMES:
+            weights = [(r.regime_share[name], r.regime_speed[name]) for r in self.per_seed if r.regime_speed[name]]
+            total = sum(w for w, _ in weights)
+            speed[name] = sum(w * v for w, v in weights) / total if total > 0 else None
+        return {
+            "regime_share": share,
+            "regime_speed": speed,
+            "shield_capped_by_safe_speed": float(np.mean([r.shield_capped_by_safe_speed for r in self.per_seed])),
+            "shield_capped_by_lane_change_speed": float(
+                np.mean([r.shield_capped_by_lane_change_speed for r in self.per_seed])
+            ),
+            "shield_vetoes_avg": float(np.mean([r.shield_vetoes for r in self.per_seed])),
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -132,6 +153,19 @@ class EvaluationResult:
                 f"tracking: lateral RMS {s['lateral_rms']:.4f} m on the target lane; lane reached in {reach} on "
                 f"average, {rate} within {REACH_DEADLINE_S:.0f} s"
             )
+        if "regime_share" in s:
+            parts = [
+                f"{name.replace('_', ' ')} {100 * s['regime_share'][name]:.0f} %"
+                + ("" if s["regime_speed"][name] is None else f" at {s['regime_speed'][name]:.2f} m/s")
+                for name in REGIMES
+            ]
+            lines.append("CAV time: " + ", ".join(parts))
+            if s["shield_capped_by_safe_speed"] or s["shield_capped_by_lane_change_speed"] or s["shield_vetoes_avg"]:
+                lines.append(
+                    f"shield: safe speed lowered the speed {100 * s['shield_capped_by_safe_speed']:.0f} % of CAV time, "
+                    f"the lane-change cap {100 * s['shield_capped_by_lane_change_speed']:.0f} %; "
+                    f"{s['shield_vetoes_avg']:.1f} lane changes vetoed per run"
+                )
         if self.contract_mismatches:
             lines.append(
                 "run outside the policy's training contract (--allow-mismatch): " + "; ".join(self.contract_mismatches)

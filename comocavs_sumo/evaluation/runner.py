@@ -23,7 +23,7 @@ from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
-from comocavs_sumo.evaluation.metrics import EpisodeMetrics, SeedResult
+from comocavs_sumo.evaluation.metrics import FOLLOWING_TIME_S, EpisodeMetrics, SeedResult
 from comocavs_sumo.evaluation.registry import make_controller
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.trace import TraceWriter, merge_traces
@@ -48,7 +48,15 @@ def run_episode(
     """Run ``steps`` steps of the scenario of ``seed``; colliding CAVs are re-spawned."""
     snap = sim.reset(seed)
     controller.reset(snap)
-    metrics = EpisodeMetrics(seed, steps, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, sim.cfg.dt)
+    metrics = EpisodeMetrics(
+        seed,
+        steps,
+        snap,
+        sim.track.lane_lengths,
+        sim.track.lane_centre_offset,
+        sim.cfg.dt,
+        following_distance=FOLLOWING_TIME_S * sim.cfg.cav.v_max,
+    )
     decide_s = 0.0
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -60,7 +68,7 @@ def run_episode(
         else:
             result = sim.step(commands.speed, commands.steering)
         snap, events = result.snapshot, result.events
-        metrics.update(snap.step, snap, events, commands.target_lane)
+        metrics.update(snap.step, snap, events, commands.target_lane, commands.shield)
         if observer is not None:
             observer(seed, snap, commands, events)
         respawned = events.involved_cavs()

@@ -122,7 +122,9 @@ class CdgmpController(Controller):
         self.target_lane, speed, steering = self.driver.drive(
             snapshot, self.target_lane, np.asarray(decisions, dtype=int).reshape(-1)
         )
-        return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())
+        return Commands(
+            speed=speed, steering=steering, target_lane=self.target_lane.copy(), shield=self.driver.last_report
+        )
 
 
 class MonolithicController(Controller):

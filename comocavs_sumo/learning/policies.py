@@ -9,6 +9,7 @@ import numpy as np
 from comocavs_sumo.base.config import ScenarioConfig, from_dict
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.lanes import N_LANES
+from comocavs_sumo.control.base import ShieldReport
 from comocavs_sumo.control.shield import SafetyShield
 from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.gate_env import GateEnvConfig
@@ -78,6 +79,8 @@ class ExpertDriver:
     def __init__(self, experts: list[ExpertPolicy], shield: SafetyShield) -> None:
         self.experts = experts
         self.shield = shield
+        self.last_report: ShieldReport | None = None
+        """What the shield changed in the last :meth:`drive` (None with the shield off)."""
 
     @classmethod
     def for_gate(
@@ -92,6 +95,7 @@ class ExpertDriver:
         """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
         gaps = self.shield.gaps(snap) if self.shield.enabled else None
         target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else np.asarray(chosen, dtype=int)
+        self.last_report = None
         obs = self.experts[0].observations(snap, target)
         n = snap.n_cavs
         speed, steering = np.zeros(n), np.zeros(n)
@@ -100,5 +104,6 @@ class ExpertDriver:
             if len(rows):
                 speed[rows], steering[rows] = expert.predict(obs[rows])
         if gaps is not None:
-            speed = self.shield.speed(snap, gaps, target, speed)
+            speed, by_safe_speed, by_lane_change = self.shield.capped_speed(snap, gaps, target, speed)
+            self.last_report = ShieldReport(by_safe_speed, by_lane_change, vetoed=target != np.asarray(chosen))
         return target, speed, steering

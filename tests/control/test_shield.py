@@ -128,3 +128,18 @@ def test_disabled_shield_passes_everything_through():
 def test_bad_shield_settings_are_config_errors(field, value):
     with pytest.raises(ConfigError, match=f"shield.{field} = {value} is out of range"):
         ShieldParams(**{field: value})
+
+
+def test_capped_speed_says_which_rule_lowered_each_command():
+    shield = SafetyShield(TRACK, CFG)
+    # CAV 0 close behind a slow vehicle; CAV 1 alone but heading for the other lane (away from its target centre).
+    snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [2.0, 6.0, 2.0 + CFG.cav.length + 0.15], [1.0, 1.0, 0.2])
+    gaps = shield.gaps(snap)
+    target = np.array([LEFT_LANE, LEFT_LANE])
+    speed, by_safe_speed, by_lane_change = shield.capped_speed(snap, gaps, target, np.array([1.0, 0.9]))
+    np.testing.assert_array_equal(speed, shield.speed(snap, gaps, target, np.array([1.0, 0.9])))
+    assert by_safe_speed.tolist() == [True, False] and by_lane_change.tolist() == [False, True]
+    assert speed[1] == pytest.approx(shield.p.lane_change_speed)
+    # A command already below both caps is lowered by neither.
+    speed, by_safe_speed, by_lane_change = shield.capped_speed(snap, gaps, target, np.array([0.0, 0.3]))
+    assert speed.tolist() == [0.0, 0.3] and not by_safe_speed.any() and not by_lane_change.any()

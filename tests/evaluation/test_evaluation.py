@@ -11,7 +11,7 @@ import pytest
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.control.base import Commands
 from comocavs_sumo.control.rule import RuleController
-from comocavs_sumo.evaluation.metrics import HESITATION_WINDOW, TIMING_FIELDS, EpisodeMetrics
+from comocavs_sumo.evaluation.metrics import HESITATION_WINDOW, REGIMES, TIMING_FIELDS, EpisodeMetrics
 from comocavs_sumo.evaluation.registry import CONTROLLERS
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import evaluate
@@ -262,3 +262,26 @@ def test_worker_processes_give_identical_numbers_and_traces(tmp_path):
     assert runs[0][0] == runs[1][0]
     assert runs[0][1] == runs[1][1]
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no trace parts left behind
+
+
+@pytest.mark.parametrize("controller", ["cdgmp", "sumo-lc2013"])
+def test_regimes_split_all_cav_time_and_recompose_the_mean_speed(controller):
+    """Every CAV step is in exactly one regime, so the shares sum to 1 and the regimes' speeds, weighted by their
+    shares, give back the mean speed; only a controller with a shield has shield figures."""
+    result = evaluate(controller, ScenarioConfig(), [1, 4], steps=300, progress=False)
+    for r in [*result.per_seed, None]:
+        share = result.summary()["regime_share"] if r is None else r.regime_share
+        speed = result.summary()["regime_speed"] if r is None else r.regime_speed
+        mean = result.summary()["mean_speed"] if r is None else r.mean_speed
+        assert list(share) == list(REGIMES) and sum(share.values()) == pytest.approx(1.0)
+        assert sum(share[k] * (speed[k] or 0.0) for k in REGIMES) == pytest.approx(mean, rel=1e-9)
+    s = result.summary()
+    assert s["regime_share"]["free_road"] > 0.3 and s["regime_share"]["changing_lanes"] > 0.0
+    if controller == "cdgmp":  # the shipped gate runs with its shield on
+        assert s["shield_capped_by_lane_change_speed"] > 0.0 and s["shield_vetoes_avg"] > 0.0
+        assert s["regime_share"]["shield_capped"] > 0.0
+    else:
+        assert s["shield_capped_by_safe_speed"] == s["shield_vetoes_avg"] == s["regime_share"]["shield_capped"] == 0
+    data = result.to_dict()
+    assert set(data["per_seed"][0]["regime_share"]) == set(REGIMES)
+    assert EvaluationResult.from_dict(data).summary() == s
