@@ -63,11 +63,19 @@ class GateSetting:
     """Prefix of its keys in :attr:`Tables.results`."""
     with_paper_numbers: bool
     """Whether the paper's own numbers stand beside its rows (they belong to the paper's setting only)."""
+    required: bool
+    """Whether ``tables`` refuses to run without every gate of the family; an optional family's missing gates
+    are rows that name the command that trains them (the paper setting's take about 30 min each)."""
+
+    def train_command(self, backbone: str, threshold: float) -> str:
+        return f"comocavs train-gate --backbone {backbone} --safety-threshold {threshold:g} --preset {self.preset}"
 
 
-PAPER_SETTING = GateSetting("paper setting", PAPER_GATE_FAMILY, "paper", PAPER_BACKBONE_THRESHOLD, "cdgmp-paper", True)
+PAPER_SETTING = GateSetting(
+    "paper setting", PAPER_GATE_FAMILY, "paper", PAPER_BACKBONE_THRESHOLD, "cdgmp-paper", True, required=False
+)
 """The paper's hyper-parameters and reward table, shield off, backbones at 2.0 m (as the paper ran them)."""
-THIS_PROJECT = GateSetting("this project", GATE_FAMILY, "fast", DEFAULT_THRESHOLD, "cdgmp", False)
+THIS_PROJECT = GateSetting("this project", GATE_FAMILY, "fast", DEFAULT_THRESHOLD, "cdgmp", False, required=True)
 """The gates the controllers use: shield on, the ``fast`` preset, backbones at the project's default threshold."""
 SETTINGS = (PAPER_SETTING, THIS_PROJECT)
 
@@ -81,6 +89,8 @@ class TableRow:
     setting: str
     """The :class:`GateSetting` name of a gate's row, "baseline" otherwise."""
     paper: tuple[float, float, int] | None = None
+    missing: str | None = None
+    """For a gate not trained yet (of an optional family): the command that trains it; the row has no results."""
 
 
 @dataclass
@@ -99,7 +109,8 @@ class Tables:
                     "key": r.key,
                     "setting": r.setting,
                     "paper": list(r.paper) if r.paper else None,
-                    "summary": self.results[r.key].summary(),
+                    "summary": None if r.missing else self.results[r.key].summary(),
+                    **({"missing": r.missing} if r.missing else {}),
                 }
                 for r in table
             ]
@@ -136,16 +147,17 @@ def _gate_checkpoints(checkpoints_dir: Path | None) -> dict[str, tuple[Path, Gat
 
 
 def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Path]]:
-    """The gates' training folders (with their TensorBoard logs), grouped as in the tables, a group per setting."""
+    """The trained gates' folders (with their TensorBoard logs), grouped as in the tables, a group per setting."""
     gates = _gate_checkpoints(checkpoints_dir)
     groups = {}
     for setting in SETTINGS:
         by_backbone, by_threshold = _table_gates(setting)
+        trained = {key: path.parent for key, (path, *_) in gates.items() if path.is_file()}
         groups[f"{setting.name}: by gate backbone ({setting.backbone_threshold:g} m)"] = {
-            b: gates[gate_key(setting, b, t)][0].parent for b, t in by_backbone
+            b: trained[gate_key(setting, b, t)] for b, t in by_backbone if gate_key(setting, b, t) in trained
         }
         groups[f"{setting.name}: by safety threshold (Transformer gate)"] = {
-            f"{t:g} m": gates[gate_key(setting, b, t)][0].parent for b, t in by_threshold
+            f"{t:g} m": trained[gate_key(setting, b, t)] for b, t in by_threshold if gate_key(setting, b, t) in trained
         }
     return groups
 
@@ -153,9 +165,9 @@ def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Pa
 def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
     """Fail before any run when a gate or the monolithic policy is missing, naming the commands that make them."""
     missing = [
-        f"{path} (comocavs train-gate --backbone {b} --safety-threshold {t:g} --preset {setting.preset})"
+        f"{path} ({setting.train_command(b, t)})"
         for path, setting, b, t in _gate_checkpoints(checkpoints_dir).values()
-        if not path.is_file()
+        if setting.required and not path.is_file()
     ]
     mono = monolithic_checkpoint(_root(checkpoints_dir))
     if not mono.is_file():
@@ -169,20 +181,22 @@ def _root(checkpoints_dir: Path | None) -> Path:
     return CHECKPOINT_DIR if checkpoints_dir is None else Path(checkpoints_dir)
 
 
-def _table_rows(by_threshold: bool) -> list[TableRow]:
+def _table_rows(by_threshold: bool, gates: dict[str, tuple[Path, GateSetting, str, float]]) -> list[TableRow]:
     """One table's rows: each setting's gates (the paper's numbers beside the paper setting's), then the baselines."""
     rows = []
     for setting in SETTINGS:
-        gates = _table_gates(setting)[by_threshold]
-        for backbone, threshold in gates:
+        for backbone, threshold in _table_gates(setting)[by_threshold]:
             paper = PAPER_BY_THRESHOLD[threshold] if by_threshold else PAPER_BY_BACKBONE[backbone]
             label = f"CDGMP, threshold {threshold:g} m" if by_threshold else f"CDGMP, {backbone} gate, {threshold:g} m"
+            key = gate_key(setting, backbone, threshold)
+            trained = gates[key][0].is_file()
             rows.append(
                 TableRow(
                     label,
-                    gate_key(setting, backbone, threshold),
+                    key,
                     setting.name,
                     paper if setting.with_paper_numbers else None,
+                    None if trained else setting.train_command(backbone, threshold),
                 )
             )
     return rows + [TableRow(name, name, "baseline") for name in BASELINES]
@@ -201,9 +215,11 @@ def make_tables(
 ) -> Tables:
     """Evaluate every gate of the two tables and the baselines on the same seeds."""
     check_table_checkpoints(checkpoints_dir)
+    gates = _gate_checkpoints(checkpoints_dir)
     runs: dict[str, tuple[str, ControllerOptions]] = {
         key: ("cdgmp", ControllerOptions(checkpoint=str(path)))
-        for key, (path, _, _, _) in _gate_checkpoints(checkpoints_dir).items()
+        for key, (path, _, _, _) in gates.items()
+        if path.is_file()
     }
     for name in BASELINES:
         options = (
@@ -219,7 +235,7 @@ def make_tables(
         results[key] = evaluate(
             name, cfg, seeds, steps, options, net_dir=net_dir, map_path=map_path, progress=progress, workers=workers
         )
-    return Tables([int(s) for s in seeds], steps, results, _table_rows(False), _table_rows(True))
+    return Tables([int(s) for s in seeds], steps, results, _table_rows(False, gates), _table_rows(True, gates))
 
 
 TABLE_COLUMNS = (
@@ -244,8 +260,12 @@ def _markdown_table(tables: Tables, rows: list[TableRow]) -> list[str]:
         "|" + "|".join("---" if i == 0 else "---:" for i in range(len(TABLE_COLUMNS))) + "|",
     ]
     for row in rows:
-        s = tables.results[row.key].summary()
         paper = f"{row.paper[0]:.2f} / {row.paper[1]:.2f} / {row.paper[2]}" if row.paper else "-"
+        if row.missing:
+            cells = [row.label, row.setting, f"not trained yet: `{row.missing}`", "", "", paper]
+            lines.append("| " + " | ".join(cells + [""] * (len(TABLE_COLUMNS) - len(cells))) + " |")
+            continue
+        s = tables.results[row.key].summary()
         lines.append(
             "| "
             + " | ".join(

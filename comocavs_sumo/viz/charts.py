@@ -59,6 +59,7 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
             (("by gate backbone", tables.by_backbone), ("by safety threshold (Transformer gate)", tables.by_threshold)),
             strict=True,
         ):
+            rows = [r for r in rows if not r.missing]  # gates not trained yet have no bar
             summaries = [tables.results[r.key].summary() for r in rows]
             x = np.arange(len(rows))
             avg = np.array([s["collisions_avg"] for s in summaries])

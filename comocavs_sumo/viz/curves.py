@@ -46,11 +46,14 @@ def save_reward_curves(groups: dict[str, dict[str, Path]], out: Path, tag: str =
             for label, run_dir in runs.items():
                 steps, values = read_tensorboard_scalars(run_dir, tag)
                 ax.plot(steps / 1e6, values, label=label)
+            if not runs:
+                ax.text(0.5, 0.5, "none trained yet", ha="center", va="center", transform=ax.transAxes)
             ax.set_title(title)
             ax.set_xlabel("transitions (millions)")
             ax.set_ylabel(tag)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
+            if runs:
+                ax.legend(fontsize=8)
         fig.suptitle("training reward (from the TensorBoard logs)")
         fig.tight_layout()
 

@@ -132,11 +132,27 @@ def test_tables_refuse_missing_checkpoints_before_running(checkpoints, tmp_path)
     partial = tmp_path / "ckpt"
     shutil.copytree(checkpoints, partial)
     shutil.rmtree(partial / "gate_mlp_t1")
-    shutil.rmtree(partial / "paper_mlp_t2")
     res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert "gate_mlp_t1/model.zip (comocavs train-gate --backbone mlp --safety-threshold 1 --preset fast)" in res.stderr
-    assert (
-        "paper_mlp_t2/model.zip (comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper)" in res.stderr
-    )
     assert not (tmp_path / "r" / "tables.md").exists()
+
+
+def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_train_them(checkpoints, tmp_path):
+    """The paper setting's gates (about 30 min of training each) are optional: missing ones are rows without results."""
+    partial = tmp_path / "ckpt"
+    shutil.copytree(checkpoints, partial, ignore=shutil.ignore_patterns("paper_mlp_t2", "paper_transformer_t0.5"))
+    out = tmp_path / "reports"
+    args = ["--seeds", "0", "--steps", "10", "--workers", "1", "--checkpoints", str(partial), "--out-dir", str(out)]
+    res = cli("tables", *args, "--no-progress")
+    assert res.returncode == 0, res.stderr
+    md = (out / "tables.md").read_text()
+    assert "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper`" in md
+    assert "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper`" in md
+    data = json.loads((out / "tables.json").read_text())
+    assert len(data["results"]) == 12 - 2 + 4
+    missing = [r for r in data["by_backbone"] + data["by_threshold"] if r.get("missing")]
+    assert [(r["label"], r["summary"]) for r in missing] == [
+        ("CDGMP, mlp gate, 2 m", None),
+        ("CDGMP, threshold 0.5 m", None),
+    ]
