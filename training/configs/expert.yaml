@@ -102,3 +102,27 @@ presets:
         agent_collision: 50.0
         reference_deviation: 4.0
         lane_centre_deviation: 1.0
+  traffic:
+    # `tuned_starts` with leaders of every speed (issue 14): slow vehicles at 0.2-0.9 m/s instead of 0.2-0.4.
+    # In CDGMP the tuned_starts experts drove 0.81 m/s with a leader 1-2 m ahead (SUMO's LC2013: 1.00) and
+    # 0.90 on free road: in their training every CAV of the lane queued behind a slow vehicle, so a vehicle
+    # ahead nearly always meant a slow one.
+    ppo:
+      n_iters: 500
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+    env:
+      max_steps: 128
+      resample_every: 256
+      scenario:
+        n_slow: 3
+        slow: {speed_min: 0.2, speed_max: 0.9}
+      rewards:
+        road_boundary_collision: 50.0
+        agent_collision: 50.0
+        reference_deviation: 4.0
+        lane_centre_deviation: 1.0
