@@ -5,9 +5,9 @@
 # Wall times on the 2-core development machine, each run alone (rollouts in the SUMO workers,
 # issue 16): experts ~5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less),
 # the monolithic policy ~13 min. Runs in parallel share the cores.
-# `paper` trains the paper's own setting (top level of gate.yaml, shield off; ~30 min each):
-# the Transformer gate at the four thresholds and the LSTM and MLP gates at 2.0 m, the
-# threshold at which the paper compared its backbones.
+# `paper` trains the paper's own setting (top level of gate.yaml, shield off): the Transformer
+# gate at the four thresholds (~34 min each) and the LSTM (~35 min) and MLP (~7 min) gates at
+# 2.0 m, the threshold at which the paper compared its backbones.
 #   bash scripts/train_policies.sh [experts] [gates] [monolithic] [paper]   (default: the first three)
 set -euo pipefail
 cd "$(dirname "$0")/.."
