@@ -53,21 +53,8 @@ def same_lane_min_gap(snap: Snapshot, lane_lengths: np.ndarray) -> float:
     Gaps run along the lane's centre line; a negative gap is an overlap. ``inf`` when no CAV has
     a vehicle in its lane.
     """
-    n = snap.n_cavs
-    half = 0.5 * snap.length
-    best = np.inf
-    others = np.arange(snap.n_vehicles)
-    for lane in (LEFT_LANE, RIGHT_LANE):
-        members = snap.lane == lane
-        cavs = np.flatnonzero(members[:n])
-        if len(cavs) == 0 or members.sum() < 2:
-            continue
-        s = snap.s_on_lane[:, lane]
-        ahead = np.mod(s[None, members] - s[cavs, None], lane_lengths[lane])
-        gap = ahead - half[cavs, None] - half[None, members]
-        gap[others[members][None, :] == cavs[:, None]] = np.inf
-        best = min(best, float(gap.min()))
-    return best
+    gaps = same_lane_front_gaps(snap, lane_lengths)
+    return float(gaps.min()) if len(gaps) else np.inf
 
 
 @dataclass
