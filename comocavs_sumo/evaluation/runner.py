@@ -13,6 +13,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ import torch
 from tqdm import tqdm
 
 from comocavs_sumo.base.config import ScenarioConfig
-from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.errors import ComocavsError, SimulationError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.evaluation.metrics import FOLLOWING_TIME_S, EpisodeMetrics, SeedResult
@@ -200,9 +201,16 @@ def _evaluate_in_processes(
                 disable=not progress,
                 leave=False,
             ) as bar:
-                for future in as_completed(futures):
-                    future.result()
-                    bar.update(steps)
+                try:
+                    for future in as_completed(futures):
+                        future.result()
+                        bar.update(steps)
+                except BrokenProcessPool:
+                    raise SimulationError(
+                        f"an evaluation process died while running {controller_name} on seeds "
+                        f"{' '.join(map(str, seeds))} (SUMO crashed or the process was killed); --workers 1 runs the "
+                        "seeds here, one after the other"
+                    ) from None
             per_seed = [f.result() for f in futures]
         if trace_path is not None:
             merge_traces(parts, Path(trace_path))

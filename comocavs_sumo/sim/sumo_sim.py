@@ -96,6 +96,8 @@ class SumoSimulation:
         self._running = False
         self._lengths: dict[str, float] = {}
         self._subscribed: list[str] = []
+        self._resubscribe: list[str] = []
+        """Re-inserted vehicles whose subscription is renewed after the next step."""
         self._half_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._match_radius = float(to_sumo_length(cfg.sumo.move_match_radius))
 
@@ -164,6 +166,7 @@ class SumoSimulation:
         self._lengths = {}
         self._half_cache = {}
         self._subscribed = []
+        self._resubscribe = []
         self._apply_vtypes()
 
     def _apply_vtypes(self) -> None:
@@ -279,6 +282,15 @@ class SumoSimulation:
             raise SimulationError("add_sumo_cav needs a simulation started with a SUMO-driven CAV vType")
         self._add_driven(vid, self.cav_type, self.cfg.cav.length, lane, centre_xy, heading, speed)
 
+    def reinsert_sumo_cav(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
+        """Re-spawn a SUMO-driven CAV: remove it and insert it anew at this pose. moveToXY on a vehicle in the middle
+        of a continuous lane change leaves SUMO's lane-change state behind, and SUMO crashed (a segfault) two steps
+        later (LC2013, 16 CAVs and 8 slow vehicles, seed 4; see SUMO issue #7496)."""
+        self.remove(vid)
+        self.add_sumo_cav(vid, lane, centre_xy, heading, speed)
+        if vid in self._subscribed:
+            self._resubscribe.append(vid)  # once inserted, at the next step: subscribing before segfaults libsumo
+
     def remove(self, vid: str) -> None:
         libsumo.vehicle.remove(vid)
         self._lengths.pop(vid, None)
@@ -307,6 +319,10 @@ class SumoSimulation:
 
     def step(self) -> None:
         libsumo.simulationStep()
+        if self._resubscribe:
+            for vid in self._resubscribe:
+                libsumo.vehicle.subscribe(vid, _VARS)
+            self._resubscribe = []
 
     subscription_results = staticmethod(libsumo.vehicle.getAllSubscriptionResults)
     """libsumo's subscription results of every subscribed vehicle (the bench's bare loop reads them as the step path

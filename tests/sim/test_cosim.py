@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import libsumo
 import numpy as np
 import pytest
@@ -262,3 +265,32 @@ def test_sumo_vtypes_take_the_runtime_config_not_the_net_files_defaults(lane_cha
         assert np.all(res.snapshot.speed[2:] >= s.speed_min - 1e-6)
     finally:
         sim.close()
+
+
+RESPAWN_IN_DENSE_SUMO_TRAFFIC = """
+import numpy as np
+from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.sim.cosim import CoSimulation
+sim = CoSimulation(ScenarioConfig(n_cavs=16, n_slow=8), cav_lane_change_model="LC2013")
+sim.reset(4)
+respawned = 0
+for _ in range(300):
+    res = sim.step(None, None)
+    hit = res.events.involved_cavs()
+    if len(hit):
+        respawned += len(hit)
+        snap = sim.respawn(hit)
+        assert np.all(snap.speed[hit] == 0.0)
+sim.close()
+print("respawned", respawned)
+"""
+
+
+def test_sumo_driven_cavs_respawn_mid_lane_change_without_crashing_sumo():
+    """Re-spawned SUMO-driven CAVs are inserted anew: moved with moveToXY in the middle of a continuous lane change,
+    SUMO segfaulted two steps later (this scenario and seed). Run in a child process, so a crash is a failure here."""
+    res = subprocess.run(
+        [sys.executable, "-c", RESPAWN_IN_DENSE_SUMO_TRAFFIC], capture_output=True, text=True, timeout=300
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert int(res.stdout.split()[-1]) >= 2  # the collisions (and re-spawns) that crashed SUMO happen
