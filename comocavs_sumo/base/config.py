@@ -212,6 +212,11 @@ def _coerce(value: Any, annotation: Any, name: str) -> Any:
         return _coerce(value, inner, name)
     if dataclasses.is_dataclass(annotation):
         return from_dict(annotation, value, prefix=f"{name}.")
+    if origin is tuple and Ellipsis not in typing.get_args(annotation):  # fixed-length tuples (e.g. ranges)
+        args = typing.get_args(annotation)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ConfigError(f"{name} = {value!r} is not a list of {len(args)} values")
+        return tuple(_coerce(v, a, f"{name}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
     if annotation is bool:
         if isinstance(value, bool):
             return value

@@ -23,7 +23,7 @@ from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.actions import action_to_commands
-from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
 from comocavs_sumo.envs.rewards import ExpertRewards, ExpertRewardWeights
 from comocavs_sumo.sim.collisions import CollisionEvents
@@ -45,6 +45,8 @@ class ExpertEnvConfig:
     resample_every: int = 2048
     """Simulation steps between re-drawn scenarios (new seed for all vehicles)."""
     scenario: ScenarioConfig = field(default_factory=_expert_scenario)
+    traffic: TrafficRanges = field(default_factory=TrafficRanges)
+    """Traffic drawn with every scenario re-draw (off by default: the scenario's own)."""
     observation: ExpertObservationParams = field(default_factory=ExpertObservationParams)
     rewards: ExpertRewardWeights = field(default_factory=ExpertRewardWeights)
 
@@ -82,7 +84,7 @@ class MultiAgentExpertEnv(MultiAgentCoSimEnv):
     def __init__(
         self, cfg: ExpertEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
     ) -> None:
-        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
+        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path, cfg.traffic)
         self.cfg = cfg
         self.observer = ExpertObservationBuilder(self.track, cfg.scenario, cfg.observation)
         self.rewards = ExpertRewards(self.track, cfg.scenario, cfg.rewards)

@@ -23,7 +23,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.lanes import LEFT_LANE, N_LANES, current_lanes
 from comocavs_sumo.base.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
 from comocavs_sumo.control.shield import ShieldParams
-from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, check_episode_settings
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges, check_episode_settings
 from comocavs_sumo.envs.observations import GateObservationBuilder, GateObservationParams
 from comocavs_sumo.envs.rewards import GateRewardWeights, gate_reward_terms
 from comocavs_sumo.geometry.track import RingTrack
@@ -43,6 +43,8 @@ class GateEnvConfig:
     """Folder with ``expert_lane0/model.zip`` and ``expert_lane1/model.zip`` (relative paths are from the repository
     root)."""
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    traffic: TrafficRanges = field(default_factory=TrafficRanges)
+    """Traffic drawn with every scenario re-draw (off by default: the scenario's own)."""
     observation: GateObservationParams = field(default_factory=GateObservationParams)
     rewards: GateRewardWeights = field(default_factory=GateRewardWeights)
     shield: ShieldParams = field(default_factory=ShieldParams)
@@ -84,7 +86,7 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
         net_dir: Path = SUMO_NET_DIR,
         map_path: Path = MAP_PATH,
     ) -> None:
-        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
+        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path, cfg.traffic)
         self.cfg = cfg
         self.driver = make_driver(self.track)
         self.observer = GateObservationBuilder(self.track, cfg.scenario, cfg.observation)

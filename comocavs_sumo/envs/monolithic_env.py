@@ -23,7 +23,7 @@ from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.shield import SafetyShield, ShieldParams
 from comocavs_sumo.envs.actions import action_to_commands
-from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, check_episode_settings
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges, check_episode_settings
 from comocavs_sumo.envs.observations import (
     ExpertObservationParams,
     GateObservationParams,
@@ -52,6 +52,8 @@ class MonolithicEnvConfig:
     safety_threshold: float = 1.0
     """As for the gate: a slower vehicle ahead in the CAV's lane closer than this (m) makes the lane risky."""
     scenario: ScenarioConfig = field(default_factory=_monolithic_scenario)
+    traffic: TrafficRanges = field(default_factory=TrafficRanges)
+    """Traffic drawn with every scenario re-draw (off by default: the scenario's own)."""
     expert_observation: ExpertObservationParams = field(default_factory=ExpertObservationParams)
     gate_observation: GateObservationParams = field(default_factory=GateObservationParams)
     rewards: ExpertRewardWeights = field(default_factory=ExpertRewardWeights)
@@ -83,7 +85,7 @@ class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
     def __init__(
         self, cfg: MonolithicEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
     ) -> None:
-        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path)
+        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path, cfg.traffic)
         self.cfg = cfg
         self.observer = MonolithicObservationBuilder(
             self.track, cfg.scenario, cfg.expert_observation, cfg.gate_observation

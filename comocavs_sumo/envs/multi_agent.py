@@ -3,12 +3,14 @@
 Every CAV of one SUMO simulation is an agent. A CAV that collides or leaves the road ends its
 episode (terminated) and is re-spawned at a free place; an episode is truncated after
 ``max_steps``; every ``resample_every`` steps the whole scenario is re-drawn (new seed), which
-truncates every agent's episode. Subclasses say how actions become commands, what an agent
-observes and how it is rewarded.
+truncates every agent's episode; with :class:`TrafficRanges` set, each re-draw also draws its
+traffic (how many slow vehicles, how fast). Subclasses say how actions become commands, what an
+agent observes and how it is rewarded.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,10 +22,56 @@ from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.cosim import CoSimulation
+from comocavs_sumo.sim.placement import check_capacity
 from comocavs_sumo.sim.snapshot import Snapshot
 
 OBSERVATION_BOUND = 10.0
 """Observations are clipped to +-this (they are normalised to about +-1)."""
+
+
+@dataclass(frozen=True)
+class TrafficRanges:
+    """Traffic drawn anew with every scenario re-draw (YAML ``env.traffic``), so that a policy meets many
+    densities and speeds instead of one; null keeps the scenario's own value.
+
+    The number of CAVs stays fixed (they are the agents, one column each of the VecEnv).
+    """
+
+    n_slow: tuple[int, int] | None = None
+    """Slow vehicles per scenario: an integer drawn from [low, high]."""
+    slow_speed: tuple[float, float] | None = None
+    """Two speeds drawn from [low, high] (m/s) become the scenario's slow.speed_min and speed_max, so a re-draw
+    has slow vehicles of one speed or of a spread of speeds."""
+
+    @property
+    def enabled(self) -> bool:
+        return self.n_slow is not None or self.slow_speed is not None
+
+    def check(self, scenario: ScenarioConfig) -> None:
+        """Raise ConfigError unless every draw gives a valid scenario."""
+        if self.n_slow is not None:
+            low, high = self.n_slow
+            if not 0 <= low <= high:
+                raise ConfigError(
+                    f"traffic.n_slow = {list(self.n_slow)} is out of range; allowed: [low, high], 0 <= low <= high"
+                )
+        if self.slow_speed is not None:
+            low, high = self.slow_speed
+            if not 0.0 < low <= high < scenario.cav.v_max:
+                raise ConfigError(
+                    f"traffic.slow_speed = {list(self.slow_speed)} is out of range; allowed: [low, high] m/s, "
+                    f"0 < low <= high < cav.v_max ({scenario.cav.v_max})"
+                )
+
+    def draw(self, scenario: ScenarioConfig, rng: np.random.Generator) -> ScenarioConfig:
+        """``scenario`` with this re-draw's traffic."""
+        changes: dict = {}
+        if self.n_slow is not None:
+            changes["n_slow"] = int(rng.integers(self.n_slow[0], self.n_slow[1] + 1))
+        if self.slow_speed is not None:
+            a, b = sorted(float(v) for v in rng.uniform(self.slow_speed[0], self.slow_speed[1], 2))
+            changes["slow"] = dataclasses.replace(scenario.slow, speed_min=a, speed_max=b)
+        return scenario.replace(**changes)
 
 
 def check_episode_settings(
@@ -68,12 +116,18 @@ class MultiAgentCoSimEnv(ABC):
         seed: int = 0,
         net_dir: Path = SUMO_NET_DIR,
         map_path: Path = MAP_PATH,
+        traffic: TrafficRanges | None = None,
     ) -> None:
         self.scenario = scenario
         self.max_steps = max_steps
         self.resample_every = resample_every
+        self.traffic = traffic or TrafficRanges()
+        self.traffic.check(scenario)
+        self._net_dir = net_dir
         self.sim = CoSimulation(scenario, net_dir=net_dir, map_path=map_path)
         self.track = self.sim.track
+        if self.traffic.n_slow is not None:  # the densest draw must fit on the ring
+            check_capacity(self.track, scenario.replace(n_slow=self.traffic.n_slow[1]))
         self.n_agents = scenario.n_cavs
         self._seed = int(seed)
         self._episode = 0
@@ -109,7 +163,13 @@ class MultiAgentCoSimEnv(ABC):
         """Start a new scenario (seeded); every agent starts a new episode."""
         if seed is not None:
             self._seed, self._episode = int(seed), 0
-        snap = self.sim.reset(self._seed + 1_000_003 * self._episode)
+        scenario_seed = self._seed + 1_000_003 * self._episode
+        if self.traffic.enabled:
+            drawn = self.traffic.draw(self.scenario, np.random.default_rng([scenario_seed, 14]))
+            if drawn != self.sim.cfg:  # a new simulation for the new traffic (one SUMO at a time: close first)
+                self.sim.close()
+                self.sim = CoSimulation(drawn, net_dir=self._net_dir, track=self.track)
+        snap = self.sim.reset(scenario_seed)
         self._episode += 1
         self.agent_steps[:] = 0
         self.sim_steps = 0

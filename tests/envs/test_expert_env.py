@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
+import yaml
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.envs import EXPERT_ENV_ID
 from comocavs_sumo.envs.actions import action_to_commands, commands_to_action
-from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
+from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv, load_expert_env_config
+from comocavs_sumo.envs.multi_agent import TrafficRanges
 from comocavs_sumo.envs.observations import ExpertObservationParams
 from comocavs_sumo.envs.rewards import REWARD_TERMS, ExpertRewardWeights
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
@@ -164,3 +168,44 @@ def test_vec_env_restarts_a_killed_worker():
         assert venv.pop_statistics()["workers/restarts"] == 1.0
     finally:
         venv.close()
+
+
+def test_traffic_ranges_draw_new_traffic_with_every_scenario_redraw():
+    traffic = TrafficRanges(n_slow=(0, 4), slow_speed=(0.1, 0.6))
+    cfg = ExpertEnvConfig(max_steps=5, resample_every=5, scenario=ScenarioConfig(n_cavs=2, n_slow=1), traffic=traffic)
+    drawn = []
+    for _ in range(2):  # the same seed draws the same traffic
+        env = MultiAgentExpertEnv(cfg, seed=3)
+        try:
+            env.reset()
+            seen = []
+            for _ in range(8):  # 8 re-draws
+                for _ in range(cfg.resample_every):
+                    step = env.step(np.zeros((2, 2), dtype=np.float32))
+                sc, snap = env.sim.cfg, env.snapshot  # the new scenario's first snapshot
+                assert snap.n_vehicles == 2 + sc.n_slow and step.observations.shape[0] == 2
+                slow = snap.speed[2:]
+                assert np.all((slow >= sc.slow.speed_min - 1e-6) & (slow <= sc.slow.speed_max + 1e-6))
+                seen.append((sc.n_slow, sc.slow.speed_min, sc.slow.speed_max))
+        finally:
+            env.close()
+        drawn.append(seen)
+    assert drawn[0] == drawn[1]
+    assert len({n for n, _, _ in drawn[0]}) >= 3 and all(0 <= n <= 4 for n, _, _ in drawn[0])
+    assert all(0.1 <= lo <= hi <= 0.6 for _, lo, hi in drawn[0])
+
+
+@pytest.mark.parametrize(
+    "traffic, message",
+    [
+        ({"n_slow": [3, 1]}, "traffic.n_slow = [3, 1] is out of range"),
+        ({"slow_speed": [0.2, 1.2]}, "traffic.slow_speed = [0.2, 1.2] is out of range"),
+        ({"n_slow": [0]}, "env.traffic.n_slow = [0] is not a list of 2 values"),
+        ({"n_slow": [0, 60]}, "do not fit on the ring"),
+    ],
+)
+def test_bad_traffic_ranges_are_one_line_config_errors(tmp_path, traffic, message):
+    path = tmp_path / "e.yaml"
+    path.write_text(yaml.safe_dump({"env": {"scenario": {"n_cavs": 2, "n_slow": 1}, "traffic": traffic}}))
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        MultiAgentExpertEnv(load_expert_env_config(path)).close()
