@@ -64,6 +64,23 @@ presets:
       clip_epsilon: 0.2
       gae_lambda: 0.95
       entropy_epsilon: 0.01
+  traffic:
+    # `fast` across traffic (issue 14): every scenario re-draw (2,048 steps) draws 0-8 slow vehicles and their
+    # speeds from 0.1-0.6 m/s, the suite's ranges, instead of always 3 at 0.2-0.4.
+    ppo:
+      n_iters: 100
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.01
+    env:
+      rewards:
+        speed: 0.2
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
   paper:
     # The paper's setting as the paper ran it: the top level above (its hyper-parameters, 200
     # iterations x 70 epochs, and its reward table) with the safety shield off.
