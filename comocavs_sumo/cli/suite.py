@@ -42,9 +42,11 @@ def suite_command(args: argparse.Namespace) -> int:
         backbone_class(backbone)  # unknown names fail before any run
     for name in args.scenarios:
         named_scenario_path(name)
+    if args.checkpoints is not None and not args.checkpoints.is_dir():
+        raise ComocavsError(f"--checkpoints {args.checkpoints} is not a folder")
     announce = None if args.no_progress else lambda what: print(f"suite: {what} ...", file=sys.stderr)
     suite = run_suite(
-        suite_entries(args.controllers, args.backbones),
+        suite_entries(args.controllers, args.backbones, args.checkpoints),
         args.scenarios,
         args.seeds,
         args.steps,
@@ -79,6 +81,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         nargs="+",
         default=["transformer"],
         help="the shipped CDGMP gates to run, by backbone (default: %(default)s)",
+    )
+    p.add_argument(
+        "--checkpoints",
+        type=Path,
+        default=None,
+        help="folder with the gates to run, gate_<backbone>_t1/ (default: the shipped ones, training/checkpoints)",
     )
     p.add_argument(
         "--scenarios",

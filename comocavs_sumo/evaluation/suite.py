@@ -19,6 +19,8 @@ from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import evaluate
+from comocavs_sumo.learning.checkpoints import gate_checkpoint
+from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
@@ -29,26 +31,36 @@ sumo-lc2013's."""
 
 @dataclass(frozen=True)
 class SuiteEntry:
-    """One column of the suite: a controller, and the gate backbone for CDGMP."""
+    """One column of the suite: a controller, and for CDGMP the gate backbone (and the gate's file, when not the
+    shipped one)."""
 
     controller: str
     backbone: str | None = None
+    checkpoint: Path | None = None
 
     @property
     def label(self) -> str:
         return self.controller + (f" ({self.backbone})" if self.backbone else "")
 
     def options(self) -> ControllerOptions:
-        return ControllerOptions(backbone=self.backbone)
+        return ControllerOptions(backbone=self.backbone, checkpoint=self.checkpoint)
 
 
-def suite_entries(controllers: Sequence[str], backbones: Sequence[str]) -> list[SuiteEntry]:
-    """The suite's columns: ``cdgmp`` once per backbone, every other controller once; sumo-lc2013 is added (the
-    reference of the speed ratio) when missing."""
+def suite_entries(
+    controllers: Sequence[str], backbones: Sequence[str], checkpoints_dir: Path | None = None
+) -> list[SuiteEntry]:
+    """The suite's columns: ``cdgmp`` once per backbone (its gate at the default threshold, from
+    ``checkpoints_dir`` when given), every other controller once; sumo-lc2013 is added (the reference of the speed
+    ratio) when missing."""
     entries: list[SuiteEntry] = []
     for name in controllers:
         if name == "cdgmp":
-            entries += [SuiteEntry(name, b) for b in backbones]
+            entries += [
+                SuiteEntry(
+                    name, b, None if checkpoints_dir is None else gate_checkpoint(b, DEFAULT_THRESHOLD, checkpoints_dir)
+                )
+                for b in backbones
+            ]
         else:
             entries.append(SuiteEntry(name))
     if REFERENCE not in controllers:

@@ -91,6 +91,7 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
         (["--backbones", "cnn"], "unknown backbone 'cnn'"),
         (["--controllers", "rule", "rule"], "names a controller twice"),
         (["--plot", "suite.jpg"], "unknown picture type '.jpg'"),
+        (["--checkpoints", "nowhere"], "--checkpoints nowhere is not a folder"),
     ],
 )
 def test_suite_bad_input_is_one_line_before_any_run(tmp_path, args, message):
