@@ -17,6 +17,7 @@ from comocavs_sumo.base.config import load_scenario, named_scenario_path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.evaluation.metrics import REGIMES
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import evaluate
 from comocavs_sumo.learning.checkpoints import gate_checkpoint
@@ -226,6 +227,8 @@ def suite_markdown(suite: Suite, command: str = "") -> str:
                 speed = "-" if ratio is None else f"{ratio:.2f}x"
                 marks.append(("met" if not missed else "missed: " + ", ".join(missed)) + f" ({speed})")
             lines.append(f"| {name} | " + " | ".join(marks) + " |")
+    regimes = _regime_lines(suite)
+    lines += ["", *regimes] if regimes else []
     lines += [
         "",
         "## Every cell",
@@ -236,6 +239,29 @@ def suite_markdown(suite: Suite, command: str = "") -> str:
     for name in suite.scenarios:
         lines += ["| " + " | ".join(_suite_row(suite, name, e)) + " |" for e in suite.entries]
     return "\n".join(lines) + "\n"
+
+
+def _regime_lines(suite: Suite) -> list[str]:
+    """Where the CAV time goes, per cell: each regime's share of CAV time and mean speed there."""
+    head = ["scenario", "controller", *(name.replace("_", " ") for name in REGIMES), "vetoed lane changes /run"]
+    lines = [
+        "## Where the CAV time goes (share of CAV time, mean speed there)",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|---|---|" + "|".join("---:" for _ in head[2:]) + "|",
+    ]
+    for name in suite.scenarios:
+        for e in suite.entries:
+            c = suite.cell(name, e.label)
+            if "regime_share" not in c:
+                continue
+            cells = [
+                f"{100 * c['regime_share'][r]:.0f} %"
+                + ("" if c["regime_speed"][r] is None else f" at {c['regime_speed'][r]:.2f}")
+                for r in REGIMES
+            ]
+            lines.append(f"| {name} | {e.label} | " + " | ".join(cells) + f" | {c['shield_vetoes_avg']:.1f} |")
+    return lines if len(lines) > 4 else []  # results from before the regimes were measured have none
 
 
 def suite_text(suite: Suite) -> str:

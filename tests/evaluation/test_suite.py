@@ -80,6 +80,7 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
     table = md.read_text()
     assert "## CDGMP against its targets" in table and "| free_road | cdgmp (mlp) |" in table
     assert "`free_road`: 4 CAVs, no slow vehicle" in table
+    assert "## Where the CAV time goes" in table and "| fast_background | sumo-lc2013 | " in table
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
