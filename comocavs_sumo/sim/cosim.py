@@ -312,12 +312,12 @@ class CoSimulation:
         for name in ("x", "y", "psi", "v", "delta"):
             getattr(self.state, name)[cav_indices] = getattr(fresh, name)
         if self.sumo_driven:
-            # SUMO drives these CAVs on from the new pose (inserted anew, see reinsert_sumo_cav); bicycle CAVs are
-            # placed by the next step's move anyway.
+            # SUMO drives these CAVs on from the new pose (inserted anew, see reinsert_sumo_cav, so with its front
+            # off junctions like every insertion); bicycle CAVs are placed by the next step's move anyway.
             for k, i in enumerate(cav_indices):
-                self.sumo.reinsert_sumo_cav(
-                    self.cav_ids[i], int(lanes[k]), fresh.xy[k], float(fresh.psi[k]), float(fresh.v[k])
-                )
+                xy, heading = self._insertion_pose(int(lanes[k]), float(lane_s[k]), self.cfg.cav.length)
+                self.state.x[i], self.state.y[i], self.state.psi[i] = xy[0], xy[1], heading
+                self.sumo.reinsert_sumo_cav(self.cav_ids[i], int(lanes[k]), xy, heading, float(fresh.v[k]))
         self._cav_lateral_speed[cav_indices] = 0.0
         self.tracker.forget(cav_indices)
         # The snapshot shows the re-spawned poses now; SUMO shows them after the next step.

@@ -143,6 +143,7 @@ def _controller_args(name: str) -> list[str]:
 @example(data={"dt": 0.0})  # invalid: refused by the config check
 @example(data={"slow": {"speed_min": 0.5, "speed_max": 0.6}})  # background nearly as fast as the CAVs
 @example(data={"dt": 0.2, "n_cavs": 12, "n_slow": 8})  # learned policies refuse the time step; the others run
+@example(data={"n_cavs": 11, "dt": 0.8438, "spawn": {"min_gap": 0.0}})  # a SUMO-driven CAV re-spawned at a junction
 def test_every_drawn_scenario_runs_with_every_controller_or_is_refused_in_one_line(data):
     try:
         from_dict(ScenarioConfig, data)
