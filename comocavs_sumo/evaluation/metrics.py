@@ -47,16 +47,6 @@ def same_lane_front_gaps(snap: Snapshot, lane_lengths: np.ndarray) -> np.ndarray
     return out
 
 
-def same_lane_min_gap(snap: Snapshot, lane_lengths: np.ndarray) -> float:
-    """Smallest bumper-to-bumper gap (m) from any CAV to the vehicle ahead of it in the same lane.
-
-    Gaps run along the lane's centre line; a negative gap is an overlap. ``inf`` when no CAV has
-    a vehicle in its lane.
-    """
-    gaps = same_lane_front_gaps(snap, lane_lengths)
-    return float(gaps.min()) if len(gaps) else np.inf
-
-
 @dataclass
 class SeedResult:
     """What one seed's run measured (lab units)."""
@@ -152,7 +142,8 @@ class EpisodeMetrics:
         target = np.asarray(target_lane, dtype=int)
         deviation = snap.offset[:n] - self.lane_centre_offset[target]
         self.deviation.append(deviation)
-        self._book_regimes(snap, deviation, shield)
+        front_gaps = same_lane_front_gaps(snap, self.lane_lengths)  # once per step: regimes and the minimum gap
+        self._book_regimes(snap, deviation, shield, front_gaps)
         self.targets.append(target.copy())
         self.lanes.append(snap.lane[:n].copy())
         self.breaks.append(np.zeros(n, dtype=bool))
@@ -164,7 +155,8 @@ class EpisodeMetrics:
         self.prev_lane = lane.copy()
         if n:
             self.speed_sum += float(snap.speed[:n].mean())
-        self.min_gap = min(self.min_gap, same_lane_min_gap(snap, self.lane_lengths))
+        if len(front_gaps):
+            self.min_gap = min(self.min_gap, float(front_gaps.min()))
         changed = (target_lane != self.prev_target) & (self.prev_target != NO_LANE)
         reverted = changed & (target_lane == self.change_from) & (step - self.change_step <= HESITATION_WINDOW)
         r.hesitations += int(reverted.sum())
@@ -172,7 +164,9 @@ class EpisodeMetrics:
         self.change_step = np.where(changed, step, self.change_step)
         self.prev_target = np.asarray(target_lane).copy()
 
-    def _book_regimes(self, snap: Snapshot, deviation: np.ndarray, shield: ShieldReport | None) -> None:
+    def _book_regimes(
+        self, snap: Snapshot, deviation: np.ndarray, shield: ShieldReport | None, front_gaps: np.ndarray
+    ) -> None:
         n = self.n
         if n == 0:
             return
@@ -181,7 +175,7 @@ class EpisodeMetrics:
             capped = shield.capped_by_safe_speed | shield.capped_by_lane_change_speed
             self.capped_counts += (shield.capped_by_safe_speed.sum(), shield.capped_by_lane_change_speed.sum())
             self.result.shield_vetoes += int(shield.vetoed.sum())
-        following = same_lane_front_gaps(snap, self.lane_lengths) < self.following_distance
+        following = front_gaps < self.following_distance
         # The first regime of REGIMES that applies; free road (the last) when none does.
         regime = np.select([np.abs(deviation) > CHANGING_TOLERANCE, capped, following], [0, 1, 2], default=3)
         self.regime_steps += np.bincount(regime, minlength=len(REGIMES))
