@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -21,7 +21,6 @@ from comocavs_sumo.base.config import ScenarioConfig, SpawnParams, from_dict, lo
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
-from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
@@ -109,50 +108,3 @@ class MultiAgentExpertEnv(MultiAgentCoSimEnv):
         rows = np.arange(self.n_agents)
         self._prev_target_s[:] = snap.s_on_lane[rows, self.target_lane]
         self._prev_steering[:] = snap.steering
-
-
-class SingleAgentExpertEnv(gym.Env):
-    """A single-agent gymnasium view: CAV 0 follows the actions, the other CAVs are driven by the ``rule`` driver.
-
-    Registered as ``comocavs/Expert-v0``. For training use the multi-agent VecEnv instead, in
-    which every CAV is an agent.
-    """
-
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
-
-    def __init__(
-        self, cfg: ExpertEnvConfig | None = None, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
-    ) -> None:
-        self.cfg = cfg or ExpertEnvConfig()
-        self.env = MultiAgentExpertEnv(self.cfg, net_dir=net_dir, map_path=map_path)
-        self.observation_space = self.env.observation_space
-        self.action_space = self.env.action_space
-        self.others = RuleController(self.env.track, self.cfg.scenario)
-        self._steps = 0
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
-        episode_seed = int(self.np_random.integers(0, 2**31 - 1)) if seed is None else int(seed)
-        obs = self.env.reset(episode_seed)
-        self.others.reset(self.env.snapshot)
-        self._steps = 0
-        return obs[0], {}
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        cmd = self.others.act(self.env.snapshot)
-        speed, steering = action_to_commands(action, self.cfg.scenario.cav)
-        cmd_speed, cmd_steering = cmd.speed.copy(), cmd.steering.copy()
-        cmd_speed[0], cmd_steering[0] = speed[0], steering[0]
-        out = self.env.step_commands(cmd_speed, cmd_steering)
-        self._steps += 1
-        respawned = np.flatnonzero(out.terminated | out.truncated)
-        if len(respawned):
-            self.others.on_respawn(respawned, self.env.snapshot)
-        terminated = bool(out.terminated[0])
-        truncated = bool(out.truncated[0]) or (not terminated and self._steps >= self.cfg.max_steps)
-        info = {"reward_terms": {k: float(v[0]) for k, v in out.terms.items()}}
-        obs = out.terminal_observations[0] if (terminated or truncated) else out.observations[0]
-        return obs, float(out.rewards[0]), terminated, truncated, info
-
-    def close(self) -> None:
-        self.env.close()

@@ -7,14 +7,15 @@ table (as SB3's ``policy_aliases`` and this project's ``backbones.BACKBONES`` do
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
 
-from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.config import from_dict
+from comocavs_sumo.base.errors import ComocavsError, ConfigError
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR, TRAINING_CONFIG_DIR
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
 from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
 from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, MultiAgentMonolithicEnv
@@ -38,6 +39,7 @@ from comocavs_sumo.learning.training import (
     TrainingJob,
     TrainingReport,
     continuous_policy_kwargs,
+    deep_merge,
     load_training_config,
     run_training,
 )
@@ -140,6 +142,31 @@ def load_config(kind: str, path: Path | None, preset: str | None = None) -> Any:
     """Kind ``kind``'s training config from a YAML file (and one of its presets), or the defaults when ``path`` is
     None."""
     return load_training_config(policy_kind(kind).config_class, path, preset)
+
+
+EnvConfigSource = str | Path | Mapping[str, Any] | None
+"""Where an env config comes from: a training YAML (its ``env`` section), a mapping of env keys, an env config
+object, or None for the kind's shipped training config (``training/configs/<kind>.yaml``)."""
+
+
+def env_config(kind: str, config: Any = None, **overrides: Any) -> Any:
+    """Kind ``kind``'s env config from ``config`` (see :data:`EnvConfigSource`), with ``overrides`` (env keys; a
+    dict value is merged into that section, e.g. ``scenario={"n_cavs": 4}``) validated like a YAML file's."""
+    k = policy_kind(kind)
+    if config is None:
+        config = TRAINING_CONFIG_DIR / f"{kind}.yaml"
+    if isinstance(config, k.env_config_class):
+        data = config.to_dict()
+    elif isinstance(config, Mapping):
+        data = dict(config)
+    elif isinstance(config, str | Path):
+        data = load_training_config(k.config_class, Path(config)).env.to_dict()
+    else:
+        raise ConfigError(
+            f"config = {config!r} is not an env config; allowed: a YAML path, a dict of env keys, "
+            f"a {k.env_config_class.__name__} or None"
+        )
+    return from_dict(k.env_config_class, deep_merge(data, overrides), prefix="env.")
 
 
 def default_out_dir(kind: str, cfg: Any) -> Path:

@@ -141,15 +141,16 @@ def load_training_config(cls: type, path: Path | None, preset: str | None = None
     if preset is not None:
         if preset not in presets:
             raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {', '.join(sorted(presets)) or '(none)'}")
-        data = _deep_merge(data, presets[preset])
+        data = deep_merge(data, presets[preset])
     return from_dict(cls, data)
 
 
-def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``over``'s keys; a dict in both is merged key by key (how presets and overrides apply)."""
     merged = dict(base)
     for key, value in (over or {}).items():
         merged[key] = (
-            _deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
+            deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
         )
     return merged
 

@@ -24,6 +24,12 @@ from comocavs_sumo.sim.sumo_net import CAV_TYPE, EDGE_IDS, SLOW_TYPE, SUMO_DRIVE
 _ACTIVE: SumoSimulation | None = None
 """The live simulation of this process, if any."""
 
+
+def libsumo_in_use() -> bool:
+    """Whether a libsumo simulation is live in this process (a second one would be refused)."""
+    return _ACTIVE is not None
+
+
 MOVE_KEEP_ROUTE = 2
 """moveToXY keepRoute: exact x/y (incl. lateral offset and off-road), any edge of the net."""
 _C = libsumo.constants

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import re
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
-from comocavs_sumo.envs import EXPERT_ENV_ID
 from comocavs_sumo.envs.actions import action_to_commands, commands_to_action
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv, load_expert_env_config
 from comocavs_sumo.envs.multi_agent import TrafficRanges
@@ -106,21 +104,6 @@ def test_truncation_after_max_steps():
         assert truncations > 0
     finally:
         e.close()
-
-
-def test_single_agent_view_passes_gymnasium_and_sb3_checks():
-    from gymnasium.utils.env_checker import check_env as gym_check
-    from stable_baselines3.common.env_checker import check_env as sb3_check
-
-    env = gym.make(EXPERT_ENV_ID, cfg=ExpertEnvConfig(scenario=ScenarioConfig(n_cavs=3, n_slow=1)))
-    try:
-        gym_check(env.unwrapped, skip_render_check=True)
-        sb3_check(env.unwrapped, warn=True)
-        obs, _ = env.reset(seed=5)
-        obs2, _ = env.reset(seed=5)
-        assert np.array_equal(obs, obs2)  # seeded resets repeat
-    finally:
-        env.close()
 
 
 def test_vec_env_one_simulation_per_worker_process():
