@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +66,27 @@ def add_workers_arg(p: argparse.ArgumentParser, default: int = 1) -> None:
         default=default,
         help="run seeds in this many processes (same numbers; default: %(default)s)",
     )
+
+
+def add_ray_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDR",
+        help="run every seed as a Ray task, all at once: on an embedded Ray on this machine, or on the cluster whose "
+        "head is at ADDR (HOST:PORT); the same numbers and traces as a local run",
+    )
+
+
+def ray_context(args: argparse.Namespace) -> AbstractContextManager[Any]:
+    """The Ray session ``--ray`` asks for (embedded, or the cluster at ADDR), or nothing."""
+    if getattr(args, "ray", None) is None:
+        return nullcontext()
+    from comocavs_sumo.base.cluster import ray_session  # Ray starts only when asked for
+
+    return ray_session(args.ray or None)
 
 
 def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
     CONTROLLER_NAMES,
+    add_ray_arg,
     add_run_args,
     add_seeds_arg,
     add_workers_arg,
@@ -15,6 +16,7 @@ from comocavs_sumo.cli.args import (
     check_seeds,
     non_negative_int,
     options_from_args,
+    ray_context,
     scenario_from_args,
 )
 from comocavs_sumo.cli.output import report_written, write_output
@@ -44,23 +46,25 @@ def simulate_command(args: argparse.Namespace) -> int:
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
-    from comocavs_sumo.evaluation.runner import evaluate  # heavy: imported when used
+    from comocavs_sumo.evaluation.runner import EvaluationBatch  # heavy: imported when used
 
     check_seeds(args.seeds)
     check_outputs(args.json, args.trace)
     cfg = scenario_from_args(args, [args.controller])
-    result = evaluate(
-        args.controller,
-        cfg,
-        args.seeds,
-        args.steps,
-        options_from_args(args),
-        net_dir=args.net_dir,
-        map_path=args.map,
-        trace_path=args.trace,
-        progress=not args.no_progress,
-        workers=args.workers,
-    )
+    with ray_context(args):
+        batch = EvaluationBatch(args.workers, ray=args.ray is not None, progress=not args.no_progress)
+        batch.add(
+            args.controller,
+            args.controller,
+            cfg,
+            args.seeds,
+            args.steps,
+            options_from_args(args),
+            args.net_dir,
+            args.map,
+            args.trace,
+        )
+        result = batch.results()[args.controller]
     print(result.table())
     write_output(args.json, result.to_dict())
     report_written(args.trace)
@@ -87,17 +91,19 @@ def compare_command(args: argparse.Namespace) -> int:
     per_controller = {
         name: options if set(options.given()) <= controller_class(name).accepts else None for name in args.controllers
     }
-    results = compare(
-        args.controllers,
-        cfg,
-        args.seeds,
-        args.steps,
-        per_controller,
-        net_dir=args.net_dir,
-        map_path=args.map,
-        progress=not args.no_progress,
-        workers=args.workers,
-    )
+    with ray_context(args):
+        results = compare(
+            args.controllers,
+            cfg,
+            args.seeds,
+            args.steps,
+            per_controller,
+            net_dir=args.net_dir,
+            map_path=args.map,
+            progress=not args.no_progress,
+            workers=args.workers,
+            ray=args.ray is not None,
+        )
     print(comparison_text(results))
     write_output(args.json, {"seeds": args.seeds, "steps": args.steps, "results": [r.to_dict() for r in results]})
     write_output(args.markdown, comparison_markdown(results))
@@ -125,6 +131,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
     p.add_argument("--trace", type=Path, default=None, help="write one CSV row per vehicle per step (atomically)")
     add_workers_arg(p)
+    add_ray_arg(p)
     add_run_args(p)
     p.set_defaults(func=evaluate_command)
 
@@ -135,5 +142,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--markdown", type=Path, default=None, help="write the side-by-side table as Markdown (atomically)")
     p.add_argument("--plot", type=Path, default=None, help="write bar charts of the comparison (.png)")
     add_workers_arg(p)
+    add_ray_arg(p)
     add_run_args(p)
     p.set_defaults(func=compare_command)

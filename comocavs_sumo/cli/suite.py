@@ -11,12 +11,14 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
     CONTROLLER_NAMES,
     add_net_args,
+    add_ray_arg,
     add_seeds_arg,
     add_workers_arg,
     check_outputs,
     check_seeds,
     command_line,
     positive_int,
+    ray_context,
 )
 from comocavs_sumo.cli.output import report_written, write_output
 
@@ -45,17 +47,19 @@ def suite_command(args: argparse.Namespace) -> int:
     if args.checkpoints is not None and not args.checkpoints.is_dir():
         raise ComocavsError(f"--checkpoints {args.checkpoints} is not a folder")
     announce = None if args.no_progress else lambda what: print(f"suite: {what} ...", file=sys.stderr)
-    suite = run_suite(
-        suite_entries(args.controllers, args.backbones, args.checkpoints),
-        args.scenarios,
-        args.seeds,
-        args.steps,
-        workers=args.workers,
-        net_dir=args.net_dir,
-        map_path=args.map,
-        progress=not args.no_progress,
-        announce=announce,
-    )
+    with ray_context(args):
+        suite = run_suite(
+            suite_entries(args.controllers, args.backbones, args.checkpoints),
+            args.scenarios,
+            args.seeds,
+            args.steps,
+            workers=args.workers,
+            net_dir=args.net_dir,
+            map_path=args.map,
+            progress=not args.no_progress,
+            announce=announce,
+            ray=args.ray is not None,
+        )
     print(suite_text(suite))
     write_output(args.json, suite.to_dict())
     write_output(args.markdown, suite_markdown(suite, command_line()))
@@ -98,6 +102,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_seeds_arg(p)
     p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
     add_workers_arg(p, default=2)
+    add_ray_arg(p)
     p.add_argument("--json", type=Path, default=None, help="write every cell and evaluation as JSON (atomically)")
     p.add_argument("--markdown", type=Path, default=None, help="write the suite's tables as Markdown (atomically)")
     p.add_argument("--plot", type=Path, default=None, help="write speed against collisions per scenario (.png)")

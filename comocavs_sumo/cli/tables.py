@@ -11,6 +11,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 from comocavs_sumo.cli.args import (
     add_net_args,
+    add_ray_arg,
     add_scenario_args,
     add_seeds_arg,
     add_workers_arg,
@@ -18,6 +19,7 @@ from comocavs_sumo.cli.args import (
     check_seeds,
     command_line,
     positive_int,
+    ray_context,
     require_cavs,
     scenario_file,
 )
@@ -40,17 +42,19 @@ def tables_command(args: argparse.Namespace) -> int:
     require_cavs(cfg)
     check_table_checkpoints(args.checkpoints)
     announce = None if args.no_progress else lambda key: print(f"tables: evaluating {key} ...", file=sys.stderr)
-    tables = make_tables(
-        cfg,
-        args.seeds,
-        args.steps,
-        workers=args.workers,
-        checkpoints_dir=args.checkpoints,
-        net_dir=args.net_dir,
-        map_path=args.map,
-        progress=not args.no_progress,
-        announce=announce,
-    )
+    with ray_context(args):
+        tables = make_tables(
+            cfg,
+            args.seeds,
+            args.steps,
+            workers=args.workers,
+            checkpoints_dir=args.checkpoints,
+            net_dir=args.net_dir,
+            map_path=args.map,
+            progress=not args.no_progress,
+            announce=announce,
+            ray=args.ray is not None,
+        )
     markdown = tables_markdown(tables, command_line())
     print(markdown)
     write_text_atomic(paths["md"], markdown)
@@ -69,6 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_seeds_arg(p)
     p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
     add_workers_arg(p, default=2)
+    add_ray_arg(p)
     add_scenario_args(p)
     p.add_argument(
         "--checkpoints",

@@ -14,7 +14,9 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -103,17 +105,9 @@ def evaluate(
     """
     if workers < 1:
         raise ComocavsError(f"workers = {workers} is out of range; allowed: an integer >= 1")
-    track = track if track is not None else load_track(Path(map_path))
-    check_capacity(track, cfg)
-    controller = make_controller(controller_name, track, cfg, options)
-    sim = CoSimulation(
-        cfg, net_dir=net_dir, map_path=map_path, track=track, cav_lane_change_model=controller.sumo_lane_change_model
-    )
-    result = EvaluationResult(
-        controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution
-    )
-    result.contract_mismatches = list(controller.contract_mismatches)
+    result, controller, sim = _prepared(controller_name, cfg, seeds, steps, options, net_dir, map_path, track)
     if workers > 1 and len(result.seeds) > 1:
+        sim.close()
         if observer is not None:
             raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")
         result.per_seed = _evaluate_in_processes(
@@ -137,6 +131,31 @@ def evaluate(
     finally:
         sim.close()
     return result
+
+
+def _prepared(
+    controller_name: str,
+    cfg: ScenarioConfig,
+    seeds: Sequence[int],
+    steps: int,
+    options: ControllerOptions | None,
+    net_dir: Path,
+    map_path: Path,
+    track: RingTrack | None,
+) -> tuple[EvaluationResult, Controller, CoSimulation]:
+    """What every evaluation checks before its first step (the ring's capacity, the controller and its checkpoint
+    contract, the simulation's settings): the empty result, the controller and the simulation (not started)."""
+    track = track if track is not None else load_track(Path(map_path))
+    check_capacity(track, cfg)
+    controller = make_controller(controller_name, track, cfg, options)
+    sim = CoSimulation(
+        cfg, net_dir=net_dir, map_path=map_path, track=track, cav_lane_change_model=controller.sumo_lane_change_model
+    )
+    result = EvaluationResult(
+        controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution
+    )
+    result.contract_mismatches = list(controller.contract_mismatches)
+    return result, controller, sim
 
 
 def _evaluate_one_seed(
@@ -217,6 +236,118 @@ def _evaluate_in_processes(
     return per_seed
 
 
+def _ray_seed(
+    controller_name: str,
+    cfg: ScenarioConfig,
+    seed: int,
+    steps: int,
+    options: ControllerOptions | None,
+    net_dir: Path,
+    map_path: Path,
+    with_trace: bool,
+) -> tuple[SeedResult, bytes | None]:
+    """One seed as a Ray task: its result and, with ``with_trace``, its trace part (the bytes travel back, since the
+    task may run on another node)."""
+    _single_threaded_worker()
+    with tempfile.TemporaryDirectory(prefix="comocavs-seed-") as tmp:
+        part = Path(tmp) / f"seed{seed}.csv" if with_trace else None
+        result = _evaluate_one_seed(controller_name, cfg, seed, steps, options, net_dir, map_path, part)
+        return result, (part.read_bytes() if part is not None else None)
+
+
+@dataclass
+class _Pending:
+    result: EvaluationResult
+    refs: list[Any]
+    trace_path: Path | None
+
+
+class EvaluationBatch:
+    """Evaluations started together and collected together (``compare``, ``tables``, ``suite``).
+
+    Without a cluster each evaluation runs as :func:`evaluate` does, when it is added, on
+    ``workers`` processes. With ``ray=True`` (inside :func:`comocavs_sumo.base.cluster.ray_session`)
+    every seed of every evaluation is one Ray task (one CPU, one SUMO), all in flight at once;
+    each evaluation's checks run here first, and the numbers and traces are identical to a local
+    run, because a seed's run depends on nothing else.
+    """
+
+    def __init__(self, workers: int = 1, ray: bool = False, progress: bool = True) -> None:
+        if workers < 1:
+            raise ComocavsError(f"workers = {workers} is out of range; allowed: an integer >= 1")
+        self.workers = workers
+        self.ray = ray
+        self.progress = progress
+        self._done: dict[str, EvaluationResult] = {}
+        self._pending: dict[str, _Pending] = {}
+        self._task: Any = None
+
+    def add(
+        self,
+        key: str,
+        controller_name: str,
+        cfg: ScenarioConfig,
+        seeds: Sequence[int],
+        steps: int,
+        options: ControllerOptions | None = None,
+        net_dir: Path = SUMO_NET_DIR,
+        map_path: Path = MAP_PATH,
+        trace_path: Path | None = None,
+    ) -> None:
+        if key in self._done or key in self._pending:
+            raise ComocavsError(f"evaluation {key!r} added twice")
+        if not self.ray:
+            self._done[key] = evaluate(
+                controller_name, cfg, seeds, steps, options, net_dir, map_path, trace_path,
+                progress=self.progress, workers=self.workers,
+            )  # fmt: skip
+            return
+        import ray
+
+        if self._task is None:
+            self._task = ray.remote(num_cpus=1, max_retries=3)(_ray_seed)
+        result, _, sim = _prepared(controller_name, cfg, seeds, steps, options, net_dir, map_path, None)
+        sim.close()
+        refs = [
+            self._task.remote(controller_name, cfg, seed, steps, options, net_dir, map_path, trace_path is not None)
+            for seed in result.seeds
+        ]
+        self._pending[key] = _Pending(result, refs, None if trace_path is None else Path(trace_path))
+
+    def results(self) -> dict[str, EvaluationResult]:
+        """Every evaluation's result, by key, in the order they were added (waits for the Ray tasks)."""
+        if self._pending:
+            self._collect()
+        return dict(self._done)
+
+    def _collect(self) -> None:
+        import ray
+
+        steps = {ref: p.result.steps for p in self._pending.values() for ref in p.refs}
+        with tqdm(
+            total=sum(steps.values()),
+            desc=f"evaluate on Ray ({len(steps)} seeds)",
+            unit="step",
+            disable=not self.progress,
+        ) as bar:
+            waiting = list(steps)
+            while waiting:
+                ready, waiting = ray.wait(waiting, num_returns=1)
+                bar.update(steps[ready[0]])
+        for key, p in self._pending.items():
+            outputs = ray.get(p.refs)
+            p.result.per_seed = [seed_result for seed_result, _ in outputs]
+            if p.trace_path is not None:
+                with tempfile.TemporaryDirectory(dir=p.trace_path.parent, prefix=".trace-parts-") as tmp:
+                    parts = []
+                    for seed, (_, data) in zip(p.result.seeds, outputs, strict=True):
+                        parts.append(Path(tmp) / f"seed{seed}.csv")
+                        parts[-1].write_bytes(data)
+                    merge_traces(parts, p.trace_path)
+            self._done[key] = p.result
+        self._pending = {}
+
+
 class _NoTrace:
     def __enter__(self) -> _NoTrace:
         return self
@@ -238,20 +369,12 @@ def compare(
     map_path: Path = MAP_PATH,
     progress: bool = True,
     workers: int = 1,
+    ray: bool = False,
 ) -> list[EvaluationResult]:
-    """Evaluate several controllers on the same seeds (the same traffic), one after the other."""
+    """Evaluate several controllers on the same seeds (the same traffic): one after the other, or all at once on
+    Ray (see :class:`EvaluationBatch`)."""
     options = options or {}
-    return [
-        evaluate(
-            name,
-            cfg,
-            seeds,
-            steps,
-            options.get(name),
-            net_dir=net_dir,
-            map_path=map_path,
-            progress=progress,
-            workers=workers,
-        )
-        for name in controller_names
-    ]
+    batch = EvaluationBatch(workers, ray, progress)
+    for name in controller_names:
+        batch.add(name, name, cfg, seeds, steps, options.get(name), net_dir, map_path)
+    return list(batch.results().values())

@@ -19,7 +19,7 @@ from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.metrics import REGIMES
 from comocavs_sumo.evaluation.results import EvaluationResult
-from comocavs_sumo.evaluation.runner import evaluate
+from comocavs_sumo.evaluation.runner import EvaluationBatch
 from comocavs_sumo.learning.checkpoints import gate_checkpoint
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
 
@@ -124,28 +124,21 @@ def run_suite(
     map_path: Path = MAP_PATH,
     progress: bool = True,
     announce: Callable[[str], None] | None = None,
+    ray: bool = False,
 ) -> Suite:
-    """Evaluate every entry on every scenario on the same seeds; scenario files are all read (and checked) first."""
+    """Evaluate every entry on every scenario on the same seeds (all at once with ``ray``, see
+    :class:`~comocavs_sumo.evaluation.runner.EvaluationBatch`); scenario files are all read (and checked) first."""
     if len(set(scenarios)) != len(scenarios):
         raise ComocavsError(f"--scenarios {' '.join(scenarios)} names a scenario twice")
     configs = {name: load_scenario(named_scenario_path(name)) for name in scenarios}
-    results: dict[str, dict[str, EvaluationResult]] = {}
+    batch = EvaluationBatch(workers, ray, progress)
     for name, cfg in configs.items():
-        results[name] = {}
         for entry in entries:
             if announce is not None:
                 announce(f"{name}: {entry.label}")
-            results[name][entry.label] = evaluate(
-                entry.controller,
-                cfg,
-                seeds,
-                steps,
-                entry.options(),
-                net_dir=net_dir,
-                map_path=map_path,
-                progress=progress,
-                workers=workers,
-            )
+            batch.add(f"{name}\0{entry.label}", entry.controller, cfg, seeds, steps, entry.options(), net_dir, map_path)
+    done = batch.results()
+    results = {name: {e.label: done[f"{name}\0{e.label}"] for e in entries} for name in configs}
     return Suite([int(s) for s in seeds], steps, list(scenarios), list(entries), results)
 
 

@@ -20,7 +20,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.results import EvaluationResult
-from comocavs_sumo.evaluation.runner import evaluate
+from comocavs_sumo.evaluation.runner import EvaluationBatch
 from comocavs_sumo.learning.checkpoints import (
     CHECKPOINT_DIR,
     GATE_FAMILY,
@@ -212,8 +212,10 @@ def make_tables(
     map_path: Path = MAP_PATH,
     progress: bool = True,
     announce: Callable[[str], None] | None = None,
+    ray: bool = False,
 ) -> Tables:
-    """Evaluate every gate of the two tables and the baselines on the same seeds."""
+    """Evaluate every gate of the two tables and the baselines on the same seeds (all at once with ``ray``, see
+    :class:`~comocavs_sumo.evaluation.runner.EvaluationBatch`)."""
     check_table_checkpoints(checkpoints_dir)
     gates = _gate_checkpoints(checkpoints_dir)
     runs: dict[str, tuple[str, ControllerOptions]] = {
@@ -228,13 +230,12 @@ def make_tables(
             else ControllerOptions()
         )
         runs[name] = (name, options)
-    results = {}
+    batch = EvaluationBatch(workers, ray, progress)
     for key, (name, options) in runs.items():
         if announce is not None:
             announce(key)
-        results[key] = evaluate(
-            name, cfg, seeds, steps, options, net_dir=net_dir, map_path=map_path, progress=progress, workers=workers
-        )
+        batch.add(key, name, cfg, seeds, steps, options, net_dir, map_path)
+    results = batch.results()
     return Tables([int(s) for s in seeds], steps, results, _table_rows(False, gates), _table_rows(True, gates))
 
 
