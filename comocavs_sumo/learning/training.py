@@ -192,10 +192,13 @@ class _Statistics(BaseCallback):
     """Per-term reward means, collision and departure rates and throughput to TensorBoard; a row per iteration to
     CSV."""
 
-    def __init__(self, venv: CoSimVecEnv, log_path: Path) -> None:
+    def __init__(
+        self, venv: CoSimVecEnv, log_path: Path, on_iteration: Callable[[dict[str, float]], None] | None = None
+    ) -> None:
         super().__init__()
         self.venv = venv
         self.log_path = log_path
+        self.on_iteration = on_iteration
         self._t = time.perf_counter()
         self._n = 0
         self.rows: list[dict[str, float]] = []
@@ -226,6 +229,8 @@ class _Statistics(BaseCallback):
             if new:
                 writer.writeheader()
             writer.writerow(row)
+        if self.on_iteration is not None:
+            self.on_iteration(row)
 
 
 class _PeriodicCheckpoint(BaseCallback):
@@ -328,9 +333,10 @@ def run_training(
     resume: bool = False,
     progress: bool = True,
     command: str = "",
+    on_iteration: Callable[[dict[str, float]], None] | None = None,
 ) -> TrainingReport:
     """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and
-    TRAINING.md."""
+    TRAINING.md. ``on_iteration`` gets each iteration's curve row (a sweep reports it to Ray Tune)."""
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -368,7 +374,7 @@ def run_training(
             curve_path.unlink(missing_ok=True)
             model = _ppo(cfg, venv, out_dir / "tb", job.policy_kwargs)
         remaining = max(total - model.num_timesteps, 0)
-        stats = _Statistics(venv, curve_path)
+        stats = _Statistics(venv, curve_path, on_iteration)
         callbacks = CallbackList(
             [
                 _Progress(total, f"train {job.title}", progress),

@@ -1,0 +1,143 @@
+"""A real two-node Ray cluster on this machine's loopback address (1 CPU per node, stopped at the end): evaluations
+through it equal local ones, and a sweep survives a killed trial process."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from comocavs_sumo.base.cluster import LOOPBACK_RAY_ENV
+from comocavs_sumo.base.paths import REPO_ROOT
+from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, load_policy
+from comocavs_sumo.learning.sweep import load_grid
+
+pytestmark = pytest.mark.sumo
+
+BIN = Path(sys.executable).parent
+TINY_PPO = {"frames_per_batch": 128, "minibatch_size": 64, "num_epochs": 1, "checkpoint_every": 1}
+TINY_ENV = {"scenario": {"n_cavs": 4, "n_slow": 1}}
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """Two Ray nodes of 1 CPU each, both at 127.0.0.1 and listening on loopback only; shut down at the end.
+
+    Ray's own multi-node test cluster (``ray.cluster_utils.Cluster``: real GCS, raylets and workers) rather than
+    two ``ray start`` calls, because Ray 2.60 cannot do that on loopback (measured): a node binds loopback only
+    when its address is 127.0.0.1, which it takes only with ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, and then
+    ``ray start --address`` refuses to add a second node; a node at any other address binds every interface.
+    """
+    from ray.cluster_utils import Cluster
+
+    saved = {k: os.environ.get(k) for k in LOOPBACK_RAY_ENV}
+    os.environ.update(LOOPBACK_RAY_ENV)
+    nodes = Cluster(initialize_head=True, connect=False, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    try:
+        nodes.add_node(num_cpus=1)
+        nodes.wait_for_nodes()
+        yield nodes.address
+    finally:
+        nodes.shutdown()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _comocavs(*args: str, cwd: Path, **popen) -> subprocess.Popen:
+    return subprocess.Popen([str(BIN / "comocavs"), *args], cwd=cwd, text=True, **popen)
+
+
+def test_an_evaluation_on_the_cluster_equals_the_local_one(cluster, tmp_path):
+    run = ("evaluate", "--controller", "cdgmp", "--seeds", "0", "1", "--steps", "120", "--no-progress")
+    outputs = {}
+    for where, extra in (("ray", ("--ray", cluster)), ("local", ())):
+        json_path, trace = tmp_path / f"{where}.json", tmp_path / f"{where}.csv"
+        done = _comocavs(*run, *extra, "--json", str(json_path), "--trace", str(trace), cwd=tmp_path)
+        assert done.wait(timeout=600) == 0
+        outputs[where] = (json.loads(json_path.read_text()), trace.read_bytes())
+    assert outputs["ray"][1] == outputs["local"][1]  # the traces, byte for byte
+    same = subprocess.run(
+        [
+            sys.executable,
+            str(REPO_ROOT / "scripts/same_results.py"),
+            str(tmp_path / "ray.json"),
+            str(tmp_path / "local.json"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert same.returncode == 0, same.stdout + same.stderr
+
+
+def test_a_sweep_on_the_cluster_survives_a_killed_trial(cluster, tmp_path):
+    grid_path = tmp_path / "tiny.yaml"
+    out = tmp_path / "out"
+    grid_path.write_text(
+        yaml.safe_dump(
+            {
+                "name": "tiny",
+                "max_failures": 2,
+                "trials": [
+                    {"kind": EXPERT_KIND, "lanes": [0, 1], "workers": 0,
+                     "overrides": {"ppo": {**TINY_PPO, "n_iters": 30}, "env": TINY_ENV}},
+                    {"kind": GATE_KIND, "backbones": ["mlp"], "preset": "fast", "workers": 0,
+                     "overrides": {"ppo": {**TINY_PPO, "n_iters": 3}, "env": TINY_ENV}},
+                ],
+            }
+        )
+    )  # fmt: skip
+    log = out / "sweeps" / "tiny" / "trials.jsonl"
+    sweep = _comocavs(
+        "sweep", "--grid", str(grid_path), "--address", cluster, "--out", str(out), "--no-progress",
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    killed = None
+    deadline = time.time() + 300
+    try:
+        while killed is None and time.time() < deadline and sweep.poll() is None:
+            time.sleep(0.2)
+            events = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
+            done = {e["trial"] for e in events if e["event"] == "finish"}
+            for event in events:
+                if event["event"] == "start" and event["trial"] not in done:
+                    if latest_checkpoint(out / event["trial"]).is_file():
+                        os.kill(event["pid"], signal.SIGKILL)  # the trial's Ray worker process, mid-training
+                        killed = event["trial"]
+                        break
+        output, _ = sweep.communicate(timeout=900)
+    finally:
+        if sweep.poll() is None:
+            sweep.kill()
+    assert killed is not None, "no trial was caught mid-training"
+    assert sweep.returncode == 0, output[-3000:]
+    events = [json.loads(line) for line in log.read_text().splitlines()]
+    grid = load_grid(grid_path, out)
+    for trial in grid.trials:
+        mine = [e["event"] for e in events if e["trial"] == trial.name]
+        assert mine.count("finish") == 1, (trial.name, mine)  # no trial ran twice to completion
+        model = Path(trial.out_dir) / MODEL_FILE
+        meta = json.loads(model.with_suffix(".json").read_text())
+        assert meta["num_timesteps"] == trial.total()
+        load_policy(model, trial.kind, meta["observation_size"], meta.get("lane"))
+    assert "resume" in [e["event"] for e in events if e["trial"] == killed]  # retried from its checkpoint
+    results = json.loads((out / "sweeps" / "tiny" / "results.json").read_text())
+    assert [r["status"] for r in results["trials"]] == ["finished"] * 3
+
+    again = _comocavs(
+        "sweep", "--grid", str(grid_path), "--address", cluster, "--out", str(out), "--resume", "--no-progress",
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    output, _ = again.communicate(timeout=600)
+    assert again.returncode == 0, output[-3000:]
+    rerun = [json.loads(line) for line in log.read_text().splitlines()][len(events) :]
+    assert not [e for e in rerun if e["event"] in ("start", "resume", "finish")]  # nothing that finished re-ran
