@@ -417,6 +417,33 @@ BAD_INPUT = [
         lambda t: ["time-space", "--trace", str(_write(t, "x.csv", "a,b\n1,2\n")), "--out", str(t / "o.png")],
         "not a comocavs trace",
     ),
+    ("sweep unreachable address", lambda t: ["sweep", "--address", "127.0.0.1:1"], "no Ray cluster answers there"),
+    ("sweep address not host:port", lambda t: ["sweep", "--address", "head-node"], "is not HOST:PORT"),
+    (
+        "evaluate on an unreachable cluster",
+        lambda t: ["evaluate", "--controller", "rule", "--steps", "5", "--ray", "127.0.0.1:1"],
+        "no Ray cluster answers there",
+    ),
+    (
+        "sweep unknown top-level key",
+        lambda t: ["sweep", "--grid", str(_write(t, "g.yaml", "trial: []\n"))],
+        "unknown grid key trial in",
+    ),
+    (
+        "sweep unknown group key",
+        lambda t: ["sweep", "--grid", str(_write(t, "g.yaml", "trials:\n  - {kind: expert, lane: [0]}\n"))],
+        "unknown grid key trials[0].lane (kind expert); allowed:",
+    ),
+    (
+        "sweep unknown kind",
+        lambda t: ["sweep", "--grid", str(_write(t, "g.yaml", "trials:\n  - {kind: planner}\n"))],
+        "trials[0].kind = 'planner' is not a policy kind; allowed: expert, gate, monolithic",
+    ),
+    (
+        "sweep unknown backbone",
+        lambda t: ["sweep", "--grid", str(_write(t, "g.yaml", "trials:\n  - {kind: gate, backbones: [cnn]}\n"))],
+        "unknown backbone 'cnn'; allowed: mlp, lstm, transformer",
+    ),
 ]
 
 
