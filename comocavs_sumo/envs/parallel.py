@@ -34,7 +34,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.envs.hosting import SimulationHost
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
-from comocavs_sumo.envs.rendering import Frame, RingPicture, colliding_vehicles
+from comocavs_sumo.envs.rendering import RENDER_MODES, RingRenderer, check_render_mode, colliding_vehicles
 from comocavs_sumo.envs.vec_env import EnvFactory
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -92,6 +92,8 @@ def _host_step(env: MultiAgentCoSimEnv, actions: np.ndarray) -> ParallelReply:
 
 
 def _host_state(env: MultiAgentCoSimEnv, size: int) -> np.ndarray:
+    if env.snapshot is None:
+        raise ComocavsError("state() before reset(): there is no state yet")
     return global_state(env.snapshot, env.scenario.cav.v_max, size)
 
 
@@ -124,7 +126,7 @@ class CoSimParallelEnv(ParallelEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "render_modes": ["rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "name": "comocavs_v0",
         "is_parallelizable": True,
     }
@@ -137,10 +139,7 @@ class CoSimParallelEnv(ParallelEnv):
         in_process: bool | None = None,
         name: str = "comocavs",
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ComocavsError(
-                f"render_mode = {render_mode!r} is not supported; allowed: {', '.join(self.metadata['render_modes'])}"
-            )
+        check_render_mode(render_mode)
         self.closed = True  # until the host is up
         self.render_mode = render_mode
         self.name = name
@@ -157,9 +156,8 @@ class CoSimParallelEnv(ParallelEnv):
         self.state_space = gym.spaces.Box(
             -OBSERVATION_BOUND, OBSERVATION_BOUND, (self._state_vehicles * len(STATE_FIELDS),), np.float32
         )
-        self._track = track
         self._v_max = v_max
-        self._picture: RingPicture | None = None
+        self._renderer = RingRenderer(track, name)
         self._colliding = np.zeros(0, dtype=int)
         self._collisions = 0
 
@@ -221,19 +219,13 @@ class CoSimParallelEnv(ParallelEnv):
         snap, target = self._host.call(_host_frame)
         if snap is None:
             raise ComocavsError("render() before reset(): there is nothing to draw yet")
-        if self._picture is None or len(self._picture.labels) != snap.n_vehicles:  # traffic re-draws change it
-            if self._picture is not None:
-                self._picture.close()
-            self._picture = RingPicture(self._track, snap.n_cavs, snap.n_vehicles, self.name)
-        return self._picture.rgb(Frame(snap, target, self._colliding, self._collisions))
+        return self._renderer.rgb(snap, target, self._colliding, self._collisions)
 
     def close(self) -> None:
         if self.closed:
             return
         self._host.close()
-        if self._picture is not None:
-            self._picture.close()
-            self._picture = None
+        self._renderer.close()
         self.closed = True
         self.agents = []
 

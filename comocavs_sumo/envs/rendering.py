@@ -13,6 +13,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.patches import PathPatch, Polygon
 from matplotlib.path import Path as MplPath
 
+from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
@@ -157,3 +158,33 @@ def colliding_vehicles(events: CollisionEvents) -> np.ndarray:
         sorted({i for pair in (*events.cav_cav, *events.cav_slow) for i in pair} | set(events.road_departures)),
         dtype=int,
     )
+
+
+RENDER_MODES = ("rgb_array",)
+"""What the envs' ``render()`` can return: the ring picture as an array."""
+
+
+def check_render_mode(render_mode: str | None) -> None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ComocavsError(f"render_mode = {render_mode!r} is not supported; allowed: {', '.join(RENDER_MODES)}")
+
+
+class RingRenderer:
+    """The picture behind an env's ``render()``: made on first use, re-made when the number of vehicles changes
+    (a traffic re-draw), drawn in the caller's process from a snapshot."""
+
+    def __init__(self, track: RingTrack, title: str) -> None:
+        self.track = track
+        self.title = title
+        self._picture: RingPicture | None = None
+
+    def rgb(self, snap: Snapshot, target_lane: np.ndarray, colliding: np.ndarray, collisions: int) -> np.ndarray:
+        if self._picture is None or len(self._picture.labels) != snap.n_vehicles:
+            self.close()
+            self._picture = RingPicture(self.track, snap.n_cavs, snap.n_vehicles, self.title)
+        return self._picture.rgb(Frame(snap, target_lane, colliding, collisions))
+
+    def close(self) -> None:
+        if self._picture is not None:
+            self._picture.close()
+            self._picture = None

@@ -24,7 +24,7 @@ from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.control.base import Controller
 from comocavs_sumo.envs.hosting import SimulationHost
 from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
-from comocavs_sumo.envs.rendering import Frame, RingPicture, colliding_vehicles
+from comocavs_sumo.envs.rendering import RENDER_MODES, RingRenderer, check_render_mode, colliding_vehicles
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -109,7 +109,7 @@ class SingleAgentCoSimEnv(gym.Env):
     """The gymnasium view of one kind (see the module docstring); ``factory(seed)`` builds its
     :class:`SingleAgentDriving` (picklable: it may run in a worker process)."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
     def __init__(
         self,
@@ -118,17 +118,13 @@ class SingleAgentCoSimEnv(gym.Env):
         in_process: bool | None = None,
         title: str = "comocavs",
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ComocavsError(
-                f"render_mode = {render_mode!r} is not supported; allowed: {', '.join(self.metadata['render_modes'])}"
-            )
+        check_render_mode(render_mode)
         self.render_mode = render_mode
         self.title = title
         self._host = SimulationHost(factory, 0, in_process)  # type: ignore[arg-type]
         self.observation_space = self._host.observation_space
         self.action_space = self._host.action_space
-        self._track: RingTrack | None = None
-        self._picture: RingPicture | None = None
+        self._renderer = RingRenderer(self._host.call(_Call("track"), ()), title)
         self._collisions = 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
@@ -150,16 +146,8 @@ class SingleAgentCoSimEnv(gym.Env):
         snap, target, colliding = self._host.call(_Call("frame"), ())
         if snap is None:
             raise ComocavsError("render() before reset(): there is nothing to draw yet")
-        if self._track is None:
-            self._track = self._host.call(_Call("track"), ())
-        if self._picture is None or len(self._picture.labels) != snap.n_vehicles:
-            if self._picture is not None:
-                self._picture.close()
-            self._picture = RingPicture(self._track, snap.n_cavs, snap.n_vehicles, self.title)
-        return self._picture.rgb(Frame(snap, target, colliding, self._collisions))
+        return self._renderer.rgb(snap, target, colliding, self._collisions)
 
     def close(self) -> None:
         self._host.close()
-        if self._picture is not None:
-            self._picture.close()
-            self._picture = None
+        self._renderer.close()
