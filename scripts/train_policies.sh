@@ -9,6 +9,8 @@
 # gate at the four thresholds (~34 min each) and the LSTM (~35 min) and MLP (~7 min) gates at
 # 2.0 m, the threshold at which the paper compared its backbones.
 #   bash scripts/train_policies.sh [experts] [gates] [monolithic] [paper]   (default: the first three)
+# The same set as one Ray Tune sweep (here, or on a cluster with --address; retries, --resume):
+#   .venv/bin/comocavs sweep --grid training/configs/sweeps/paper.yaml [--out runs/sweep]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=${COMOCAVS:-.venv/bin/comocavs}

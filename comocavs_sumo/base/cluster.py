@@ -40,6 +40,17 @@ def check_address(address: str) -> tuple[str, int]:
     return host, port
 
 
+def use_loopback() -> None:
+    """Make Ray in this process, and every process it starts, take 127.0.0.1 as this node's address, so that its
+    servers listen on loopback only. Ray reads the setting from the environment once, when it is imported, into
+    ``ray._private.ray_constants.ENABLE_RAY_CLUSTER``, and reads that each time it works out a node's address: both
+    are set, so it holds even when Ray was imported before (pinned Ray 2.60)."""
+    os.environ.update(LOOPBACK_RAY_ENV)
+    from ray._private import ray_constants
+
+    ray_constants.ENABLE_RAY_CLUSTER = False
+
+
 def cpu_count() -> int:
     """The CPUs this process may use (its affinity), which an embedded Ray offers to tasks."""
     return len(os.sched_getaffinity(0))
@@ -49,17 +60,15 @@ def cpu_count() -> int:
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[dict[str, Any]]:
     """Ray for the block: joined at ``address``, or embedded on this machine with ``num_cpus`` (default: every CPU
     of this process); shut down after the block. Yields the cluster's resources."""
+    if address is None or check_address(address)[0] in ("127.0.0.1", "localhost", "::1"):
+        use_loopback()  # embedded, or a cluster on this machine's loopback: be a node of it
     import ray
 
     if ray.is_initialized():
         raise ComocavsError("Ray is already running in this process; one session at a time")
     if address is not None:
-        host, _ = check_address(address)
-        if host in ("127.0.0.1", "localhost", "::1"):  # a cluster on this machine's loopback: be a node of it
-            os.environ.update(LOOPBACK_RAY_ENV)
         ray.init(address=address, log_to_driver=False, configure_logging=False)
     else:
-        os.environ.update(LOOPBACK_RAY_ENV)  # read by Ray here and inherited by the processes it starts
         ray.init(
             num_cpus=num_cpus or cpu_count(),
             include_dashboard=False,

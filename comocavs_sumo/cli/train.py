@@ -117,7 +117,7 @@ def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str
         help="SUMO worker processes (default: the config's ppo.n_workers)",
     )
     p.add_argument("--out", type=Path, default=None, help=f"output directory (default: {out_default})")
-    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoints/latest.zip")
+    p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in <out>/checkpoints/")
     p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
     add_net_args(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -26,7 +26,7 @@ from stable_baselines3 import PPO
 from comocavs_sumo import __version__
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.io import atomic_path, write_json_atomic
+from comocavs_sumo.base.io import atomic_path, write_json_atomic, write_text_atomic
 from comocavs_sumo.base.paths import REPO_ROOT
 from comocavs_sumo.learning.inference import prepare_for_inference
 
@@ -35,6 +35,9 @@ CHECKPOINT_DIR = REPO_ROOT / "training" / "checkpoints"
 """Where trained policies ship (and where the learned controllers look for them by default)."""
 MODEL_FILE = "model.zip"
 LATEST_FILE = "latest.zip"
+"""The periodic checkpoint of runs written before ``LATEST`` (still read)."""
+LATEST_POINTER = "LATEST"
+"""Names the newest whole periodic checkpoint in a run's ``checkpoints/`` folder."""
 """Periodic checkpoint inside ``<out>/checkpoints/``; ``--resume`` continues from it."""
 MONOLITHIC_DIR = "monolithic"
 EXPERT_KIND, GATE_KIND, MONOLITHIC_KIND = "expert", "gate", "monolithic"
@@ -72,8 +75,30 @@ def monolithic_checkpoint(root: Path = CHECKPOINT_DIR) -> Path:
 
 
 def latest_checkpoint(out_dir: Path) -> Path:
-    """The periodic checkpoint of a training run in ``out_dir``."""
-    return Path(out_dir) / "checkpoints" / LATEST_FILE
+    """The newest whole periodic checkpoint (its .zip) of a training run in ``out_dir``: the one ``checkpoints/LATEST``
+    names (see :func:`save_latest_checkpoint`), else ``checkpoints/latest.zip`` (runs before that file). It may not
+    exist: no checkpoint yet."""
+    folder = Path(out_dir) / "checkpoints"
+    pointer = folder / LATEST_POINTER
+    if pointer.is_file():
+        return folder / f"{pointer.read_text().strip()}.zip"
+    return folder / LATEST_FILE
+
+
+def save_latest_checkpoint(model: Any, out_dir: Path, metadata: dict[str, Any]) -> Path:
+    """A periodic checkpoint that a kill at any moment cannot tear: its three files are written first, under new
+    names (``step<N>.zip``, ``.rng.pt``, ``.json``), then ``LATEST`` is pointed at them (atomically), then the older
+    checkpoint's files are removed. Until the pointer moves, the previous checkpoint stays whole and current."""
+    folder = Path(out_dir) / "checkpoints"
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = f"step{int(model.num_timesteps)}"
+    path = folder / f"{stem}.zip"
+    save_checkpoint(model, path, metadata)
+    write_text_atomic(folder / LATEST_POINTER, stem + "\n")
+    for old in folder.iterdir():
+        if old.name != LATEST_POINTER and not old.name.startswith(f"{stem}."):
+            old.unlink()
+    return path
 
 
 MOVED_MODULES = {"comocavs_sumo.backbones": "comocavs_sumo.learning.backbones"}

@@ -40,6 +40,7 @@ from comocavs_sumo.learning.checkpoints import (
     read_metadata,
     restore_rng_state,
     save_checkpoint,
+    save_latest_checkpoint,
 )
 from comocavs_sumo.learning.rollouts import CoSimPPO
 
@@ -234,9 +235,9 @@ class _Statistics(BaseCallback):
 
 
 class _PeriodicCheckpoint(BaseCallback):
-    def __init__(self, path: Path, every: int, metadata: dict[str, Any]) -> None:
+    def __init__(self, out_dir: Path, every: int, metadata: dict[str, Any]) -> None:
         super().__init__()
-        self.path, self.every, self.metadata = path, every, metadata
+        self.out_dir, self.every, self.metadata = out_dir, every, metadata
         self.iterations = 0
 
     def _on_step(self) -> bool:
@@ -245,7 +246,9 @@ class _PeriodicCheckpoint(BaseCallback):
     def _on_rollout_end(self) -> None:
         self.iterations += 1
         if self.iterations % self.every == 0:
-            save_checkpoint(self.model, self.path, {**self.metadata, "num_timesteps": int(self.model.num_timesteps)})
+            save_latest_checkpoint(
+                self.model, self.out_dir, {**self.metadata, "num_timesteps": int(self.model.num_timesteps)}
+            )
 
 
 @dataclass
@@ -341,7 +344,6 @@ def run_training(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     latest = latest_checkpoint(out_dir)
-    latest.parent.mkdir(exist_ok=True)
     total = total_steps if total_steps is not None else cfg.ppo.n_iters * cfg.ppo.frames_per_batch
     venv = CoSimVecEnv(job.factory, n_workers=cfg.ppo.n_workers, seed=cfg.seed)
     obs_size = int(venv.observation_space.shape[0])
@@ -379,7 +381,7 @@ def run_training(
             [
                 _Progress(total, f"train {job.title}", progress),
                 stats,
-                _PeriodicCheckpoint(latest, cfg.ppo.checkpoint_every, metadata),
+                _PeriodicCheckpoint(out_dir, cfg.ppo.checkpoint_every, metadata),
             ]
         )
         t0 = time.perf_counter()
@@ -389,7 +391,7 @@ def run_training(
             model.learn(remaining, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
         wall = time.perf_counter() - t0
         metadata = {**metadata, "num_timesteps": int(model.num_timesteps), "wall_s": wall}
-        save_checkpoint(model, latest, metadata)
+        save_latest_checkpoint(model, out_dir, metadata)
         save_checkpoint(model, out_dir / MODEL_FILE, metadata)
     finally:
         venv.close()

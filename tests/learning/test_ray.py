@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -14,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from comocavs_sumo.base.cluster import LOOPBACK_RAY_ENV
+from comocavs_sumo.base.cluster import LOOPBACK_RAY_ENV, use_loopback
 from comocavs_sumo.base.paths import REPO_ROOT
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, load_policy
 from comocavs_sumo.learning.sweep import load_grid
@@ -26,6 +27,21 @@ TINY_PPO = {"frames_per_batch": 128, "minibatch_size": 64, "num_epochs": 1, "che
 TINY_ENV = {"scenario": {"n_cavs": 4, "n_slow": 1}}
 
 
+LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
+
+
+def test_an_embedded_session_listens_on_loopback_only():
+    import ray  # imported before the session, as any user's code may have: the session holds anyway
+
+    from comocavs_sumo.base.cluster import ray_session
+
+    with ray_session(num_cpus=1) as resources:
+        assert resources["CPU"] == 1
+        assert ray.get(ray.remote(lambda: ray.util.get_node_ip_address()).remote()) == "127.0.0.1"
+        listening = ray_listen_addresses()
+    assert listening and {name: a - LOOPBACK for name, a in listening.items() if a - LOOPBACK} == {}
+
+
 @pytest.fixture(scope="module")
 def cluster():
     """Two Ray nodes of 1 CPU each, both at 127.0.0.1 and listening on loopback only; shut down at the end.
@@ -35,22 +51,70 @@ def cluster():
     when its address is 127.0.0.1, which it takes only with ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, and then
     ``ray start --address`` refuses to add a second node; a node at any other address binds every interface.
     """
+    from ray._private import ray_constants
     from ray.cluster_utils import Cluster
 
-    saved = {k: os.environ.get(k) for k in LOOPBACK_RAY_ENV}
-    os.environ.update(LOOPBACK_RAY_ENV)
+    saved = {k: os.environ.get(k) for k in LOOPBACK_RAY_ENV}, ray_constants.ENABLE_RAY_CLUSTER
+    use_loopback()
     nodes = Cluster(initialize_head=True, connect=False, head_node_args={"num_cpus": 1, "include_dashboard": False})
     try:
         nodes.add_node(num_cpus=1)
         nodes.wait_for_nodes()
+        assert nodes.address.startswith("127.0.0.1:")
         yield nodes.address
     finally:
         nodes.shutdown()
-        for key, value in saved.items():
+        for key, value in saved[0].items():
             if value is None:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+        ray_constants.ENABLE_RAY_CLUSTER = saved[1]
+
+
+def _listening_sockets() -> dict[int, set[str]]:
+    """Socket inode -> local addresses of every listening TCP socket of this machine (from /proc/net)."""
+    found: dict[int, set[str]] = {}
+    for table, width in (("tcp", 8), ("tcp6", 32)):
+        for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] != "0A":  # LISTEN
+                continue
+            raw = fields[1].split(":")[0]
+            if width == 8:
+                address = socket.inet_ntop(socket.AF_INET, bytes.fromhex(raw)[::-1])
+            else:
+                words = b"".join(bytes.fromhex(raw[i : i + 8])[::-1] for i in range(0, 32, 8))
+                address = socket.inet_ntop(socket.AF_INET6, words)
+            found.setdefault(int(fields[9]), set()).add(address)
+    return found
+
+
+def ray_listen_addresses() -> dict[str, set[str]]:
+    """Process name -> the addresses its listening sockets are bound to, for every Ray process of this machine."""
+    sockets = _listening_sockets()
+    out: dict[str, set[str]] = {}
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            if "ray" not in cmd:
+                continue
+            for fd in (proc / "fd").iterdir():
+                target = os.readlink(fd)
+                if target.startswith("socket:["):
+                    for address in sockets.get(int(target[8:-1]), ()):
+                        out.setdefault(f"{proc.name} {cmd[:60]}", set()).add(address)
+        except OSError:  # a process that ended meanwhile
+            continue
+    return out
+
+
+def test_the_cluster_listens_on_loopback_only(cluster):
+    listening = ray_listen_addresses()
+    assert listening  # the GCS and raylets of both nodes are found
+    assert {name: a - LOOPBACK for name, a in listening.items() if a - LOOPBACK} == {}
 
 
 def _comocavs(*args: str, cwd: Path, **popen) -> subprocess.Popen:
@@ -66,6 +130,23 @@ def test_an_evaluation_on_the_cluster_equals_the_local_one(cluster, tmp_path):
         assert done.wait(timeout=600) == 0
         outputs[where] = (json.loads(json_path.read_text()), trace.read_bytes())
     assert outputs["ray"][1] == outputs["local"][1]  # the traces, byte for byte
+    same = subprocess.run(
+        [
+            sys.executable,
+            str(REPO_ROOT / "scripts/same_results.py"),
+            str(tmp_path / "ray.json"),
+            str(tmp_path / "local.json"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert same.returncode == 0, same.stdout + same.stderr
+
+
+def test_a_comparison_on_the_cluster_equals_the_local_one(cluster, tmp_path):
+    run = ("compare", "--controllers", "rule", "sumo-lc2013", "--seeds", "3", "4", "--steps", "100", "--no-progress")
+    for where, extra in (("ray", ("--ray", cluster)), ("local", ("--workers", "2"))):
+        assert _comocavs(*run, *extra, "--json", str(tmp_path / f"{where}.json"), cwd=tmp_path).wait(timeout=600) == 0
     same = subprocess.run(
         [
             sys.executable,

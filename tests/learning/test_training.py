@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.learning.checkpoints import load_policy, read_metadata
+from comocavs_sumo.learning.checkpoints import latest_checkpoint, load_policy, read_metadata
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -49,7 +49,10 @@ def test_training_writes_model_metadata_logs_and_summary(trained):
     assert meta["num_timesteps"] == 128 and meta["seed"] == 3
     assert meta["config"]["ppo"]["frames_per_batch"] == 64 and "train-expert" in meta["command"]
     assert sum(meta["observation_schema"].values()) == 57
-    assert (out / "checkpoints" / "latest.zip").is_file()
+    assert latest_checkpoint(out).is_file() and latest_checkpoint(out).name == "step128.zip"
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == [
+        "LATEST", "step128.json", "step128.rng.pt", "step128.zip"
+    ]  # only the newest checkpoint is kept  # fmt: skip
     assert list((out / "tb").rglob("events.out.tfevents*"))
     curve = (out / "training_curve.csv").read_text().splitlines()
     assert len(curve) == 1 + 2 and "reward_terms/forward_progress" in curve[0]
@@ -248,15 +251,14 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    latest = out / "checkpoints" / "latest.json"
     deadline = time.time() + 240
     while time.time() < deadline and not (
-        latest.is_file() and json.loads(latest.read_text())["num_timesteps"] >= 6 * 64
+        latest_checkpoint(out).is_file() and read_metadata(latest_checkpoint(out))["num_timesteps"] >= 6 * 64
     ):
         time.sleep(0.2)
-    os.killpg(proc.pid, signal.SIGKILL)  # the trainer and its SUMO worker
+    os.killpg(proc.pid, signal.SIGKILL)  # the trainer and its SUMO worker, at whatever it was doing
     proc.wait()
-    saved = json.loads(latest.read_text())["num_timesteps"]
+    saved = read_metadata(latest_checkpoint(out))["num_timesteps"]  # whole, wherever the kill fell
     assert saved >= 6 * 64 and saved % (3 * 64) == 0
     assert not (out / "model.zip").exists()  # killed before the end
     res = cli("train-expert", "--lane", "0", "--config", str(config), "--out", str(out), "--resume", "--no-progress")
