@@ -121,43 +121,31 @@ def _comocavs(*args: str, cwd: Path, **popen) -> subprocess.Popen:
     return subprocess.Popen([str(BIN / "comocavs"), *args], cwd=cwd, text=True, **popen)
 
 
-def test_an_evaluation_on_the_cluster_equals_the_local_one(cluster, tmp_path):
-    run = ("evaluate", "--controller", "cdgmp", "--seeds", "0", "1", "--steps", "120", "--no-progress")
-    outputs = {}
-    for where, extra in (("ray", ("--ray", cluster)), ("local", ())):
-        json_path, trace = tmp_path / f"{where}.json", tmp_path / f"{where}.csv"
-        done = _comocavs(*run, *extra, "--json", str(json_path), "--trace", str(trace), cwd=tmp_path)
-        assert done.wait(timeout=600) == 0
-        outputs[where] = (json.loads(json_path.read_text()), trace.read_bytes())
-    assert outputs["ray"][1] == outputs["local"][1]  # the traces, byte for byte
+def _assert_same_results(a: Path, b: Path) -> None:
+    """The project's own comparison of two result files (every number; timings aside)."""
     same = subprocess.run(
-        [
-            sys.executable,
-            str(REPO_ROOT / "scripts/same_results.py"),
-            str(tmp_path / "ray.json"),
-            str(tmp_path / "local.json"),
-        ],
-        capture_output=True,
-        text=True,
+        [sys.executable, str(REPO_ROOT / "scripts/same_results.py"), str(a), str(b)], capture_output=True, text=True
     )
     assert same.returncode == 0, same.stdout + same.stderr
+
+
+def test_an_evaluation_on_the_cluster_equals_the_local_one(cluster, tmp_path):
+    run = ("evaluate", "--controller", "cdgmp", "--seeds", "0", "1", "--steps", "120", "--no-progress")
+    for where, extra in (("ray", ("--ray", cluster)), ("local", ())):
+        done = _comocavs(
+            *run, *extra, "--json", str(tmp_path / f"{where}.json"), "--trace", str(tmp_path / f"{where}.csv"),
+            cwd=tmp_path,
+        )  # fmt: skip
+        assert done.wait(timeout=600) == 0
+    assert (tmp_path / "ray.csv").read_bytes() == (tmp_path / "local.csv").read_bytes()  # the traces, byte for byte
+    _assert_same_results(tmp_path / "ray.json", tmp_path / "local.json")
 
 
 def test_a_comparison_on_the_cluster_equals_the_local_one(cluster, tmp_path):
     run = ("compare", "--controllers", "rule", "sumo-lc2013", "--seeds", "3", "4", "--steps", "100", "--no-progress")
     for where, extra in (("ray", ("--ray", cluster)), ("local", ("--workers", "2"))):
         assert _comocavs(*run, *extra, "--json", str(tmp_path / f"{where}.json"), cwd=tmp_path).wait(timeout=600) == 0
-    same = subprocess.run(
-        [
-            sys.executable,
-            str(REPO_ROOT / "scripts/same_results.py"),
-            str(tmp_path / "ray.json"),
-            str(tmp_path / "local.json"),
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert same.returncode == 0, same.stdout + same.stderr
+    _assert_same_results(tmp_path / "ray.json", tmp_path / "local.json")
 
 
 def test_a_sweep_on_the_cluster_survives_a_killed_trial(cluster, tmp_path):
