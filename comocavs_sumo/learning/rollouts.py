@@ -176,8 +176,13 @@ class CoSimPPO(PPO):
     docstring); any other VecEnv gets SB3's own rollouts. The update is SB3's, on every core: the simulation workers
     wait meanwhile."""
 
+    update_threads: int | None = None
+    """Threads of the update: every core of this process by default; a sweep trial sets the CPUs it reserved, so
+    that trials sharing a node do not oversubscribe it."""
+
     def train(self) -> None:
-        with torch_settings(threads=len(os.sched_getaffinity(0))):
+        cores = len(os.sched_getaffinity(0))
+        with torch_settings(threads=min(cores, self.update_threads or cores)):
             super().train()
 
     def collect_rollouts(

@@ -254,6 +254,7 @@ def run_trial(config: dict[str, Any], specs: dict[str, dict[str, Any]]) -> None:
         progress=False,
         command=spec["command"],
         on_iteration=report,
+        update_threads=trial.cpus,  # the CPUs this trial reserved, not every core of its node
     )
     log_event(log, trial, "finish", timesteps=result.num_timesteps, wall_s=round(result.wall_s, 1))
     tune.report({"timesteps": result.num_timesteps, "done": 1})

@@ -337,9 +337,11 @@ def run_training(
     progress: bool = True,
     command: str = "",
     on_iteration: Callable[[dict[str, float]], None] | None = None,
+    update_threads: int | None = None,
 ) -> TrainingReport:
     """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and
-    TRAINING.md. ``on_iteration`` gets each iteration's curve row (a sweep reports it to Ray Tune)."""
+    TRAINING.md. ``on_iteration`` gets each iteration's curve row (a sweep reports it to Ray Tune);
+    ``update_threads`` caps the update's threads (default: every core of this process)."""
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -375,6 +377,7 @@ def run_training(
         else:
             curve_path.unlink(missing_ok=True)
             model = _ppo(cfg, venv, out_dir / "tb", job.policy_kwargs)
+        model.update_threads = update_threads
         remaining = max(total - model.num_timesteps, 0)
         stats = _Statistics(venv, curve_path, on_iteration)
         callbacks = CallbackList(
