@@ -14,13 +14,11 @@ DEFAULT_GRID = TRAINING_CONFIG_DIR / "sweeps" / "paper.yaml"
 
 def sweep_command(args: argparse.Namespace) -> int:
     # Heavy (torch, SB3, Ray): imported when used.
-    from comocavs_sumo.base.cluster import check_address, ray_session
+    from comocavs_sumo.base.cluster import ray_session
     from comocavs_sumo.learning.sweep import load_grid, run_sweep
     from comocavs_sumo.viz.curves import save_training_curve
 
     grid = load_grid(args.grid, args.out, args.max_failures)  # every trial's config is checked before Ray starts
-    if args.address is not None:
-        check_address(args.address)
     say = (lambda text: None) if args.no_progress else (lambda text: print(text, file=sys.stderr))
     with ray_session(args.address):
         rows = run_sweep(grid, args.resume, command_line(), say, verbose=0 if args.no_progress else 1)

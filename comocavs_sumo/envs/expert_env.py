@@ -95,6 +95,9 @@ class MultiAgentExpertEnv(MultiAgentCoSimEnv):
         self._prev_target_s = np.zeros(self.n_agents)
         self._prev_steering = np.zeros(self.n_agents)
 
+    def heading_lanes(self) -> np.ndarray:
+        return self.target_lane.copy()
+
     def observe(self, snap: Snapshot) -> np.ndarray:
         return np.clip(self.observer.build(snap, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
 

@@ -97,6 +97,9 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
         self.target_lane = np.full(self.n_agents, LEFT_LANE, dtype=int)
         self.changed = np.zeros(self.n_agents, dtype=bool)
 
+    def heading_lanes(self) -> np.ndarray:
+        return self.target_lane.copy()
+
     def observe(self, snap: Snapshot) -> np.ndarray:
         return np.clip(self.observer.build(snap, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
 

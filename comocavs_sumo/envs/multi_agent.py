@@ -19,6 +19,7 @@ import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.cosim import CoSimulation
@@ -157,6 +158,10 @@ class MultiAgentCoSimEnv(ABC):
 
     def on_new_episodes(self, agents: np.ndarray, snap: Snapshot) -> None:  # noqa: B027 (optional hook)
         """Agents ``agents`` start new episodes in ``snap`` (after a reset or a re-spawn)."""
+
+    def heading_lanes(self) -> np.ndarray:
+        """The lane each CAV heads for (what ``render`` draws): the lane it is in, unless the env keeps target lanes."""
+        return current_lanes(self.snapshot)
 
     # -- API -------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> np.ndarray:

@@ -31,7 +31,6 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.envs.hosting import SimulationHost
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv
 from comocavs_sumo.envs.rendering import RENDER_MODES, RingRenderer, check_render_mode, colliding_vehicles
@@ -98,11 +97,7 @@ def _host_state(env: MultiAgentCoSimEnv, size: int) -> np.ndarray:
 
 
 def _host_frame(env: MultiAgentCoSimEnv, _: Any) -> tuple[Snapshot | None, np.ndarray | None]:
-    snap = env.snapshot
-    if snap is None:
-        return None, None
-    target = getattr(env, "target_lane", None)
-    return snap, (current_lanes(snap) if target is None else np.asarray(target).copy())
+    return (None, None) if env.snapshot is None else (env.snapshot, env.heading_lanes())
 
 
 def global_state(snap: Snapshot, v_max: float, n_vehicles: int) -> np.ndarray:

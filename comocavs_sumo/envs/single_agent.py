@@ -20,7 +20,6 @@ import gymnasium as gym
 import numpy as np
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.control.base import Controller
 from comocavs_sumo.envs.hosting import SimulationHost
 from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
@@ -81,11 +80,9 @@ class SingleAgentDriving:
         return obs, float(out.rewards[0]), terminated, truncated, info
 
     def frame(self) -> tuple[Snapshot | None, np.ndarray | None, np.ndarray]:
-        snap = self.env.snapshot
-        if snap is None:
+        if self.env.snapshot is None:
             return None, None, self.colliding
-        target = getattr(self.env, "target_lane", None)
-        return snap, (current_lanes(snap) if target is None else np.asarray(target).copy()), self.colliding
+        return self.env.snapshot, self.env.heading_lanes(), self.colliding
 
     def track(self) -> RingTrack:
         return self.env.track

@@ -136,11 +136,12 @@ def _group_trials(group: Any, index: int, out: Path, trains_experts: bool) -> li
     if kind == EXPERT_KIND:
         variants = [{"env": {"lane": lane}} for lane in _list(group, "lanes", [0, 1], where)]
     elif kind == GATE_KIND:
-        for backbone in _list(group, "backbones", [base["backbone"]], where):
+        backbones = _list(group, "backbones", [base["backbone"]], where)
+        for backbone in backbones:
             backbone_class(backbone)  # an unknown backbone fails here, before any trial
         variants = [
             {"backbone": b, "env": {"safety_threshold": float(t)}}
-            for b in group.get("backbones", [base["backbone"]])
+            for b in backbones
             for t in _list(group, "safety_thresholds", [base["env"]["safety_threshold"]], where)
         ]
         if trains_experts:  # the gates drive the experts this sweep trains
@@ -191,16 +192,18 @@ def load_grid(path: Path, out: Path | None = None, max_failures: int | None = No
     return Grid(str(data.get("name", path.stem)), out, failures, trials)
 
 
+def _same_config(recorded: Any, trial: Trial) -> bool:
+    """Whether a checkpoint's recorded config is the trial's (compared as JSON: tuples and lists alike)."""
+    return json.loads(json.dumps(recorded)) == json.loads(json.dumps(trial.config))
+
+
 def finished(trial: Trial) -> bool:
     """Whether the trial's folder holds its finished training (same config, every transition)."""
     model = Path(trial.out_dir) / MODEL_FILE
     if not model.is_file():
         return False
     meta = read_metadata(model)
-    return (
-        json.loads(json.dumps(meta.get("config"))) == json.loads(json.dumps(trial.config))
-        and int(meta.get("num_timesteps", 0)) >= trial.total()
-    )
+    return _same_config(meta.get("config"), trial) and int(meta.get("num_timesteps", 0)) >= trial.total()
 
 
 def check_folders(grid: Grid) -> None:
@@ -211,7 +214,7 @@ def check_folders(grid: Grid) -> None:
         for path in (model, latest):
             if path.is_file():
                 config = read_metadata(path).get("config")
-                if json.loads(json.dumps(config)) != json.loads(json.dumps(trial.config)):
+                if not _same_config(config, trial):
                     raise ComocavsError(
                         f"{path} was trained with another config than trial {trial.name}; remove it or sweep into "
                         "another --out"
