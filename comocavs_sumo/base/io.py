@@ -25,13 +25,21 @@ def check_output_path(path: Path) -> Path:
 
 
 @contextmanager
-def atomic_path(path: Path) -> Iterator[Path]:
+def atomic_path(path: Path, *, keep_name: bool = False) -> Iterator[Path]:
     """Yield a temp path beside ``path`` (same suffix, so writers that go by it still work); rename it into place on
-    success.
+    success. With ``keep_name`` the temp file has ``path``'s own name, in a hidden folder beside it (for writers that
+    record their file name inside the file, as SUMO does in its outputs' headers).
 
     On any error the temp file is removed and ``path`` is left as it was.
     """
     path = check_output_path(path)
+    if keep_name:
+        with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.stem}.") as folder:
+            tmp_path = Path(folder) / path.name
+            yield tmp_path
+            os.chmod(tmp_path, 0o644)
+            os.replace(tmp_path, path)
+        return
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
     os.close(fd)
     tmp_path = Path(tmp)
@@ -48,6 +56,12 @@ def write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` to a temp file beside ``path``, then rename it into place."""
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temp file beside ``path``, then rename it into place."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def write_json_atomic(path: Path, data: Any) -> None:

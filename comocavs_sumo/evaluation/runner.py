@@ -11,9 +11,10 @@ from __future__ import annotations
 import multiprocessing as mp
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,8 +25,10 @@ from tqdm import tqdm
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError, SimulationError
+from comocavs_sumo.base.io import atomic_path, write_bytes_atomic
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.evaluation.fcd import fcd_paths
 from comocavs_sumo.evaluation.metrics import FOLLOWING_TIME_S, EpisodeMetrics, SeedResult
 from comocavs_sumo.evaluation.registry import make_controller
 from comocavs_sumo.evaluation.results import EvaluationResult
@@ -35,6 +38,7 @@ from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.cosim import CoSimulation
 from comocavs_sumo.sim.placement import check_capacity
 from comocavs_sumo.sim.snapshot import Snapshot
+from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend
 
 StepObserver = Callable[[int, Snapshot, Commands, CollisionEvents], None]
 """Called after every step with (seed, snapshot before re-spawns, the step's commands, its collision onsets)."""
@@ -47,9 +51,17 @@ def run_episode(
     steps: int,
     observer: StepObserver | None = None,
     on_progress: Callable[[], None] | None = None,
+    fcd: Path | None = None,
+    screenshots: Mapping[int, Path] | None = None,
 ) -> SeedResult:
-    """Run ``steps`` steps of the scenario of ``seed``; colliding CAVs are re-spawned."""
-    snap = sim.reset(seed)
+    """Run ``steps`` steps of the scenario of ``seed``; colliding CAVs are re-spawned. With ``fcd`` SUMO writes its
+    floating-car data there. In sumo-gui each CAV shows its target lane, and ``screenshots`` (step -> PNG path)
+    saves the view after those steps."""
+    snap = sim.reset(seed, fcd)
+    gui = sim.sumo.backend.gui
+    screenshots = dict(screenshots or {})
+    if screenshots and not gui:
+        raise ComocavsError("screenshots are taken by sumo-gui: they need a GUI run (SumoBackend.sumo_gui())")
     controller.reset(snap)
     metrics = EpisodeMetrics(
         seed,
@@ -66,6 +78,10 @@ def run_episode(
         t_decide = time.perf_counter()
         commands = controller.act(snap)
         decide_s += time.perf_counter() - t_decide
+        if gui:
+            sim.sumo.show_target_lanes(sim.cav_ids, commands.target_lane)
+            if snap.step + 1 in screenshots:
+                sim.sumo.screenshot(screenshots[snap.step + 1])  # sumo-gui saves it at the end of the step
         if sim.sumo_driven:
             result = sim.step(None, None)
         else:
@@ -97,39 +113,61 @@ def evaluate(
     progress: bool = True,
     track: RingTrack | None = None,
     workers: int = 1,
+    backend: SumoBackend = LIBSUMO,
+    fcd_path: Path | None = None,
+    screenshots: Mapping[int, Path] | None = None,
 ) -> EvaluationResult:
-    """Run ``controller_name`` on every seed for ``steps`` steps; optionally write a trace CSV (atomically).
+    """Run ``controller_name`` on every seed for ``steps`` steps; optionally write a trace CSV and SUMO's
+    floating-car data (:func:`fcd_paths`), each atomically, and (one seed in sumo-gui) ``screenshots``.
 
     With ``workers`` > 1 the seeds run in that many processes (one SUMO each); the numbers and
-    the trace are identical to a one-process run.
+    the trace are identical to a one-process run, as they are on every ``backend``.
     """
     if workers < 1:
         raise ComocavsError(f"workers = {workers} is out of range; allowed: an integer >= 1")
-    result, controller, sim = _prepared(controller_name, cfg, seeds, steps, options, net_dir, map_path, track)
+    if backend.gui and workers > 1:
+        raise ComocavsError(f"a sumo-gui run shows one simulation in one window: workers = {workers}; allowed: 1")
+    if screenshots and len(seeds) != 1:
+        raise ComocavsError(f"screenshots are of one run: {len(seeds)} seeds given; allowed: one")
+    fcd = fcd_paths(fcd_path, seeds)
+    result, controller, sim = _prepared(controller_name, cfg, seeds, steps, options, net_dir, map_path, track, backend)
     if workers > 1 and len(result.seeds) > 1:
         sim.close()
         if observer is not None:
             raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")
         result.per_seed = _evaluate_in_processes(
-            controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers
-        )
+            controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers,
+            backend, fcd,
+        )  # fmt: skip
         return result
-    try:
-        with tqdm(
-            total=len(seeds) * steps, desc=f"evaluate {controller_name}", unit="step", disable=not progress, leave=False
-        ) as bar:
-            with TraceWriter(trace_path) if trace_path is not None else _NoTrace() as trace:
+    with ExitStack() as outputs:
+        # SUMO writes each seed's FCD to a temp file beside its final name, complete once the next seed's start
+        # or the close ends that run; the names are switched after the close.
+        fcd_tmp = {seed: outputs.enter_context(atomic_path(path, keep_name=True)) for seed, path in fcd.items()}
+        try:
+            with tqdm(
+                total=len(seeds) * steps,
+                desc=f"evaluate {controller_name}",
+                unit="step",
+                disable=not progress,
+                leave=False,
+            ) as bar:
+                with TraceWriter(trace_path) if trace_path is not None else _NoTrace() as trace:
 
-                def observe(seed: int, snap: Snapshot, commands: Commands, events: CollisionEvents) -> None:
-                    trace.write_step(seed, snap, commands.target_lane)
-                    if observer is not None:
-                        observer(seed, snap, commands, events)
+                    def observe(seed: int, snap: Snapshot, commands: Commands, events: CollisionEvents) -> None:
+                        trace.write_step(seed, snap, commands.target_lane)
+                        if observer is not None:
+                            observer(seed, snap, commands, events)
 
-                for seed in result.seeds:
-                    bar.set_postfix(seed=seed)
-                    result.per_seed.append(run_episode(controller, sim, seed, steps, observe, bar.update))
-    finally:
-        sim.close()
+                    for seed in result.seeds:
+                        bar.set_postfix(seed=seed)
+                        result.per_seed.append(
+                            run_episode(
+                                controller, sim, seed, steps, observe, bar.update, fcd_tmp.get(seed), screenshots
+                            )
+                        )
+        finally:
+            sim.close()
     return result
 
 
@@ -142,6 +180,7 @@ def _prepared(
     net_dir: Path,
     map_path: Path,
     track: RingTrack | None,
+    backend: SumoBackend = LIBSUMO,
 ) -> tuple[EvaluationResult, Controller, CoSimulation]:
     """What every evaluation checks before its first step (the ring's capacity, the controller and its checkpoint
     contract, the simulation's settings): the empty result, the controller and the simulation (not started)."""
@@ -149,7 +188,12 @@ def _prepared(
     check_capacity(track, cfg)
     controller = make_controller(controller_name, track, cfg, options)
     sim = CoSimulation(
-        cfg, net_dir=net_dir, map_path=map_path, track=track, cav_lane_change_model=controller.sumo_lane_change_model
+        cfg,
+        net_dir=net_dir,
+        map_path=map_path,
+        track=track,
+        cav_lane_change_model=controller.sumo_lane_change_model,
+        backend=backend,
     )
     result = EvaluationResult(
         controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution
@@ -167,6 +211,8 @@ def _evaluate_one_seed(
     net_dir: Path,
     map_path: Path,
     trace_path: Path | None,
+    backend: SumoBackend = LIBSUMO,
+    fcd_path: Path | None = None,
 ) -> SeedResult:
     """One seed in a worker process (module level, so that it pickles)."""
     return evaluate(
@@ -179,6 +225,8 @@ def _evaluate_one_seed(
         map_path=map_path,
         trace_path=trace_path,
         progress=False,
+        backend=backend,
+        fcd_path=fcd_path,
     ).per_seed[0]
 
 
@@ -199,6 +247,8 @@ def _evaluate_in_processes(
     trace_path: Path | None,
     progress: bool,
     workers: int,
+    backend: SumoBackend,
+    fcd: dict[int, Path],
 ) -> list[SeedResult]:
     with tempfile.TemporaryDirectory(
         dir=None if trace_path is None else Path(trace_path).parent, prefix=".trace-parts-"
@@ -210,7 +260,10 @@ def _evaluate_in_processes(
             initializer=_single_threaded_worker,
         ) as pool:
             futures = [
-                pool.submit(_evaluate_one_seed, controller_name, cfg, seed, steps, options, net_dir, map_path, part)
+                pool.submit(
+                    _evaluate_one_seed,
+                    *(controller_name, cfg, seed, steps, options, net_dir, map_path, part, backend, fcd.get(seed)),
+                )
                 for seed, part in zip(seeds, parts, strict=True)
             ]
             with tqdm(
@@ -245,14 +298,16 @@ def _ray_seed(
     net_dir: Path,
     map_path: Path,
     with_trace: bool,
-) -> tuple[SeedResult, bytes | None]:
-    """One seed as a Ray task: its result and, with ``with_trace``, its trace part (the bytes travel back, since the
-    task may run on another node)."""
+    fcd_name: str = "",
+) -> tuple[SeedResult, bytes | None, bytes | None]:
+    """One seed as a Ray task: its result and, with ``with_trace`` and an ``fcd_name``, its trace part and its FCD (the
+    bytes travel back, since the task may run on another node; SUMO records the file's name in it)."""
     _single_threaded_worker()
     with tempfile.TemporaryDirectory(prefix="comocavs-seed-") as tmp:
         part = Path(tmp) / f"seed{seed}.csv" if with_trace else None
-        result = _evaluate_one_seed(controller_name, cfg, seed, steps, options, net_dir, map_path, part)
-        return result, (part.read_bytes() if part is not None else None)
+        fcd = Path(tmp) / fcd_name if fcd_name else None
+        result = _evaluate_one_seed(controller_name, cfg, seed, steps, options, net_dir, map_path, part, fcd_path=fcd)
+        return result, *(p.read_bytes() if p is not None else None for p in (part, fcd))
 
 
 @dataclass
@@ -260,6 +315,7 @@ class _Pending:
     result: EvaluationResult
     refs: list[Any]
     trace_path: Path | None
+    fcd: dict[int, Path]
 
 
 class EvaluationBatch:
@@ -269,7 +325,8 @@ class EvaluationBatch:
     ``workers`` processes. With ``ray=True`` (inside :func:`comocavs_sumo.base.cluster.ray_session`)
     every seed of every evaluation is one Ray task (one CPU, one SUMO), all in flight at once;
     each evaluation's checks run here first, and the numbers and traces are identical to a local
-    run, because a seed's run depends on nothing else.
+    run, because a seed's run depends on nothing else. Each evaluation may run on its own SUMO
+    ``backend`` (locally) and write SUMO's floating-car data (``fcd_path``, see :func:`fcd_paths`).
     """
 
     def __init__(self, workers: int = 1, ray: bool = False, progress: bool = True) -> None:
@@ -293,26 +350,34 @@ class EvaluationBatch:
         net_dir: Path = SUMO_NET_DIR,
         map_path: Path = MAP_PATH,
         trace_path: Path | None = None,
+        backend: SumoBackend = LIBSUMO,
+        fcd_path: Path | None = None,
     ) -> None:
         if key in self._done or key in self._pending:
             raise ComocavsError(f"evaluation {key!r} added twice")
         if not self.ray:
             self._done[key] = evaluate(
                 controller_name, cfg, seeds, steps, options, net_dir, map_path, trace_path,
-                progress=self.progress, workers=self.workers,
+                progress=self.progress, workers=self.workers, backend=backend, fcd_path=fcd_path,
             )  # fmt: skip
             return
+        if backend.gui:
+            raise ComocavsError("a sumo-gui run shows its one simulation here; it cannot run as Ray tasks")
         import ray
 
         if self._task is None:
             self._task = ray.remote(num_cpus=1, max_retries=3)(_ray_seed)
         result, _, sim = _prepared(controller_name, cfg, seeds, steps, options, net_dir, map_path, None)
         sim.close()
+        fcd = fcd_paths(fcd_path, result.seeds)
+        with_trace = trace_path is not None
         refs = [
-            self._task.remote(controller_name, cfg, seed, steps, options, net_dir, map_path, trace_path is not None)
+            self._task.remote(
+                controller_name, cfg, seed, steps, options, net_dir, map_path, with_trace, fcd.get(seed, Path()).name
+            )
             for seed in result.seeds
         ]
-        self._pending[key] = _Pending(result, refs, None if trace_path is None else Path(trace_path))
+        self._pending[key] = _Pending(result, refs, None if trace_path is None else Path(trace_path), fcd)
 
     def results(self) -> dict[str, EvaluationResult]:
         """Every evaluation's result, by key, in the order they were added (waits for the Ray tasks)."""
@@ -336,14 +401,17 @@ class EvaluationBatch:
                 bar.update(steps[ready[0]])
         for key, p in self._pending.items():
             outputs = ray.get(p.refs)
-            p.result.per_seed = [seed_result for seed_result, _ in outputs]
+            p.result.per_seed = [seed_result for seed_result, _, _ in outputs]
             if p.trace_path is not None:
                 with tempfile.TemporaryDirectory(dir=p.trace_path.parent, prefix=".trace-parts-") as tmp:
                     parts = []
-                    for seed, (_, data) in zip(p.result.seeds, outputs, strict=True):
+                    for seed, (_, data, _) in zip(p.result.seeds, outputs, strict=True):
                         parts.append(Path(tmp) / f"seed{seed}.csv")
                         parts[-1].write_bytes(data)
                     merge_traces(parts, p.trace_path)
+            for seed, (_, _, fcd) in zip(p.result.seeds, outputs, strict=True):
+                if seed in p.fcd:
+                    write_bytes_atomic(p.fcd[seed], fcd)
             self._done[key] = p.result
         self._pending = {}
 

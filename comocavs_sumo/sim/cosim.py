@@ -28,7 +28,7 @@ from comocavs_sumo.sim.collisions import CollisionEvents, CollisionTracker, cont
 from comocavs_sumo.sim.placement import free_places, place_vehicles
 from comocavs_sumo.sim.snapshot import Snapshot
 from comocavs_sumo.sim.sumo_net import CAV_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
-from comocavs_sumo.sim.sumo_sim import SumoSimulation, convert_readback, readback_into
+from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend, SumoSimulation, convert_readback, readback_into
 
 JUNCTION_NUDGE = 0.01
 """Lab metres a slow vehicle's start moves forward while its front would be on a junction (0.03 m long)."""
@@ -176,6 +176,7 @@ class CoSimulation:
     With ``cav_lane_change_model`` ("LC2013" or "SL2015") SUMO drives the CAVs too, with that
     lane-change model (the SUMO baselines): :meth:`step` then ignores its commands, and
     everything else (placement, snapshots, collision counting, re-spawns) stays the same.
+    ``backend`` says how SUMO runs (libsumo by default; TraCI, or sumo-gui to watch): the numbers are the same.
     """
 
     def __init__(
@@ -185,6 +186,7 @@ class CoSimulation:
         map_path: Path = MAP_PATH,
         track: RingTrack | None = None,
         cav_lane_change_model: str | None = None,
+        backend: SumoBackend = LIBSUMO,
     ) -> None:
         if cav_lane_change_model is not None and cav_lane_change_model not in SUMO_DRIVEN_CAV_TYPES:
             raise ConfigError(
@@ -194,7 +196,7 @@ class CoSimulation:
         self.track = track if track is not None else load_track(Path(map_path))
         self.sumo_driven = cav_lane_change_model is not None
         cav_type = SUMO_DRIVEN_CAV_TYPES[cav_lane_change_model] if self.sumo_driven else CAV_TYPE
-        self.sumo = SumoSimulation(NetFiles(Path(net_dir)), cfg, cav_type)
+        self.sumo = SumoSimulation(NetFiles(Path(net_dir)), cfg, cav_type, backend)
         self.bicycle = KinematicBicycle(cfg.cav, cfg.dt)
         self.cav_ids = [f"cav{i}" for i in range(cfg.n_cavs)]
         self.slow_ids = [f"slow{i}" for i in range(cfg.n_slow)]
@@ -219,13 +221,14 @@ class CoSimulation:
         self.last_reset_s = float("nan")
 
     # -- lifecycle ---------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> Snapshot:
-        """Re-seed and re-place everything; the same seed gives the same scenario."""
+    def reset(self, seed: int | None = None, fcd: Path | None = None) -> Snapshot:
+        """Re-seed and re-place everything; the same seed gives the same scenario. With ``fcd`` SUMO writes its
+        floating-car data of this run there (see :meth:`SumoSimulation.start`)."""
         t0 = time.perf_counter()
         seed = self.cfg.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(seed)
         placement = place_vehicles(self.track, self.cfg, self.rng)
-        self.sumo.start(seed)
+        self.sumo.start(seed, fcd)
         for k, vid in enumerate(self.slow_ids):
             lane = int(placement.slow_lane[k])
             xy, heading = self._insertion_pose(lane, placement.slow_lane_s[k], self.cfg.slow.length)

@@ -7,6 +7,7 @@ imports the other.
 
 from __future__ import annotations
 
+import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +22,8 @@ CAV_TYPE = "cav"
 SLOW_TYPE = "slow"
 SUMO_DRIVEN_CAV_TYPES = {"LC2013": "cav_lc2013", "SL2015": "cav_sl2015"}
 """vType of the CAVs when SUMO itself drives them, by SUMO lane-change model (the baselines)."""
+TARGET_LANE_PARAM = "target_lane"
+"""Vehicle parameter that runs in sumo-gui set to each CAV's target lane (the view settings show it by the car)."""
 EDGE_SPEED_LIMIT = 2.0
 """Lab m/s: above every vehicle's own maximum, so each vehicle's vType/maxSpeed decides."""
 
@@ -58,8 +61,13 @@ class NetFiles:
     def sumocfg(self) -> Path:
         return self._p(".sumocfg")
 
+    @property
+    def view(self) -> Path:
+        """sumo-gui view settings made for the lab's scale (``sumo-gui -c cpm_ring.sumocfg -g cpm_ring.view.xml``)."""
+        return self._p(".view.xml")
+
     def all(self) -> list[Path]:
-        return [self.nodes, self.edges, self.net, self.routes, self.additional, self.sumocfg]
+        return [self.nodes, self.edges, self.net, self.routes, self.additional, self.sumocfg, self.view]
 
     def check(self) -> None:
         """Raise NetError unless every file exists and the net is the two-lane ring this project builds."""
@@ -97,3 +105,19 @@ class NetFiles:
                 f"SUMO route file {self.routes} lacks vType(s) {', '.join(missing_types)}; rebuild with `comocavs "
                 "build-net`"
             )
+
+
+def sumo_binary(name: str) -> str:
+    """Path of a SUMO program (``sumo``, ``sumo-gui``, ``netconvert``) from the eclipse-sumo wheel, else from PATH."""
+    try:
+        import sumo  # the eclipse-sumo wheel, which may be missing: then the program comes from PATH
+
+        candidate = Path(sumo.SUMO_HOME) / "bin" / name
+        if candidate.is_file():
+            return str(candidate)
+    except ImportError:
+        pass
+    found = shutil.which(name)
+    if not found:
+        raise NetError(f"{name} not found: install the eclipse-sumo package (pip install eclipse-sumo)")
+    return found

@@ -1,25 +1,85 @@
-"""The one place that talks to libsumo, and the one boundary between lab and SUMO units.
+"""The one place that talks to SUMO, and the one boundary between lab and SUMO units.
 
 Everything passed in and returned is in lab metres, seconds, radians (math convention) and
 box-centre positions; SUMO's scaled metres, compass degrees and front-bumper positions never
-leave this module. libsumo holds ONE simulation per process, so a process-wide guard refuses a
-second live :class:`SumoSimulation`.
+leave this module.
+
+Two backends speak the same API (:class:`SumoBackend`): libsumo, SUMO inside this process (the
+default and fastest), and TraCI, a SUMO or sumo-gui process driven over a loopback socket (the
+only way to watch a run, and any number of them per process). libsumo holds ONE simulation per
+process, so a process-wide guard refuses a second live libsumo :class:`SumoSimulation`. Both
+give the same numbers: TraCI carries SUMO's doubles unchanged.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import tempfile
+import time
+from contextlib import ExitStack
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import libsumo
 import numpy as np
+import sumolib
+import traci
 from numba import njit
 
 from comocavs_sumo.base.config import ScenarioConfig
-from comocavs_sumo.base.errors import SimulationError
+from comocavs_sumo.base.display import gui_display
+from comocavs_sumo.base.errors import ConfigError, SimulationError
 from comocavs_sumo.base.lanes import NO_LANE, paper_to_sumo_lane, sumo_to_paper_lane
 from comocavs_sumo.base.units import from_sumo_length, heading_to_sumo_angle, sumo_angle_to_heading, to_sumo_length
-from comocavs_sumo.sim.sumo_net import CAV_TYPE, EDGE_IDS, SLOW_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
+from comocavs_sumo.sim.sumo_net import (
+    CAV_TYPE,
+    EDGE_IDS,
+    SLOW_TYPE,
+    SUMO_DRIVEN_CAV_TYPES,
+    TARGET_LANE_PARAM,
+    NetFiles,
+    sumo_binary,
+)
+
+SUMO_APIS = ("libsumo", "traci")
+"""How SUMO can run: inside this process (libsumo) or as a process of its own over a socket (TraCI)."""
+GUI_WINDOW = (1000, 900)
+"""sumo-gui's window (pixels): room for the whole ring at the view settings' zoom."""
+TARGET_LANE_COLOURS = {0: (0, 114, 178, 255), 1: (230, 159, 0, 255)}
+"""RGBA of a CAV in sumo-gui by its target lane (lane 0 blue, lane 1 orange; slow vehicles keep their vType's
+grey)."""
+TRACI_CONNECT_TIMEOUT_S = 60.0
+"""How long a SUMO process may take to open its TraCI port (sumo-gui loads fonts and the view first)."""
+FCD_PRECISION = 6
+"""Decimals of SUMO's floating-car data (SUMO metres): 1 um in the lab, so the file agrees with the trace."""
+
+
+@dataclass(frozen=True)
+class SumoBackend:
+    """How SUMO runs: ``api`` "libsumo" (in this process, fastest) or "traci" (a SUMO process over a loopback
+    socket). ``gui`` runs sumo-gui (TraCI only), waiting ``delay_ms`` between steps so that a person can watch."""
+
+    api: str = "libsumo"
+    gui: bool = False
+    delay_ms: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.api not in SUMO_APIS:
+            raise ConfigError(f"unknown SUMO backend {self.api!r}; allowed: {', '.join(SUMO_APIS)}")
+        if self.gui and self.api != "traci":
+            raise ConfigError("sumo-gui is driven over TraCI; a GUI run needs the 'traci' backend, not 'libsumo'")
+        if not (self.delay_ms >= 0 and math.isfinite(self.delay_ms)):
+            raise ConfigError(f"delay = {self.delay_ms} ms is out of range; allowed: a number >= 0")
+
+    @classmethod
+    def sumo_gui(cls, delay_ms: float = 0.0) -> SumoBackend:
+        return cls("traci", gui=True, delay_ms=delay_ms)
+
+
+LIBSUMO = SumoBackend()
 
 _ACTIVE: SumoSimulation | None = None
 """The live simulation of this process, if any."""
@@ -33,6 +93,7 @@ def libsumo_in_use() -> bool:
 MOVE_KEEP_ROUTE = 2
 """moveToXY keepRoute: exact x/y (incl. lateral offset and off-road), any edge of the net."""
 _C = libsumo.constants
+_TRACI_ERRORS = (traci.exceptions.TraCIException, traci.exceptions.FatalTraCIError, OSError)
 _VARS = (_C.VAR_POSITION, _C.VAR_ANGLE, _C.VAR_SPEED, _C.VAR_LANE_INDEX, _C.VAR_ROAD_ID, _C.VAR_SPEED_LAT)
 
 
@@ -85,20 +146,31 @@ def convert_readback(raw: np.ndarray, half_length: np.ndarray) -> VehicleReadbac
 
 
 class SumoSimulation:
-    """A libsumo simulation of the ring net with the scenario's step length and collision options.
+    """A SUMO simulation of the ring net with the scenario's step length and collision options, on ``backend``.
 
     ``cav_type`` is the vType the CAVs are inserted with: ``CAV_TYPE`` for CAVs placed by
     :meth:`move` every step, or one of ``SUMO_DRIVEN_CAV_TYPES`` for CAVs that SUMO drives itself.
     """
 
-    def __init__(self, files: NetFiles, cfg: ScenarioConfig, cav_type: str = CAV_TYPE) -> None:
+    def __init__(
+        self, files: NetFiles, cfg: ScenarioConfig, cav_type: str = CAV_TYPE, backend: SumoBackend = LIBSUMO
+    ) -> None:
         files.check()
         allowed = (CAV_TYPE, *SUMO_DRIVEN_CAV_TYPES.values())
         if cav_type not in allowed:
             raise SimulationError(f"unknown CAV vType {cav_type!r}; allowed: {', '.join(allowed)}")
+        if backend.gui and not files.view.is_file():
+            raise SimulationError(f"sumo-gui view settings missing: {files.view}; run `comocavs build-net` first")
         self.files = files
         self.cfg = cfg
         self.cav_type = cav_type
+        self.backend = backend
+        self._api: Any = libsumo if backend.api == "libsumo" else None
+        """libsumo itself, or the TraCI connection of the SUMO process (both have .vehicle, .simulation, ...)."""
+        self._process: subprocess.Popen | None = None
+        self._resources = ExitStack()
+        """What a TraCI run holds until close: the SUMO process's error log and, for sumo-gui, its display."""
+        self._shown_lanes: dict[str, int] = {}
         self._running = False
         self._lengths: dict[str, float] = {}
         self._subscribed: list[str] = []
@@ -108,7 +180,7 @@ class SumoSimulation:
         self._match_radius = float(to_sumo_length(cfg.sumo.move_match_radius))
 
     # -- lifecycle -------------------------------------------------------------------------
-    def _args(self, seed: int) -> list[str]:
+    def _args(self, seed: int, fcd: Path | None) -> list[str]:
         args = [
             "-c",
             str(self.files.sumocfg),
@@ -138,6 +210,11 @@ class SumoSimulation:
             args += ["--lateral-resolution", f"{to_sumo_length(resolution):.4f}"]
         if self.cav_type == SUMO_DRIVEN_CAV_TYPES["LC2013"]:
             args += ["--lanechange.duration", repr(self.cfg.sumo_driver.lane_change_duration)]
+        if fcd is not None:
+            args += ["--fcd-output", str(fcd), "--precision", str(FCD_PRECISION)]
+        if self.backend.gui:
+            args += ["--gui-settings-file", str(self.files.view), "--start", "true", "--quit-on-end", "true"]
+            args += ["--delay", repr(float(self.backend.delay_ms)), "--window-size", ",".join(map(str, GUI_WINDOW))]
         return args
 
     @property
@@ -152,23 +229,37 @@ class SumoSimulation:
             resolution = self.cfg.sumo_driver.sl2015_lateral_resolution
         return resolution
 
-    def start(self, seed: int) -> None:
-        """Start (or reload, which is much cheaper) the simulation with an empty ring at time 0."""
+    def start(self, seed: int, fcd: Path | None = None) -> None:
+        """Start (or reload, which is much cheaper) the simulation with an empty ring at time 0; with ``fcd``, SUMO
+        writes its floating-car data of this run there (complete once the next start or :meth:`close` ends it)."""
         global _ACTIVE
-        if _ACTIVE is not None and _ACTIVE is not self:
-            raise SimulationError(
-                "a libsumo simulation is already running in this process; libsumo supports one per process: "
-                "close it first, or run each simulation in its own process (e.g. SB3 SubprocVecEnv)"
-            )
-        try:
-            if self._running:
-                libsumo.simulation.load(self._args(seed))
-            else:
-                libsumo.simulation.start(["sumo", *self._args(seed)])
-        except libsumo.TraCIException as exc:
-            raise SimulationError(f"SUMO could not start with {self.files.sumocfg}: {exc}") from None
+        args = self._args(seed, None if fcd is None else Path(fcd))
+        if self.backend.api == "libsumo":
+            if _ACTIVE is not None and _ACTIVE is not self:
+                raise SimulationError(
+                    "a libsumo simulation is already running in this process; libsumo supports one per process: "
+                    "close it first, run each simulation in its own process (e.g. SB3 SubprocVecEnv), or use the "
+                    "TraCI backend"
+                )
+            try:
+                if self._running:
+                    libsumo.simulation.load(args)
+                else:
+                    libsumo.simulation.start(["sumo", *args])
+            except libsumo.TraCIException as exc:
+                raise SimulationError(f"SUMO could not start with {self.files.sumocfg}: {exc}") from None
+            _ACTIVE = self
+        elif self._running:
+            try:
+                self._api.load(args)
+            except _TRACI_ERRORS as exc:
+                self._lost(exc)
+        else:
+            self._api = self._launch(args)
         self._running = True
-        _ACTIVE = self
+        self._shown_lanes = {}
+        if self.backend.gui:
+            self._frame_ring()
         self._lengths = {}
         self._half_cache = {}
         self._subscribed = []
@@ -178,7 +269,7 @@ class SumoSimulation:
     def _apply_vtypes(self) -> None:
         """Set the run's vehicle parameters on the net's vTypes (the files hold the defaults)."""
         c, s = self.cfg.cav, self.cfg.slow
-        vt = libsumo.vehicletype
+        vt = self._api.vehicletype
         L = to_sumo_length
         vt.setLength(CAV_TYPE, L(c.length))
         vt.setWidth(CAV_TYPE, L(c.width))
@@ -203,11 +294,68 @@ class SumoSimulation:
             vt.setTau(self.cav_type, d.tau)
             vt.setMaxSpeedLat(self.cav_type, L(d.max_speed_lat))
 
+    def _launch(self, args: list[str]) -> Any:
+        """Start a SUMO (or sumo-gui) process on a free loopback port and connect to it over TraCI.
+
+        SUMO has no option for the address it listens on: until this client connects it listens on every
+        interface, then it serves this one connection and listens no more.
+        """
+        env = dict(os.environ)
+        if self.backend.gui:
+            env["DISPLAY"] = self._resources.enter_context(gui_display())
+        log = self._resources.enter_context(tempfile.TemporaryFile())
+        port = sumolib.miscutils.getFreeSocketPort()
+        binary = sumo_binary("sumo-gui" if self.backend.gui else "sumo")
+        process = subprocess.Popen(
+            [binary, *args, "--remote-port", str(port)], stdout=subprocess.DEVNULL, stderr=log, env=env
+        )
+        self._process = process
+        deadline = time.monotonic() + TRACI_CONNECT_TIMEOUT_S
+        while True:
+            try:
+                return traci.connection.Connection("localhost", port, process, None, False)
+            except OSError:
+                if process.poll() is not None:
+                    log.seek(0)
+                    lines = [ln for ln in log.read().decode(errors="replace").splitlines() if ln.strip()]
+                    self.close()
+                    reason = lines[-1] if lines else f"exit code {process.returncode}"
+                    raise SimulationError(
+                        f"{Path(binary).name} could not start with {self.files.sumocfg}: {reason}"
+                    ) from None
+                if time.monotonic() > deadline:
+                    self.close()
+                    raise SimulationError(
+                        f"{Path(binary).name} did not open its TraCI port within {TRACI_CONNECT_TIMEOUT_S:.0f} s"
+                    ) from None
+                time.sleep(0.02)
+
+    def _lost(self, exc: BaseException) -> None:
+        """A TraCI call failed: SUMO's process is gone (a closed sumo-gui window) or refused the command."""
+        window = "the sumo-gui window was closed, or " if self.backend.gui else ""
+        self.close()
+        raise SimulationError(f"lost the SUMO process ({window}SUMO stopped): {exc}") from None
+
     def close(self) -> None:
         global _ACTIVE
-        if self._running:
+        if self._running and self.backend.api == "libsumo":
             libsumo.simulation.close()
-            self._running = False
+        elif self._api is not None and self.backend.api == "traci":
+            try:
+                self._api.close()
+            except _TRACI_ERRORS:
+                pass  # the process is gone already
+            self._api = None
+        if self._process is not None:
+            if self._process.poll() is None:
+                try:
+                    self._process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    self._process.kill()
+                    self._process.wait()
+            self._process = None
+        self._resources.close()
+        self._running = False
         if _ACTIVE is self:
             _ACTIVE = None
 
@@ -217,20 +365,20 @@ class SumoSimulation:
 
     @property
     def time(self) -> float:
-        return libsumo.simulation.getTime()
+        return self._api.simulation.getTime()
 
     # -- vehicles ----------------------------------------------------------------------------
     def _road_position(self, xy: np.ndarray) -> tuple[str, float, int]:
         x, y = to_sumo_length(xy)
-        edge, pos, lane_index = libsumo.simulation.convertRoad(float(x), float(y), False, "passenger")
+        edge, pos, lane_index = self._api.simulation.convertRoad(float(x), float(y), False, "passenger")
         return edge, pos, lane_index
 
     def _route_from(self, edge: str) -> str:
         """A route that starts on ``edge`` (the rerouters keep every vehicle looping afterwards)."""
         route_id = f"ring_from_{edge}"
-        if route_id not in libsumo.route.getIDList():
+        if route_id not in self._api.route.getIDList():
             i = EDGE_IDS.index(edge)
-            libsumo.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i]])
+            self._api.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i]])
         return route_id
 
     def front_on_junction(self, centre_xy: np.ndarray, heading: float, length: float) -> bool:
@@ -246,7 +394,7 @@ class SumoSimulation:
         edge, pos, _ = self._road_position(front)
         if edge not in EDGE_IDS:
             raise SimulationError(f"vehicle {vid} would start with its front on junction {edge}; choose another place")
-        libsumo.vehicle.add(
+        self._api.vehicle.add(
             vid,
             self._route_from(edge),
             typeID=type_id,
@@ -266,8 +414,8 @@ class SumoSimulation:
     ) -> None:
         """Insert a slow background vehicle that keeps its lane (lane-change mode 0) and ``max_speed``."""
         self._add_driven(vid, SLOW_TYPE, self.cfg.slow.length, lane, centre_xy, heading, speed)
-        libsumo.vehicle.setMaxSpeed(vid, to_sumo_length(max_speed))
-        libsumo.vehicle.setLaneChangeMode(vid, 0)
+        self._api.vehicle.setMaxSpeed(vid, to_sumo_length(max_speed))
+        self._api.vehicle.setLaneChangeMode(vid, 0)
 
     def add_cav(self, vid: str) -> None:
         """Insert a CAV that :meth:`move` places exactly (speed and lane-change logic of SUMO off)."""
@@ -276,10 +424,18 @@ class SumoSimulation:
                 f"add_cav is for moved CAVs; this simulation's CAVs are driven by SUMO ({self.cav_type}): use "
                 "add_sumo_cav"
             )
-        libsumo.vehicle.add(vid, self._route_from(EDGE_IDS[0]), typeID=CAV_TYPE, depart="now")
-        libsumo.vehicle.setSpeedMode(vid, 0)
-        libsumo.vehicle.setLaneChangeMode(vid, 0)
-        self._lengths[vid] = self.cfg.cav.length
+        self.add_moved(vid, CAV_TYPE)
+
+    def add_moved(self, vid: str, type_id: str) -> None:
+        """Insert a vehicle of ``type_id`` (``CAV_TYPE`` or ``SLOW_TYPE``) that :meth:`move` places exactly every
+        step, SUMO's own speed and lane-change logic off: the bicycle-model CAVs, and every vehicle of a replay."""
+        lengths = {CAV_TYPE: self.cfg.cav.length, SLOW_TYPE: self.cfg.slow.length}
+        if type_id not in lengths:
+            raise SimulationError(f"unknown vType {type_id!r} for a moved vehicle; allowed: {', '.join(lengths)}")
+        self._api.vehicle.add(vid, self._route_from(EDGE_IDS[0]), typeID=type_id, depart="now")
+        self._api.vehicle.setSpeedMode(vid, 0)
+        self._api.vehicle.setLaneChangeMode(vid, 0)
+        self._lengths[vid] = lengths[type_id]
         self._half_cache = {}
 
     def add_sumo_cav(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
@@ -298,8 +454,9 @@ class SumoSimulation:
             self._resubscribe.append(vid)  # once inserted, at the next step: subscribing before segfaults libsumo
 
     def remove(self, vid: str) -> None:
-        libsumo.vehicle.remove(vid)
+        self._api.vehicle.remove(vid)
         self._lengths.pop(vid, None)
+        self._shown_lanes.pop(vid, None)  # a re-inserted vehicle starts with its vType's colour
         self._half_cache = {}
 
     def _half_lengths(self, ids: list[str]) -> np.ndarray:
@@ -317,27 +474,31 @@ class SumoSimulation:
         fy = to_sumo_length(xy[:, 1] + half * np.sin(heading)).tolist()
         angle = heading_to_sumo_angle(heading).tolist()
         v = to_sumo_length(speed).tolist()
-        move, prev = libsumo.vehicle.moveToXY, libsumo.vehicle.setPreviousSpeed
+        move, prev = self._api.vehicle.moveToXY, self._api.vehicle.setPreviousSpeed
         radius = self._match_radius
         for i, vid in enumerate(ids):
             move(vid, "", -1, fx[i], fy[i], angle[i], MOVE_KEEP_ROUTE, radius)
             prev(vid, v[i])
 
     def step(self) -> None:
-        libsumo.simulationStep()
+        try:
+            self._api.simulationStep()
+        except _TRACI_ERRORS as exc:
+            self._lost(exc)
         if self._resubscribe:
             for vid in self._resubscribe:
-                libsumo.vehicle.subscribe(vid, _VARS)
+                self._api.vehicle.subscribe(vid, _VARS)
             self._resubscribe = []
 
-    subscription_results = staticmethod(libsumo.vehicle.getAllSubscriptionResults)
-    """libsumo's subscription results of every subscribed vehicle (the bench's bare loop reads them as the step path
-    does)."""
+    def subscription_results(self) -> dict[str, dict[int, Any]]:
+        """SUMO's subscription results of every subscribed vehicle (the bench's bare loop reads them as the step path
+        does)."""
+        return self._api.vehicle.getAllSubscriptionResults()
 
     def subscribe(self, ids: list[str]) -> None:
         """Subscribe once to the state variables read back each step."""
         for vid in ids:
-            libsumo.vehicle.subscribe(vid, _VARS)
+            self._api.vehicle.subscribe(vid, _VARS)
         self._subscribed = list(ids)
 
     def read_raw(self, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -346,7 +507,7 @@ class SumoSimulation:
 
         :func:`readback_into` (in a kernel) or :func:`convert_readback` converts them.
         """
-        results = libsumo.vehicle.getAllSubscriptionResults()
+        results = self._api.vehicle.getAllSubscriptionResults()
         P, A, S, LI, R, LS = _VARS
         values: list[float] = []
         for vid in ids:
@@ -359,7 +520,7 @@ class SumoSimulation:
 
     def read_unsubscribed(self, ids: list[str]) -> VehicleReadback:
         """SUMO's states of ``ids`` now with plain getters, converted (slower; for checks outside the step path)."""
-        v = libsumo.vehicle
+        v = self._api.vehicle
         xy = np.array([v.getPosition(i) for i in ids], dtype=float).reshape(-1, 2)
         heading = sumo_angle_to_heading(np.array([v.getAngle(i) for i in ids]))
         speed = from_sumo_length(np.array([v.getSpeed(i) for i in ids]))
@@ -374,15 +535,51 @@ class SumoSimulation:
 
     def lane_ids(self, ids: list[str]) -> list[str]:
         """SUMO's lane ids of ``ids`` (plain getters; for checks outside the step path)."""
-        return [libsumo.vehicle.getLaneID(vid) for vid in ids]
+        return [self._api.vehicle.getLaneID(vid) for vid in ids]
 
     def pending_ids(self) -> list[str]:
         """Vehicles added but not (yet) inserted into the network."""
-        return list(libsumo.simulation.getPendingVehicles())
+        return list(self._api.simulation.getPendingVehicles())
 
     def vehicle_ids(self) -> list[str]:
-        return list(libsumo.vehicle.getIDList())
+        return list(self._api.vehicle.getIDList())
 
     def collisions(self) -> list[tuple[str, str]]:
         """Pairs SUMO reports in contact this step (with collision.action warn: every step of a contact)."""
-        return [(c.collider, c.victim) for c in libsumo.simulation.getCollisions()]
+        return [(c.collider, c.victim) for c in self._api.simulation.getCollisions()]
+
+    # -- sumo-gui ------------------------------------------------------------------------------
+    def show_target_lanes(self, ids: list[str], lanes: np.ndarray) -> None:
+        """Colour each CAV in sumo-gui by its target lane and set its ``target_lane`` parameter (the view settings
+        write it beside the car); only changes are sent. Nothing to do without a GUI."""
+        if not self.backend.gui:
+            return
+        shown = self._shown_lanes
+        for vid, lane in zip(ids, np.asarray(lanes).tolist(), strict=True):
+            lane = int(lane)
+            if shown.get(vid) != lane:
+                try:
+                    if lane in TARGET_LANE_COLOURS:
+                        self._api.vehicle.setColor(vid, TARGET_LANE_COLOURS[lane])
+                    self._api.vehicle.setParameter(vid, TARGET_LANE_PARAM, str(lane))
+                except _TRACI_ERRORS as exc:
+                    self._lost(exc)
+                shown[vid] = lane
+
+    def _frame_ring(self) -> None:
+        """Fit the whole ring into sumo-gui's view with a small margin (the window's size decides the zoom)."""
+        (x0, y0), (x1, y1) = self._api.simulation.getNetBoundary()
+        margin = 0.08 * max(x1 - x0, y1 - y0)
+        try:
+            self._api.gui.setBoundary("View #0", x0 - margin, y0 - margin, x1 + margin, y1 + margin)
+        except _TRACI_ERRORS as exc:
+            self._lost(exc)
+
+    def screenshot(self, path: Path) -> None:
+        """Have sumo-gui save its view to ``path`` (PNG) at the end of the next :meth:`step`."""
+        if not self.backend.gui:
+            raise SimulationError("a screenshot needs a sumo-gui simulation (SumoBackend.sumo_gui())")
+        try:
+            self._api.gui.screenshot("View #0", str(path))
+        except _TRACI_ERRORS as exc:
+            self._lost(exc)
