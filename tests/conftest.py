@@ -15,6 +15,7 @@ from comocavs_sumo.base.config import ScenarioConfig, SumoParams
 from comocavs_sumo.base.paths import MAP_PATH
 from comocavs_sumo.geometry.track import load_track
 from comocavs_sumo.sim.cosim import CoSimulation
+from comocavs_sumo.sim.sumo_sim import SumoSimulation
 
 
 @pytest.fixture(scope="session")
@@ -49,3 +50,4 @@ def sumo_only_where_marked(request, monkeypatch):
 
     monkeypatch.setattr(libsumo.simulation, "start", refuse)
     monkeypatch.setattr(libsumo.simulation, "load", refuse)
+    monkeypatch.setattr(SumoSimulation, "_launch", refuse)  # a SUMO or sumo-gui process over TraCI

@@ -25,14 +25,14 @@ def display_available() -> str | None:
     """Why sumo-gui could not open a window here, or None when it can (a display is set, or Xvfb is installed)."""
     if os.environ.get("DISPLAY") or shutil.which("Xvfb"):
         return None
-    return "no display: DISPLAY is not set and Xvfb is not installed (apt-get install xvfb)"
+    return "DISPLAY is not set and Xvfb is not installed (apt-get install xvfb)"
 
 
 def check_display() -> None:
     """A one-line error when sumo-gui could not open a window here."""
     reason = display_available()
     if reason is not None:
-        raise ComocavsError(f"sumo-gui needs a display; {reason}, or run on a desktop")
+        raise ComocavsError(f"sumo-gui needs a display: {reason}; or run it on a desktop")
 
 
 @contextmanager

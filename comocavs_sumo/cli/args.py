@@ -7,7 +7,7 @@ import shlex
 import sys
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from comocavs_sumo.base.config import ScenarioConfig, load_scenario, named_scenario_path, scenario_names
 from comocavs_sumo.base.errors import ComocavsError
@@ -15,6 +15,10 @@ from comocavs_sumo.base.io import check_output_path
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
+from comocavs_sumo.sim.sumo_net import SUMO_APIS
+
+if TYPE_CHECKING:
+    from comocavs_sumo.sim.sumo_sim import SumoBackend
 
 CONTROLLER_NAMES = sorted(CONTROLLERS)
 DEFAULT_SEEDS = [0, 1, 2, 3, 4, 5]
@@ -44,6 +48,16 @@ def positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: a number > 0")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: a number >= 0")
     return value
 
 
@@ -78,6 +92,62 @@ def add_ray_arg(p: argparse.ArgumentParser) -> None:
         help="run every seed as a Ray task, all at once: on an embedded Ray on this machine, or on the cluster whose "
         "head is at ADDR (HOST:PORT); the same numbers and traces as a local run",
     )
+
+
+def add_sumo_args(p: argparse.ArgumentParser, *, fcd: bool = True) -> None:
+    """How SUMO runs (libsumo, TraCI or sumo-gui) and, with ``fcd``, SUMO's own floating-car output."""
+    p.add_argument(
+        "--sumo",
+        choices=SUMO_APIS,
+        default=None,
+        help="how SUMO runs: libsumo inside this process (the default, fastest) or a SUMO process over TraCI; the "
+        "same numbers",
+    )
+    p.add_argument(
+        "--gui",
+        action="store_true",
+        help="watch in sumo-gui (over TraCI; seeds one after another in one window; the same numbers as headless). "
+        "Without a display it runs on a virtual one (Xvfb)",
+    )
+    p.add_argument(
+        "--delay",
+        type=non_negative_float,
+        default=None,
+        metavar="MS",
+        help="with --gui: wait MS milliseconds between steps (100 is real time at dt 0.1 s)",
+    )
+    if fcd:
+        p.add_argument(
+            "--fcd",
+            type=Path,
+            default=None,
+            metavar="OUT.xml",
+            help="write SUMO's floating-car data of every vehicle, in SUMO's units (see README); several seeds "
+            "write OUT.seedS.xml each",
+        )
+
+
+def backend_from_args(args: argparse.Namespace) -> SumoBackend:
+    """The SUMO backend that --sumo, --gui and --delay ask for, refused in one line where it cannot run."""
+    from comocavs_sumo.base.display import check_display
+    from comocavs_sumo.sim.sumo_sim import SumoBackend  # libsumo loads with it: imported when used
+
+    if args.delay is not None and not args.gui:
+        raise ComocavsError(f"--delay {args.delay:g} sets sumo-gui's pace between steps; it needs --gui")
+    if not args.gui:
+        return SumoBackend(args.sumo or "libsumo")
+    if args.sumo == "libsumo":
+        raise ComocavsError("--gui runs sumo-gui, driven over TraCI; drop --sumo libsumo, or give --sumo traci")
+    workers = getattr(args, "workers", 1)
+    if workers > 1:
+        raise ComocavsError(
+            f"--gui shows one simulation in one window; --workers {workers} would run {workers} at once: allowed: "
+            "--workers 1"
+        )
+    if getattr(args, "ray", None) is not None:
+        raise ComocavsError("--gui shows the simulation here; it cannot run as Ray tasks: drop --ray")
+    check_display()
+    return SumoBackend.sumo_gui(args.delay or 0.0)
 
 
 def ray_context(args: argparse.Namespace) -> AbstractContextManager[Any]:

@@ -18,6 +18,8 @@ from comocavs_sumo.cli.args import (
 )
 from comocavs_sumo.cli.output import report_written
 
+RENDER_BACKENDS = ("matplotlib", "sumo-gui")
+
 
 def render_command(args: argparse.Namespace) -> int:
     # Heavy (matplotlib, torch via the learned controllers): imported when used.
@@ -41,6 +43,27 @@ def render_command(args: argparse.Namespace) -> int:
             f"--every {args.every} is larger than --steps {args.steps}: the animation would have no frames"
         )
     cfg = scenario_from_args(args, [args.controller])
+    if args.backend == "sumo-gui":
+        from comocavs_sumo.base.display import check_display
+        from comocavs_sumo.viz.sumo_gui import render_with_sumo_gui
+
+        check_display()
+        count, result = render_with_sumo_gui(
+            args.controller,
+            cfg,
+            args.seed,
+            args.steps,
+            wanted,
+            out,
+            fps=args.fps,
+            options=options_from_args(args),
+            net_dir=args.net_dir,
+            map_path=args.map,
+            progress=not args.no_progress,
+        )
+        print(result.table())
+        print(f"wrote {out} ({count} frame(s), sumo-gui)")
+        return 0
     frames, result = record_frames(
         args.controller,
         cfg,
@@ -89,6 +112,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frame", type=positive_int, default=None, help="the step a .png shows (default: the last)")
     p.add_argument("--every", type=positive_int, default=1, help="animate every N-th step (default: %(default)s)")
     p.add_argument("--fps", type=positive_int, default=10, help="animation frames per second (default: %(default)s)")
+    p.add_argument(
+        "--backend",
+        choices=RENDER_BACKENDS,
+        default=RENDER_BACKENDS[0],
+        help="who draws: matplotlib (the project's own picture, with reference paths) or sumo-gui (SUMO's own view, "
+        "screenshots over TraCI; on a virtual display when there is none) (default: %(default)s)",
+    )
     add_run_args(p, steps=200)
     p.set_defaults(func=render_command)
 

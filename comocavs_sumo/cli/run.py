@@ -5,21 +5,28 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from comocavs_sumo.base.config import load_scenario
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
     CONTROLLER_NAMES,
+    add_net_args,
     add_ray_arg,
     add_run_args,
+    add_scenario_args,
     add_seeds_arg,
+    add_sumo_args,
     add_workers_arg,
+    backend_from_args,
     check_outputs,
     check_seeds,
     non_negative_int,
     options_from_args,
     ray_context,
+    scenario_file,
     scenario_from_args,
 )
 from comocavs_sumo.cli.output import report_written, write_output
+from comocavs_sumo.evaluation.fcd import fcd_paths
 from comocavs_sumo.evaluation.registry import controller_class
 
 
@@ -27,7 +34,8 @@ def simulate_command(args: argparse.Namespace) -> int:
     # Heavy (torch via the learned controllers): imported when used.
     from comocavs_sumo.evaluation.runner import evaluate
 
-    check_outputs(args.json)
+    check_outputs(args.json, args.fcd)
+    backend = backend_from_args(args)
     cfg = scenario_from_args(args, [args.controller])
     seed = cfg.seed if args.seed is None else args.seed
     result = evaluate(
@@ -39,9 +47,12 @@ def simulate_command(args: argparse.Namespace) -> int:
         net_dir=args.net_dir,
         map_path=args.map,
         progress=not args.no_progress,
+        backend=backend,
+        fcd_path=args.fcd,
     )
     print(result.table())
     write_output(args.json, result.to_dict())
+    report_written(args.fcd)
     return 0
 
 
@@ -50,6 +61,8 @@ def evaluate_command(args: argparse.Namespace) -> int:
 
     check_seeds(args.seeds)
     check_outputs(args.json, args.trace)
+    backend = backend_from_args(args)
+    fcd = fcd_paths(args.fcd, args.seeds)
     cfg = scenario_from_args(args, [args.controller])
     with ray_context(args):
         batch = EvaluationBatch(args.workers, ray=args.ray is not None, progress=not args.no_progress)
@@ -63,11 +76,15 @@ def evaluate_command(args: argparse.Namespace) -> int:
             args.net_dir,
             args.map,
             args.trace,
+            backend,
+            args.fcd,
         )
         result = batch.results()[args.controller]
     print(result.table())
     write_output(args.json, result.to_dict())
     report_written(args.trace)
+    for path in fcd.values():
+        report_written(path)
     return 0
 
 
@@ -113,6 +130,26 @@ def compare_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def replay_command(args: argparse.Namespace) -> int:
+    from comocavs_sumo.evaluation.replay import replay  # SUMO loads with it: imported when used
+
+    check_outputs(args.fcd)
+    backend = backend_from_args(args)
+    result = replay(
+        args.trace,
+        load_scenario(scenario_file(args)),
+        args.seed,
+        backend,
+        args.fcd,
+        net_dir=args.net_dir,
+        map_path=args.map,
+        progress=not args.no_progress,
+    )
+    print(result.summary())
+    report_written(args.fcd)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run a controller on one seed and print what happened")
     p.add_argument(
@@ -120,6 +157,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=non_negative_int, default=None, help="scenario seed (default: the config's, 0)")
     p.add_argument("--json", type=Path, default=None, help="also write the result as JSON (atomically)")
+    add_sumo_args(p)
     add_run_args(p)
     p.set_defaults(func=simulate_command)
 
@@ -132,8 +170,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trace", type=Path, default=None, help="write one CSV row per vehicle per step (atomically)")
     add_workers_arg(p)
     add_ray_arg(p)
+    add_sumo_args(p)
     add_run_args(p)
     p.set_defaults(func=evaluate_command)
+
+    p = sub.add_parser(
+        "replay", help="replay a recorded trace in SUMO (every vehicle placed where the trace says; no policy runs)"
+    )
+    p.add_argument("--trace", type=Path, required=True, help="trace CSV written by `comocavs evaluate --trace`")
+    p.add_argument("--seed", type=non_negative_int, default=None, help="which seed of the trace (default: the first)")
+    add_sumo_args(p)
+    add_scenario_args(p)
+    add_net_args(p)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=replay_command)
 
     p = sub.add_parser("compare", help="several controllers on the same seeds, side by side")
     p.add_argument("--controllers", required=True, nargs="+", choices=CONTROLLER_NAMES, help="controllers to compare")

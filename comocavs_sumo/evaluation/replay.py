@@ -10,12 +10,12 @@ scenario (the trace does not record them); the time step comes from the trace.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError
@@ -122,7 +122,7 @@ def replay(
     fcd_path: Path | None = None,
     net_dir: Path = SUMO_NET_DIR,
     map_path: Path = MAP_PATH,
-    on_step: Callable[[], None] | None = None,
+    progress: bool = True,
 ) -> ReplayResult:
     """Replay one seed of ``trace_path`` (default: its first) in SUMO; optionally write SUMO's FCD (atomically)."""
     trace_path = Path(trace_path)
@@ -138,7 +138,10 @@ def replay(
     sim = SumoSimulation(NetFiles(Path(net_dir)), cfg, CAV_TYPE, backend)
     cav_ids = [rec.ids[i] for i in cav]
     error = 0.0
-    with atomic_path(fcd_path, keep_name=True) if fcd_path is not None else nullcontext() as fcd:
+    with (
+        atomic_path(fcd_path, keep_name=True) if fcd_path is not None else nullcontext() as fcd,
+        tqdm(total=len(rec.xy), desc=f"replay seed {seed}", unit="step", disable=not progress, leave=False) as bar,
+    ):
         try:
             sim.start(seed, fcd)
             for vid, kind in zip(rec.ids, rec.kinds, strict=True):
@@ -153,8 +156,7 @@ def replay(
                 sim.step()
                 seen = sim.read_unsubscribed(rec.ids).xy
                 error = max(error, float(np.max(np.linalg.norm(seen - rec.xy[k], axis=1))))
-                if on_step is not None:
-                    on_step()
+                bar.update()
         finally:
             sim.close()
     return ReplayResult(seed, len(rec.xy), len(cav), len(rec.ids) - len(cav), rec.dt, error)

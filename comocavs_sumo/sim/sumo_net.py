@@ -15,6 +15,8 @@ from pathlib import Path
 from comocavs_sumo.base.errors import NetError
 from comocavs_sumo.base.paths import NET_BASENAME
 
+SUMO_APIS = ("libsumo", "traci")
+"""How SUMO can run: inside this process (libsumo) or as a process of its own over a socket (TraCI)."""
 EDGE_IDS = ("ring_east", "ring_west")
 """The east half runs from the top-straight middle down the right side; the west half closes the ring."""
 ROUTE_ID = "ring"

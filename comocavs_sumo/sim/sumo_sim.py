@@ -38,14 +38,13 @@ from comocavs_sumo.sim.sumo_net import (
     CAV_TYPE,
     EDGE_IDS,
     SLOW_TYPE,
+    SUMO_APIS,
     SUMO_DRIVEN_CAV_TYPES,
     TARGET_LANE_PARAM,
     NetFiles,
     sumo_binary,
 )
 
-SUMO_APIS = ("libsumo", "traci")
-"""How SUMO can run: inside this process (libsumo) or as a process of its own over a socket (TraCI)."""
 GUI_WINDOW = (1000, 900)
 """sumo-gui's window (pixels): room for the whole ring at the view settings' zoom."""
 TARGET_LANE_COLOURS = {0: (0, 114, 178, 255), 1: (230, 159, 0, 255)}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -208,8 +209,37 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
     return p
 
 
+def _trace_off_the_net(tmp_path: Path) -> Path:
+    """A trace whose one CAV drives 40 m away from the ring."""
+    header = "seed,step,time,veh_id,kind,x,y,heading,speed,lane,target_lane\n"
+    rows = "".join(f"0,{k},{0.1 * k:.4f},cav0,cav,{40 + 0.05 * k},40.0,0.0,0.5,0,0\n" for k in (1, 2, 3))
+    return _write(tmp_path, "far.csv", header + rows)
+
+
 # (case id, argument builder, text the single error line must contain)
 BAD_INPUT = [
+    (
+        "gui with two workers",
+        lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "1", "--steps", "5", "--gui", "--workers", "2"],
+        "--gui shows one simulation in one window; --workers 2 would run 2 at once",
+    ),
+    ("gui on libsumo", lambda t: ["simulate", "--steps", "5", "--gui", "--sumo", "libsumo"], "driven over TraCI"),
+    ("delay without gui", lambda t: ["simulate", "--steps", "5", "--delay", "50"], "--delay 50 sets sumo-gui's pace"),
+    (
+        "fcd that is not xml",
+        lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "--steps", "5", "--fcd", str(t / "f.csv")],
+        "SUMO's FCD output is XML; allowed: a .xml file name",
+    ),
+    (
+        "replay of a trace off the net",
+        lambda t: ["replay", "--trace", str(_trace_off_the_net(t)), "--fcd", str(t / "f.xml")],
+        "does not match the net: cav0 at step 3 is",
+    ),
+    (
+        "replay of a seed the trace lacks",
+        lambda t: ["replay", "--trace", str(_trace_off_the_net(t)), "--seed", "3"],
+        "seed 3 is not in",
+    ),
     ("missing map", lambda t: ["build-net", "--map", str(t / "nope.xml"), "--out", str(t)], "map file not found"),
     (
         "broken map xml",
@@ -465,3 +495,14 @@ def test_failed_build_leaves_committed_files_alone(tmp_path):
     res = run("build-net", "--map", str(_bad_map(tmp_path, lambda s: s[:1000])))
     assert res.returncode == 2
     assert {p.name: p.read_bytes() for p in SUMO_NET_DIR.glob("cpm_ring.*")} == before
+
+
+def test_gui_without_a_display_or_xvfb_is_one_line(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["PATH"] = str(Path(sys.executable).parent)  # no Xvfb on it
+    done = subprocess.run([*COMOCAVS, "simulate", "--steps", "5", "--gui"], capture_output=True, text=True, env=env)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "comocavs: error: sumo-gui needs a display: DISPLAY is not set and Xvfb is not installed (apt-get install "
+        "xvfb); or run it on a desktop"
+    ]
