@@ -4,7 +4,8 @@ environment, in one run.
 Every figure is the median of several timed repeats after a warm-up (the bare loop's and the
 core's steps/s: their fastest repeat), measured in this process (plus worker processes for the
 VecEnv and training figures). The floor is libsumo itself: one
-``simulationStep`` plus one ``moveToXY`` per CAV; everything the project adds is overhead.
+``simulationStep`` plus one ``moveToXY`` per CAV; everything the project adds is overhead. The
+same loop over TraCI (``ratio_traci``) shows what a SUMO process and its socket cost.
 
 The bare loop and the core replay one recorded drive (:class:`RecordedDrive`), so that SUMO does
 the same work in both and their ratio is the project's overhead alone; they run alternately,
@@ -45,6 +46,7 @@ from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.kinds import PolicyEnvFactory, load_config, policy_kind, training_job
 from comocavs_sumo.learning.training import training_rate
 from comocavs_sumo.sim.cosim import CoSimulation
+from comocavs_sumo.sim.sumo_sim import SumoBackend
 
 
 @dataclass(frozen=True)
@@ -365,6 +367,10 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         out["bare_steps_per_s_sumo_default_radius"] = _median_rate(
             lambda: _bare_rate(sim, drive, plan.warmup), plan.repeats
         )
+    say("bare SUMO loop over TraCI (a SUMO process, as --sumo traci and sumo-gui run it)")
+    with CoSimulation(cfg, backend=SumoBackend("traci")) as sim:
+        out["bare_steps_per_s_traci"] = _median_rate(lambda: _bare_rate(sim, drive, plan.warmup), plan.repeats)
+    out["ratio_traci"] = out["bare_steps_per_s_traci"] / out["bare_steps_per_s"]
     rss = {}
     for kind in ("expert", "gate"):
         say(f"{kind} environment")
@@ -469,6 +475,10 @@ def bench_table(result: dict[str, Any]) -> str:
             "bare SUMO loop",
             f"{result['bare_steps_per_s']:.0f} steps/s   "
             f"(with SUMO's default moveToXY radius {result['bare_steps_per_s_sumo_default_radius']:.0f} steps/s)",
+        ),
+        (
+            "bare SUMO loop over TraCI",
+            f"{result['bare_steps_per_s_traci']:.0f} steps/s   (ratio_traci {result['ratio_traci']:.2f} of libsumo's)",
         ),
         (
             "co-simulation core",

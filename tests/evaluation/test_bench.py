@@ -26,6 +26,8 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     for key in (
         "bare_steps_per_s",
         "bare_steps_per_s_sumo_default_radius",
+        "bare_steps_per_s_traci",
+        "ratio_traci",
         "core_steps_per_s",
         "ratio_core",
         "ratio_expert_env",
