@@ -475,9 +475,12 @@ class SumoSimulation:
         v = to_sumo_length(speed).tolist()
         move, prev = self._api.vehicle.moveToXY, self._api.vehicle.setPreviousSpeed
         radius = self._match_radius
-        for i, vid in enumerate(ids):
-            move(vid, "", -1, fx[i], fy[i], angle[i], MOVE_KEEP_ROUTE, radius)
-            prev(vid, v[i])
+        try:
+            for i, vid in enumerate(ids):
+                move(vid, "", -1, fx[i], fy[i], angle[i], MOVE_KEEP_ROUTE, radius)
+                prev(vid, v[i])
+        except _TRACI_ERRORS as exc:
+            self._lost(exc)
 
     def step(self) -> None:
         try:

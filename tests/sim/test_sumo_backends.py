@@ -3,7 +3,6 @@ files agree with the trace (read with sumolib, converted here independently of t
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -11,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sumolib
+from timings import numbers_text
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.control.base import Commands
 from comocavs_sumo.control.rule import RuleController
-from comocavs_sumo.evaluation.metrics import TIMING_FIELDS
 from comocavs_sumo.evaluation.registry import CONTROLLERS
 from comocavs_sumo.evaluation.replay import replay
 from comocavs_sumo.evaluation.runner import evaluate
@@ -31,19 +30,6 @@ SUMO_SCALE = 10.0
 """SUMO metres per lab metre (written here again, so that the FCD checks do not use the package's conversion)."""
 
 
-def numbers(result) -> str:
-    """An evaluation's JSON without its wall-clock timings, as text (compared byte for byte)."""
-
-    def strip(value):
-        if isinstance(value, dict):
-            return {k: strip(v) for k, v in value.items() if k not in TIMING_FIELDS}
-        if isinstance(value, list):
-            return [strip(v) for v in value]
-        return value
-
-    return json.dumps(strip(result.to_dict()), sort_keys=True)
-
-
 @pytest.mark.parametrize("controller", ["cdgmp", "sumo-lc2013"])
 def test_traci_gives_the_same_json_and_trace_as_libsumo(tmp_path, controller):
     cfg = ScenarioConfig()
@@ -51,7 +37,7 @@ def test_traci_gives_the_same_json_and_trace_as_libsumo(tmp_path, controller):
     for name, backend in (("libsumo", SumoBackend()), ("traci", TRACI)):
         trace = tmp_path / f"{name}.csv"
         result = evaluate(controller, cfg, [0, 3], 300, trace_path=trace, progress=False, backend=backend)
-        runs[name] = (numbers(result), trace.read_bytes())
+        runs[name] = (numbers_text(result.to_dict()), trace.read_bytes())
     assert runs["traci"][0] == runs["libsumo"][0]
     assert runs["traci"][1] == runs["libsumo"][1]
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image, ImageSequence
+from timings import numbers_text
 
 from comocavs_sumo.base.display import display_available
-from comocavs_sumo.evaluation.metrics import TIMING_FIELDS
 
 NO_WINDOW = display_available()
 pytestmark = [
@@ -31,15 +31,8 @@ def run(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedPr
     return done
 
 
-def without_timings(path: Path) -> str:
-    def strip(value):
-        if isinstance(value, dict):
-            return {k: strip(v) for k, v in value.items() if k not in TIMING_FIELDS}
-        if isinstance(value, list):
-            return [strip(v) for v in value]
-        return value
-
-    return json.dumps(strip(json.loads(path.read_text())), sort_keys=True)
+def numbers(path: Path) -> str:
+    return numbers_text(json.loads(path.read_text()))
 
 
 @pytest.mark.parametrize("controller", ["cdgmp", "sumo-lc2013"])
@@ -47,7 +40,7 @@ def test_a_gui_evaluation_gives_the_headless_json_and_trace(tmp_path, controller
     common = ["evaluate", "--controller", controller, "--seeds", "1", "2", "--steps", "150", "--no-progress"]
     run(*common, "--json", str(tmp_path / "headless.json"), "--trace", str(tmp_path / "headless.csv"))
     run(*common, "--gui", "--json", str(tmp_path / "gui.json"), "--trace", str(tmp_path / "gui.csv"))
-    assert without_timings(tmp_path / "gui.json") == without_timings(tmp_path / "headless.json")
+    assert numbers(tmp_path / "gui.json") == numbers(tmp_path / "headless.json")
     assert (tmp_path / "gui.csv").read_bytes() == (tmp_path / "headless.csv").read_bytes()
 
 
