@@ -14,6 +14,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import check_output_path
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.control.shield import LANE_CHANGE_CHECKS
 from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
 from comocavs_sumo.sim.sumo_net import SUMO_APIS
 
@@ -171,6 +172,13 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
     p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
     p.add_argument(
+        "--lane-check",
+        choices=LANE_CHANGE_CHECKS,
+        default=None,
+        help="for cdgmp: the shield's lane-change rule, flat gaps or Krauss' safe speed (default: the one the gate was "
+        "trained with; marked in the JSON)",
+    )
+    p.add_argument(
         "--allow-mismatch",
         action="store_true",
         help="run a learned policy with another time step or vehicle than it was trained for (marked in the JSON)",
@@ -219,7 +227,11 @@ def require_cavs(cfg: ScenarioConfig) -> None:
 
 def options_from_args(args: argparse.Namespace) -> ControllerOptions:
     return ControllerOptions(
-        backbone=args.backbone, checkpoint=args.checkpoint, lane=args.lane, allow_mismatch=args.allow_mismatch
+        backbone=args.backbone,
+        checkpoint=args.checkpoint,
+        lane=args.lane,
+        allow_mismatch=args.allow_mismatch,
+        lane_check=args.lane_check,
     )
 
 

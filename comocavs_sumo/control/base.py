@@ -52,9 +52,12 @@ class ControllerOptions:
     """Target lane of a single expert."""
     allow_mismatch: bool = False
     """Run a learned policy outside the time step and vehicle it was trained for (marked in the results)."""
+    lane_check: str | None = None
+    """The shield's lane-change rule for CDGMP (``ShieldParams.lane_change_check``) instead of the one the gate was
+    trained with (marked in the results)."""
 
     def given(self) -> list[str]:
-        names = [name for name in ("backbone", "checkpoint", "lane") if getattr(self, name) is not None]
+        names = [name for name in ("backbone", "checkpoint", "lane", "lane_check") if getattr(self, name) is not None]
         return names + (["allow_mismatch"] if self.allow_mismatch else [])
 
 
@@ -78,6 +81,9 @@ class Controller(ABC):
         self.cfg = cfg
         self.options = options or ControllerOptions()
         self.contract_mismatches: list[str] = []
+        self.overrides: list[str] = []
+        """Settings of this run that differ from what a learned controller was trained with (e.g. the shield's
+        lane-change rule), recorded in the results."""
         """Where a learned policy's training contract (time step, vehicle) differs from this run (allowed by
         ``--allow-mismatch``); empty otherwise."""
 

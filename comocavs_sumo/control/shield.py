@@ -10,10 +10,16 @@ decisions away from the policies:
 - **Lane-change speed** (every step): while a CAV is far from its target lane's centre line it
   moves at no more than ``lane_change_speed``.
 - **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
-  when the new lane has ``min_front_gap`` free ahead and, behind, ``min_rear_gap`` plus the
-  closing speed times ``rear_time_gap``, and the road ahead bends no more than
-  ``max_change_curvature``; otherwise the CAV keeps its current target lane. The gate decides
-  again at the next step.
+  when the new lane has room and the road ahead bends no more than ``max_change_curvature``;
+  otherwise the CAV keeps its current target lane. The gate decides again at the next step.
+  "Room" is one of two rules (``lane_change_check``):
+  - ``gaps`` (what the shipped gates were trained with): flat gaps, ``min_front_gap`` ahead and,
+    behind, ``min_rear_gap`` plus the closing speed times ``rear_time_gap``;
+  - ``safe_speed`` (derived from the situation), by Krauss' safe speed (``headway``, ``decel``):
+    behind the new lane's leader the CAV need not slow below the slower of its own and the
+    leader's speed by more than one step of braking at ``decel``; the new follower may keep its
+    speed, give or take that one step; and both bumper gaps stay above ``min_gap`` for
+    ``lane_change_time`` at today's speeds.
 
 Everything is vectorised over CAVs; ``enabled: false`` turns both off (the paper's setting).
 """
@@ -29,6 +35,14 @@ from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.snapshot import Snapshot
+
+LANE_CHANGE_CHECKS = ("gaps", "safe_speed")
+
+
+def krauss_safe_speed(gap: np.ndarray, v_lead: np.ndarray, v: np.ndarray, headway: float, decel: float) -> np.ndarray:
+    """Krauss' safe speed: the fastest a follower at ``v`` may go ``gap`` (m, bumpers, past the kept minimum) behind a
+    leader at ``v_lead`` so that it can still stop behind it when both brake at ``decel`` after ``headway``."""
+    return v_lead + (gap - v_lead * headway) / ((v_lead + v) / (2.0 * decel) + headway)
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,11 @@ class ShieldParams:
     min_rear_gap: float = 0.2
     rear_time_gap: float = 0.5
     """... and min_rear_gap + closing speed x this time (s) behind."""
+    lane_change_check: str = "gaps"
+    """Which rule gives a lane change room: "gaps" (the flat gaps above) or "safe_speed" (see the module)."""
+    lane_change_time: float = 1.0
+    """How long (s) the "safe_speed" rule keeps both gaps open at today's speeds: the shipped experts' lane changes
+    take 0.7 s (median) and 0.9 s (90th percentile) to reach the new centre line (default scenario, seeds 0-2)."""
     occupancy_margin: float = 0.01
     """A vehicle occupies a lane once its box reaches this far (m) over the lane line."""
     lane_change_speed: float | None = 0.6
@@ -60,6 +79,11 @@ class ShieldParams:
     """Road length (m) ahead checked for bends (about what a lane change needs at ``lane_change_speed``)."""
 
     def __post_init__(self) -> None:
+        if self.lane_change_check not in LANE_CHANGE_CHECKS:
+            raise ConfigError(
+                f"shield.lane_change_check = {self.lane_change_check!r} is not a rule; allowed: "
+                f"{', '.join(LANE_CHANGE_CHECKS)}"
+            )
         for name in ("headway", "decel"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: > 0")
@@ -80,6 +104,7 @@ class ShieldParams:
             "occupancy_margin",
             "lane_change_tolerance",
             "curvature_preview",
+            "lane_change_time",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"shield.{name} = {getattr(self, name)} is out of range; allowed: >= 0")
@@ -107,14 +132,33 @@ class SafetyShield:
         if not self.p.enabled:
             return chosen
         rows = np.arange(snap.n_cavs)
-        closing = np.maximum(gaps.rear_speed[rows, chosen] - snap.speed[: snap.n_cavs], 0.0)
-        safe = (gaps.front_gap[rows, chosen] >= self.p.min_front_gap) & (
-            gaps.rear_gap[rows, chosen] >= self.p.min_rear_gap + closing * self.p.rear_time_gap
-        )
+        if self.p.lane_change_check == "safe_speed":
+            safe = self._room_by_safe_speed(snap, gaps, chosen)
+        else:
+            closing = np.maximum(gaps.rear_speed[rows, chosen] - snap.speed[: snap.n_cavs], 0.0)
+            safe = (gaps.front_gap[rows, chosen] >= self.p.min_front_gap) & (
+                gaps.rear_gap[rows, chosen] >= self.p.min_rear_gap + closing * self.p.rear_time_gap
+            )
         if self.p.max_change_curvature is not None:
             ahead = snap.s[: snap.n_cavs, None] + self._preview[None, :]
             safe &= np.abs(self.track.centre.curvature_at_s(ahead)).max(axis=1) <= self.p.max_change_curvature
         return np.where((chosen == current) | safe, chosen, current)
+
+    def _room_by_safe_speed(self, snap: Snapshot, gaps: LaneGaps, lane: np.ndarray) -> np.ndarray:
+        """Per CAV, whether ``lane`` has room by the "safe_speed" rule (see the module docstring)."""
+        p, n = self.p, snap.n_cavs
+        rows = np.arange(n)
+        v = snap.speed[:n]
+        slack = p.decel * self.cfg.dt  # one step of normal braking
+        front = gaps.front_gap[rows, lane] - p.min_gap
+        v_lead = np.where(np.isfinite(gaps.front_speed[rows, lane]), gaps.front_speed[rows, lane], 0.0)
+        rear = gaps.rear_gap[rows, lane] - p.min_gap
+        v_follow = np.where(np.isfinite(gaps.rear_speed[rows, lane]), gaps.rear_speed[rows, lane], 0.0)
+        t = p.lane_change_time
+        ego_follows = krauss_safe_speed(front, v_lead, v, p.headway, p.decel) >= np.minimum(v, v_lead) - slack
+        follower_follows = krauss_safe_speed(rear, v, v_follow, p.headway, p.decel) >= v_follow - slack
+        stays_open = (front + (v_lead - v) * t >= 0.0) & (rear + (v - v_follow) * t >= 0.0)
+        return (front >= 0.0) & (rear >= 0.0) & ego_follows & follower_follows & stays_open
 
     def speed(self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray) -> np.ndarray:
         """``speed`` capped by the safe speed behind the nearest leader in the occupied lanes and the target lane."""
@@ -138,8 +182,7 @@ class SafetyShield:
         rows = np.arange(n)
         g = np.maximum(gap[rows, leader] - p.min_gap, 0.0)
         v_lead = np.where(np.isfinite(gaps.front_speed[rows, leader]), gaps.front_speed[rows, leader], 0.0)
-        v = snap.speed[:n]
-        v_safe = v_lead + (g - v_lead * p.headway) / ((v_lead + v) / (2.0 * p.decel) + p.headway)
+        v_safe = krauss_safe_speed(g, v_lead, snap.speed[:n], p.headway, p.decel)
         asked = np.asarray(speed, dtype=float)
         capped = np.minimum(asked, np.maximum(v_safe, 0.0))
         by_safe_speed = capped < asked

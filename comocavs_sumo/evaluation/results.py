@@ -30,6 +30,9 @@ class EvaluationResult:
     contract_mismatches: list[str] = field(default_factory=list)
     """What of a learned policy's training contract (time step, vehicle) this run changed, under
     ``--allow-mismatch``; written to the JSON only when there is any."""
+    controller_overrides: list[str] = field(default_factory=list)
+    """Controller settings this run changed from how the policy was trained (e.g. ``--lane-check``); written to the
+    JSON only when there is any."""
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EvaluationResult:
@@ -43,6 +46,7 @@ class EvaluationResult:
             data.get("lateral_resolution_used"),
             [SeedResult(**r) for r in data["per_seed"]],
             list(data.get("allowed_contract_mismatches", [])),
+            list(data.get("controller_overrides", [])),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -93,6 +97,8 @@ class EvaluationResult:
 
     def to_dict(self) -> dict[str, Any]:
         mismatches = {"allowed_contract_mismatches": list(self.contract_mismatches)} if self.contract_mismatches else {}
+        if self.controller_overrides:
+            mismatches["controller_overrides"] = list(self.controller_overrides)
         return {
             "version": __version__,
             "controller": self.controller,
@@ -170,6 +176,8 @@ class EvaluationResult:
             lines.append(
                 "run outside the policy's training contract (--allow-mismatch): " + "; ".join(self.contract_mismatches)
             )
+        if self.controller_overrides:
+            lines.append("controller settings changed from training: " + "; ".join(self.controller_overrides))
         return "\n".join(lines)
 
 

@@ -199,6 +199,7 @@ def _prepared(
         controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution
     )
     result.contract_mismatches = list(controller.contract_mismatches)
+    result.controller_overrides = list(controller.overrides)
     return result, controller, sim
 
 

@@ -7,6 +7,7 @@ drives as it was trained.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import ClassVar
 
@@ -78,11 +79,12 @@ class CdgmpController(Controller):
     """``cdgmp [--backbone B] [--checkpoint PATH]``: the gate picks every CAV's target lane at every step; that
     lane's expert drives.
 
-    The safety shield is on or off as the gate was trained (``env.shield`` in its metadata).
+    The safety shield is on or off as the gate was trained (``env.shield`` in its metadata); ``--lane-check`` picks
+    its lane-change rule (recorded in the results).
     """
 
     name = "cdgmp"
-    accepts = frozenset({"backbone", "checkpoint", "allow_mismatch"})
+    accepts = frozenset({"backbone", "checkpoint", "allow_mismatch", "lane_check"})
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
@@ -97,6 +99,12 @@ class CdgmpController(Controller):
         allow = self.options.allow_mismatch
         gate_mismatches = check_contract(path, meta, cfg, allow)
         env_cfg = _env_settings(path, meta, GateEnvConfig, "gate")
+        check = self.options.lane_check
+        if check is not None and check != env_cfg.shield.lane_change_check:
+            trained = env_cfg.shield.lane_change_check
+            shield = dataclasses.replace(env_cfg.shield, lane_change_check=check)  # validated there
+            env_cfg = dataclasses.replace(env_cfg, shield=shield)
+            self.overrides.append(f"shield.lane_change_check = {check} (trained with {trained})")
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
         self.gate = load_policy(path, GATE_KIND, self.observer.size)

@@ -109,6 +109,19 @@ def test_allow_mismatch_runs_a_policy_outside_its_contract_and_marks_the_json(tm
     assert "allowed_contract_mismatches" not in json.loads(out.read_text())
 
 
+def test_lane_check_runs_cdgmp_with_the_other_shield_rule_and_marks_the_json(tmp_path):
+    common = ["evaluate", "--controller", "cdgmp", "--scenario", "dense", "--seeds", "1", "--steps", "300"]
+    for name, extra in (("trained", []), ("gaps", ["--lane-check", "gaps"]), ("safe", ["--lane-check", "safe_speed"])):
+        res = run(*common, *extra, "--json", str(tmp_path / f"{name}.json"), "--no-progress")
+        assert res.returncode == 0, res.stderr
+    trained, gaps, safe = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("trained", "gaps", "safe"))
+    assert "controller_overrides" not in trained and "controller_overrides" not in gaps  # gaps is how it was trained
+    assert trained["per_seed"][0]["collisions"] == gaps["per_seed"][0]["collisions"]
+    assert trained["summary"]["mean_speed"] == gaps["summary"]["mean_speed"]
+    assert safe["controller_overrides"] == ["shield.lane_change_check = safe_speed (trained with gaps)"]
+    assert safe["per_seed"][0]["shield_vetoes"] != trained["per_seed"][0]["shield_vetoes"]
+
+
 def test_compare_writes_table_json_and_plot(tmp_path):
     md, js, png = tmp_path / "cmp.md", tmp_path / "cmp.json", tmp_path / "cmp.png"
     res = run(
@@ -218,6 +231,11 @@ def _trace_off_the_net(tmp_path: Path) -> Path:
 
 # (case id, argument builder, text the single error line must contain)
 BAD_INPUT = [
+    (
+        "lane check for a driver without a shield",
+        lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "--steps", "5", "--lane-check", "safe_speed"],
+        "controller 'rule' takes no --lane-check",
+    ),
     (
         "gui with two workers",
         lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "1", "--steps", "5", "--gui", "--workers", "2"],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -116,6 +117,39 @@ def test_no_lane_change_starts_before_a_tight_bend():
         assert (lanes[0] == RIGHT_LANE) == allowed, ring_s
 
 
+def _change_to_right(ego_s: float, other_s: float, ego_v: float, other_v: float) -> Snapshot:
+    """CAV 0 on the left lane at ``ego_s`` wanting the right lane, where one vehicle drives at ``other_s`` (both in
+    left-lane arc length, so ahead and behind read as on the left lane); CAV 1 far away."""
+    right = TRACK.lane_lengths[RIGHT_LANE] / TRACK.lane_lengths[LEFT_LANE]
+    return placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [ego_s, 9.0 * right, other_s * right], [ego_v, 0.8, other_v])
+
+
+def _right_lane_kept(shield: SafetyShield, snap: Snapshot) -> bool:
+    lanes = shield.lanes(snap, shield.gaps(snap), np.array([LEFT_LANE, RIGHT_LANE]), np.array([RIGHT_LANE, RIGHT_LANE]))
+    return bool(lanes[0] == RIGHT_LANE)
+
+
+def test_safe_speed_lane_check_follows_krauss_and_the_gaps_over_a_lane_change():
+    shield = SafetyShield(TRACK, CFG, ShieldParams(max_change_curvature=None, lane_change_check="safe_speed"))
+    length = CFG.cav.length
+    # Beside a vehicle (overlapping boxes along the road): never.
+    assert not _right_lane_kept(shield, _change_to_right(2.0, 2.05, 0.8, 0.8))
+    # A leader 0.25 m ahead (bumpers) pulling away: room, though the flat gaps ask 0.3 m.
+    ahead = _change_to_right(2.0, 2.0 + length + 0.25, 0.6, 0.9)
+    assert _right_lane_kept(shield, ahead)
+    assert not _right_lane_kept(SafetyShield(TRACK, CFG, ShieldParams(max_change_curvature=None)), ahead)
+    # The same gap to a crawling leader: the ego would have to brake far below its speed at once.
+    assert not _right_lane_kept(shield, _change_to_right(2.0, 2.0 + length + 0.25, 0.9, 0.1))
+    # ... but with a long gap it can follow it.
+    assert _right_lane_kept(shield, _change_to_right(2.0, 2.0 + length + 1.2, 0.9, 0.1))
+    # A follower 0.3 m behind: fine when it is slower, not when it closes at 0.6 m/s (the gap would shut within
+    # the lane change, and it could not follow by braking one step).
+    assert _right_lane_kept(shield, _change_to_right(2.0, 2.0 - length - 0.3, 0.8, 0.6))
+    assert not _right_lane_kept(shield, _change_to_right(2.0, 2.0 - length - 0.3, 0.3, 0.9))
+    # An empty lane.
+    assert _right_lane_kept(shield, _change_to_right(2.0, 7.0, 0.8, 0.8))
+
+
 def test_disabled_shield_passes_everything_through():
     shield = SafetyShield(TRACK, CFG, ShieldParams(enabled=False))
     snap = placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, 2.05], [0.8, 0.8, 0.3])
@@ -124,10 +158,18 @@ def test_disabled_shield_passes_everything_through():
     assert shield.speed(snap, gaps, np.array([1, 0]), np.array([1.0, 0.7])).tolist() == [1.0, 0.7]
 
 
-@pytest.mark.parametrize("field, value", [("headway", 0.0), ("decel", -1.0), ("min_gap", -0.1)])
+@pytest.mark.parametrize(
+    "field, value", [("headway", 0.0), ("decel", -1.0), ("min_gap", -0.1), ("lane_change_time", -0.5)]
+)
 def test_bad_shield_settings_are_config_errors(field, value):
     with pytest.raises(ConfigError, match=f"shield.{field} = {value} is out of range"):
         ShieldParams(**{field: value})
+
+
+def test_an_unknown_lane_change_rule_is_a_config_error():
+    message = "shield.lane_change_check = 'wide' is not a rule; allowed: gaps, safe_speed"
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        ShieldParams(lane_change_check="wide")
 
 
 def test_capped_speed_says_which_rule_lowered_each_command():
