@@ -81,11 +81,11 @@ class Controller(ABC):
         self.cfg = cfg
         self.options = options or ControllerOptions()
         self.contract_mismatches: list[str] = []
+        """Where a learned policy's training contract (time step, vehicle) differs from this run (allowed by
+        ``--allow-mismatch``); empty otherwise."""
         self.overrides: list[str] = []
         """Settings of this run that differ from what a learned controller was trained with (e.g. the shield's
         lane-change rule), recorded in the results."""
-        """Where a learned policy's training contract (time step, vehicle) differs from this run (allowed by
-        ``--allow-mismatch``); empty otherwise."""
 
     @abstractmethod
     def reset(self, snapshot: Snapshot) -> None:

@@ -96,9 +96,9 @@ class EvaluationResult:
         }
 
     def to_dict(self) -> dict[str, Any]:
-        mismatches = {"allowed_contract_mismatches": list(self.contract_mismatches)} if self.contract_mismatches else {}
+        marks = {"allowed_contract_mismatches": list(self.contract_mismatches)} if self.contract_mismatches else {}
         if self.controller_overrides:
-            mismatches["controller_overrides"] = list(self.controller_overrides)
+            marks["controller_overrides"] = list(self.controller_overrides)
         return {
             "version": __version__,
             "controller": self.controller,
@@ -107,7 +107,7 @@ class EvaluationResult:
             "seeds": list(self.seeds),
             "scenario": self.scenario.to_dict(),
             "lateral_resolution_used": self.lateral_resolution_used,
-            **mismatches,
+            **marks,
             "per_seed": [asdict(r) for r in self.per_seed],
             "summary": self.summary(),
         }

@@ -54,6 +54,22 @@ presets:
     env:
       rewards:
         speed: 0.2
+  fast_safe_speed_check:
+    # `fast` with the shield's lane-change check derived from the situation (Krauss' safe speed and gaps open
+    # for a lane change's time) instead of flat gaps; see the shield in the README.
+    ppo:
+      n_iters: 100
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.01
+    env:
+      rewards:
+        speed: 0.2
+      shield:
+        lane_change_check: safe_speed
   fast_paper_reward:
     # `fast` with the paper's reward table only (no speed term), for comparison.
     ppo:
