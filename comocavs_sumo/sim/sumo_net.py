@@ -69,13 +69,18 @@ class NetFiles:
         return self._p(".view.xml")
 
     def all(self) -> list[Path]:
-        return [self.nodes, self.edges, self.net, self.routes, self.additional, self.sumocfg, self.view]
+        """Every file ``build-net`` writes."""
+        return [*self.required(), self.view]
+
+    def required(self) -> list[Path]:
+        """The files every run needs (the view settings only a sumo-gui run needs, and it checks them itself)."""
+        return [self.nodes, self.edges, self.net, self.routes, self.additional, self.sumocfg]
 
     def check(self) -> None:
         """Raise NetError unless every file exists and the net is the two-lane ring this project builds."""
         if not self.directory.is_dir():
             raise NetError(f"SUMO net directory not found: {self.directory}; run `comocavs build-net` first")
-        missing = [p.name for p in self.all() if not p.is_file()]
+        missing = [p.name for p in self.required() if not p.is_file()]
         if missing:
             raise NetError(
                 f"SUMO net files missing in {self.directory}: {', '.join(missing)}; run `comocavs build-net` first"
