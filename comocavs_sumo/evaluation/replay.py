@@ -25,7 +25,7 @@ from comocavs_sumo.evaluation.fcd import fcd_paths
 from comocavs_sumo.evaluation.trace import CAV_KIND, SLOW_KIND, Trace, read_trace
 from comocavs_sumo.geometry.track import RingTrack, load_track
 from comocavs_sumo.sim.sumo_net import CAV_TYPE, SLOW_TYPE, NetFiles
-from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend, SumoSimulation
+from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend, SumoSimulation, convert_readback
 
 OFF_ROAD_TOLERANCE = 0.3
 """Lab m beyond a solid boundary that a recorded vehicle's centre may be (a CAV leaving the road gets that far before
@@ -150,11 +150,12 @@ def replay(
             # the trace does not record, shows step 1's poses).
             sim.move(rec.ids, rec.xy[0], rec.heading[0], rec.speed[0])
             sim.step()
+            sim.subscribe(rec.ids)  # read back as the step path does: no extra SUMO call per vehicle and step
             for k in range(len(rec.xy)):
                 sim.show_target_lanes(cav_ids, rec.target_lane[k, cav])
                 sim.move(rec.ids, rec.xy[k], rec.heading[k], rec.speed[k])
                 sim.step()
-                seen = sim.read_unsubscribed(rec.ids).xy
+                seen = convert_readback(*sim.read_raw(rec.ids)).xy
                 error = max(error, float(np.max(np.linalg.norm(seen - rec.xy[k], axis=1))))
                 bar.update()
         finally:

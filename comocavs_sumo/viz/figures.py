@@ -16,6 +16,10 @@ from comocavs_sumo.base.io import atomic_path
 
 IMAGE_SUFFIXES = (".png",)
 ANIMATION_SUFFIXES = (".gif", ".mp4")
+MP4_CODEC = "libx264"
+MP4_OPTIONS = ("-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2")
+"""ffmpeg's output options for every .mp4 beside its codec: H.264 that players open (yuv420p needs even sizes, hence
+the pad)."""
 
 
 def check_picture_path(path: Path, suffixes: Sequence[str]) -> Path:

@@ -19,7 +19,7 @@ from comocavs_sumo.evaluation.runner import evaluate
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
-from comocavs_sumo.viz.figures import closing, ffmpeg_path
+from comocavs_sumo.viz.figures import MP4_CODEC, MP4_OPTIONS, closing, ffmpeg_path
 
 ANIMATION_DPI = 80
 """Animation resolution (the 7.5 x 7 inch figure becomes 600 x 560 pixels)."""
@@ -47,9 +47,7 @@ def save_animation(track: RingTrack, frames: Sequence[Frame], title: str, out: P
             writer: animation.AbstractMovieWriter = animation.PillowWriter(fps=fps)
         else:
             matplotlib.rcParams["animation.ffmpeg_path"] = ffmpeg_path()
-            writer = animation.FFMpegWriter(
-                fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"]
-            )
+            writer = animation.FFMpegWriter(fps=fps, codec=MP4_CODEC, extra_args=list(MP4_OPTIONS))
         with atomic_path(out) as tmp:
             anim.save(str(tmp), writer=writer, dpi=ANIMATION_DPI)
 

@@ -19,7 +19,7 @@ from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import evaluate
 from comocavs_sumo.sim.sumo_sim import SumoBackend
-from comocavs_sumo.viz.figures import ffmpeg_path
+from comocavs_sumo.viz.figures import MP4_CODEC, MP4_OPTIONS, ffmpeg_path
 
 FRAME_NAME = "frame{:05d}.png"
 """Screenshots are numbered in order (what ffmpeg's image-sequence input reads)."""
@@ -79,7 +79,7 @@ def save_frames(frames: list[Path], out: Path, fps: float) -> None:
             pattern = frames[0].parent / FRAME_NAME.replace("{:05d}", "%05d")
             cmd = [
                 ffmpeg_path(), "-y", "-loglevel", "error", "-framerate", f"{fps:g}", "-i", str(pattern),
-                "-c:v", "libx264", "-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", str(tmp),
+                "-c:v", MP4_CODEC, *MP4_OPTIONS, str(tmp),
             ]  # fmt: skip
             done = subprocess.run(cmd, capture_output=True, text=True)
             if done.returncode != 0:
