@@ -1,7 +1,9 @@
 """Gaps to the nearest vehicles ahead and behind each CAV, per lane (a compiled kernel).
 
 Gaps are bumper to bumper along each lane's own centre line; a vehicle occupies a lane when its
-box reaches over that lane's half of the road, so a vehicle changing lanes counts in both.
+box reaches over that lane's half of the road, so a vehicle changing lanes counts in both. A CAV
+may also count in the lane it has announced (its target lane), before its box gets there: what
+connected vehicles tell each other.
 Used by the rule driver and by the safety shield of the learned controllers.
 """
 
@@ -32,20 +34,36 @@ class LaneGaps:
     """Speed of the vehicle behind; 0 where there is none."""
 
 
-def lane_gaps(snap: Snapshot, track: RingTrack, occupancy_margin: float, free_speed: float) -> LaneGaps:
+def lane_gaps(
+    snap: Snapshot,
+    track: RingTrack,
+    occupancy_margin: float,
+    free_speed: float,
+    announced: np.ndarray | None = None,
+) -> LaneGaps:
     """Bumper gaps and speeds of the nearest vehicle ahead and behind each CAV, per lane (compiled:
-    :func:`_lane_gaps_kernel`)."""
+    :func:`_lane_gaps_kernel`); with ``announced`` (n_cavs,) each CAV counts in that lane too."""
+    claimed = np.full(snap.n_vehicles, -1, dtype=np.int64)
+    if announced is not None:
+        claimed[: snap.n_cavs] = announced
     out = np.empty((4, snap.n_cavs, N_LANES))
-    _lane_gaps_kernel(snap.arrays(), track.lane_lengths, track.half_width, occupancy_margin, free_speed, out)
+    _lane_gaps_kernel(snap.arrays(), track.lane_lengths, track.half_width, occupancy_margin, free_speed, claimed, out)
     return LaneGaps(out[0], out[1], out[2], out[3])
 
 
 @njit(cache=True)
 def _lane_gaps_kernel(
-    snap: tuple, lane_lengths: np.ndarray, half_road: float, margin: float, free_speed: float, out: np.ndarray
+    snap: tuple,
+    lane_lengths: np.ndarray,
+    half_road: float,
+    margin: float,
+    free_speed: float,
+    claimed: np.ndarray,
+    out: np.ndarray,
 ) -> None:
     """Into ``out`` (4, n_cavs, N_LANES): front gap, front speed, rear gap, rear speed (the nearest vehicle on each
-    side; ties to the lower index)."""
+    side; ties to the lower index); vehicle ``j`` counts in lane ``claimed[j]`` (-1: none) as well as in those its box
+    reaches."""
     snap = SnapshotArrays(*snap)  # the fields of SnapshotArrays
     offset, width, length, s_on_lane, speed = snap.offset, snap.width, snap.length, snap.s_on_lane, snap.speed
     n, v = out.shape[1], len(offset)
@@ -56,6 +74,7 @@ def _lane_gaps_kernel(
             for j in range(v):
                 half_w = 0.5 * width[j]
                 side = offset[j] + half_w > margin if lane == LEFT_LANE else offset[j] - half_w < -margin
+                side = side or claimed[j] == lane
                 valid = j != i and side and abs(offset[j]) < half_road + half_w
                 ahead = (s_on_lane[j, lane] - s_on_lane[i, lane]) % lane_length
                 reach = 0.5 * length[i] + 0.5 * length[j]

@@ -21,6 +21,11 @@ decisions away from the policies:
     speed, give or take that one step; and both bumper gaps stay above ``min_gap`` for
     ``lane_change_time`` at today's speeds.
 
+With ``announced_lanes`` the CAVs tell each other their target lanes: a CAV counts in the lane it
+has announced as soon as it announces it (for the speed cap behind it and for other CAVs' lane
+checks), not only once its box reaches over the lane line; otherwise a follower sees a merging
+CAV only when it is already half across, too late to brake at low gaps.
+
 Everything is vectorised over CAVs; ``enabled: false`` turns both off (the paper's setting).
 """
 
@@ -68,6 +73,8 @@ class ShieldParams:
     take 0.7 s (median) and 0.9 s (90th percentile) to reach the new centre line (default scenario, seeds 0-2)."""
     occupancy_margin: float = 0.01
     """A vehicle occupies a lane once its box reaches this far (m) over the lane line."""
+    announced_lanes: bool = False
+    """Each CAV also counts in its target lane of the last step (what it announced), see the module docstring."""
     lane_change_speed: float | None = 0.6
     """Speed cap (m/s) while a CAV is more than ``lane_change_tolerance`` from its target lane's centre
     line; None turns it off. The experts learned to merge from low speeds; at full speed they overshoot."""
@@ -123,8 +130,10 @@ class SafetyShield:
     def enabled(self) -> bool:
         return self.p.enabled
 
-    def gaps(self, snap: Snapshot) -> LaneGaps:
-        return lane_gaps(snap, self.track, self.p.occupancy_margin, free_speed=np.inf)
+    def gaps(self, snap: Snapshot, announced: np.ndarray | None = None) -> LaneGaps:
+        """The gaps both rules use; ``announced`` (the CAVs' target lanes) counts only with ``announced_lanes``."""
+        announced = announced if self.p.announced_lanes else None
+        return lane_gaps(snap, self.track, self.p.occupancy_margin, free_speed=np.inf, announced=announced)
 
     def lanes(self, snap: Snapshot, gaps: LaneGaps, current: np.ndarray, chosen: np.ndarray) -> np.ndarray:
         """The target lanes after the lane-change check: ``chosen`` where changing to it is safe, else ``current``."""

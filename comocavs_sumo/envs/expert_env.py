@@ -5,6 +5,11 @@ episode: a CAV that collides or leaves the road ends its episode (terminated) an
 at a free place with small offset and heading errors; an episode is truncated after
 ``max_steps``. Every ``resample_every`` steps the whole scenario is re-drawn (new seed), which
 truncates every agent's episode.
+
+With ``other_lane_cavs`` set, that many more CAVs drive the other lane as background traffic
+(the ``rule`` driver, kept to that lane): without them every CAV near an agent was heading for
+the agent's own lane, so the experts learned to slow for any vehicle beside them, which in CDGMP
+is mostly traffic that stays where it is.
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ from comocavs_sumo.base.config import ScenarioConfig, SpawnParams, from_dict, lo
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
@@ -44,6 +51,9 @@ class ExpertEnvConfig:
     resample_every: int = 2048
     """Simulation steps between re-drawn scenarios (new seed for all vehicles)."""
     scenario: ScenarioConfig = field(default_factory=_expert_scenario)
+    """``scenario.n_cavs`` are the agents (one VecEnv column each)."""
+    other_lane_cavs: int = 0
+    """More CAVs, not agents, that keep to the other lane (the ``rule`` driver): traffic beside the agents."""
     traffic: TrafficRanges = field(default_factory=TrafficRanges)
     """Traffic drawn with every scenario re-draw (off by default: the scenario's own)."""
     observation: ExpertObservationParams = field(default_factory=ExpertObservationParams)
@@ -60,6 +70,13 @@ class ExpertEnvConfig:
             raise ConfigError(f"resample_every = {self.resample_every} is out of range; allowed: an integer >= 1")
         if self.scenario.n_cavs < 1:
             raise ConfigError("scenario.n_cavs = 0: the expert environment needs at least one CAV (agent)")
+        if self.other_lane_cavs < 0:
+            raise ConfigError(f"other_lane_cavs = {self.other_lane_cavs} is out of range; allowed: an integer >= 0")
+
+    @property
+    def simulated_scenario(self) -> ScenarioConfig:
+        """The scenario SUMO runs: the agents, then the other-lane CAVs."""
+        return self.scenario.replace(n_cavs=self.scenario.n_cavs + self.other_lane_cavs)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -83,31 +100,41 @@ class MultiAgentExpertEnv(MultiAgentCoSimEnv):
     def __init__(
         self, cfg: ExpertEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH
     ) -> None:
-        super().__init__(cfg.scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path, cfg.traffic)
+        scenario = cfg.simulated_scenario
+        super().__init__(
+            scenario, cfg.max_steps, cfg.resample_every, seed, net_dir, map_path, cfg.traffic, cfg.other_lane_cavs
+        )
         self.cfg = cfg
-        self.observer = ExpertObservationBuilder(self.track, cfg.scenario, cfg.observation)
-        self.rewards = ExpertRewards(self.track, cfg.scenario, cfg.rewards)
+        other_lane = RIGHT_LANE if cfg.lane == LEFT_LANE else LEFT_LANE
+        if cfg.other_lane_cavs:
+            self.background = RuleController(self.track, scenario, ControllerOptions(lane=other_lane))
+        self.observer = ExpertObservationBuilder(self.track, scenario, cfg.observation)
+        self.rewards = ExpertRewards(self.track, scenario, cfg.rewards)
         self.observation_space = gym.spaces.Box(
             -OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observer.size,), np.float32
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.target_lane = np.full(self.n_agents, cfg.lane, dtype=int)
-        self._prev_target_s = np.zeros(self.n_agents)
-        self._prev_steering = np.zeros(self.n_agents)
+        self.target_lane = np.full(scenario.n_cavs, cfg.lane, dtype=int)
+        """Every CAV's target lane: the expert's for the agents, the other lane for the background CAVs."""
+        self.target_lane[self.n_agents :] = other_lane
+        self._prev_target_s = np.zeros(scenario.n_cavs)
+        self._prev_steering = np.zeros(scenario.n_cavs)
 
     def heading_lanes(self) -> np.ndarray:
         return self.target_lane.copy()
 
     def observe(self, snap: Snapshot) -> np.ndarray:
-        return np.clip(self.observer.build(snap, self.target_lane), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        obs = self.observer.build(snap, self.target_lane)[: self.n_agents]
+        return np.clip(obs, -OBSERVATION_BOUND, OBSERVATION_BOUND)
 
     def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return action_to_commands(actions, self.cfg.scenario.cav)
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
-        return self.rewards.terms(snap, events, self.target_lane, self._prev_target_s, self._prev_steering)
+        terms = self.rewards.terms(snap, events, self.target_lane, self._prev_target_s, self._prev_steering)
+        return {name: values[: self.n_agents] for name, values in terms.items()} if self.n_background else terms
 
     def remember(self, snap: Snapshot) -> None:
-        rows = np.arange(self.n_agents)
+        rows = np.arange(len(self.target_lane))
         self._prev_target_s[:] = snap.s_on_lane[rows, self.target_lane]
         self._prev_steering[:] = snap.steering

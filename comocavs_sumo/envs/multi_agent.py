@@ -4,8 +4,10 @@ Every CAV of one SUMO simulation is an agent. A CAV that collides or leaves the 
 episode (terminated) and is re-spawned at a free place; an episode is truncated after
 ``max_steps``; every ``resample_every`` steps the whole scenario is re-drawn (new seed), which
 truncates every agent's episode; with :class:`TrafficRanges` set, each re-draw also draws its
-traffic (how many slow vehicles, how fast). Subclasses say how actions become commands, what an
-agent observes and how it is rewarded.
+traffic (how many slow vehicles, how fast). The last ``n_background`` CAVs may be background
+traffic instead of agents: a controller drives them, and they are re-spawned like agents but
+have no episodes. Subclasses say how actions become commands, what an agent observes and how it
+is rewarded.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.control.base import Controller
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.cosim import CoSimulation
 from comocavs_sumo.sim.placement import check_capacity
@@ -118,7 +121,10 @@ class MultiAgentCoSimEnv(ABC):
         net_dir: Path = SUMO_NET_DIR,
         map_path: Path = MAP_PATH,
         traffic: TrafficRanges | None = None,
+        n_background: int = 0,
     ) -> None:
+        if not 0 <= n_background < scenario.n_cavs:
+            raise ConfigError(f"n_background = {n_background} is out of range; allowed: 0 <= n_background < n_cavs")
         self.scenario = scenario
         self.max_steps = max_steps
         self.resample_every = resample_every
@@ -129,7 +135,11 @@ class MultiAgentCoSimEnv(ABC):
         self.track = self.sim.track
         if self.traffic.n_slow is not None:  # the densest draw must fit on the ring
             check_capacity(self.track, scenario.replace(n_slow=self.traffic.n_slow[1]))
-        self.n_agents = scenario.n_cavs
+        self.n_agents = scenario.n_cavs - n_background
+        """Agents are CAVs ``0..n_agents-1``; the CAVs after them are background traffic."""
+        self.n_background = n_background
+        self.background: Controller | None = None
+        """Drives the background CAVs (set by a subclass that has them); its commands for the agents are unused."""
         self._seed = int(seed)
         self._episode = 0
         self.agent_steps = np.zeros(self.n_agents, dtype=int)
@@ -179,6 +189,8 @@ class MultiAgentCoSimEnv(ABC):
         self.agent_steps[:] = 0
         self.sim_steps = 0
         self.snapshot = snap
+        if self.background is not None:
+            self.background.reset(snap)
         self.on_new_episodes(np.arange(self.n_agents), snap)
         self.remember(snap)
         self.observations = self.observe(snap)
@@ -188,17 +200,23 @@ class MultiAgentCoSimEnv(ABC):
     def step(self, actions: np.ndarray) -> MultiAgentStep:
         """Apply one action per agent; ended episodes restart at once (re-spawn or a new scenario)."""
         speed, steering = self.commands(actions)
+        if self.background is not None:
+            cmd = self.background.act(self.snapshot)
+            speed = np.concatenate([speed, cmd.speed[self.n_agents :]])
+            steering = np.concatenate([steering, cmd.steering[self.n_agents :]])
         return self.step_commands(speed, steering)
 
     def step_commands(self, speed: np.ndarray, steering: np.ndarray) -> MultiAgentStep:
+        """Move every CAV (agents and background) with these commands, shape (n_cavs,)."""
         result = self.sim.step(speed, steering)
         snap, events = result.snapshot, result.events
         self.sim_steps += 1
         self.agent_steps += 1
         terms = self.reward_terms(snap, events)
         rewards = np.sum(list(terms.values()), axis=0)
+        involved = events.involved_cavs()
         terminated = np.zeros(self.n_agents, dtype=bool)
-        terminated[events.involved_cavs()] = True
+        terminated[involved[involved < self.n_agents]] = True
         obs = self.observe(snap)
         terminal = obs.copy()
         if self.sim_steps >= self.resample_every:
@@ -207,9 +225,12 @@ class MultiAgentCoSimEnv(ABC):
         else:
             truncated = (self.agent_steps >= self.max_steps) & ~terminated
             done = np.flatnonzero(terminated | truncated)
-            if len(done):
-                snap = self.sim.respawn(done)
+            background_hit = involved[involved >= self.n_agents]
+            if len(done) or len(background_hit):
+                snap = self.sim.respawn(np.concatenate([done, background_hit]))
                 self.agent_steps[done] = 0
+                if self.background is not None and len(background_hit):
+                    self.background.on_respawn(background_hit, snap)
                 self.on_new_episodes(done, snap)
                 obs = self.observe(snap)
             self.snapshot = snap

@@ -66,7 +66,7 @@ class ParallelReply:
 
 def _max_vehicles(env: MultiAgentCoSimEnv) -> int:
     n_slow = env.traffic.n_slow[1] if env.traffic.n_slow is not None else env.scenario.n_slow
-    return env.n_agents + n_slow
+    return env.scenario.n_cavs + n_slow  # the agents and any background CAVs
 
 
 def _host_reset(env: MultiAgentCoSimEnv, seed: int | None) -> np.ndarray:

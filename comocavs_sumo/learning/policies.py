@@ -93,7 +93,7 @@ class ExpertDriver:
         self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
-        gaps = self.shield.gaps(snap) if self.shield.enabled else None
+        gaps = self.shield.gaps(snap, current) if self.shield.enabled else None
         target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else np.asarray(chosen, dtype=int)
         self.last_report = None
         obs = self.experts[0].observations(snap, target)

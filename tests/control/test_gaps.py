@@ -12,11 +12,13 @@ from comocavs_sumo.control.gaps import NO_VEHICLE_GAP, lane_gaps
 CFG = ScenarioConfig(n_cavs=4, n_slow=3)
 
 
-def reference(snap, track, margin, free_speed):
+def reference(snap, track, margin, free_speed, announced=None):
     n = snap.n_cavs
     out = {k: np.zeros((n, 2)) for k in ("front_gap", "front_speed", "rear_gap", "rear_speed")}
     half_w = 0.5 * snap.width
     occupies = np.stack([snap.offset + half_w > margin, snap.offset - half_w < -margin], axis=1)
+    if announced is not None:  # a CAV counts in its announced lane too
+        occupies[np.arange(n), announced] = True
     on_road = np.abs(snap.offset) < track.half_width + half_w
     for i in range(n):
         for lane in range(2):
@@ -40,6 +42,16 @@ def test_lane_gap_kernel_matches_the_numpy_reference(track, seed, margin):
     snap = random_snapshot(track, CFG, np.random.default_rng(seed), spread=2.5)
     got = lane_gaps(snap, track, margin, free_speed=0.9)
     for key, expected in reference(snap, track, margin, 0.9).items():
+        np.testing.assert_allclose(getattr(got, key), expected, rtol=0, atol=1e-12, err_msg=key)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_announced_lanes_count_like_occupied_ones(track, seed):
+    rng = np.random.default_rng(seed)
+    snap = random_snapshot(track, CFG, rng, spread=2.5)
+    announced = rng.integers(0, 2, CFG.n_cavs)
+    got = lane_gaps(snap, track, 0.01, free_speed=0.9, announced=announced)
+    for key, expected in reference(snap, track, 0.01, 0.9, announced).items():
         np.testing.assert_allclose(getattr(got, key), expected, rtol=0, atol=1e-12, err_msg=key)
 
 

@@ -71,6 +71,20 @@ def test_speed_cap_brakes_behind_a_slow_leader_and_leaves_free_road_alone():
     assert 0.0 <= capped[0] <= 0.2
 
 
+def test_announced_lanes_make_a_follower_brake_for_a_cav_before_it_crosses_over():
+    # CAV 0 on the left lane, about 0.1 m (bumpers) ahead of CAV 1 on the right lane, has announced the right lane.
+    beside = 2.0 * TRACK.lane_lengths[RIGHT_LANE] / TRACK.lane_lengths[LEFT_LANE]  # CAV 1 level with s = 2.0 m
+    snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [2.0 + CFG.cav.length + 0.1, beside, 9.0], [0.2, 1.0, 0.2])
+    target = np.array([RIGHT_LANE, RIGHT_LANE])
+    for announced_lanes, braked in ((False, False), (True, True)):
+        shield = SafetyShield(TRACK, CFG, ShieldParams(announced_lanes=announced_lanes))
+        capped = shield.speed(snap, shield.gaps(snap, announced=target), target, np.array([0.2, 1.0]))
+        assert (capped[1] < 0.5) == braked, (announced_lanes, capped)
+    # Without the setting, what a CAV announces is not read at all.
+    shield = SafetyShield(TRACK, CFG)
+    assert np.array_equal(shield.gaps(snap, announced=target).front_gap, shield.gaps(snap).front_gap)
+
+
 def test_lane_check_refuses_a_change_beside_a_vehicle_and_allows_a_free_lane():
     shield = SafetyShield(TRACK, CFG, ShieldParams(max_change_curvature=None))  # bends: see the next test
     # CAV 0 on the left lane with a vehicle right beside it on the right lane; CAV 1 on the right lane, nobody on

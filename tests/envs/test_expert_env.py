@@ -192,3 +192,28 @@ def test_bad_traffic_ranges_are_one_line_config_errors(tmp_path, traffic, messag
     path.write_text(yaml.safe_dump({"env": {"scenario": {"n_cavs": 2, "n_slow": 1}, "traffic": traffic}}))
     with pytest.raises(ConfigError, match=re.escape(message)):
         MultiAgentExpertEnv(load_expert_env_config(path)).close()
+
+
+def test_other_lane_cavs_drive_beside_the_agents_and_are_no_agents():
+    cfg = ExpertEnvConfig(lane=0, other_lane_cavs=3, scenario=ScenarioConfig(n_cavs=3, n_slow=1))
+    env = MultiAgentExpertEnv(cfg, seed=2)
+    try:
+        obs = env.reset()
+        assert env.n_agents == 3 and env.sim.cfg.n_cavs == 6 and obs.shape == (3, 57)
+        assert list(env.heading_lanes()) == [0, 0, 0, 1, 1, 1]
+        lanes = []
+        for _ in range(300):
+            out = env.step(np.tile([1.0, 0.0], (3, 1)))  # full speed, straight on: the agents leave the road
+            assert out.observations.shape == (3, 57) and out.terminated.shape == (3,)
+            assert all(values.shape == (3,) for values in out.terms.values())
+            lanes.append(out.snapshot.lane[3:6].copy())
+        assert len(env.sim.sumo.vehicle_ids()) == 6 + 1  # background CAVs re-spawned too, never lost
+        # The rule driver keeps the background CAVs on the other lane (they start on either lane).
+        assert np.mean(np.array(lanes)[50:] == 1) > 0.95
+    finally:
+        env.close()
+
+
+def test_other_lane_cavs_must_not_be_negative():
+    with pytest.raises(ConfigError, match=re.escape("other_lane_cavs = -1 is out of range")):
+        ExpertEnvConfig(other_lane_cavs=-1)

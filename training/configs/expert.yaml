@@ -126,3 +126,24 @@ presets:
         agent_collision: 50.0
         reference_deviation: 4.0
         lane_centre_deviation: 1.0
+  traffic_beside:
+    # `tuned_starts` with 4 more CAVs that keep to the other lane (the `rule` driver; issue 14). In the
+    # tuned_starts experts' training every CAV near an agent was heading for the agent's lane, so in CDGMP
+    # they slowed for any vehicle beside them: 0.90 m/s with one 1-2 m away, 0.74 under 0.5 m (1.00 alone).
+    ppo:
+      n_iters: 500
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+    env:
+      max_steps: 128
+      resample_every: 256
+      other_lane_cavs: 4
+      rewards:
+        road_boundary_collision: 50.0
+        agent_collision: 50.0
+        reference_deviation: 4.0
+        lane_centre_deviation: 1.0

@@ -70,6 +70,25 @@ presets:
         speed: 0.2
       shield:
         lane_change_check: safe_speed
+  fast_announced:
+    # `fast_safe_speed_check` with the CAVs' announced target lanes in the shield (`shield.announced_lanes`):
+    # a CAV counts in the lane it is changing to from the step it decides, so a follower there brakes before
+    # the merging CAV is half across. With the shipped Transformer gate run this way (no re-training), the
+    # safe_speed check's collisions in crawling_blockers and dense (0.17 each, seeds 0-5) were gone.
+    ppo:
+      n_iters: 100
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.01
+    env:
+      rewards:
+        speed: 0.2
+      shield:
+        lane_change_check: safe_speed
+        announced_lanes: true
   fast_paper_reward:
     # `fast` with the paper's reward table only (no speed term), for comparison.
     ppo:
