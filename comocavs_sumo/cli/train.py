@@ -17,6 +17,10 @@ def _training_out(args: argparse.Namespace, default: Path) -> Path:
     from comocavs_sumo.learning.checkpoints import MODEL_FILE, latest_checkpoint
 
     out = args.out if args.out is not None else default
+    if args.init is not None and args.resume:
+        raise ComocavsError("--init starts a new run from a trained policy; --resume continues one: give one of them")
+    if args.init is not None and not args.init.is_file():
+        raise ComocavsError(f"--init {args.init}: no such policy file (give a trained model's .zip)")
     if args.resume and not latest_checkpoint(out).is_file():
         raise ComocavsError(f"--resume: no checkpoint to resume from in {latest_checkpoint(out).parent}")
     if not args.resume and (out / MODEL_FILE).exists() and not args.overwrite:
@@ -52,6 +56,7 @@ def _run_training(kind: str, cfg: Any, args: argparse.Namespace, what: str) -> i
         command=command_line(),
         net_dir=args.net_dir,
         map_path=args.map,
+        init=args.init,
     )
     save_training_curve(
         report.curve_path, report.out_dir / "training_curve.png", f"{report.title} ({report.num_timesteps} transitions)"
@@ -119,6 +124,13 @@ def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str
     p.add_argument("--out", type=Path, default=None, help=f"output directory (default: {out_default})")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in <out>/checkpoints/")
     p.add_argument("--overwrite", action="store_true", help="replace an existing trained model in <out>")
+    p.add_argument(
+        "--init",
+        type=Path,
+        default=None,
+        metavar="MODEL.zip",
+        help="start from this trained policy's weights (same kind, lane and observation schema): fine-tuning",
+    )
     add_net_args(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 

@@ -186,11 +186,12 @@ def train(
     map_path: Path = MAP_PATH,
     on_iteration: Callable[[dict[str, float]], None] | None = None,
     update_threads: int | None = None,
+    init: Path | None = None,
 ) -> TrainingReport:
     """Train (or resume) a policy of kind ``kind`` with training config ``cfg`` (see
     :func:`~comocavs_sumo.learning.training.run_training`)."""
     job = training_job(kind, cfg, net_dir, map_path)
-    return run_training(job, cfg, out_dir, total_steps, resume, progress, command, on_iteration, update_threads)
+    return run_training(job, cfg, out_dir, total_steps, resume, progress, command, on_iteration, update_threads, init)
 
 
 def training_job(kind: str, cfg: Any, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> TrainingJob:

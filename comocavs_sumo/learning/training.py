@@ -25,7 +25,7 @@ from stable_baselines3.common.logger import configure
 from tqdm import tqdm
 
 from comocavs_sumo.base.config import from_dict, load_yaml
-from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.io import write_text_atomic
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig
 from comocavs_sumo.envs.gate_env import GateEnvConfig
@@ -338,10 +338,15 @@ def run_training(
     command: str = "",
     on_iteration: Callable[[dict[str, float]], None] | None = None,
     update_threads: int | None = None,
+    init: Path | None = None,
 ) -> TrainingReport:
     """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and
     TRAINING.md. ``on_iteration`` gets each iteration's curve row (a sweep reports it to Ray Tune);
-    ``update_threads`` caps the update's threads (default: every core of this process)."""
+    ``update_threads`` caps the update's threads (default: every core of this process). ``init`` (a trained
+    policy of the same kind, lane and observation schema) gives the network's starting weights: a fine-tuning
+    run, with a fresh optimizer and learning-rate schedule."""
+    if init is not None and resume:
+        raise ComocavsError("--init starts a new run from a trained policy; --resume continues one: give one of them")
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -357,6 +362,7 @@ def run_training(
         "config": cfg.to_dict(),
         "command": command,
         "seed": cfg.seed,
+        **({"init": str(init)} if init is not None else {}),
     }
     curve_path = out_dir / CURVE_FILE
     try:
@@ -377,6 +383,8 @@ def run_training(
         else:
             curve_path.unlink(missing_ok=True)
             model = _ppo(cfg, venv, out_dir / "tb", job.policy_kwargs)
+            if init is not None:
+                _start_from(model, Path(init), job, obs_size)
         model.update_threads = update_threads
         remaining = max(total - model.num_timesteps, 0)
         stats = _Statistics(venv, curve_path, on_iteration)
@@ -404,6 +412,20 @@ def run_training(
     )
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
     return report
+
+
+def _start_from(model: CoSimPPO, init: Path, job: TrainingJob, obs_size: int) -> None:
+    """Copy the weights of the trained policy ``init`` into ``model`` (checked: kind, lane, schema, backbone, shape)."""
+    data = read_metadata(init)
+    check_metadata(init, data, job.kind, obs_size, job.metadata.get("lane"), schema=job.schema)
+    trained, wanted = data.get("backbone"), job.metadata.get("backbone")
+    if trained != wanted:
+        raise ComocavsError(f"--init {init} is a {trained!r} policy; this run trains a {wanted!r} one")
+    try:
+        model.policy.load_state_dict(load_model(init).policy.state_dict())
+    except RuntimeError as exc:  # torch names the first parameter whose shape differs
+        first = str(exc).strip().splitlines()[-1].strip()
+        raise ComocavsError(f"--init {init} has another network shape than this run's config ({first})") from None
 
 
 class _PhaseClock(BaseCallback):

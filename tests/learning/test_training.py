@@ -81,6 +81,36 @@ def test_resume_continues_the_step_counter(trained, tmp_path):
     assert load_policy(out / "model.zip", "expert", 57, lane=1).num_timesteps == 192
 
 
+def test_init_starts_from_a_trained_policy_and_checks_it(trained, tmp_path):
+    import torch
+
+    config, out = trained
+    # A learning rate so small that the updates leave the starting weights as they were, to 1e-6.
+    still = tmp_path / "still.yaml"
+    still.write_text(TINY.replace("net_arch: [16, 16]", "net_arch: [16, 16], lr: 1.0e-12, lr_min: 1.0e-12"))
+    runs = {}
+    for name, init in (("init", ["--init", str(out / "model.zip")]), ("fresh", [])):  # another seed than the source's
+        res = cli("train-expert", "--lane", "1", "--config", str(still), "--out", str(tmp_path / name), "--seed", "4",
+                  "--no-progress", *init)  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        runs[name] = load_policy(tmp_path / name / "model.zip", "expert", 57, lane=1).policy.state_dict()
+    source = load_policy(out / "model.zip", "expert", 57, lane=1).policy.state_dict()
+    assert all(torch.allclose(runs["init"][k], source[k], atol=1e-6) for k in source)
+    assert not all(torch.allclose(runs["fresh"][k], source[k], atol=1e-3) for k in source)
+    assert read_metadata(tmp_path / "init" / "model.zip")["init"] == str(out / "model.zip")
+    # Another network shape, another lane, or --resume with it: one line each, nothing trained.
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(TINY.replace("net_arch: [16, 16]", "net_arch: [32, 32]"))
+    for args, message in (
+        (["--lane", "1", "--config", str(wide)], "has another network shape than this run's config"),
+        (["--lane", "0", "--config", str(config)], "is the lane-1 expert; expected lane 0"),
+        (["--lane", "1", "--config", str(config), "--resume"], "--init starts a new run from a trained policy"),
+    ):
+        res = cli("train-expert", *args, "--init", str(out / "model.zip"), "--out", str(tmp_path / "bad"))
+        assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, res.stderr
+        assert not (tmp_path / "bad" / "model.zip").exists()
+
+
 def test_expert_controller_evaluates_the_checkpoint(trained, tmp_path):
     _, out = trained
     res = cli(

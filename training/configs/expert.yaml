@@ -147,3 +147,24 @@ presets:
         agent_collision: 50.0
         reference_deviation: 4.0
         lane_centre_deviation: 1.0
+  traffic_beside_finetune:
+    # `traffic_beside` as a fine-tuning run (`--init training/checkpoints/expert_lane<L>/model.zip`): trained from
+    # scratch with the other-lane CAVs, 500 iterations reached only 0.61 of forward progress per step (the shipped
+    # experts: 0.85) and drove 0.78 m/s alone. 250 iterations from the shipped weights at a lower rate instead.
+    ppo:
+      n_iters: 250
+      num_epochs: 10
+      lr: 1.0e-4
+      lr_min: 1.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+    env:
+      max_steps: 128
+      resample_every: 256
+      other_lane_cavs: 4
+      rewards:
+        road_boundary_collision: 50.0
+        agent_collision: 50.0
+        reference_deviation: 4.0
+        lane_centre_deviation: 1.0
