@@ -8,7 +8,9 @@
 # `paper` trains the paper's own setting (top level of gate.yaml, shield off): the Transformer
 # gate at the four thresholds (~34 min each) and the LSTM (~35 min) and MLP (~7 min) gates at
 # 2.0 m, the threshold at which the paper compared its backbones.
-#   bash scripts/train_policies.sh [experts] [gates] [monolithic] [paper]   (default: the first three)
+# `traffic` fine-tunes the shipped experts with CAVs on the other lane (training/checkpoints/traffic/,
+# ~6 min each; needs the shipped experts first), for `cdgmp --experts training/checkpoints/traffic`.
+#   bash scripts/train_policies.sh [experts] [gates] [monolithic] [traffic] [paper]   (default: the first four)
 # The same set as one Ray Tune sweep (here, or on a cluster with --address; retries, --resume):
 #   .venv/bin/comocavs sweep --grid training/configs/sweeps/paper.yaml [--out runs/sweep]
 set -euo pipefail
@@ -16,7 +18,7 @@ cd "$(dirname "$0")/.."
 C=${COMOCAVS:-.venv/bin/comocavs}
 RUNS=${RUNS:-runs}
 parts=("$@")
-[ ${#parts[@]} -eq 0 ] && parts=(experts gates monolithic)
+[ ${#parts[@]} -eq 0 ] && parts=(experts gates monolithic traffic)
 for part in "${parts[@]}"; do
   case $part in
     experts)
@@ -31,12 +33,17 @@ for part in "${parts[@]}"; do
       done ;;
     monolithic)
       $C train-monolithic --out "$RUNS/monolithic" ;;
+    traffic)
+      for lane in 0 1; do
+        $C train-expert --lane $lane --preset traffic_beside_finetune --init "training/checkpoints/expert_lane$lane/model.zip" \
+          --seed 0 --out "$RUNS/traffic/expert_lane$lane"
+      done ;;
     paper)
       for spec in "transformer 2" "lstm 2" "mlp 2" "transformer 1.5" "transformer 1" "transformer 0.5"; do
         set -- $spec
         $C train-gate --backbone "$1" --safety-threshold "$2" --preset paper --out "$RUNS/paper_$1_t$2"
       done ;;
     *)
-      echo "unknown part '$part'; allowed: experts, gates, monolithic, paper" >&2; exit 2 ;;
+      echo "unknown part '$part'; allowed: experts, gates, monolithic, traffic, paper" >&2; exit 2 ;;
   esac
 done

@@ -171,6 +171,18 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     p.add_argument("--backbone", default=None, help="gate backbone, for learned controllers")
     p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
     p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
+    add_cdgmp_setting_args(p)
+    p.add_argument(
+        "--allow-mismatch",
+        action="store_true",
+        help="run a learned policy with another time step or vehicle than it was trained for (marked in the JSON)",
+    )
+    add_net_args(p)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def add_cdgmp_setting_args(p: argparse.ArgumentParser) -> None:
+    """CDGMP settings that differ from how its gate was trained (each one marked in the results)."""
     p.add_argument(
         "--lane-check",
         choices=LANE_CHANGE_CHECKS,
@@ -179,12 +191,20 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
         "trained with; marked in the JSON)",
     )
     p.add_argument(
-        "--allow-mismatch",
-        action="store_true",
-        help="run a learned policy with another time step or vehicle than it was trained for (marked in the JSON)",
+        "--announced-lanes",
+        choices=("on", "off"),
+        default=None,
+        help="for cdgmp: whether the shield counts each CAV in the lane it announced (default: as the gate was "
+        "trained; marked in the JSON)",
     )
-    add_net_args(p)
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument(
+        "--experts",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="for cdgmp: drive with the lane experts in DIR/expert_lane{0,1}/ (default: those the gate was trained "
+        "with; marked in the JSON)",
+    )
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
@@ -231,8 +251,17 @@ def options_from_args(args: argparse.Namespace) -> ControllerOptions:
         checkpoint=args.checkpoint,
         lane=args.lane,
         allow_mismatch=args.allow_mismatch,
-        lane_check=args.lane_check,
+        **cdgmp_settings(args),
     )
+
+
+def cdgmp_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The ControllerOptions fields of :func:`add_cdgmp_setting_args`."""
+    return {
+        "lane_check": args.lane_check,
+        "announced_lanes": None if args.announced_lanes is None else args.announced_lanes == "on",
+        "experts": args.experts,
+    }
 
 
 def check_outputs(*paths: Path | None) -> None:

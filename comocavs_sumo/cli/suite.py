@@ -10,10 +10,12 @@ from comocavs_sumo.base.config import named_scenario_path, scenario_names
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
     CONTROLLER_NAMES,
+    add_cdgmp_setting_args,
     add_net_args,
     add_ray_arg,
     add_seeds_arg,
     add_workers_arg,
+    cdgmp_settings,
     check_outputs,
     check_seeds,
     command_line,
@@ -21,6 +23,7 @@ from comocavs_sumo.cli.args import (
     ray_context,
 )
 from comocavs_sumo.cli.output import report_written, write_output
+from comocavs_sumo.control.base import ControllerOptions
 
 DEFAULT_CONTROLLERS = ("cdgmp", "sumo-lc2013", "sumo-sl2015", "rule")
 
@@ -49,7 +52,9 @@ def suite_command(args: argparse.Namespace) -> int:
     announce = None if args.no_progress else lambda what: print(f"suite: {what} ...", file=sys.stderr)
     with ray_context(args):
         suite = run_suite(
-            suite_entries(args.controllers, args.backbones, args.checkpoints),
+            suite_entries(
+                args.controllers, args.backbones, args.checkpoints, ControllerOptions(**cdgmp_settings(args))
+            ),
             args.scenarios,
             args.seeds,
             args.steps,
@@ -92,6 +97,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="folder with the gates to run, gate_<backbone>_t1/ (default: the shipped ones, training/checkpoints)",
     )
+    add_cdgmp_setting_args(p)
     p.add_argument(
         "--scenarios",
         nargs="+",

@@ -55,9 +55,18 @@ class ControllerOptions:
     lane_check: str | None = None
     """The shield's lane-change rule for CDGMP (``ShieldParams.lane_change_check``) instead of the one the gate was
     trained with (marked in the results)."""
+    announced_lanes: bool | None = None
+    """Whether CDGMP's shield reads the CAVs' announced target lanes (``ShieldParams.announced_lanes``), instead of
+    what the gate was trained with (marked in the results)."""
+    experts: Path | None = None
+    """The lane experts' folder CDGMP drives with, instead of the gate's training experts (marked in the results)."""
 
     def given(self) -> list[str]:
-        names = [name for name in ("backbone", "checkpoint", "lane", "lane_check") if getattr(self, name) is not None]
+        names = [
+            name
+            for name in ("backbone", "checkpoint", "lane", "lane_check", "announced_lanes", "experts")
+            if getattr(self, name) is not None
+        ]
         return names + (["allow_mismatch"] if self.allow_mismatch else [])
 
 

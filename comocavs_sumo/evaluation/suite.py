@@ -8,8 +8,9 @@ seeds; the targets say where CDGMP is worth choosing over SUMO's own model.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,27 +39,36 @@ class SuiteEntry:
     controller: str
     backbone: str | None = None
     checkpoint: Path | None = None
+    settings: ControllerOptions = field(default_factory=ControllerOptions)
+    """CDGMP settings other than its gate's training (lane check, announced lanes, experts)."""
 
     @property
     def label(self) -> str:
         return self.controller + (f" ({self.backbone})" if self.backbone else "")
 
     def options(self) -> ControllerOptions:
-        return ControllerOptions(backbone=self.backbone, checkpoint=self.checkpoint)
+        return dataclasses.replace(self.settings, backbone=self.backbone, checkpoint=self.checkpoint)
 
 
 def suite_entries(
-    controllers: Sequence[str], backbones: Sequence[str], checkpoints_dir: Path | None = None
+    controllers: Sequence[str],
+    backbones: Sequence[str],
+    checkpoints_dir: Path | None = None,
+    cdgmp_settings: ControllerOptions | None = None,
 ) -> list[SuiteEntry]:
     """The suite's columns: ``cdgmp`` once per backbone (its gate at the default threshold, from
-    ``checkpoints_dir`` when given), every other controller once; sumo-lc2013 is added (the reference of the speed
-    ratio) when missing."""
+    ``checkpoints_dir`` when given, run with ``cdgmp_settings``), every other controller once; sumo-lc2013 is added
+    (the reference of the speed ratio) when missing."""
     entries: list[SuiteEntry] = []
+    settings = cdgmp_settings or ControllerOptions()
     for name in controllers:
         if name == "cdgmp":
             entries += [
                 SuiteEntry(
-                    name, b, None if checkpoints_dir is None else gate_checkpoint(b, DEFAULT_THRESHOLD, checkpoints_dir)
+                    name,
+                    b,
+                    None if checkpoints_dir is None else gate_checkpoint(b, DEFAULT_THRESHOLD, checkpoints_dir),
+                    settings,
                 )
                 for b in backbones
             ]

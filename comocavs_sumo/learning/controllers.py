@@ -75,16 +75,22 @@ def _env_settings(path: Path, meta: dict, cls: type, what: str):
         raise ComocavsError(f"checkpoint metadata of {path} has no {what} env settings") from None
 
 
+def _word(value: object) -> str:
+    """A setting as the YAML writes it (true/false for booleans)."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
 class CdgmpController(Controller):
     """``cdgmp [--backbone B] [--checkpoint PATH]``: the gate picks every CAV's target lane at every step; that
     lane's expert drives.
 
     The safety shield is on or off as the gate was trained (``env.shield`` in its metadata); ``--lane-check`` picks
-    its lane-change rule (recorded in the results).
+    its lane-change rule, ``--announced-lanes`` whether it reads the CAVs' announced lanes, and ``--experts`` other
+    lane experts (each recorded in the results).
     """
 
     name = "cdgmp"
-    accepts = frozenset({"backbone", "checkpoint", "allow_mismatch", "lane_check"})
+    accepts = frozenset({"backbone", "checkpoint", "allow_mismatch", "lane_check", "announced_lanes", "experts"})
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
@@ -98,13 +104,7 @@ class CdgmpController(Controller):
             )
         allow = self.options.allow_mismatch
         gate_mismatches = check_contract(path, meta, cfg, allow)
-        env_cfg = _env_settings(path, meta, GateEnvConfig, "gate")
-        check = self.options.lane_check
-        if check is not None and check != env_cfg.shield.lane_change_check:
-            trained = env_cfg.shield.lane_change_check
-            shield = dataclasses.replace(env_cfg.shield, lane_change_check=check)  # validated there
-            env_cfg = dataclasses.replace(env_cfg, shield=shield)
-            self.overrides.append(f"shield.lane_change_check = {check} (trained with {trained})")
+        env_cfg = self._with_overrides(_env_settings(path, meta, GateEnvConfig, "gate"))
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
         self.gate = load_policy(path, GATE_KIND, self.observer.size)
@@ -113,6 +113,24 @@ class CdgmpController(Controller):
             f"expert_lane{e.lane} {m}" for e in self.driver.experts for m in e.contract_mismatches
         ]
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
+
+    def _with_overrides(self, env_cfg: GateEnvConfig) -> GateEnvConfig:
+        """The gate's training settings with the options that change them (each recorded in ``overrides``)."""
+        o = self.options
+        shield_changes = {
+            name: value
+            for name, value in (("lane_change_check", o.lane_check), ("announced_lanes", o.announced_lanes))
+            if value is not None and value != getattr(env_cfg.shield, name)
+        }
+        for name, value in shield_changes.items():
+            trained = getattr(env_cfg.shield, name)
+            self.overrides.append(f"shield.{name} = {_word(value)} (trained with {_word(trained)})")
+        if shield_changes:
+            env_cfg = dataclasses.replace(env_cfg, shield=dataclasses.replace(env_cfg.shield, **shield_changes))
+        if o.experts is not None and Path(o.experts).resolve() != env_cfg.experts_path().resolve():
+            self.overrides.append(f"experts_dir = {o.experts} (trained with {env_cfg.experts_dir})")
+            env_cfg = dataclasses.replace(env_cfg, experts_dir=str(Path(o.experts).resolve()))
+        return env_cfg
 
     @property
     def backbone(self) -> str | None:

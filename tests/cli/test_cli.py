@@ -122,6 +122,31 @@ def test_lane_check_runs_cdgmp_with_the_other_shield_rule_and_marks_the_json(tmp
     assert safe["per_seed"][0]["shield_vetoes"] != trained["per_seed"][0]["shield_vetoes"]
 
 
+def test_experts_and_announced_lanes_run_cdgmp_with_other_settings_and_mark_the_json(tmp_path):
+    common = ["evaluate", "--controller", "cdgmp", "--scenario", "dense", "--seeds", "1", "--steps", "300"]
+    shipped = Path(__file__).resolve().parents[2] / "training" / "checkpoints"
+    cases = (
+        ("trained", ["--announced-lanes", "off", "--experts", str(shipped)]),  # both as the gate was trained
+        ("announced", ["--announced-lanes", "on"]),
+        ("traffic", ["--experts", str(shipped / "traffic")]),
+    )
+    for name, extra in cases:
+        res = run(*common, *extra, "--json", str(tmp_path / f"{name}.json"), "--no-progress")
+        assert res.returncode == 0, res.stderr
+    trained, announced, traffic = (json.loads((tmp_path / f"{n}.json").read_text()) for n, _ in cases)
+    assert "controller_overrides" not in trained
+    assert announced["controller_overrides"] == ["shield.announced_lanes = true (trained with false)"]
+    expected = f"experts_dir = {shipped / 'traffic'} (trained with training/checkpoints)"
+    assert traffic["controller_overrides"] == [expected]
+    for other in (announced, traffic):  # each setting changes how the CAVs drive
+        assert other["per_seed"][0]["mean_speed"] != trained["per_seed"][0]["mean_speed"]
+    res = run(*common, "--experts", str(tmp_path), "--no-progress")
+    assert res.returncode == 2 and res.stderr.startswith("comocavs: error: checkpoint not found")
+    assert res.stderr.count("\n") == 1
+    res = run("evaluate", "--controller", "rule", "--announced-lanes", "on", "--steps", "5", "--no-progress")
+    assert res.returncode == 2 and "controller 'rule' takes no --announced-lanes" in res.stderr
+
+
 def test_compare_writes_table_json_and_plot(tmp_path):
     md, js, png = tmp_path / "cmp.md", tmp_path / "cmp.json", tmp_path / "cmp.png"
     res = run(

@@ -84,6 +84,20 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_suite_runs_cdgmp_with_the_settings_given_and_marks_them(tmp_path):
+    js = tmp_path / "suite.json"
+    res = cli("suite", "--controllers", "cdgmp", "rule", "--scenarios", "default", "--seeds", "0", "--steps", "30",
+              "--lane-check", "safe_speed", "--announced-lanes", "on", "--workers", "1", "--json", str(js),
+              "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    results = json.loads(js.read_text())["scenarios"]["default"]["results"]
+    assert results["cdgmp (transformer)"]["controller_overrides"] == [
+        "shield.lane_change_check = safe_speed (trained with gaps)",
+        "shield.announced_lanes = true (trained with false)",
+    ]
+    assert "controller_overrides" not in results["rule"] and "controller_overrides" not in results["sumo-lc2013"]
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

@@ -89,6 +89,23 @@ presets:
       shield:
         lane_change_check: safe_speed
         announced_lanes: true
+  fast_announced_finetune:
+    # `fast_announced` as a fine-tuning run (`--init` a shipped gate): 50 iterations at a third of the rate and
+    # without the entropy bonus, to adapt a gate that already overtakes to new experts and the new shield.
+    ppo:
+      n_iters: 50
+      num_epochs: 10
+      lr: 1.0e-4
+      lr_min: 1.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+    env:
+      rewards:
+        speed: 0.2
+      shield:
+        lane_change_check: safe_speed
+        announced_lanes: true
   fast_paper_reward:
     # `fast` with the paper's reward table only (no speed term), for comparison.
     ppo:
