@@ -15,12 +15,11 @@ def _training_out(args: argparse.Namespace, default: Path) -> Path:
     """The output folder of a training command; refuses to resume nothing or to overwrite silently."""
     # Heavy (torch, SB3): imported when used.
     from comocavs_sumo.learning.checkpoints import MODEL_FILE, latest_checkpoint
+    from comocavs_sumo.learning.training import INIT_WITH_RESUME
 
     out = args.out if args.out is not None else default
-    if args.init is not None and args.resume:
-        raise ComocavsError("--init starts a new run from a trained policy; --resume continues one: give one of them")
-    if args.init is not None and not args.init.is_file():
-        raise ComocavsError(f"--init {args.init}: no such policy file (give a trained model's .zip)")
+    if args.init is not None and args.resume:  # before the resume checks below, which it makes moot
+        raise ComocavsError(INIT_WITH_RESUME)
     if args.resume and not latest_checkpoint(out).is_file():
         raise ComocavsError(f"--resume: no checkpoint to resume from in {latest_checkpoint(out).parent}")
     if not args.resume and (out / MODEL_FILE).exists() and not args.overwrite:

@@ -132,7 +132,7 @@ class MultiAgentExpertEnv(MultiAgentCoSimEnv):
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
         terms = self.rewards.terms(snap, events, self.target_lane, self._prev_target_s, self._prev_steering)
-        return {name: values[: self.n_agents] for name, values in terms.items()} if self.n_background else terms
+        return {name: values[: self.n_agents] for name, values in terms.items()}  # the agents' rows
 
     def remember(self, snap: Snapshot) -> None:
         rows = np.arange(len(self.target_lane))

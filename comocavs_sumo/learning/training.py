@@ -268,6 +268,7 @@ class TrainingReport:
 
 
 CURVE_FILE = "training_curve.csv"
+INIT_WITH_RESUME = "--init starts a new run from a trained policy; --resume continues one: give one of them"
 
 
 def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[str, Any]) -> CoSimPPO:
@@ -345,8 +346,10 @@ def run_training(
     ``update_threads`` caps the update's threads (default: every core of this process). ``init`` (a trained
     policy of the same kind, lane and observation schema) gives the network's starting weights: a fine-tuning
     run, with a fresh optimizer and learning-rate schedule."""
-    if init is not None and resume:
-        raise ComocavsError("--init starts a new run from a trained policy; --resume continues one: give one of them")
+    if init is not None:  # before any work: a bad source leaves nothing behind
+        if resume:
+            raise ComocavsError(INIT_WITH_RESUME)
+        _check_init(Path(init), job)
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -381,10 +384,10 @@ def run_training(
                     "env.scenario.n_cavs)"
                 )
         else:
-            curve_path.unlink(missing_ok=True)
             model = _ppo(cfg, venv, out_dir / "tb", job.policy_kwargs)
             if init is not None:
-                _start_from(model, Path(init), job, obs_size)
+                _start_from(model, Path(init))
+            curve_path.unlink(missing_ok=True)
         model.update_threads = update_threads
         remaining = max(total - model.num_timesteps, 0)
         stats = _Statistics(venv, curve_path, on_iteration)
@@ -414,13 +417,17 @@ def run_training(
     return report
 
 
-def _start_from(model: CoSimPPO, init: Path, job: TrainingJob, obs_size: int) -> None:
-    """Copy the weights of the trained policy ``init`` into ``model`` (checked: kind, lane, schema, backbone, shape)."""
+def _check_init(init: Path, job: TrainingJob) -> None:
+    """Raise unless ``init`` is a trained policy this job can start from: kind, lane, observation schema, backbone."""
     data = read_metadata(init)
-    check_metadata(init, data, job.kind, obs_size, job.metadata.get("lane"), schema=job.schema)
+    check_metadata(init, data, job.kind, sum(job.schema.values()), job.metadata.get("lane"), schema=job.schema)
     trained, wanted = data.get("backbone"), job.metadata.get("backbone")
     if trained != wanted:
         raise ComocavsError(f"--init {init} is a {trained!r} policy; this run trains a {wanted!r} one")
+
+
+def _start_from(model: CoSimPPO, init: Path) -> None:
+    """Copy the weights of the trained policy ``init`` (checked by :func:`_check_init`) into ``model``."""
     try:
         model.policy.load_state_dict(load_model(init).policy.state_dict())
     except RuntimeError as exc:  # torch names the first parameter whose shape differs
