@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 from contextlib import AbstractContextManager, nullcontext
@@ -205,6 +206,27 @@ def add_cdgmp_setting_args(p: argparse.ArgumentParser) -> None:
         help="for cdgmp: drive with the lane experts in DIR/expert_lane{0,1}/ (default: those the gate was trained "
         "with; marked in the JSON)",
     )
+    p.add_argument(
+        "--edge-guard",
+        type=edge_guard_arg,
+        default=None,
+        metavar="SECONDS|off",
+        help="for cdgmp: the shield's edge guard, which slows a CAV whose box would cross a road edge within SECONDS "
+        "with its steering held (default: as the gate was trained; marked in the JSON)",
+    )
+
+
+def edge_guard_arg(text: str) -> float:
+    """``--edge-guard``'s value: a look-ahead > 0 s, or off (0)."""
+    if text == "off":
+        return 0.0
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0 or math.isinf(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a look-ahead; allowed: seconds > 0, or off")
+    return value
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
@@ -261,6 +283,7 @@ def cdgmp_settings(args: argparse.Namespace) -> dict[str, Any]:
         "lane_check": args.lane_check,
         "announced_lanes": None if args.announced_lanes is None else args.announced_lanes == "on",
         "experts": args.experts,
+        "edge_guard": args.edge_guard,
     }
 
 

@@ -36,6 +36,8 @@ class ShieldReport:
     """The safe speed behind a leader lowered the policy's speed."""
     capped_by_lane_change_speed: np.ndarray
     """The lane-change speed cap lowered it (while the CAV is away from its target lane's centre line)."""
+    capped_by_edge_guard: np.ndarray
+    """The edge guard lowered it (the box would otherwise cross a road edge soon)."""
     vetoed: np.ndarray
     """A gate decision to change the target lane was kept from taking effect."""
 
@@ -60,11 +62,14 @@ class ControllerOptions:
     what the gate was trained with (marked in the results)."""
     experts: Path | None = None
     """The lane experts' folder CDGMP drives with, instead of the gate's training experts (marked in the results)."""
+    edge_guard: float | None = None
+    """The look-ahead (s) of CDGMP's edge guard (``ShieldParams.edge_horizon``), 0 for none, instead of what the gate
+    was trained with (marked in the results)."""
 
     def given(self) -> list[str]:
         names = [
             name
-            for name in ("backbone", "checkpoint", "lane", "lane_check", "announced_lanes", "experts")
+            for name in ("backbone", "checkpoint", "lane", "lane_check", "announced_lanes", "experts", "edge_guard")
             if getattr(self, name) is not None
         ]
         return names + (["allow_mismatch"] if self.allow_mismatch else [])

@@ -9,6 +9,10 @@ decisions away from the policies:
   behind a leader that brakes at ``decel``. Free road leaves the command untouched.
 - **Lane-change speed** (every step): while a CAV is far from its target lane's centre line it
   moves at no more than ``lane_change_speed``.
+- **Edge guard** (every step, with ``edge_horizon``): the fastest speed at which, with this step's
+  steering command held, no corner of the CAV's box crosses a road edge within ``edge_horizon``.
+  The experts end lane changes with the heading still up to 0.4 rad off the road's; when the
+  lane-change cap released them, they sped up and overshot the outer edge in bends.
 - **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
   when the new lane has room and the road ahead bends no more than ``max_change_curvature``;
   otherwise the CAV keeps its current target lane. The gate decides again at the next step.
@@ -26,12 +30,13 @@ has announced as soon as it announces it (for the speed cap behind it and for ot
 checks), not only once its box reaches over the lane line; otherwise a follower sees a merging
 CAV only when it is already half across, too late to brake at low gaps.
 
-Everything is vectorised over CAVs; ``enabled: false`` turns both off (the paper's setting).
+Everything is vectorised over CAVs; ``enabled: false`` turns all of it off (the paper's setting).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,9 +44,22 @@ from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
 from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle
+from comocavs_sumo.sim.collisions import box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
 
 LANE_CHANGE_CHECKS = ("gaps", "safe_speed")
+_EDGE_FRACTIONS = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2, 0.1, 0.05, 0.0])
+"""The speeds the edge guard tries, as fractions of the command, fastest first."""
+
+
+class SpeedCaps(NamedTuple):
+    """Commanded speeds under the shield, and per CAV which rule lowered each."""
+
+    speed: np.ndarray
+    by_safe_speed: np.ndarray
+    by_lane_change: np.ndarray
+    by_edge: np.ndarray
 
 
 def krauss_safe_speed(gap: np.ndarray, v_lead: np.ndarray, v: np.ndarray, headway: float, decel: float) -> np.ndarray:
@@ -84,6 +102,9 @@ class ShieldParams:
     (1/m); None turns it off. Merging outwards in the ring's tightest bends, the experts left the road."""
     curvature_preview: float = 0.6
     """Road length (m) ahead checked for bends (about what a lane change needs at ``lane_change_speed``)."""
+    edge_horizon: float | None = None
+    """Look-ahead (s) of the edge guard (see the module docstring); None turns it off (as the shipped gates were
+    trained)."""
 
     def __post_init__(self) -> None:
         if self.lane_change_check not in LANE_CHANGE_CHECKS:
@@ -97,6 +118,10 @@ class ShieldParams:
         if self.lane_change_speed is not None and not self.lane_change_speed > 0:
             raise ConfigError(
                 f"shield.lane_change_speed = {self.lane_change_speed} is out of range; allowed: > 0 m/s, or null (off)"
+            )
+        if self.edge_horizon is not None and not self.edge_horizon > 0:
+            raise ConfigError(
+                f"shield.edge_horizon = {self.edge_horizon} is out of range; allowed: > 0 s, or null (off)"
             )
         if self.max_change_curvature is not None and not self.max_change_curvature > 0:
             raise ConfigError(
@@ -125,6 +150,8 @@ class SafetyShield:
         self.cfg = cfg
         self.p = params or ShieldParams()
         self._preview = np.linspace(0.0, self.p.curvature_preview, 7)
+        self.bicycle = KinematicBicycle(cfg.cav, cfg.dt)
+        self._edge_steps = max(1, round(self.p.edge_horizon / cfg.dt)) if self.p.edge_horizon is not None else 0
 
     @property
     def enabled(self) -> bool:
@@ -169,18 +196,22 @@ class SafetyShield:
         stays_open = (front + (v_lead - v) * t >= 0.0) & (rear + (v - v_follow) * t >= 0.0)
         return (front >= 0.0) & (rear >= 0.0) & ego_follows & follower_follows & stays_open
 
-    def speed(self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray) -> np.ndarray:
-        """``speed`` capped by the safe speed behind the nearest leader in the occupied lanes and the target lane."""
-        return self.capped_speed(snap, gaps, target_lane, speed)[0]
+    def speed(
+        self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray, steering: np.ndarray
+    ) -> np.ndarray:
+        """``speed`` under every speed rule (see the module docstring)."""
+        return self.capped_speed(snap, gaps, target_lane, speed, steering).speed
 
     def capped_speed(
-        self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`speed`, and per CAV whether the safe speed and the lane-change speed lowered the command."""
+        self, snap: Snapshot, gaps: LaneGaps, target_lane: np.ndarray, speed: np.ndarray, steering: np.ndarray
+    ) -> SpeedCaps:
+        """:meth:`speed`, and per CAV which rules lowered the command."""
+        n = snap.n_cavs
+        asked = np.asarray(speed, dtype=float)
+        none = np.zeros(n, dtype=bool)
         if not self.p.enabled:
-            none = np.zeros(snap.n_cavs, dtype=bool)
-            return np.asarray(speed, dtype=float), none, none
-        p, n = self.p, snap.n_cavs
+            return SpeedCaps(asked, none, none, none)
+        p = self.p
         half_w = 0.5 * snap.width[:n]
         offset = snap.offset[:n]
         # Columns in paper lane order, as in comocavs_sumo.control.gaps: left (offset > 0), then right.
@@ -192,10 +223,9 @@ class SafetyShield:
         g = np.maximum(gap[rows, leader] - p.min_gap, 0.0)
         v_lead = np.where(np.isfinite(gaps.front_speed[rows, leader]), gaps.front_speed[rows, leader], 0.0)
         v_safe = krauss_safe_speed(g, v_lead, snap.speed[:n], p.headway, p.decel)
-        asked = np.asarray(speed, dtype=float)
         capped = np.minimum(asked, np.maximum(v_safe, 0.0))
         by_safe_speed = capped < asked
-        by_lane_change = np.zeros(n, dtype=bool)
+        by_lane_change = none
         if p.lane_change_speed is not None:
             away = (
                 np.abs(offset - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)])
@@ -203,4 +233,37 @@ class SafetyShield:
             )
             by_lane_change = away & (capped > p.lane_change_speed)
             capped = np.where(away, np.minimum(capped, p.lane_change_speed), capped)
-        return capped, by_safe_speed, by_lane_change
+        by_edge = none
+        if p.edge_horizon is not None:
+            on_road = self.edge_speed(snap, capped, steering)
+            by_edge, capped = on_road < capped, on_road
+        return SpeedCaps(capped, by_safe_speed, by_lane_change, by_edge)
+
+    def edge_speed(self, snap: Snapshot, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
+        """The edge guard: the fastest of a few fractions of ``speed`` at which, with ``steering`` held, the bicycle
+        model keeps every corner of the box on the road for ``edge_horizon``; where none does, the slowest."""
+        asked = np.asarray(speed, dtype=float)
+        steering = np.asarray(steering, dtype=float)
+        out = asked * _EDGE_FRACTIONS[-1]
+        rows = np.arange(snap.n_cavs)
+        for fraction in _EDGE_FRACTIONS[:-1]:  # fastest first; most CAVs keep the first
+            stays = self._stays_on_road(snap, rows, asked[rows] * fraction, steering[rows])
+            out[rows[stays]] = asked[rows[stays]] * fraction
+            rows = rows[~stays]
+            if not len(rows):
+                break
+        return out
+
+    def _stays_on_road(self, snap: Snapshot, rows: np.ndarray, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
+        """Whether each CAV of ``rows`` keeps its box's corners within the road edges (as the snapshot's departure
+        check sees them) for ``edge_horizon`` under these commands."""
+        state = BicycleState(
+            snap.xy[rows, 0], snap.xy[rows, 1], snap.heading[rows], snap.speed[rows], snap.steering[rows]
+        )
+        length, width = snap.length[rows], snap.width[rows]
+        stays = np.ones(len(rows), dtype=bool)
+        for _ in range(self._edge_steps):
+            state = self.bicycle.step(state, speed, steering)
+            corners = box_corners(state.xy, state.psi, length, width)
+            stays &= np.abs(self.track.project(corners).offset).max(axis=1) <= self.track.half_width
+        return stays

@@ -74,9 +74,9 @@ class MonolithicEnvConfig:
         return dataclasses.asdict(self)
 
 
-def shielded_speed(shield: SafetyShield, snap: Snapshot, speed: np.ndarray) -> np.ndarray:
+def shielded_speed(shield: SafetyShield, snap: Snapshot, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
     """The monolithic policy's speeds under the shield's cap (its target lane is the lane it is in)."""
-    return shield.speed(snap, shield.gaps(snap), current_lanes(snap), speed) if shield.enabled else speed
+    return shield.speed(snap, shield.gaps(snap), current_lanes(snap), speed, steering) if shield.enabled else speed
 
 
 class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
@@ -105,7 +105,7 @@ class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
 
     def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         speed, steering = action_to_commands(actions, self.cfg.scenario.cav)
-        return shielded_speed(self.shield, self.snapshot, speed), steering
+        return shielded_speed(self.shield, self.snapshot, speed, steering), steering
 
     def reward_terms(self, snap: Snapshot, events: CollisionEvents) -> dict[str, np.ndarray]:
         lane = current_lanes(snap)

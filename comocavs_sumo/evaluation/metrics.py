@@ -87,6 +87,8 @@ class SeedResult:
     """Share of CAV time in which the shield's safe speed lowered the policy's speed."""
     shield_capped_by_lane_change_speed: float = 0.0
     """Share of CAV time in which the shield's lane-change speed cap lowered it."""
+    shield_capped_by_edge_guard: float = 0.0
+    """Share of CAV time in which the shield's edge guard lowered it."""
     shield_vetoes: int = 0
     """Gate decisions to change lanes that the shield's lane-change check kept from taking effect."""
 
@@ -112,7 +114,7 @@ class EpisodeMetrics:
         self.following_distance = following_distance
         self.regime_steps = np.zeros(len(REGIMES))
         self.regime_speed_sum = np.zeros(len(REGIMES))
-        self.capped_counts = np.zeros(2)
+        self.capped_counts = np.zeros(3)
         self.result = SeedResult(seed, steps)
         self.lane_lengths = lane_lengths
         n = snap.n_cavs
@@ -172,8 +174,9 @@ class EpisodeMetrics:
             return
         capped = np.zeros(n, dtype=bool)
         if shield is not None:
-            capped = shield.capped_by_safe_speed | shield.capped_by_lane_change_speed
-            self.capped_counts += (shield.capped_by_safe_speed.sum(), shield.capped_by_lane_change_speed.sum())
+            rules = (shield.capped_by_safe_speed, shield.capped_by_lane_change_speed, shield.capped_by_edge_guard)
+            capped = np.logical_or.reduce(rules)
+            self.capped_counts += [rule.sum() for rule in rules]
             self.result.shield_vetoes += int(shield.vetoed.sum())
         following = front_gaps < self.following_distance
         # The first regime of REGIMES that applies; free road (the last) when none does.
@@ -237,7 +240,7 @@ class EpisodeMetrics:
             name: (float(v / k) if k else None)
             for name, k, v in zip(REGIMES, self.regime_steps, self.regime_speed_sum, strict=True)
         }
-        r.shield_capped_by_safe_speed, r.shield_capped_by_lane_change_speed = (
+        r.shield_capped_by_safe_speed, r.shield_capped_by_lane_change_speed, r.shield_capped_by_edge_guard = (
             float(c / cav_steps) for c in self.capped_counts
         )
         return r

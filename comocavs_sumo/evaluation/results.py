@@ -92,6 +92,7 @@ class EvaluationResult:
             "shield_capped_by_lane_change_speed": float(
                 np.mean([r.shield_capped_by_lane_change_speed for r in self.per_seed])
             ),
+            "shield_capped_by_edge_guard": float(np.mean([r.shield_capped_by_edge_guard for r in self.per_seed])),
             "shield_vetoes_avg": float(np.mean([r.shield_vetoes for r in self.per_seed])),
         }
 
@@ -167,10 +168,12 @@ class EvaluationResult:
             ]
             lines.append("CAV time: " + ", ".join(parts))
             if s["shield_capped_by_safe_speed"] or s["shield_capped_by_lane_change_speed"] or s["shield_vetoes_avg"]:
+                edge = s["shield_capped_by_edge_guard"]
                 lines.append(
                     f"shield: safe speed lowered the speed {100 * s['shield_capped_by_safe_speed']:.0f} % of CAV time, "
-                    f"the lane-change cap {100 * s['shield_capped_by_lane_change_speed']:.0f} %; "
-                    f"{s['shield_vetoes_avg']:.1f} lane changes vetoed per run"
+                    f"the lane-change cap {100 * s['shield_capped_by_lane_change_speed']:.0f} %"
+                    + (f", the edge guard {100 * edge:.1f} %" if edge else "")
+                    + f"; {s['shield_vetoes_avg']:.1f} lane changes vetoed per run"
                 )
         if self.contract_mismatches:
             lines.append(

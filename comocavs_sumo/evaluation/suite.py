@@ -40,7 +40,7 @@ class SuiteEntry:
     backbone: str | None = None
     checkpoint: Path | None = None
     settings: ControllerOptions = field(default_factory=ControllerOptions)
-    """CDGMP settings other than its gate's training (lane check, announced lanes, experts)."""
+    """CDGMP settings other than its gate's training (lane check, announced lanes, experts, edge guard)."""
 
     @property
     def label(self) -> str:

@@ -76,7 +76,9 @@ def _env_settings(path: Path, meta: dict, cls: type, what: str):
 
 
 def _word(value: object) -> str:
-    """A setting as the YAML writes it (true/false for booleans)."""
+    """A setting as the YAML writes it (true/false for booleans, null for none)."""
+    if value is None:
+        return "null"
     return str(value).lower() if isinstance(value, bool) else str(value)
 
 
@@ -90,7 +92,9 @@ class CdgmpController(Controller):
     """
 
     name = "cdgmp"
-    accepts = frozenset({"backbone", "checkpoint", "allow_mismatch", "lane_check", "announced_lanes", "experts"})
+    accepts = frozenset(
+        {"backbone", "checkpoint", "allow_mismatch", "lane_check", "announced_lanes", "experts", "edge_guard"}
+    )
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
@@ -117,11 +121,14 @@ class CdgmpController(Controller):
     def _with_overrides(self, env_cfg: GateEnvConfig) -> GateEnvConfig:
         """The gate's training settings with the options that change them (each recorded in ``overrides``)."""
         o = self.options
-        shield_changes = {
-            name: value
-            for name, value in (("lane_change_check", o.lane_check), ("announced_lanes", o.announced_lanes))
-            if value is not None and value != getattr(env_cfg.shield, name)
-        }
+        requested: dict[str, object] = {}
+        if o.lane_check is not None:
+            requested["lane_change_check"] = o.lane_check
+        if o.announced_lanes is not None:
+            requested["announced_lanes"] = o.announced_lanes
+        if o.edge_guard is not None:
+            requested["edge_horizon"] = o.edge_guard or None  # 0 turns the guard off (null in the YAML)
+        shield_changes = {name: value for name, value in requested.items() if value != getattr(env_cfg.shield, name)}
         for name, value in shield_changes.items():
             trained = getattr(env_cfg.shield, name)
             self.overrides.append(f"shield.{name} = {_word(value)} (trained with {_word(trained)})")
@@ -181,5 +188,7 @@ class MonolithicController(Controller):
         obs = np.clip(self.observer.build(snapshot), -OBSERVATION_BOUND, OBSERVATION_BOUND)
         speed, steering = action_to_commands(deterministic_actions(self.policy, obs), self.cfg.cav)
         return Commands(
-            speed=shielded_speed(self.shield, snapshot, speed), steering=steering, target_lane=current_lanes(snapshot)
+            speed=shielded_speed(self.shield, snapshot, speed, steering),
+            steering=steering,
+            target_lane=current_lanes(snapshot),
         )

@@ -104,6 +104,9 @@ class ExpertDriver:
             if len(rows):
                 speed[rows], steering[rows] = expert.predict(obs[rows])
         if gaps is not None:
-            speed, by_safe_speed, by_lane_change = self.shield.capped_speed(snap, gaps, target, speed)
-            self.last_report = ShieldReport(by_safe_speed, by_lane_change, vetoed=target != np.asarray(chosen))
+            caps = self.shield.capped_speed(snap, gaps, target, speed, steering)
+            speed = caps.speed
+            self.last_report = ShieldReport(
+                caps.by_safe_speed, caps.by_lane_change, caps.by_edge, vetoed=target != np.asarray(chosen)
+            )
         return target, speed, steering

@@ -147,6 +147,24 @@ def test_experts_and_announced_lanes_run_cdgmp_with_other_settings_and_mark_the_
     assert res.returncode == 2 and "controller 'rule' takes no --announced-lanes" in res.stderr
 
 
+def test_edge_guard_runs_cdgmp_with_the_guard_and_marks_the_json(tmp_path):
+    common = ["evaluate", "--controller", "cdgmp", "--scenario", "crawling_blockers", "--seeds", "2", "--steps", "300"]
+    for name, extra in (("off", ["--edge-guard", "off"]), ("on", ["--edge-guard", "0.2"])):
+        res = run(*common, *extra, "--json", str(tmp_path / f"{name}.json"), "--no-progress")
+        assert res.returncode == 0, res.stderr
+    off, on = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("off", "on"))
+    assert "controller_overrides" not in off  # the shipped gates were trained without the guard
+    assert on["controller_overrides"] == ["shield.edge_horizon = 0.2 (trained with null)"]
+    assert off["per_seed"][0]["shield_capped_by_edge_guard"] == 0.0
+    assert on["per_seed"][0]["shield_capped_by_edge_guard"] > 0.0
+    for bad in ("0", "-1", "soon", "inf"):
+        res = run(*common, "--edge-guard", bad, "--no-progress")
+        assert res.returncode == 2 and res.stderr.count("\n") == 1
+        assert f"argument --edge-guard: '{bad}' is not a look-ahead; allowed: seconds > 0, or off" in res.stderr
+    res = run("evaluate", "--controller", "rule", "--edge-guard", "0.2", "--steps", "5", "--no-progress")
+    assert res.returncode == 2 and "controller 'rule' takes no --edge-guard" in res.stderr
+
+
 def test_compare_writes_table_json_and_plot(tmp_path):
     md, js, png = tmp_path / "cmp.md", tmp_path / "cmp.json", tmp_path / "cmp.png"
     res = run(

@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+from snapshots import random_snapshot
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
@@ -14,10 +15,14 @@ from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE
 from comocavs_sumo.base.paths import MAP_PATH
 from comocavs_sumo.control.shield import SafetyShield, ShieldParams
 from comocavs_sumo.geometry.track import load_track
+from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle
+from comocavs_sumo.sim.collisions import box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
 
 TRACK = load_track(MAP_PATH)
 CFG = ScenarioConfig(n_cavs=2, n_slow=1)
+STRAIGHT = np.zeros(2)
+"""Steering commands of two CAVs (the speed rules other than the edge guard do not read them)."""
 
 
 def placed(lanes: list[int], s: list[float], speeds: list[float], n_cavs: int = 2) -> Snapshot:
@@ -59,15 +64,15 @@ def test_speed_cap_brakes_behind_a_slow_leader_and_leaves_free_road_alone():
     snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [2.0, 6.0, 2.0 + CFG.cav.length + 0.15], [1.0, 1.0, 0.2])
     gaps = shield.gaps(snap)
     assert gaps.front_gap[0, LEFT_LANE] == pytest.approx(0.15, abs=1e-6)
-    capped = shield.speed(snap, gaps, np.array([LEFT_LANE, RIGHT_LANE]), np.array([1.0, 1.0]))
+    capped = shield.speed(snap, gaps, np.array([LEFT_LANE, RIGHT_LANE]), np.array([1.0, 1.0]), STRAIGHT)
     assert capped[0] < 0.45 and capped[1] == 1.0
     # Its target lane is watched too: heading for the left lane, CAV 1 slows for the slow vehicle there.
     snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [9.0, 2.0, 2.0 + CFG.cav.length + 0.15], [1.0, 1.0, 0.2])
-    capped = shield.speed(snap, shield.gaps(snap), np.array([LEFT_LANE, LEFT_LANE]), np.array([1.0, 1.0]))
+    capped = shield.speed(snap, shield.gaps(snap), np.array([LEFT_LANE, LEFT_LANE]), np.array([1.0, 1.0]), STRAIGHT)
     assert capped[0] == 1.0 and capped[1] < 0.45
     # Touching: the cap is the leader's speed or less, never negative.
     snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [2.0, 6.0, 2.0 + CFG.cav.length], [1.0, 1.0, 0.2])
-    capped = shield.speed(snap, shield.gaps(snap), np.array([LEFT_LANE, RIGHT_LANE]), np.array([1.0, 1.0]))
+    capped = shield.speed(snap, shield.gaps(snap), np.array([LEFT_LANE, RIGHT_LANE]), np.array([1.0, 1.0]), STRAIGHT)
     assert 0.0 <= capped[0] <= 0.2
 
 
@@ -78,7 +83,7 @@ def test_announced_lanes_make_a_follower_brake_for_a_cav_before_it_crosses_over(
     target = np.array([RIGHT_LANE, RIGHT_LANE])
     for announced_lanes, braked in ((False, False), (True, True)):
         shield = SafetyShield(TRACK, CFG, ShieldParams(announced_lanes=announced_lanes))
-        capped = shield.speed(snap, shield.gaps(snap, announced=target), target, np.array([0.2, 1.0]))
+        capped = shield.speed(snap, shield.gaps(snap, announced=target), target, np.array([0.2, 1.0]), STRAIGHT)
         assert (capped[1] < 0.5) == braked, (announced_lanes, capped)
     # Without the setting, what a CAV announces is not read at all.
     shield = SafetyShield(TRACK, CFG)
@@ -169,7 +174,7 @@ def test_disabled_shield_passes_everything_through():
     snap = placed([LEFT_LANE, RIGHT_LANE, RIGHT_LANE], [2.0, 7.0, 2.05], [0.8, 0.8, 0.3])
     gaps = shield.gaps(snap)
     assert shield.lanes(snap, gaps, np.array([0, 1]), np.array([1, 0])).tolist() == [1, 0]
-    assert shield.speed(snap, gaps, np.array([1, 0]), np.array([1.0, 0.7])).tolist() == [1.0, 0.7]
+    assert shield.speed(snap, gaps, np.array([1, 0]), np.array([1.0, 0.7]), STRAIGHT).tolist() == [1.0, 0.7]
 
 
 @pytest.mark.parametrize(
@@ -192,10 +197,90 @@ def test_capped_speed_says_which_rule_lowered_each_command():
     snap = placed([LEFT_LANE, RIGHT_LANE, LEFT_LANE], [2.0, 6.0, 2.0 + CFG.cav.length + 0.15], [1.0, 1.0, 0.2])
     gaps = shield.gaps(snap)
     target = np.array([LEFT_LANE, LEFT_LANE])
-    speed, by_safe_speed, by_lane_change = shield.capped_speed(snap, gaps, target, np.array([1.0, 0.9]))
-    np.testing.assert_array_equal(speed, shield.speed(snap, gaps, target, np.array([1.0, 0.9])))
+    speed, by_safe_speed, by_lane_change, by_edge = shield.capped_speed(
+        snap, gaps, target, np.array([1.0, 0.9]), STRAIGHT
+    )
+    np.testing.assert_array_equal(speed, shield.speed(snap, gaps, target, np.array([1.0, 0.9]), STRAIGHT))
     assert by_safe_speed.tolist() == [True, False] and by_lane_change.tolist() == [False, True]
+    assert not by_edge.any()  # the edge guard is off by default
     assert speed[1] == pytest.approx(shield.p.lane_change_speed)
     # A command already below both caps is lowered by neither.
-    speed, by_safe_speed, by_lane_change = shield.capped_speed(snap, gaps, target, np.array([0.0, 0.3]))
+    speed, by_safe_speed, by_lane_change, _ = shield.capped_speed(snap, gaps, target, np.array([0.0, 0.3]), STRAIGHT)
     assert speed.tolist() == [0.0, 0.3] and not by_safe_speed.any() and not by_lane_change.any()
+
+
+def posed(lane_s: list[float], lanes: list[int], off_centre: list[float], heading_error: list[float]) -> Snapshot:
+    """CAVs at lane arc lengths ``lane_s``, ``off_centre`` m left of their lane's centre line and turned
+    ``heading_error`` rad left of the road (a consistent pose: position, heading, projection)."""
+    lanes_a = np.array(lanes)
+    xy, road = TRACK.lane_pose(lanes_a, np.array(lane_s, dtype=float))
+    xy = xy + np.array(off_centre)[:, None] * np.stack([-np.sin(road), np.cos(road)], axis=1)
+    proj = TRACK.project(xy)
+    n = len(lanes)
+    return dataclasses.replace(
+        placed(lanes, lane_s, [0.6] * n, n_cavs=n),
+        xy=xy,
+        heading=road + np.array(heading_error),
+        offset=proj.offset,
+        road_heading=proj.heading,
+        road_curvature=proj.curvature,
+    )
+
+
+def leaves_road(snap: Snapshot, speed: np.ndarray, steering: np.ndarray, steps: int) -> np.ndarray:
+    """Whether each CAV's box gets a corner beyond a road edge within ``steps`` steps of these commands."""
+    bicycle = KinematicBicycle(CFG.cav, CFG.dt)
+    n = snap.n_cavs
+    state = BicycleState(snap.xy[:n, 0], snap.xy[:n, 1], snap.heading[:n], snap.speed[:n], snap.steering[:n])
+    left = np.zeros(n, dtype=bool)
+    for _ in range(steps):
+        state = bicycle.step(state, speed, steering)
+        corners = box_corners(state.xy, state.psi, snap.length[:n], snap.width[:n])
+        left |= np.abs(TRACK.project(corners).offset).max(axis=1) > TRACK.half_width
+    return left
+
+
+def test_edge_guard_slows_a_cav_that_ends_a_lane_change_heading_off_the_road():
+    # CAV 0 is 2 cm short of the left lane's centre, turned 0.3 rad towards the left edge (how the experts end lane
+    # changes); CAV 1 drives straight on the right lane's centre. Both ask for 1 m/s, steering straight.
+    snap = posed([3.0, 8.0], [LEFT_LANE, RIGHT_LANE], [-0.02, 0.0], [0.3, 0.0])
+    asked, steering = np.array([1.0, 1.0]), np.zeros(2)
+    shield = SafetyShield(TRACK, CFG, ShieldParams(edge_horizon=0.2))
+    assert leaves_road(snap, asked, steering, 2).tolist() == [True, False]
+    speed, *_, by_edge = shield.capped_speed(snap, shield.gaps(snap), np.array([0, 1]), asked, steering)
+    assert by_edge.tolist() == [True, False] and speed[0] < 0.6 and speed[1] == 1.0
+    assert not leaves_road(snap, speed, steering, 2).any()
+    # Steering back towards the lane, it may go faster; off (the default), the guard changes nothing.
+    back = np.array([-CFG.cav.steer_max, 0.0])
+    assert shield.edge_speed(snap, asked, back)[0] > speed[0]
+    default = SafetyShield(TRACK, CFG)
+    assert default.capped_speed(snap, default.gaps(snap), np.array([0, 1]), asked, steering).by_edge.tolist() == [
+        False,
+        False,
+    ]
+
+
+def test_edge_guard_slows_only_cavs_that_would_leave_the_road_and_keeps_them_on_it():
+    """On random poses (CAVs in bends, off their lanes' centres, turned up to 0.3 rad) and random commands: the
+    guard lowers a speed only where the command would take the box over an edge within the look-ahead; its speed
+    keeps the box on the road, unless even the hardest braking the vehicle allows would not (then it brakes so)."""
+    cfg = ScenarioConfig(n_cavs=16, n_slow=0)
+    shield = SafetyShield(TRACK, cfg, ShieldParams(edge_horizon=0.2))
+    lowered_on_road = 0
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        snap = random_snapshot(TRACK, cfg, rng, spread=TRACK.length)
+        n = snap.n_cavs
+        asked = rng.uniform(0.0, cfg.cav.v_max, n)
+        steering = rng.uniform(-cfg.cav.steer_max, cfg.cav.steer_max, n)
+        speed = shield.edge_speed(snap, asked, steering)
+        corners = box_corners(snap.xy[:n], snap.heading[:n], snap.length[:n], snap.width[:n])
+        on_road = np.abs(TRACK.project(corners).offset).max(axis=1) <= TRACK.half_width
+        lowered = speed < asked
+        assert np.all(speed <= asked)
+        np.testing.assert_array_equal(lowered[on_road], leaves_road(snap, asked, steering, 2)[on_road])
+        hopeless = leaves_road(snap, np.zeros(n), steering, 2)
+        assert np.all(~leaves_road(snap, speed, steering, 2)[on_road & ~hopeless])
+        assert np.all(speed[on_road & hopeless] == 0.0)
+        lowered_on_road += int(lowered[on_road].sum())
+    assert lowered_on_road >= 20  # the draws do put CAVs at the edge
