@@ -11,8 +11,9 @@ decisions away from the policies:
   moves at no more than ``lane_change_speed``.
 - **Edge guard** (every step, with ``edge_horizon``): the fastest speed at which, with this step's
   steering command held, no corner of the CAV's box crosses a road edge within ``edge_horizon``.
-  The experts end lane changes with the heading still up to 0.4 rad off the road's; when the
-  lane-change cap released them, they sped up and overshot the outer edge in bends.
+  The experts end lane changes still turned towards the far side (0.22 rad off the road's heading,
+  median, when the lane-change cap lets go); released to full speed, some ran over the outer edge
+  in bends.
 - **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
   when the new lane has room and the road ahead bends no more than ``max_change_curvature``;
   otherwise the CAV keeps its current target lane. The gate decides again at the next step.
@@ -49,8 +50,8 @@ from comocavs_sumo.sim.collisions import box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
 
 LANE_CHANGE_CHECKS = ("gaps", "safe_speed")
-_EDGE_FRACTIONS = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2, 0.1, 0.05, 0.0])
-"""The speeds the edge guard tries, as fractions of the command, fastest first."""
+_EDGE_FRACTIONS = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2, 0.1, 0.05])
+"""The speeds the edge guard tries, as fractions of the command, fastest first (then 0)."""
 
 
 class SpeedCaps(NamedTuple):
@@ -244,9 +245,9 @@ class SafetyShield:
         model keeps every corner of the box on the road for ``edge_horizon``; where none does, the slowest."""
         asked = np.asarray(speed, dtype=float)
         steering = np.asarray(steering, dtype=float)
-        out = asked * _EDGE_FRACTIONS[-1]
+        out = np.zeros_like(asked)  # where no fraction keeps the box on the road: brake as hard as the bicycle may
         rows = np.arange(snap.n_cavs)
-        for fraction in _EDGE_FRACTIONS[:-1]:  # fastest first; most CAVs keep the first
+        for fraction in _EDGE_FRACTIONS:  # most CAVs keep the first
             stays = self._stays_on_road(snap, rows, asked[rows] * fraction, steering[rows])
             out[rows[stays]] = asked[rows[stays]] * fraction
             rows = rows[~stays]
