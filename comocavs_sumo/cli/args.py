@@ -223,8 +223,8 @@ def edge_guard_arg(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        value = math.nan
-    if not value > 0 or math.isinf(value):
+        value = 0.0
+    if not 0.0 < value < math.inf:  # nan fails too
         raise argparse.ArgumentTypeError(f"{text!r} is not a look-ahead; allowed: seconds > 0, or off")
     return value
 

@@ -87,8 +87,8 @@ class CdgmpController(Controller):
     lane's expert drives.
 
     The safety shield is on or off as the gate was trained (``env.shield`` in its metadata); ``--lane-check`` picks
-    its lane-change rule, ``--announced-lanes`` whether it reads the CAVs' announced lanes, and ``--experts`` other
-    lane experts (each recorded in the results).
+    its lane-change rule, ``--announced-lanes`` whether it reads the CAVs' announced lanes, ``--edge-guard`` its edge
+    guard's look-ahead, and ``--experts`` other lane experts (each recorded in the results).
     """
 
     name = "cdgmp"
