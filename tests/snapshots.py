@@ -7,6 +7,7 @@ import numpy as np
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.lanes import NO_LANE, lane_from_offset
 from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.collisions import box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
 
 
@@ -27,6 +28,8 @@ def random_snapshot(track: RingTrack, cfg: ScenarioConfig, rng: np.random.Genera
     s_on_lane = np.stack([track.lane_s(k, proj) for k in range(2)], axis=1)
     length = np.array([cfg.cav.length] * cfg.n_cavs + [cfg.slow.length] * cfg.n_slow)
     width = np.array([cfg.cav.width] * cfg.n_cavs + [cfg.slow.width] * cfg.n_slow)
+    corners = box_corners(xy, heading, length, width)
+    corner_offset = track.project(corners.reshape(-1, 2)).offset.reshape(n, 4)
     return Snapshot(
         step=1,
         time=cfg.dt,
@@ -45,6 +48,7 @@ def random_snapshot(track: RingTrack, cfg: ScenarioConfig, rng: np.random.Genera
         lateral_speed=np.zeros(n),
         length=length,
         width=width,
-        corners=np.zeros((n, 4, 2)),
+        corners=corners,
         steering=rng.uniform(-cfg.cav.steer_max, cfg.cav.steer_max, cfg.n_cavs),
+        lateral_extent=np.stack([corner_offset.min(axis=1), corner_offset.max(axis=1)], axis=1),
     )

@@ -1,7 +1,8 @@
 """Gaps to the nearest vehicles ahead and behind each CAV, per lane (a compiled kernel).
 
 Gaps are bumper to bumper along each lane's own centre line; a vehicle occupies a lane when its
-box reaches over that lane's half of the road, so a vehicle changing lanes counts in both. A CAV
+turned box (a corner, not only its centre and half width) reaches over that lane's half of the road, so a
+vehicle changing lanes counts in both. A CAV
 may also count in the lane it has announced (its target lane), before its box gets there: what
 connected vehicles tell each other.
 Used by the rule driver and by the safety shield of the learned controllers.
@@ -65,17 +66,17 @@ def _lane_gaps_kernel(
     side; ties to the lower index); vehicle ``j`` counts in lane ``claimed[j]`` (-1: none) as well as in those its box
     reaches."""
     snap = SnapshotArrays(*snap)  # the fields of SnapshotArrays
-    offset, width, length, s_on_lane, speed = snap.offset, snap.width, snap.length, snap.s_on_lane, snap.speed
-    n, v = out.shape[1], len(offset)
+    extent, length, s_on_lane, speed = snap.lateral_extent, snap.length, snap.s_on_lane, snap.speed
+    n, v = out.shape[1], len(speed)
     for lane in range(N_LANES):
         lane_length = lane_lengths[lane]
         for i in range(n):
             best_front, best_rear, jf, jr = np.inf, np.inf, 0, 0
             for j in range(v):
-                half_w = 0.5 * width[j]
-                side = offset[j] + half_w > margin if lane == LEFT_LANE else offset[j] - half_w < -margin
+                side = extent[j, 1] > margin if lane == LEFT_LANE else extent[j, 0] < -margin
                 side = side or claimed[j] == lane
-                valid = j != i and side and abs(offset[j]) < half_road + half_w
+                on_road = extent[j, 0] < half_road and extent[j, 1] > -half_road
+                valid = j != i and side and on_road
                 ahead = (s_on_lane[j, lane] - s_on_lane[i, lane]) % lane_length
                 reach = 0.5 * length[i] + 0.5 * length[j]
                 front = ahead - reach if valid else NO_VEHICLE_GAP

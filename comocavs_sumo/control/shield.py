@@ -213,10 +213,9 @@ class SafetyShield:
         if not self.p.enabled:
             return SpeedCaps(asked, none, none, none)
         p = self.p
-        half_w = 0.5 * snap.width[:n]
-        offset = snap.offset[:n]
-        # Columns in paper lane order, as in comocavs_sumo.control.gaps: left (offset > 0), then right.
-        watched = np.stack([offset + half_w > p.occupancy_margin, offset - half_w < -p.occupancy_margin], axis=1)
+        extent = snap.lateral_extent[:n]
+        # Columns in paper lane order, as in comocavs_sumo.control.gaps: left (offset > 0), then right; by the turned box.
+        watched = np.stack([extent[:, 1] > p.occupancy_margin, extent[:, 0] < -p.occupancy_margin], axis=1)
         watched[np.arange(n), np.asarray(target_lane, dtype=int)] = True
         gap = np.where(watched, gaps.front_gap, np.inf)
         leader = np.argmin(gap, axis=1)
@@ -229,7 +228,7 @@ class SafetyShield:
         by_lane_change = none
         if p.lane_change_speed is not None:
             away = (
-                np.abs(offset - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)])
+                np.abs(snap.offset[:n] - self.track.lane_centre_offset[np.asarray(target_lane, dtype=int)])
                 > p.lane_change_tolerance
             )
             by_lane_change = away & (capped > p.lane_change_speed)

@@ -26,7 +26,7 @@ from comocavs_sumo.geometry.track import RingTrack, load_track, road_frame_into
 from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle, slip_angle
 from comocavs_sumo.sim.collisions import CollisionEvents, CollisionTracker, contacts_into, corners_into
 from comocavs_sumo.sim.placement import free_places, place_vehicles
-from comocavs_sumo.sim.snapshot import Snapshot
+from comocavs_sumo.sim.snapshot import Snapshot, lateral_half_extent
 from comocavs_sumo.sim.sumo_net import CAV_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
 from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend, SumoSimulation, convert_readback, readback_into
 
@@ -85,6 +85,8 @@ class SnapshotBlocks(NamedTuple):
     """Rows segment, lane."""
     flags: np.ndarray
     """Road departure of each CAV, then contact of each candidate pair."""
+    extent: np.ndarray
+    """(n, 2): right-most and left-most lateral offset of each vehicle's turned box."""
 
     @classmethod
     def empty(cls, n: int, n_cavs: int, n_pairs: int) -> SnapshotBlocks:
@@ -98,6 +100,7 @@ class SnapshotBlocks(NamedTuple):
             np.empty((len(_REAL_ROWS), points)),
             np.empty((2, points), dtype=np.int64),
             np.empty(n_cavs + n_pairs, dtype=bool),
+            np.empty((n, 2)),
         )
 
 
@@ -152,6 +155,7 @@ def _snapshot_kernel(
         side = lane_at_offset(offset[i])
         ints[_LANE, i] = NO_LANE if abs(offset[i]) > half_width else side
         real[_LANE_S, i] = out.s_on_lane[i, side]
+    extent = out.extent
     for i in range(n_cavs):
         if vehicles.sumo_driven:
             lateral[i] = cav_sumo_lateral[i]
@@ -159,8 +163,15 @@ def _snapshot_kernel(
             course = cav[2, i] + slip_angle(vehicles.lr_ratio, cav[4, i])
             lateral[i] = cav[3, i] * math.sin(course - road_heading[i])
         flags[i] = False
+        extent[i, 0], extent[i, 1] = np.inf, -np.inf
         for k in range(4):
-            flags[i] |= abs(offset[n + 4 * i + k]) > half_width
+            corner_offset = offset[n + 4 * i + k]
+            flags[i] |= abs(corner_offset) > half_width
+            extent[i, 0], extent[i, 1] = min(extent[i, 0], corner_offset), max(extent[i, 1], corner_offset)
+    # SUMO keeps its vehicles' boxes along their lanes; their corners are not projected, the turn is small.
+    for i in range(n_cavs, n):
+        reach = lateral_half_extent(dims[0, i], dims[1, i], heading[i] - road_heading[i])
+        extent[i, 0], extent[i, 1] = offset[i] - reach, offset[i] + reach
     contacts_into(flags[n_cavs:], xy, heading, dims[0], dims[1], corners, vehicles.pairs[0], vehicles.pairs[1])
 
 
@@ -430,6 +441,7 @@ class CoSimulation:
             width=self._width,
             corners=g.corners,
             steering=st.delta.copy(),
+            lateral_extent=g.extent,
         )
         if not count_collisions:
             return snap, CollisionEvents()

@@ -6,11 +6,13 @@ use snapshots (also hand-built ones) without a simulator.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from operator import attrgetter
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import register_jitable
 
 
 class SnapshotArrays(NamedTuple):
@@ -27,6 +29,14 @@ class SnapshotArrays(NamedTuple):
     length: np.ndarray
     width: np.ndarray
     steering: np.ndarray
+    lateral_extent: np.ndarray
+
+
+@register_jitable
+def lateral_half_extent(length: float, width: float, relative_heading: float) -> float:
+    """How far a box reaches to either side of its centre, across a road it is turned ``relative_heading`` against:
+    a box turned into a lane change reaches farther than its half width."""
+    return 0.5 * (length * abs(math.sin(relative_heading)) + width * abs(math.cos(relative_heading)))
 
 
 @dataclass(slots=True)
@@ -68,6 +78,9 @@ class Snapshot:
     """Box corners (V, 4, 2)."""
     steering: np.ndarray
     """Current steering angle of each CAV (n_cavs,)."""
+    lateral_extent: np.ndarray
+    """(V, 2): the lateral offsets (from the dashed line, + left) of the right-most and left-most point of each
+    vehicle's turned box: where it occupies the road, which lanes it reaches into."""
 
     @property
     def n_vehicles(self) -> int:

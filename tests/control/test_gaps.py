@@ -15,11 +15,11 @@ CFG = ScenarioConfig(n_cavs=4, n_slow=3)
 def reference(snap, track, margin, free_speed, announced=None):
     n = snap.n_cavs
     out = {k: np.zeros((n, 2)) for k in ("front_gap", "front_speed", "rear_gap", "rear_speed")}
-    half_w = 0.5 * snap.width
-    occupies = np.stack([snap.offset + half_w > margin, snap.offset - half_w < -margin], axis=1)
+    right, left = snap.lateral_extent.T  # the turned box's reach across the road
+    occupies = np.stack([left > margin, right < -margin], axis=1)
     if announced is not None:  # a CAV counts in its announced lane too
         occupies[np.arange(n), announced] = True
-    on_road = np.abs(snap.offset) < track.half_width + half_w
+    on_road = (right < track.half_width) & (left > -track.half_width)
     for i in range(n):
         for lane in range(2):
             loop = track.lane_lengths[lane]

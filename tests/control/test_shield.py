@@ -55,6 +55,7 @@ def placed(lanes: list[int], s: list[float], speeds: list[float], n_cavs: int = 
         width=np.full(v, CFG.cav.width),
         corners=np.zeros((v, 4, 2)),
         steering=np.zeros(n_cavs),
+        lateral_extent=np.stack([centre_offset - 0.5 * CFG.cav.width, centre_offset + 0.5 * CFG.cav.width], axis=1),
     )
 
 
