@@ -88,6 +88,11 @@ class SumoParams:
     (10 lab m), takes in the whole ring; 2 m makes a call about 30 % cheaper (measured 26 us instead of
     38 us) and chose the same SUMO lanes in 8 test runs of 1,500 steps. Below about 1 m SUMO's lane
     scoring changes (it normalises distances over the lanes it finds) and moved CAVs can get other lanes."""
+    partial_lanes: bool = True
+    """Register a moved CAV in every lane its turned box reaches into, as SUMO registers its own lane changers
+    (a shadow lane: SUMO's vehicles in that lane follow it), in both phases of a lane change. false: SUMO sees a
+    moved CAV only in the lane of its front bumper (a vehicle behind loses a merging CAV as soon as its front is
+    across). See :meth:`comocavs_sumo.sim.sumo_sim.SumoSimulation.move`."""
 
 
 @dataclass(frozen=True)

@@ -214,7 +214,7 @@ class SafetyShield:
             return SpeedCaps(asked, none, none, none)
         p = self.p
         extent = snap.lateral_extent[:n]
-        # Columns in paper lane order, as in comocavs_sumo.control.gaps: left (offset > 0), then right; by the turned box.
+        # Columns in paper lane order, as in comocavs_sumo.control.gaps: left (offset > 0), then right (turned box).
         watched = np.stack([extent[:, 1] > p.occupancy_margin, extent[:, 0] < -p.occupancy_margin], axis=1)
         watched[np.arange(n), np.asarray(target_lane, dtype=int)] = True
         gap = np.where(watched, gaps.front_gap, np.inf)

@@ -22,10 +22,11 @@ from comocavs_sumo.base.errors import ConfigError, SimulationError
 from comocavs_sumo.base.lanes import N_LANES, NO_LANE, lane_at_offset
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.base.tables import kernel_args
-from comocavs_sumo.geometry.track import RingTrack, load_track, road_frame_into
+from comocavs_sumo.geometry.track import LANE_WIDTH, RingTrack, load_track, road_frame_into
 from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle, slip_angle
 from comocavs_sumo.sim.collisions import CollisionEvents, CollisionTracker, contacts_into, corners_into
 from comocavs_sumo.sim.placement import free_places, place_vehicles
+from comocavs_sumo.sim.registration import LaneRegistration, lane_registration
 from comocavs_sumo.sim.snapshot import Snapshot, lateral_half_extent
 from comocavs_sumo.sim.sumo_net import CAV_TYPE, SUMO_DRIVEN_CAV_TYPES, NetFiles
 from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend, SumoSimulation, convert_readback, readback_into
@@ -293,7 +294,7 @@ class CoSimulation:
         """
         if not self.sumo_driven:
             self.state = self.bicycle.step(self.state, speed_cmd, steer_cmd)
-            self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v)
+            self.sumo.move(self.cav_ids, self.state.xy, self.state.psi, self.state.v, self._registration())
         self.sumo.step()
         self._read_sumo()
         self.step_count += 1
@@ -364,6 +365,14 @@ class CoSimulation:
         return self.sumo.read_unsubscribed(self.cav_ids).xy
 
     # -- internals ---------------------------------------------------------------------------
+    def _registration(self) -> LaneRegistration | None:
+        """The lanes SUMO must register each CAV in at its new pose (None when ``sumo.partial_lanes`` is off)."""
+        if not self.sumo.registers_partial_lanes:
+            return None
+        n = self.cfg.n_cavs
+        xy = np.ascontiguousarray(self.state.xy)
+        return lane_registration(xy, self.state.psi, self._length[:n], self._width[:n], self._frame_tables, LANE_WIDTH)
+
     def _insertion_pose(self, lane: int, lane_s: float, length: float) -> tuple[np.ndarray, float]:
         """Box-centre pose on a lane centre where SUMO can insert a vehicle (its front not on a junction)."""
         xy, heading = self.track.lane_pose(lane, lane_s)

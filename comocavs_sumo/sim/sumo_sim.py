@@ -34,6 +34,7 @@ from comocavs_sumo.base.display import gui_display
 from comocavs_sumo.base.errors import ConfigError, SimulationError
 from comocavs_sumo.base.lanes import NO_LANE, paper_to_sumo_lane, sumo_to_paper_lane
 from comocavs_sumo.base.units import from_sumo_length, heading_to_sumo_angle, sumo_angle_to_heading, to_sumo_length
+from comocavs_sumo.sim.registration import LaneRegistration
 from comocavs_sumo.sim.sumo_net import (
     CAV_TYPE,
     EDGE_IDS,
@@ -176,6 +177,10 @@ class SumoSimulation:
         self._resubscribe: list[str] = []
         """Re-inserted vehicles whose subscription is renewed after the next step."""
         self._half_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._straddling: set[str] = set()
+        """Moved vehicles whose box reached into both lanes at the last move (their registration is refreshed)."""
+        self._widened: list[str] = []
+        """Moved vehicles given another width for this step's re-insertion (given back their own after the step)."""
         self._match_radius = float(to_sumo_length(cfg.sumo.move_match_radius))
 
     # -- lifecycle -------------------------------------------------------------------------
@@ -207,7 +212,9 @@ class SumoSimulation:
         resolution = self.lateral_resolution
         if resolution is not None:
             args += ["--lateral-resolution", f"{to_sumo_length(resolution):.4f}"]
-        if self.cav_type == SUMO_DRIVEN_CAV_TYPES["LC2013"]:
+        if self.cav_type == SUMO_DRIVEN_CAV_TYPES["LC2013"] or (self.registers_partial_lanes and resolution is None):
+            # LC2013's lane changes take this long; for moved CAVs it turns on the bookkeeping of shadow lanes that
+            # a sublane resolution would turn on too, without switching SUMO's drivers to SL2015.
             args += ["--lanechange.duration", repr(self.cfg.sumo_driver.lane_change_duration)]
         if fcd is not None:
             args += ["--fcd-output", str(fcd), "--precision", str(FCD_PRECISION)]
@@ -215,6 +222,12 @@ class SumoSimulation:
             args += ["--gui-settings-file", str(self.files.view), "--start", "true", "--quit-on-end", "true"]
             args += ["--delay", repr(float(self.backend.delay_ms)), "--window-size", ",".join(map(str, GUI_WINDOW))]
         return args
+
+    @property
+    def registers_partial_lanes(self) -> bool:
+        """Whether moved CAVs are registered in every lane their box reaches into (``sumo.partial_lanes``; see
+        :meth:`move`)."""
+        return self.cav_type == CAV_TYPE and self.cfg.sumo.partial_lanes
 
     @property
     def lateral_resolution(self) -> float | None:
@@ -263,6 +276,8 @@ class SumoSimulation:
         self._half_cache = {}
         self._subscribed = []
         self._resubscribe = []
+        self._straddling = set()
+        self._widened = []
         self._apply_vtypes()
 
     def _apply_vtypes(self) -> None:
@@ -455,6 +470,7 @@ class SumoSimulation:
     def remove(self, vid: str) -> None:
         self._api.vehicle.remove(vid)
         self._lengths.pop(vid, None)
+        self._straddling.discard(vid)
         self._shown_lanes.pop(vid, None)  # a re-inserted vehicle starts with its vType's colour
         self._half_cache = {}
 
@@ -466,8 +482,25 @@ class SumoSimulation:
             half = self._half_cache[key] = np.array([self._lengths[v] for v in ids]) / 2.0
         return half
 
-    def move(self, ids: list[str], xy: np.ndarray, heading: np.ndarray, speed: np.ndarray) -> None:
-        """Place vehicles (box centres, lab units) for the next step with moveToXY, telling SUMO their speed."""
+    def move(
+        self,
+        ids: list[str],
+        xy: np.ndarray,
+        heading: np.ndarray,
+        speed: np.ndarray,
+        registration: LaneRegistration | None = None,
+    ) -> None:
+        """Place vehicles (box centres, lab units) for the next step with moveToXY, telling SUMO their speed.
+
+        With ``registration`` (of these poses) and ``sumo.partial_lanes``, SUMO also registers each vehicle in every
+        lane its turned box reaches into. SUMO updates a moved vehicle's shadow lane only when a move re-inserts it
+        on another lane (``Influencer::postProcessRemoteControl``; SUMO issue #7496); a move along its lane keeps
+        the shadow lane it had, which then stays behind after the vehicle has left that lane. So for every vehicle
+        whose box reaches into both lanes now or did at the last move, SUMO is made to re-insert it at this pose:
+        ``moveTo`` puts it on the other lane of its edge at once, and the step's moveToXY then re-inserts it on its
+        own lane, where SUMO computes the shadow lane afresh, with the width given for that (see
+        :class:`~comocavs_sumo.sim.registration.LaneRegistration`).
+        """
         half = self._half_lengths(ids)
         fx = to_sumo_length(xy[:, 0] + half * np.cos(heading)).tolist()
         fy = to_sumo_length(xy[:, 1] + half * np.sin(heading)).tolist()
@@ -479,12 +512,40 @@ class SumoSimulation:
             for i, vid in enumerate(ids):
                 move(vid, "", -1, fx[i], fy[i], angle[i], MOVE_KEEP_ROUTE, radius)
                 prev(vid, v[i])
+            if registration is not None and self.registers_partial_lanes:
+                self._refresh_registration(ids, registration)
         except _TRACI_ERRORS as exc:
             self._lost(exc)
+
+    def _refresh_registration(self, ids: list[str], reg: LaneRegistration) -> None:
+        """Have SUMO re-insert (and so re-register) every vehicle of ``ids`` that straddles the lane line now or did
+        at the last move (see :meth:`move`)."""
+        v = self._api.vehicle
+        both = reg.both_lanes.tolist()
+        for i, vid in enumerate(ids):
+            if not (both[i] or vid in self._straddling):
+                continue
+            if both[i]:
+                self._straddling.add(vid)
+            else:
+                self._straddling.discard(vid)
+            lane_id = v.getLaneID(vid)
+            if lane_id == "" or lane_id[0] == ":":
+                continue  # off the road or on a junction: SUMO re-inserts it when it is back on an edge
+            edge = lane_id.rsplit("_", 1)[0]
+            hop = f"{edge}_{1 - int(paper_to_sumo_lane(int(reg.front_lane[i])))}"
+            v.setWidth(vid, float(to_sumo_length(reg.sumo_width[i])))
+            self._widened.append(vid)
+            v.moveTo(vid, hop, v.getLanePosition(vid))
 
     def step(self) -> None:
         try:
             self._api.simulationStep()
+            if self._widened:
+                width = float(to_sumo_length(self.cfg.cav.width))
+                for vid in self._widened:
+                    self._api.vehicle.setWidth(vid, width)
+                self._widened = []
         except _TRACI_ERRORS as exc:
             self._lost(exc)
         if self._resubscribe:
