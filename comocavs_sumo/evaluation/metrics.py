@@ -60,6 +60,11 @@ class SeedResult:
     road_departures: int = 0
     mean_speed: float = 0.0
     """Mean CAV speed over all steps and CAVs (m/s)."""
+    background_speed: float | None = None
+    """Mean speed of the SUMO-driven slow vehicles over all steps (m/s): what the CAVs cost the traffic they share
+    the ring with; None without slow vehicles."""
+    slow_into_cav: int = 0
+    """CAV-slow onsets with the slow vehicle behind the CAV (it ran into the CAV)."""
     lane_changes: int = 0
     """Times a CAV's box centre crossed from one lane into the other (re-spawns excluded)."""
     min_gap: float | None = None
@@ -108,8 +113,10 @@ class EpisodeMetrics:
         lane_lengths: np.ndarray,
         lane_centre_offset: np.ndarray,
         dt: float,
+        ring_length: float,
         following_distance: float = np.inf,
     ) -> None:
+        """``ring_length``: the centre line's length, to tell which of two vehicles in contact is behind."""
         self.dt = dt
         self.following_distance = following_distance
         self.regime_steps = np.zeros(len(REGIMES))
@@ -124,6 +131,9 @@ class EpisodeMetrics:
         self.change_step = np.full(n, -(10**9))
         self.change_from = np.full(n, NO_LANE)
         self.speed_sum = 0.0
+        self.background_speed_sum = 0.0
+        self.ring_length = ring_length
+        self.has_background = snap.n_vehicles > snap.n_cavs
         self.min_gap = np.inf
         self.lane_centre_offset = lane_centre_offset
         self.deviation: list[np.ndarray] = []
@@ -151,12 +161,16 @@ class EpisodeMetrics:
         self.breaks.append(np.zeros(n, dtype=bool))
         r.cav_cav += len(events.cav_cav)
         r.cav_slow += len(events.cav_slow)
+        for i, j in events.cav_slow:  # the slow vehicle behind: the CAV's centre less than half a lap ahead of its
+            r.slow_into_cav += int(np.mod(snap.s[i] - snap.s[j], self.ring_length) < 0.5 * self.ring_length)
         r.road_departures += len(events.road_departures)
         lane = snap.lane[:n]
         r.lane_changes += int(np.sum((lane != self.prev_lane) & (lane != NO_LANE) & (self.prev_lane != NO_LANE)))
         self.prev_lane = lane.copy()
         if n:
             self.speed_sum += float(snap.speed[:n].mean())
+        if snap.n_vehicles > n:
+            self.background_speed_sum += float(snap.speed[n:].mean())
         if len(front_gaps):
             self.min_gap = min(self.min_gap, float(front_gaps.min()))
         changed = (target_lane != self.prev_target) & (self.prev_target != NO_LANE)
@@ -228,6 +242,7 @@ class EpisodeMetrics:
         r = self.result
         r.collisions = r.cav_cav + r.cav_slow + r.road_departures
         r.mean_speed = self.speed_sum / r.steps
+        r.background_speed = self.background_speed_sum / r.steps if self.has_background else None
         r.min_gap = None if not np.isfinite(self.min_gap) else self.min_gap
         r.lateral_rms, r.lane_reach_s, r.reach_rate = self._tracking()
         r.wall_s = wall_s

@@ -62,6 +62,8 @@ class EvaluationResult:
             "cav_slow_avg": float(np.mean([r.cav_slow for r in self.per_seed])),
             "road_departures_avg": float(np.mean([r.road_departures for r in self.per_seed])),
             "mean_speed": float(np.mean([r.mean_speed for r in self.per_seed])),
+            "background_speed": _mean_or_none([r.background_speed for r in self.per_seed]),
+            "slow_into_cav_avg": float(np.mean([r.slow_into_cav for r in self.per_seed])),
             "lane_changes_per_cav_per_min": float(np.mean([r.lane_changes for r in self.per_seed]))
             / max(n_cavs, 1)
             / minutes,

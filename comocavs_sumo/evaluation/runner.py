@@ -70,6 +70,7 @@ def run_episode(
         sim.track.lane_lengths,
         sim.track.lane_centre_offset,
         sim.cfg.dt,
+        sim.track.length,
         following_distance=FOLLOWING_TIME_S * sim.cfg.cav.v_max,
     )
     decide_s = 0.0

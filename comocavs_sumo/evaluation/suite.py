@@ -160,9 +160,11 @@ SUITE_COLUMNS = (
     "best",
     "CAV-CAV",
     "CAV-slow",
+    "slow into CAV",
     "road dep.",
     "mean speed (m/s)",
     "speed / LC2013",
+    "slow vehicles' speed (m/s)",
     "lane changes /CAV/min",
     "min gap (m)",
 )
@@ -179,9 +181,11 @@ def _suite_row(suite: Suite, scenario: str, entry: SuiteEntry) -> list[str]:
         str(c["collisions_best"]),
         f"{c['cav_cav_avg']:.2f}",
         f"{c['cav_slow_avg']:.2f}",
+        f"{c.get('slow_into_cav_avg', 0.0):.2f}",
         f"{c['road_departures_avg']:.2f}",
         f"{c['mean_speed']:.3f}",
         "-" if ratio is None else f"{ratio:.2f}",
+        "-" if c.get("background_speed") is None else f"{c['background_speed']:.3f}",
         f"{c['lane_changes_per_cav_per_min']:.2f}",
         "-" if c["min_gap"] is None else f"{c['min_gap']:.3f}",
     ]
@@ -203,8 +207,9 @@ def suite_markdown(suite: Suite, command: str = "") -> str:
         "# The scenario suite",
         "",
         f"Seeds {', '.join(map(str, suite.seeds))}; {suite.steps} steps per seed. Collisions are onsets per run "
-        "(CAV-CAV + CAV-slow + road departures), averaged over the seeds (std: population). speed / LC2013 is the "
-        "mean CAV speed over sumo-lc2013's on the same scenario and seeds.",
+        "(CAV-CAV + CAV-slow + road departures), averaged over the seeds (std: population); slow into CAV counts "
+        "the CAV-slow ones with the slow vehicle behind. speed / LC2013 is the mean CAV speed over sumo-lc2013's on "
+        "the same scenario and seeds; the slow vehicles' speed is what the CAVs cost the traffic around them.",
         "",
     ]
     if command:

@@ -77,7 +77,7 @@ def recompute_from_trace(trace, seed: int, cfg: ScenarioConfig, track) -> dict:
     """Collision onsets, mean CAV speed and lane changes of one seed from trace rows alone."""
     rows = trace.select(trace.seed == seed)
     steps = np.unique(rows.step)
-    counts = {"cav_cav": 0, "cav_slow": 0, "road_departures": 0, "lane_changes": 0}
+    counts = {"cav_cav": 0, "cav_slow": 0, "road_departures": 0, "lane_changes": 0, "slow_into_cav": 0}
     prev_contact: set = set()
     prev_off: set = set()
     prev_lane: dict = {}
@@ -106,8 +106,12 @@ def recompute_from_trace(trace, seed: int, cfg: ScenarioConfig, track) -> dict:
         carried = {p for p in prev_contact if not (set(p) & respawned)}
         new_pairs = contact - carried
         new_off = off - {v for v in prev_off if v not in respawned}
-        for _a, b in new_pairs:
+        s = track.project(np.stack([r.x, r.y], axis=1)).s
+        for a, b in new_pairs:
             counts["cav_cav" if b.startswith("cav") else "cav_slow"] += 1
+            if not b.startswith("cav"):  # the slow vehicle behind the CAV: the CAV less than half a lap ahead
+                ahead = np.mod(s[ids.index(a)] - s[ids.index(b)], track.length)
+                counts["slow_into_cav"] += int(ahead < 0.5 * track.length)
         counts["road_departures"] += len(new_off)
         for i in range(len(ids)):
             if kinds[i] == "cav":
@@ -125,6 +129,7 @@ def recompute_from_trace(trace, seed: int, cfg: ScenarioConfig, track) -> dict:
         prev_contact, prev_off = contact, off
     counts["collisions"] = counts["cav_cav"] + counts["cav_slow"] + counts["road_departures"]
     counts["mean_speed"] = float(rows.speed[rows.is_cav].mean())
+    counts["background_speed"] = float(rows.speed[~rows.is_cav].mean())
     return counts
 
 
@@ -138,9 +143,10 @@ def test_trace_recomputes_collisions_speed_and_lane_changes(tmp_path, reckless, 
         assert sum(getattr(r, key) for r in result.per_seed) > 0, key
     for per_seed in result.per_seed:
         got = recompute_from_trace(trace, per_seed.seed, cfg, track)
-        for key in ("cav_cav", "cav_slow", "road_departures", "collisions", "lane_changes"):
+        for key in ("cav_cav", "cav_slow", "slow_into_cav", "road_departures", "collisions", "lane_changes"):
             assert got[key] == getattr(per_seed, key), (per_seed.seed, key)
-        assert got["mean_speed"] == pytest.approx(per_seed.mean_speed, rel=1e-12)
+        for key in ("mean_speed", "background_speed"):
+            assert got[key] == pytest.approx(getattr(per_seed, key), rel=1e-12), key
         assert per_seed.respawns >= per_seed.road_departures
 
 
@@ -235,7 +241,9 @@ def test_every_controller_meets_the_same_traffic(seed):
 def test_hesitation_counts_a_reverted_decision():
     with CoSimulation(ScenarioConfig(n_cavs=1, n_slow=0)) as sim:
         snap = sim.reset(0)
-        metrics = EpisodeMetrics(0, 10, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, 0.1)
+        metrics = EpisodeMetrics(
+            0, 10, snap, sim.track.lane_lengths, sim.track.lane_centre_offset, 0.1, sim.track.length
+        )
         from comocavs_sumo.sim.collisions import CollisionEvents
 
         for step, lane in enumerate(
