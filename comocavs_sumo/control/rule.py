@@ -12,8 +12,9 @@ import numpy as np
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
 from comocavs_sumo.base.units import wrap_angle
-from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
+from comocavs_sumo.control.base import Commands, Controller, ControllerOptions, ShieldReport
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
+from comocavs_sumo.control.shield import SafetyShield, ShieldParams
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -101,12 +102,17 @@ class RuleController(Controller):
         self.hold = np.where(change, p.hold_steps, self.hold - 1)
 
     def act(self, snap: Snapshot) -> Commands:
-        p = self.p
-        n = snap.n_cavs
-        rows = np.arange(n)
         gaps = self.lane_gaps(snap)
         if self.options.lane is None:
             self._choose_lanes(snap, gaps)
+        speed, steering = self._motion(snap, gaps)
+        return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())
+
+    def _motion(self, snap: Snapshot, gaps: LaneGaps) -> tuple[np.ndarray, np.ndarray]:
+        """Speed (IDM) and steering (Stanley) commands towards the current target lanes."""
+        p = self.p
+        n = snap.n_cavs
+        rows = np.arange(n)
         v = snap.speed[:n]
         # IDM against the closest leader in the lanes the CAV is in or moving to.
         own = np.where(snap.lane[:n] == NO_LANE, self.target_lane, snap.lane[:n])
@@ -138,4 +144,39 @@ class RuleController(Controller):
         # At the centre of gravity the velocity points along heading + slip angle: aim the course, not the body.
         heading_error = wrap_angle(road_heading - approach - beta_ff - snap.heading[:n])
         steering = feed_forward + p.heading_gain * heading_error
-        return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())
+        return speed, steering
+
+
+class ShieldedRuleController(RuleController):
+    """The ``rule-shield`` baseline: the rule driver behind the safety shield CDGMP drives with (its default
+    :class:`ShieldParams`, as the shipped gates were trained). It tells what the shield adds to a driver that needs
+    no training, apart from what the learned parts add: the shield checks the rule driver's lane decisions (a vetoed
+    one may be taken again at the next step) and caps its speed."""
+
+    name = "rule-shield"
+
+    def __init__(
+        self,
+        track: RingTrack,
+        cfg: ScenarioConfig,
+        options: ControllerOptions | None = None,
+        params: RuleDriverParams | None = None,
+        shield: ShieldParams | None = None,
+    ) -> None:
+        super().__init__(track, cfg, options, params)
+        self.shield = SafetyShield(track, cfg, shield or ShieldParams())
+
+    def act(self, snap: Snapshot) -> Commands:
+        current = self.target_lane.copy()
+        gaps = self.lane_gaps(snap)
+        shield_gaps = self.shield.gaps(snap, current)
+        chosen = current
+        if self.options.lane is None:
+            self._choose_lanes(snap, gaps)
+            chosen = self.target_lane
+            self.target_lane = self.shield.lanes(snap, shield_gaps, current, chosen)
+            self.hold = np.where(self.target_lane != chosen, 0, self.hold)  # vetoed: free to try again
+        speed, steering = self._motion(snap, gaps)
+        caps = self.shield.capped_speed(snap, shield_gaps, self.target_lane, speed, steering)
+        report = ShieldReport(caps.by_safe_speed, caps.by_lane_change, caps.by_edge, vetoed=self.target_lane != chosen)
+        return Commands(speed=caps.speed, steering=steering, target_lane=self.target_lane.copy(), shield=report)

@@ -17,6 +17,7 @@ from comocavs_sumo.geometry.track import RingTrack
 
 CONTROLLERS: dict[str, str] = {
     "rule": "comocavs_sumo.control.rule:RuleController",
+    "rule-shield": "comocavs_sumo.control.rule:ShieldedRuleController",
     "sumo-lc2013": "comocavs_sumo.control.sumo_lane_change:Lc2013Controller",
     "sumo-sl2015": "comocavs_sumo.control.sumo_lane_change:Sl2015Controller",
     "expert": "comocavs_sumo.learning.controllers:ExpertController",

@@ -31,3 +31,13 @@ def test_keeps_lane_centre_on_curves(make_cosim):
         sim.step(cmd.speed, cmd.steering)
         errors.append(sim.snapshot.offset - sim.track.lane_centre_offset[cmd.target_lane])
     assert np.abs(np.array(errors[30:])).max() < 0.02  # margin to the solid line is 0.0215 m
+
+
+def test_rule_behind_the_shield_is_capped_and_checked_by_it():
+    """``rule-shield``: the same driver, its speed capped and its lane decisions checked by CDGMP's shield."""
+    plain = evaluate("rule", ScenarioConfig(), [1], steps=600, progress=False).per_seed[0]
+    shielded = evaluate("rule-shield", ScenarioConfig(), [1], steps=600, progress=False).per_seed[0]
+    assert plain.shield_capped_by_safe_speed == 0 and plain.shield_vetoes == 0  # no shield, nothing reported
+    assert shielded.shield_capped_by_safe_speed > 0 and shielded.shield_vetoes > 0
+    assert shielded.cav_cav == shielded.cav_slow == 0
+    assert shielded.mean_speed < plain.mean_speed  # the caps bind
