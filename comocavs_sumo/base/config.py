@@ -118,6 +118,23 @@ class SumoDriverParams:
     without the sublane model whatever ``sumo.lateral_resolution`` says: SUMO does not combine them.)"""
     sl2015_lateral_resolution: float = 0.05
     """Sublane resolution used for SL2015 when ``sumo.lateral_resolution`` is null (m)."""
+    lc_speed_gain: float | None = None
+    """The lane-change model's own parameters (SUMO's ``lcSpeedGain``, ``lcAssertive``, ``lcCooperative``,
+    ``lcSpeedGainLookahead``); null keeps SUMO's default. ``sumo-lc2013-tuned`` sets them."""
+    lc_assertive: float | None = None
+    lc_cooperative: float | None = None
+    lc_speed_gain_lookahead: float | None = None
+    """s."""
+
+    def lane_change_parameters(self) -> dict[str, float]:
+        """The lane-change model's parameters that are set, by SUMO's names."""
+        given = {
+            "lcSpeedGain": self.lc_speed_gain,
+            "lcAssertive": self.lc_assertive,
+            "lcCooperative": self.lc_cooperative,
+            "lcSpeedGainLookahead": self.lc_speed_gain_lookahead,
+        }
+        return {name: value for name, value in given.items() if value is not None}
 
 
 @dataclass(frozen=True)
@@ -204,6 +221,15 @@ def validate_scenario(cfg: ScenarioConfig) -> None:
     _require(d.min_gap >= 0.0, "sumo_driver.min_gap", d.min_gap, ">= 0")
     r = d.sl2015_lateral_resolution
     _require(0.005 <= r <= 0.15, "sumo_driver.sl2015_lateral_resolution", r, "0.005 to 0.15 m")
+    for name, low, allowed in (
+        ("lc_speed_gain", 0.0, ">= 0, or null (SUMO's default)"),
+        ("lc_speed_gain_lookahead", 0.0, ">= 0 s, or null (SUMO's default)"),
+        ("lc_assertive", 1e-9, "> 0, or null (SUMO's default)"),
+    ):
+        value = getattr(d, name)
+        _require(value is None or value >= low, f"sumo_driver.{name}", value, allowed)
+    c = d.lc_cooperative
+    _require(c is None or 0.0 <= c <= 1.0, "sumo_driver.lc_cooperative", c, "0 to 1, or null (SUMO's default)")
 
 
 def _coerce(value: Any, annotation: Any, name: str) -> Any:

@@ -10,6 +10,8 @@ SUMO_NET_DIR = Path(os.environ.get("COMOCAVS_SUMO_NET_DIR", REPO_ROOT / "sumo_ne
 MAP_PATH = SUMO_NET_DIR / "source" / "cpm.xml"
 TRAINING_CONFIG_DIR = REPO_ROOT / "training" / "configs"
 SCENARIO_DIR = TRAINING_CONFIG_DIR / "scenarios"
+LC2013_TUNED_PATH = TRAINING_CONFIG_DIR / "lc2013_tuned.yaml"
+"""LC2013's parameters found by ``comocavs tune-lc2013``, which ``sumo-lc2013-tuned`` drives with."""
 """The named scenarios of the suite (``--scenario NAME`` reads ``NAME.yaml`` here)."""
 """The training YAMLs (``expert.yaml``, ``gate.yaml``, ``monolithic.yaml``) and their presets."""
 NET_BASENAME = "cpm_ring"

@@ -8,7 +8,7 @@ import sys
 
 from comocavs_sumo import __version__
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.cli import bench, net, pictures, run, suite, sweep, tables, train
+from comocavs_sumo.cli import bench, net, pictures, run, suite, sweep, tables, train, tune
 
 
 class _Parser(argparse.ArgumentParser):
@@ -18,7 +18,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
-COMMAND_GROUPS = (net, run, pictures, train, sweep, tables, suite, bench)
+COMMAND_GROUPS = (net, run, pictures, train, sweep, tables, suite, tune, bench)
 """The modules whose ``register`` adds their sub-commands, in the order ``--help`` lists them."""
 
 

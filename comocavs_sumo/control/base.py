@@ -115,3 +115,7 @@ class Controller(ABC):
     @property
     def backbone(self) -> str | None:
         return self.options.backbone
+
+    def simulation_config(self, cfg: ScenarioConfig) -> ScenarioConfig:
+        """The scenario the simulation runs with: ``cfg`` (a baseline with settings of its own changes them)."""
+        return cfg

@@ -19,6 +19,7 @@ CONTROLLERS: dict[str, str] = {
     "rule": "comocavs_sumo.control.rule:RuleController",
     "rule-shield": "comocavs_sumo.control.rule:ShieldedRuleController",
     "sumo-lc2013": "comocavs_sumo.control.sumo_lane_change:Lc2013Controller",
+    "sumo-lc2013-tuned": "comocavs_sumo.control.sumo_lane_change:Lc2013TunedController",
     "sumo-sl2015": "comocavs_sumo.control.sumo_lane_change:Sl2015Controller",
     "expert": "comocavs_sumo.learning.controllers:ExpertController",
     "cdgmp": "comocavs_sumo.learning.controllers:CdgmpController",

@@ -188,6 +188,7 @@ def _prepared(
     track = track if track is not None else load_track(Path(map_path))
     check_capacity(track, cfg)
     controller = make_controller(controller_name, track, cfg, options)
+    cfg = controller.simulation_config(cfg)
     sim = CoSimulation(
         cfg,
         net_dir=net_dir,

@@ -453,10 +453,13 @@ class SumoSimulation:
         self._half_cache = {}
 
     def add_sumo_cav(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
-        """Insert a CAV that SUMO drives with its own car-following and lane-change model (the baselines)."""
+        """Insert a CAV that SUMO drives with its own car-following and lane-change model (the baselines), with the
+        lane-change model's parameters that ``sumo_driver`` sets."""
         if self.cav_type == CAV_TYPE:
             raise SimulationError("add_sumo_cav needs a simulation started with a SUMO-driven CAV vType")
         self._add_driven(vid, self.cav_type, self.cfg.cav.length, lane, centre_xy, heading, speed)
+        for name, value in self.cfg.sumo_driver.lane_change_parameters().items():
+            self._api.vehicle.setParameter(vid, f"laneChangeModel.{name}", repr(float(value)))
 
     def reinsert_sumo_cav(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
         """Re-spawn a SUMO-driven CAV: remove it and insert it anew at this pose. moveToXY on a vehicle in the middle
