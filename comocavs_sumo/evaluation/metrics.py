@@ -7,7 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from comocavs_sumo.base.config import VehicleParams
 from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
+from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.base import ShieldReport
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
@@ -96,6 +98,27 @@ class SeedResult:
     """Share of CAV time in which the shield's edge guard lowered it."""
     shield_vetoes: int = 0
     """Gate decisions to change lanes that the shield's lane-change check kept from taking effect."""
+    steering_beyond_limit: float = 0.0
+    """Share of CAV steps whose turn needs more steering than ``cav.steer_max`` (see :func:`steering_from_poses`)."""
+    steering_rate_beyond_limit: float = 0.0
+    """Share of CAV steps whose steering changes faster than ``cav.steer_rate_limit`` allows."""
+
+
+STEERING_TOLERANCE = 1e-6
+"""rad: what the steering recomputed from the poses may exceed a limit by (rounding) and still count as within it."""
+
+
+def steering_from_poses(heading_change: np.ndarray, speed: np.ndarray, vehicle: VehicleParams, dt: float) -> np.ndarray:
+    """The steering angle that turns each CAV by ``heading_change`` in a step of ``dt`` at ``speed`` (the speed
+    after the step): the kinematic bicycle model of the moved CAVs inverted (its heading turns at v sin(beta) / lr),
+    applied the same way to every controller's poses. inf where no steering turns it that far; nan at standstill
+    (no turn tells the steering)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sin_beta = heading_change * vehicle.lr / (speed * dt)
+        beta = np.arcsin(np.clip(sin_beta, -1.0, 1.0))
+        delta = np.arctan(np.tan(beta) / (vehicle.lr / (vehicle.lf + vehicle.lr)))
+    delta = np.where(np.abs(sin_beta) > 1.0, np.sign(sin_beta) * np.inf, delta)
+    return np.where(speed > 1e-9, delta, np.nan)
 
 
 TIMING_FIELDS = ("decide_ms", "wall_s", "steps_per_s", "reset_ms")
@@ -115,8 +138,10 @@ class EpisodeMetrics:
         dt: float,
         ring_length: float,
         following_distance: float = np.inf,
+        vehicle: VehicleParams | None = None,
     ) -> None:
-        """``ring_length``: the centre line's length, to tell which of two vehicles in contact is behind."""
+        """``ring_length``: the centre line's length, to tell which of two vehicles in contact is behind; with
+        ``vehicle``, the share of steps beyond its steering limits is measured."""
         self.dt = dt
         self.following_distance = following_distance
         self.regime_steps = np.zeros(len(REGIMES))
@@ -134,6 +159,11 @@ class EpisodeMetrics:
         self.background_speed_sum = 0.0
         self.ring_length = ring_length
         self.has_background = snap.n_vehicles > snap.n_cavs
+        self.vehicle = vehicle
+        self.prev_heading = snap.heading[: snap.n_cavs].copy()
+        self.prev_steering = np.full(snap.n_cavs, np.nan)
+        """The steering recomputed at the last step (nan: unknown, e.g. after a re-spawn)."""
+        self.beyond_counts = np.zeros(2)
         self.min_gap = np.inf
         self.lane_centre_offset = lane_centre_offset
         self.deviation: list[np.ndarray] = []
@@ -161,6 +191,7 @@ class EpisodeMetrics:
         self.breaks.append(np.zeros(n, dtype=bool))
         r.cav_cav += len(events.cav_cav)
         r.cav_slow += len(events.cav_slow)
+        self._book_steering(snap)
         for i, j in events.cav_slow:  # the slow vehicle behind: the CAV's centre less than half a lap ahead of its
             r.slow_into_cav += int(np.mod(snap.s[i] - snap.s[j], self.ring_length) < 0.5 * self.ring_length)
         r.road_departures += len(events.road_departures)
@@ -198,8 +229,25 @@ class EpisodeMetrics:
         self.regime_steps += np.bincount(regime, minlength=len(REGIMES))
         self.regime_speed_sum += np.bincount(regime, weights=snap.speed[:n], minlength=len(REGIMES))
 
+    def _book_steering(self, snap: Snapshot) -> None:
+        n = self.n
+        heading = snap.heading[:n]
+        if self.vehicle is None or n == 0:
+            return
+        v = self.vehicle
+        delta = steering_from_poses(wrap_angle(heading - self.prev_heading), snap.speed[:n], v, self.dt)
+        self.beyond_counts[0] += np.sum(np.abs(delta) > v.steer_max + STEERING_TOLERANCE)
+        if v.steer_rate_limit is not None:
+            rate_step = v.steer_rate_limit * self.dt + STEERING_TOLERANCE
+            with np.errstate(invalid="ignore"):
+                self.beyond_counts[1] += np.sum(np.abs(delta - self.prev_steering) > rate_step)
+        self.prev_heading = heading.copy()
+        self.prev_steering = np.where(np.isnan(delta), self.prev_steering, delta)
+
     def on_respawn(self, cav_indices: np.ndarray, snap: Snapshot) -> None:
-        """A re-spawn is neither a lane change nor a lane decision."""
+        """A re-spawn is neither a lane change nor a lane decision, nor a turn."""
+        self.prev_heading[cav_indices] = snap.heading[cav_indices]
+        self.prev_steering[cav_indices] = np.nan
         self.result.respawns += len(cav_indices)
         if self.breaks:
             self.breaks[-1][cav_indices] = True
@@ -258,4 +306,5 @@ class EpisodeMetrics:
         r.shield_capped_by_safe_speed, r.shield_capped_by_lane_change_speed, r.shield_capped_by_edge_guard = (
             float(c / cav_steps) for c in self.capped_counts
         )
+        r.steering_beyond_limit, r.steering_rate_beyond_limit = (float(c / cav_steps) for c in self.beyond_counts)
         return r

@@ -96,6 +96,8 @@ class EvaluationResult:
             ),
             "shield_capped_by_edge_guard": float(np.mean([r.shield_capped_by_edge_guard for r in self.per_seed])),
             "shield_vetoes_avg": float(np.mean([r.shield_vetoes for r in self.per_seed])),
+            "steering_beyond_limit": float(np.mean([r.steering_beyond_limit for r in self.per_seed])),
+            "steering_rate_beyond_limit": float(np.mean([r.steering_rate_beyond_limit for r in self.per_seed])),
         }
 
     def to_dict(self) -> dict[str, Any]:

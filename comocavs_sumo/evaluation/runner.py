@@ -72,6 +72,7 @@ def run_episode(
         sim.cfg.dt,
         sim.track.length,
         following_distance=FOLLOWING_TIME_S * sim.cfg.cav.v_max,
+        vehicle=sim.cfg.cav,
     )
     decide_s = 0.0
     t0 = time.perf_counter()

@@ -167,6 +167,7 @@ SUITE_COLUMNS = (
     "slow vehicles' speed (m/s)",
     "lane changes /CAV/min",
     "min gap (m)",
+    "steps beyond steering / rate limit",
 )
 
 
@@ -188,7 +189,15 @@ def _suite_row(suite: Suite, scenario: str, entry: SuiteEntry) -> list[str]:
         "-" if c.get("background_speed") is None else f"{c['background_speed']:.3f}",
         f"{c['lane_changes_per_cav_per_min']:.2f}",
         "-" if c["min_gap"] is None else f"{c['min_gap']:.3f}",
+        _beyond_limits(c),
     ]
+
+
+def _beyond_limits(cell: dict[str, Any]) -> str:
+    """The shares of CAV steps beyond the vehicle's steering and steering-rate limits, in %."""
+    if "steering_beyond_limit" not in cell:
+        return "-"  # results written before they were measured
+    return f"{100 * cell['steering_beyond_limit']:.2f} % / {100 * cell['steering_rate_beyond_limit']:.2f} %"
 
 
 def _scenario_line(suite: Suite, name: str) -> str:

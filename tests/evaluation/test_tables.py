@@ -99,13 +99,14 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     for threshold in ("0.5", "1", "1.5", "2"):
         for setting in ("paper setting", "this project"):
             assert md.count(f"| CDGMP, threshold {threshold} m | {setting} |") == 1
-    assert md.count("| sumo-lc2013 | baseline |") == 2 and md.count("| monolithic | baseline |") == 2
+    for baseline in ("rule", "rule-shield", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "monolithic"):
+        assert md.count(f"| {baseline} | baseline |") == 2, baseline
     # The paper's numbers stand beside the paper setting's rows only: its backbone table is its 2.0 m row.
     assert md.count("| 6.67 / 1.64 / 2 |") == 2 and md.count("| 2.67 / 3.20 / 0 |") == 1
     data = json.loads((out / "tables.json").read_text())
     assert data["seeds"] == [0, 1] and data["steps"] == 30
-    # 12 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 4 baselines.
-    assert len(data["results"]) == 12 + 4
+    # 12 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 6 baselines.
+    assert len(data["results"]) == 12 + 6
     paper_rows = [r for r in data["by_backbone"] + data["by_threshold"] if r["setting"] == "paper setting"]
     assert all(r["paper"] for r in paper_rows) and len(paper_rows) == 3 + 4
     assert not any(r["paper"] for r in data["by_backbone"] + data["by_threshold"] if r["setting"] != "paper setting")
