@@ -102,23 +102,28 @@ class SeedResult:
     """Share of CAV steps whose turn needs more steering than ``cav.steer_max`` (see :func:`steering_from_poses`)."""
     steering_rate_beyond_limit: float = 0.0
     """Share of CAV steps whose steering changes faster than ``cav.steer_rate_limit`` allows."""
+    sumo_unregistrable: float = 0.0
+    """Share of CAV steps in which a moved CAV's box reached into the other lane where SUMO's rule cannot register it
+    (SUMO then keeps the shadow lane it had; see ``sumo.partial_lanes``)."""
 
 
 STEERING_TOLERANCE = 1e-6
 """rad: what the steering recomputed from the poses may exceed a limit by (rounding) and still count as within it."""
+STEERING_MIN_SPEED = 0.01
+"""m/s: below this a step's turn is too small to tell the steering (SUMO reports headings to about 1e-6 rad)."""
 
 
 def steering_from_poses(heading_change: np.ndarray, speed: np.ndarray, vehicle: VehicleParams, dt: float) -> np.ndarray:
     """The steering angle that turns each CAV by ``heading_change`` in a step of ``dt`` at ``speed`` (the speed
     after the step): the kinematic bicycle model of the moved CAVs inverted (its heading turns at v sin(beta) / lr),
-    applied the same way to every controller's poses. inf where no steering turns it that far; nan at standstill
-    (no turn tells the steering)."""
+    applied the same way to every controller's poses. inf where no steering turns it that far; nan below
+    ``STEERING_MIN_SPEED`` (no turn tells the steering)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         sin_beta = heading_change * vehicle.lr / (speed * dt)
         beta = np.arcsin(np.clip(sin_beta, -1.0, 1.0))
         delta = np.arctan(np.tan(beta) / (vehicle.lr / (vehicle.lf + vehicle.lr)))
     delta = np.where(np.abs(sin_beta) > 1.0, np.sign(sin_beta) * np.inf, delta)
-    return np.where(speed > 1e-9, delta, np.nan)
+    return np.where(speed > STEERING_MIN_SPEED, delta, np.nan)
 
 
 TIMING_FIELDS = ("decide_ms", "wall_s", "steps_per_s", "reset_ms")
@@ -192,7 +197,7 @@ class EpisodeMetrics:
         r.cav_cav += len(events.cav_cav)
         r.cav_slow += len(events.cav_slow)
         self._book_steering(snap)
-        for i, j in events.cav_slow:  # the slow vehicle behind: the CAV's centre less than half a lap ahead of its
+        for i, j in events.cav_slow:  # the slow vehicle is behind when the CAV is less than half a lap ahead of it
             r.slow_into_cav += int(np.mod(snap.s[i] - snap.s[j], self.ring_length) < 0.5 * self.ring_length)
         r.road_departures += len(events.road_departures)
         lane = snap.lane[:n]
@@ -200,7 +205,7 @@ class EpisodeMetrics:
         self.prev_lane = lane.copy()
         if n:
             self.speed_sum += float(snap.speed[:n].mean())
-        if snap.n_vehicles > n:
+        if self.has_background:
             self.background_speed_sum += float(snap.speed[n:].mean())
         if len(front_gaps):
             self.min_gap = min(self.min_gap, float(front_gaps.min()))
@@ -230,11 +235,11 @@ class EpisodeMetrics:
         self.regime_speed_sum += np.bincount(regime, weights=snap.speed[:n], minlength=len(REGIMES))
 
     def _book_steering(self, snap: Snapshot) -> None:
-        n = self.n
-        heading = snap.heading[:n]
-        if self.vehicle is None or n == 0:
+        """Count the steps whose turn is beyond the vehicle's steering or steering-rate limit."""
+        n, v = self.n, self.vehicle
+        if v is None or n == 0:
             return
-        v = self.vehicle
+        heading = snap.heading[:n]
         delta = steering_from_poses(wrap_angle(heading - self.prev_heading), snap.speed[:n], v, self.dt)
         self.beyond_counts[0] += np.sum(np.abs(delta) > v.steer_max + STEERING_TOLERANCE)
         if v.steer_rate_limit is not None:
@@ -242,7 +247,7 @@ class EpisodeMetrics:
             with np.errstate(invalid="ignore"):
                 self.beyond_counts[1] += np.sum(np.abs(delta - self.prev_steering) > rate_step)
         self.prev_heading = heading.copy()
-        self.prev_steering = np.where(np.isnan(delta), self.prev_steering, delta)
+        self.prev_steering = delta  # nan where it could not be told: the next step's rate is not checked there
 
     def on_respawn(self, cav_indices: np.ndarray, snap: Snapshot) -> None:
         """A re-spawn is neither a lane change nor a lane decision, nor a turn."""

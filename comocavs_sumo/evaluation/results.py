@@ -98,6 +98,7 @@ class EvaluationResult:
             "shield_vetoes_avg": float(np.mean([r.shield_vetoes for r in self.per_seed])),
             "steering_beyond_limit": float(np.mean([r.steering_beyond_limit for r in self.per_seed])),
             "steering_rate_beyond_limit": float(np.mean([r.steering_rate_beyond_limit for r in self.per_seed])),
+            "sumo_unregistrable": float(np.mean([r.sumo_unregistrable for r in self.per_seed])),
         }
 
     def to_dict(self) -> dict[str, Any]:

@@ -99,7 +99,9 @@ def run_episode(
             metrics.on_respawn(respawned, snap)
         if on_progress is not None:
             on_progress()
-    return metrics.finish(time.perf_counter() - t0, decide_s, sim.last_reset_s)
+    seed_result = metrics.finish(time.perf_counter() - t0, decide_s, sim.last_reset_s)
+    seed_result.sumo_unregistrable = sim.unregistrable_steps / max(steps * sim.cfg.n_cavs, 1)
+    return seed_result
 
 
 def evaluate(

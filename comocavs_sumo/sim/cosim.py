@@ -231,6 +231,9 @@ class CoSimulation:
         self.step_count = 0
         self.snapshot: Snapshot | None = None
         self.last_reset_s = float("nan")
+        self.unregistrable_steps = 0
+        """CAV steps since reset in which a CAV's box reached into the other lane where SUMO's rule cannot register it
+        (see :class:`~comocavs_sumo.sim.registration.LaneRegistration`; SUMO keeps the shadow lane it had)."""
 
     # -- lifecycle ---------------------------------------------------------------------------
     def reset(self, seed: int | None = None, fcd: Path | None = None) -> Snapshot:
@@ -270,6 +273,7 @@ class CoSimulation:
         self.tracker = CollisionTracker(self.cfg.n_cavs, len(self.ids))
         self._vehicle_table = self._vehicles()
         self.step_count = 0
+        self.unregistrable_steps = 0
         # Contacts at the start are not recorded here: a vehicle that starts in contact or off the road counts
         # at step 1.
         self.snapshot, _ = self._observe(count_collisions=False)
@@ -371,7 +375,9 @@ class CoSimulation:
             return None
         n = self.cfg.n_cavs
         xy = np.ascontiguousarray(self.state.xy)
-        return lane_registration(xy, self.state.psi, self._length[:n], self._width[:n], self._frame_tables, LANE_WIDTH)
+        reg = lane_registration(xy, self.state.psi, self._length[:n], self._width[:n], self._frame_tables, LANE_WIDTH)
+        self.unregistrable_steps += n - int(reg.registrable.sum())
+        return reg
 
     def _insertion_pose(self, lane: int, lane_s: float, length: float) -> tuple[np.ndarray, float]:
         """Box-centre pose on a lane centre where SUMO can insert a vehicle (its front not on a junction)."""

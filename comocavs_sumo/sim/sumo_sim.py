@@ -499,7 +499,8 @@ class SumoSimulation:
         lane its turned box reaches into. SUMO updates a moved vehicle's shadow lane only when a move re-inserts it
         on another lane (``Influencer::postProcessRemoteControl``; SUMO issue #7496); a move along its lane keeps
         the shadow lane it had, which then stays behind after the vehicle has left that lane. So for every vehicle
-        whose box reaches into both lanes now or did at the last move, SUMO is made to re-insert it at this pose:
+        whose box reaches into both lanes now or did at the last move, SUMO is made to re-insert it at this pose
+        (unless SUMO's rule cannot express the answer there, see ``LaneRegistration.registrable``):
         ``moveTo`` puts it on the other lane of its edge at once, and the step's moveToXY then re-inserts it on its
         own lane, where SUMO computes the shadow lane afresh, with the width given for that (see
         :class:`~comocavs_sumo.sim.registration.LaneRegistration`).
@@ -524,7 +525,7 @@ class SumoSimulation:
         """Have SUMO re-insert (and so re-register) every vehicle of ``ids`` that straddles the lane line now or did
         at the last move (see :meth:`move`)."""
         v = self._api.vehicle
-        both = reg.both_lanes.tolist()
+        both, registrable = reg.both_lanes.tolist(), reg.registrable.tolist()
         for i, vid in enumerate(ids):
             if not (both[i] or vid in self._straddling):
                 continue
@@ -532,6 +533,8 @@ class SumoSimulation:
                 self._straddling.add(vid)
             else:
                 self._straddling.discard(vid)
+            if not registrable[i]:
+                continue  # SUMO's rule cannot say "both" here: keep the shadow lane SUMO has (from the crossing)
             lane_id = v.getLaneID(vid)
             if lane_id == "" or lane_id[0] == ":":
                 continue  # off the road or on a junction: SUMO re-inserts it when it is back on an edge

@@ -99,3 +99,20 @@ def test_sumo_alone_keeps_a_moved_cav_in_a_lane_it_has_left(make_cosim, track, m
     park(sim, track, track.lane_width / 2, 0.0, ahead=1.0)  # wholly in the other lane
     _, _, leaders = drive_up(sim, steps=10)
     assert leaders == {"cav0"}  # a phantom: the slow vehicle follows a CAV in the other lane
+
+
+def test_at_the_end_of_a_lane_change_the_cav_stays_registered_where_sumos_rule_cannot_say_so(make_cosim, track):
+    """Front bumper past the new lane's centre, rear corner still over the line: SUMO's rule would look towards the
+    road's edge, so the CAV is not re-inserted there and keeps the shadow lane it got while crossing."""
+    sim = make_cosim(n_cavs=1, n_slow=1)
+    sim.reset(0)
+    park(sim, track, *PHASES["tail"], ahead=1.0)
+    drive_up(sim, steps=3)
+    park(sim, track, 0.06, -TURN, ahead=1.0)  # centre 6 cm in: the front 8.7 cm (past 7.5), the rear corner -1.9 cm
+    snap, _, leaders = drive_up(sim, steps=5)
+    right, left = snap.lateral_extent[0]
+    assert right < 0 < left  # across the line
+    assert sim.unregistrable_steps == 5 and leaders == {"cav0"}
+    park(sim, track, track.lane_width / 2, 0.0, ahead=1.0)
+    _, _, leaders = drive_up(sim, steps=5)
+    assert leaders == {None}
