@@ -75,6 +75,19 @@ def add_seeds_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_suite_scope_args(p: argparse.ArgumentParser) -> None:
+    """What a run over the scenario suite covers: the named scenarios, the seeds and the steps per seed."""
+    p.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=scenario_names(),
+        metavar="NAME",
+        help="named scenarios of training/configs/scenarios/ (default: all: %(default)s)",
+    )
+    add_seeds_arg(p)
+    p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
+
+
 def add_workers_arg(p: argparse.ArgumentParser, default: int = 1) -> None:
     p.add_argument(
         "--workers",

@@ -6,20 +6,19 @@ import argparse
 import sys
 from pathlib import Path
 
-from comocavs_sumo.base.config import named_scenario_path, scenario_names
+from comocavs_sumo.base.config import named_scenario_path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
     CONTROLLER_NAMES,
     add_cdgmp_setting_args,
     add_net_args,
     add_ray_arg,
-    add_seeds_arg,
+    add_suite_scope_args,
     add_workers_arg,
     cdgmp_settings,
     check_outputs,
     check_seeds,
     command_line,
-    positive_int,
     ray_context,
 )
 from comocavs_sumo.cli.output import report_written, write_output
@@ -98,15 +97,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder with the gates to run, gate_<backbone>_t1/ (default: the shipped ones, training/checkpoints)",
     )
     add_cdgmp_setting_args(p)
-    p.add_argument(
-        "--scenarios",
-        nargs="+",
-        default=scenario_names(),
-        metavar="NAME",
-        help="named scenarios of training/configs/scenarios/ (default: all: %(default)s)",
-    )
-    add_seeds_arg(p)
-    p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
+    add_suite_scope_args(p)
     add_workers_arg(p, default=2)
     add_ray_arg(p)
     p.add_argument("--json", type=Path, default=None, help="write every cell and evaluation as JSON (atomically)")

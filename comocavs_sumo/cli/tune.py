@@ -6,12 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from comocavs_sumo.base.config import named_scenario_path, scenario_names
+from comocavs_sumo.base.config import named_scenario_path
 from comocavs_sumo.base.io import write_text_atomic
 from comocavs_sumo.base.paths import LC2013_TUNED_PATH
 from comocavs_sumo.cli.args import (
     add_net_args,
-    add_seeds_arg,
+    add_suite_scope_args,
     add_workers_arg,
     check_outputs,
     check_seeds,
@@ -68,15 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--trials", type=positive_int, default=24, help="trials, the first the defaults (default: %(default)s)"
     )
     p.add_argument("--sampler-seed", type=non_negative_int, default=0, help="the TPE sampler's seed (default: 0)")
-    p.add_argument(
-        "--scenarios",
-        nargs="+",
-        default=scenario_names(),
-        metavar="NAME",
-        help="named scenarios of training/configs/scenarios/ (default: all)",
-    )
-    add_seeds_arg(p)
-    p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
+    add_suite_scope_args(p)
     add_workers_arg(p, default=2)
     p.add_argument(
         "--out", type=Path, default=LC2013_TUNED_PATH, help="the best parameters, as YAML (default: %(default)s)"
