@@ -122,7 +122,7 @@ def steering_from_poses(heading_change: np.ndarray, speed: np.ndarray, vehicle: 
         sin_beta = heading_change * vehicle.lr / (speed * dt)
         beta = np.arcsin(np.clip(sin_beta, -1.0, 1.0))
         delta = np.arctan(np.tan(beta) / (vehicle.lr / (vehicle.lf + vehicle.lr)))
-    delta = np.where(np.abs(sin_beta) > 1.0, np.sign(sin_beta) * np.inf, delta)
+        delta = np.where(np.abs(sin_beta) > 1.0, np.copysign(np.inf, sin_beta), delta)
     return np.where(speed > STEERING_MIN_SPEED, delta, np.nan)
 
 
