@@ -22,6 +22,7 @@ scenario:
   sumo:
     lateral_resolution: null        # 0.05 turns SUMO's sublane model on
     move_match_radius: 2.0          # m: where moveToXY looks for a moved CAV's lane (10 = SUMO's default, ~30 % slower)
+    partial_lanes: true             # SUMO registers a moved CAV in every lane its turned box reaches into
   sumo_driver:                      # only for the sumo-lc2013 / sumo-sl2015 baselines
     accel: 1.5
     decel: 2.0
@@ -30,3 +31,7 @@ scenario:
     max_speed_lat: 0.2              # m/s (SL2015)
     lane_change_duration: 0.75      # s (LC2013)
     sl2015_lateral_resolution: 0.05 # used when sumo.lateral_resolution is null
+    lc_speed_gain: null             # LC2013's / SL2015's own parameters; null: SUMO's defaults
+    lc_assertive: null              #   (sumo-lc2013-tuned sets them from training/configs/lc2013_tuned.yaml)
+    lc_cooperative: null
+    lc_speed_gain_lookahead: null   # s
