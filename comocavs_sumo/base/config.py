@@ -92,7 +92,8 @@ class SumoParams:
     """Register a moved CAV in every lane its turned box reaches into, as SUMO registers its own lane changers
     (a shadow lane: SUMO's vehicles in that lane follow it), in both phases of a lane change. false: SUMO sees a
     moved CAV only in the lane of its front bumper (a vehicle behind loses a merging CAV as soon as its front is
-    across). See :meth:`comocavs_sumo.sim.sumo_sim.SumoSimulation.move`."""
+    across). See :meth:`comocavs_sumo.sim.sumo_sim.SumoSimulation.move`; up to ``dt`` = 0.2 s (SUMO crashed with
+    it at longer steps; ``PARTIAL_LANES_MAX_DT`` there)."""
 
 
 @dataclass(frozen=True)

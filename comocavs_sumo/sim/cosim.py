@@ -370,12 +370,16 @@ class CoSimulation:
 
     # -- internals ---------------------------------------------------------------------------
     def _registration(self) -> LaneRegistration | None:
-        """The lanes SUMO must register each CAV in at its new pose (None when ``sumo.partial_lanes`` is off)."""
-        if not self.sumo.registers_partial_lanes:
+        """The lanes SUMO must register each CAV in at its new pose (None when ``sumo.partial_lanes`` is off, or at a
+        time step too long for it: then every straddling CAV step counts as unregistrable)."""
+        if not self.cfg.sumo.partial_lanes:
             return None
         n = self.cfg.n_cavs
         xy = np.ascontiguousarray(self.state.xy)
         reg = lane_registration(xy, self.state.psi, self._length[:n], self._width[:n], self._frame_tables, LANE_WIDTH)
+        if not self.sumo.registers_partial_lanes:
+            self.unregistrable_steps += int(reg.both_lanes.sum())
+            return None
         self.unregistrable_steps += n - int(reg.registrable.sum())
         return reg
 

@@ -90,6 +90,11 @@ def libsumo_in_use() -> bool:
     return _ACTIVE is not None
 
 
+PARTIAL_LANES_MAX_DT = 0.2
+"""s: the longest time step at which moved CAVs are registered in every lane their box reaches (``sumo.partial_lanes``).
+With SUMO's shadow-lane bookkeeping on, SUMO crashed (a segfault in its step) with moved CAVs at time steps of 0.3 s
+and longer (cdgmp, the default scenario, seeds 0-5, 600 steps), with or without the forced re-insertions; at 0.25 s
+and below it did not, nor at 0.1 s in every run of the suite. Longer steps run without it, as before."""
 MOVE_KEEP_ROUTE = 2
 """moveToXY keepRoute: exact x/y (incl. lateral offset and off-road), any edge of the net."""
 _C = libsumo.constants
@@ -225,9 +230,9 @@ class SumoSimulation:
 
     @property
     def registers_partial_lanes(self) -> bool:
-        """Whether moved CAVs are registered in every lane their box reaches into (``sumo.partial_lanes``; see
-        :meth:`move`)."""
-        return self.cav_type == CAV_TYPE and self.cfg.sumo.partial_lanes
+        """Whether moved CAVs are registered in every lane their box reaches into (``sumo.partial_lanes``, at time
+        steps up to ``PARTIAL_LANES_MAX_DT``; see :meth:`move`)."""
+        return self.cav_type == CAV_TYPE and self.cfg.sumo.partial_lanes and self.cfg.dt <= PARTIAL_LANES_MAX_DT
 
     @property
     def lateral_resolution(self) -> float | None:
@@ -542,6 +547,9 @@ class SumoSimulation:
             hop = f"{edge}_{1 - int(paper_to_sumo_lane(int(reg.front_lane[i])))}"
             v.setWidth(vid, float(to_sumo_length(reg.sumo_width[i])))
             self._widened.append(vid)
+            # Where the CAV is on that lane already (its front crosses the line in this move, so SUMO re-inserts it
+            # anyway), moveTo only sets its place along that lane anew; the committed results were made with that
+            # call (leaving it out moved rule-shield's speed on default, seeds 0-5, by 1 %).
             v.moveTo(vid, hop, v.getLanePosition(vid))
 
     def step(self) -> None:

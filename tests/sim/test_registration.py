@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from comocavs_sumo.base.config import SumoParams
-from comocavs_sumo.sim.sumo_sim import SumoSimulation
+from comocavs_sumo.sim.sumo_sim import PARTIAL_LANES_MAX_DT, SumoSimulation
 
 pytestmark = pytest.mark.sumo
 
@@ -116,3 +116,10 @@ def test_at_the_end_of_a_lane_change_the_cav_stays_registered_where_sumos_rule_c
     park(sim, track, track.lane_width / 2, 0.0, ahead=1.0)
     _, _, leaders = drive_up(sim, steps=5)
     assert leaders == {None}
+
+
+def test_time_steps_longer_than_sumo_takes_it_for_run_without_it(make_cosim):
+    """SUMO crashed with its shadow-lane bookkeeping and moved CAVs at time steps of 0.3 s and longer."""
+    assert make_cosim(dt=PARTIAL_LANES_MAX_DT).sumo.registers_partial_lanes
+    sim = make_cosim(dt=0.3)
+    assert not sim.sumo.registers_partial_lanes and "--lanechange.duration" not in sim.sumo._args(0, None)
