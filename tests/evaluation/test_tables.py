@@ -151,7 +151,7 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
     assert "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper`" in md
     assert "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper`" in md
     data = json.loads((out / "tables.json").read_text())
-    assert len(data["results"]) == 12 - 2 + 4
+    assert len(data["results"]) == 12 - 2 + 6  # the gates that are there and the 6 baselines
     missing = [r for r in data["by_backbone"] + data["by_threshold"] if r.get("missing")]
     assert [(r["label"], r["summary"]) for r in missing] == [
         ("CDGMP, mlp gate, 2 m", None),
