@@ -50,11 +50,11 @@ def tune_command(args: argparse.Namespace) -> int:
         announce,
     )  # fmt: skip
     command = command_line()
-    best = best_trial(trials)
-    print(search_markdown(trials, command))
+    table = search_markdown(trials, command)
+    print(table)
     write_output(args.json, search_report(trials, command, args.seeds, args.steps))
-    write_output(args.markdown, search_markdown(trials, command))
-    write_text_atomic(args.out, tuned_yaml(best, command))
+    write_output(args.markdown, table)
+    write_text_atomic(args.out, tuned_yaml(best_trial(trials), command))
     report_written(args.out)
     return 0
 

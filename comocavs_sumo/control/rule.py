@@ -161,10 +161,9 @@ class ShieldedRuleController(RuleController):
         cfg: ScenarioConfig,
         options: ControllerOptions | None = None,
         params: RuleDriverParams | None = None,
-        shield: ShieldParams | None = None,
     ) -> None:
         super().__init__(track, cfg, options, params)
-        self.shield = SafetyShield(track, cfg, shield or ShieldParams())
+        self.shield = SafetyShield(track, cfg, ShieldParams())
 
     def act(self, snap: Snapshot) -> Commands:
         current = self.target_lane.copy()
