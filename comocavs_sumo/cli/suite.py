@@ -24,7 +24,7 @@ from comocavs_sumo.cli.args import (
 from comocavs_sumo.cli.output import report_written, write_output
 from comocavs_sumo.control.base import ControllerOptions
 
-DEFAULT_CONTROLLERS = ("cdgmp", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "rule", "rule-shield")
+DEFAULT_CONTROLLERS = ("cdgmp", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "rule", "rule-shield", "rule-lc2013")
 
 
 def suite_command(args: argparse.Namespace) -> int:

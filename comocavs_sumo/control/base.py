@@ -12,6 +12,7 @@ import numpy as np
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.snapshot import Snapshot
+from comocavs_sumo.sim.sumo_net import NetFiles
 
 
 @dataclass(frozen=True)
@@ -115,6 +116,13 @@ class Controller(ABC):
     @property
     def backbone(self) -> str | None:
         return self.options.backbone
+
+    def use_net(self, files: NetFiles) -> None:  # noqa: B027 (optional hook)
+        """The SUMO net the co-simulation runs on, told before the first episode (a controller that runs a SUMO of its
+        own needs it; default: nothing to do)."""
+
+    def close(self) -> None:  # noqa: B027 (optional hook)
+        """Release what the controller holds beyond an episode, e.g. a SUMO of its own (default: nothing)."""
 
     def simulation_config(self, cfg: ScenarioConfig) -> ScenarioConfig:
         """The scenario the simulation runs with: ``cfg`` (a baseline with settings of its own changes them)."""

@@ -13,11 +13,15 @@ from pathlib import Path
 import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig, SumoDriverParams, from_dict, load_yaml, validate_scenario
-from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE, lane_from_offset
 from comocavs_sumo.base.paths import LC2013_TUNED_PATH
 from comocavs_sumo.control.base import Commands, Controller
+from comocavs_sumo.control.gaps import LaneGaps
+from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.sim.lane_choice import Lc2013LaneChoice
 from comocavs_sumo.sim.snapshot import Snapshot
+from comocavs_sumo.sim.sumo_net import NetFiles
 
 MOVING_ACROSS_SPEED = 0.02
 """Lateral speed (m/s) above which a SUMO-driven CAV counts as heading for the lane on that side."""
@@ -79,3 +83,45 @@ class Lc2013TunedController(Lc2013Controller):
         tuned = cfg.replace(sumo_driver=tuned_driver(cfg.sumo_driver))
         validate_scenario(tuned)
         return tuned
+
+
+class RuleLc2013Controller(RuleController):
+    """The ``rule-lc2013`` baseline: SUMO's LC2013 chooses the lanes (with ``sumo_driver``'s parameters, as for
+    ``sumo-lc2013``), the ``rule`` driver's tracker and car following move the CAVs through the bicycle model. Beside
+    ``sumo-lc2013`` (LC2013's choices, SUMO's motion) and ``rule`` (the rule's choices, this motion), it tells the
+    quality of the lane decisions apart from the quality of the motion.
+
+    LC2013's choice comes from a second SUMO in which every vehicle has a SUMO-driven twin
+    (:class:`~comocavs_sumo.sim.lane_choice.Lc2013LaneChoice`). A CAV takes it up as the ``rule`` driver takes its own
+    decisions: a new target lane is held for ``hold_steps`` before another one is taken."""
+
+    name = "rule-lc2013"
+    accepts: frozenset[str] = frozenset()
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._net: NetFiles | None = None
+        self._lane_choice: Lc2013LaneChoice | None = None
+
+    def use_net(self, files: NetFiles) -> None:
+        self._net = files
+
+    def reset(self, snapshot: Snapshot) -> None:
+        if self._net is None:
+            raise ComocavsError(f"{self.name} runs a SUMO of its own: tell it the net first (Controller.use_net)")
+        super().reset(snapshot)
+        if self._lane_choice is None:
+            self._lane_choice = Lc2013LaneChoice(self._net, self.cfg, self.track)
+        self._lane_choice.start(snapshot, self.target_lane)
+
+    def _choose_lanes(self, snap: Snapshot, gaps: LaneGaps) -> None:
+        assert self._lane_choice is not None, "reset() starts the lane choice"
+        chosen = self._lane_choice.choose(snap, self.target_lane)
+        change = (chosen != self.target_lane) & (self.hold <= 0)
+        self.target_lane = np.where(change, chosen, self.target_lane)
+        self.hold = np.where(change, self.p.hold_steps, self.hold - 1)
+
+    def close(self) -> None:
+        if self._lane_choice is not None:
+            self._lane_choice.close()
+            self._lane_choice = None

@@ -172,6 +172,7 @@ def evaluate(
                         )
         finally:
             sim.close()
+            controller.close()
     return result
 
 
@@ -200,6 +201,7 @@ def _prepared(
         cav_lane_change_model=controller.sumo_lane_change_model,
         backend=backend,
     )
+    controller.use_net(sim.sumo.files)
     result = EvaluationResult(
         controller_name, controller.backbone, steps, [int(s) for s in seeds], cfg, sim.sumo.lateral_resolution
     )

@@ -45,7 +45,7 @@ PAPER_BY_THRESHOLD: dict[float, tuple[float, float, int]] = {
 """The paper's Table "Collisions over safety thresholds" (Transformer gate)."""
 PAPER_BACKBONE_THRESHOLD = 2.0
 """The paper's backbone table repeats the Transformer numbers of its 2.0 m row: it compared the backbones at 2.0 m."""
-BASELINES = ("rule", "rule-shield", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "monolithic")
+BASELINES = ("rule", "rule-shield", "rule-lc2013", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "monolithic")
 
 
 @dataclass(frozen=True)

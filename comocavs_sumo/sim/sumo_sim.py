@@ -98,7 +98,15 @@ and below it did not, nor at 0.1 s in every run of the suite. Longer steps run w
 MOVE_KEEP_ROUTE = 2
 """moveToXY keepRoute: exact x/y (incl. lateral offset and off-road), any edge of the net."""
 _C = libsumo.constants
-_TRACI_ERRORS = (traci.exceptions.TraCIException, traci.exceptions.FatalTraCIError, OSError)
+_TRACI_ERRORS = (
+    traci.connection.TraCIException,
+    libsumo.TraCIException,
+    traci.connection.FatalTraCIError,
+    OSError,
+)
+"""What a SUMO call may raise: a refused command, over TraCI or in libsumo (libsumo puts its class in
+``traci.exceptions`` when it is imported, while TraCI's connection raises the class it was imported with), or a
+lost SUMO process."""
 _VARS = (_C.VAR_POSITION, _C.VAR_ANGLE, _C.VAR_SPEED, _C.VAR_LANE_INDEX, _C.VAR_ROAD_ID, _C.VAR_SPEED_LAT)
 
 
@@ -158,7 +166,12 @@ class SumoSimulation:
     """
 
     def __init__(
-        self, files: NetFiles, cfg: ScenarioConfig, cav_type: str = CAV_TYPE, backend: SumoBackend = LIBSUMO
+        self,
+        files: NetFiles,
+        cfg: ScenarioConfig,
+        cav_type: str = CAV_TYPE,
+        backend: SumoBackend = LIBSUMO,
+        instant_lane_changes: bool = False,
     ) -> None:
         files.check()
         allowed = (CAV_TYPE, *SUMO_DRIVEN_CAV_TYPES.values())
@@ -170,6 +183,9 @@ class SumoSimulation:
         self.cfg = cfg
         self.cav_type = cav_type
         self.backend = backend
+        self.instant_lane_changes = instant_lane_changes
+        """SUMO's drivers change lanes in one step (SUMO's default), not over ``sumo_driver.lane_change_duration``
+        (the LC2013 twins of :mod:`~comocavs_sumo.sim.lane_choice`, which are placed anew every step)."""
         self._api: Any = libsumo if backend.api == "libsumo" else None
         """libsumo itself, or the TraCI connection of the SUMO process (both have .vehicle, .simulation, ...)."""
         self._process: subprocess.Popen | None = None
@@ -217,7 +233,8 @@ class SumoSimulation:
         resolution = self.lateral_resolution
         if resolution is not None:
             args += ["--lateral-resolution", f"{to_sumo_length(resolution):.4f}"]
-        if self.cav_type == SUMO_DRIVEN_CAV_TYPES["LC2013"] or (self.registers_partial_lanes and resolution is None):
+        lc2013_changes = self.cav_type == SUMO_DRIVEN_CAV_TYPES["LC2013"] and not self.instant_lane_changes
+        if lc2013_changes or (self.registers_partial_lanes and resolution is None):
             # LC2013's lane changes take this long; for moved CAVs it turns on the bookkeeping of shadow lanes that
             # a sublane resolution would turn on too, without switching SUMO's drivers to SL2015.
             args += ["--lanechange.duration", repr(self.cfg.sumo_driver.lane_change_duration)]
@@ -392,12 +409,13 @@ class SumoSimulation:
         edge, pos, lane_index = self._api.simulation.convertRoad(float(x), float(y), False, "passenger")
         return edge, pos, lane_index
 
-    def _route_from(self, edge: str) -> str:
-        """A route that starts on ``edge`` (the rerouters keep every vehicle looping afterwards)."""
-        route_id = f"ring_from_{edge}"
+    def _route_from(self, edge: str, laps: float = 1.0) -> str:
+        """A route that starts on ``edge`` (the rerouters keep every vehicle looping afterwards) and goes round the
+        ring ``laps`` times (1 or 1.5: back onto ``edge``, so that both junctions' lanes are on it)."""
+        route_id = f"ring_from_{edge}" if laps == 1.0 else f"ring_from_{edge}_{laps:g}_laps"
         if route_id not in self._api.route.getIDList():
             i = EDGE_IDS.index(edge)
-            self._api.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i]])
+            self._api.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i], EDGE_IDS[i]][: int(2 * laps)])
         return route_id
 
     def front_on_junction(self, centre_xy: np.ndarray, heading: float, length: float) -> bool:
@@ -457,12 +475,32 @@ class SumoSimulation:
         self._lengths[vid] = lengths[type_id]
         self._half_cache = {}
 
+    def add_placed(self, vid: str, type_id: str) -> None:
+        """Insert a vehicle of ``type_id`` (``SLOW_TYPE`` or this simulation's SUMO-driven CAV vType) that SUMO drives
+        from wherever :meth:`place_on_lanes` puts it (nowhere until then): SUMO's own models stay on, except lane
+        changes of slow vehicles, which keep their lanes."""
+        lengths = {SLOW_TYPE: self.cfg.slow.length, self.cav_type: self.cfg.cav.length}
+        if type_id not in lengths or type_id == CAV_TYPE:
+            allowed = ", ".join(t for t in lengths if t != CAV_TYPE)
+            raise SimulationError(f"unknown vType {type_id!r} for a placed vehicle; allowed: {allowed}")
+        self._api.vehicle.add(vid, self._route_from(EDGE_IDS[0], laps=1.5), typeID=type_id, depart="now")
+        if type_id == SLOW_TYPE:
+            self._api.vehicle.setLaneChangeMode(vid, 0)
+        else:
+            self._set_lane_change_parameters(vid)
+        self._lengths[vid] = lengths[type_id]
+        self._half_cache = {}
+
     def add_sumo_cav(self, vid: str, lane: int, centre_xy: np.ndarray, heading: float, speed: float) -> None:
         """Insert a CAV that SUMO drives with its own car-following and lane-change model (the baselines), with the
         lane-change model's parameters that ``sumo_driver`` sets."""
         if self.cav_type == CAV_TYPE:
             raise SimulationError("add_sumo_cav needs a simulation started with a SUMO-driven CAV vType")
         self._add_driven(vid, self.cav_type, self.cfg.cav.length, lane, centre_xy, heading, speed)
+        self._set_lane_change_parameters(vid)
+
+    def _set_lane_change_parameters(self, vid: str) -> None:
+        """The lane-change model's parameters ``sumo_driver`` sets, on a SUMO-driven CAV."""
         for name, value in self.cfg.sumo_driver.lane_change_parameters().items():
             self._api.vehicle.setParameter(vid, f"laneChangeModel.{name}", repr(float(value)))
 
@@ -523,6 +561,41 @@ class SumoSimulation:
                 prev(vid, v[i])
             if registration is not None and self.registers_partial_lanes:
                 self._refresh_registration(ids, registration)
+        except _TRACI_ERRORS as exc:
+            self._lost(exc)
+
+    def place_on_lanes(self, ids: list[str], front_xy: np.ndarray, lanes: np.ndarray, speed: np.ndarray) -> None:
+        """Put vehicles that SUMO drives with their front bumpers at ``front_xy`` (lab points on the centre lines of
+        paper lanes ``lanes``), driving at ``speed``, for SUMO's own models to go on from there in the next step.
+
+        ``vehicle.moveTo`` does that; moveToXY would take each vehicle out of SUMO's lane-change model for the step
+        (SUMO evaluates no lane change of a remote-controlled vehicle). moveTo goes only to lanes of the vehicle's
+        route: where a place lies off it (the ring's rerouters keep just the next edge on it), the route becomes
+        the ring from where the vehicle is."""
+        x, y = to_sumo_length(front_xy[:, 0]).tolist(), to_sumo_length(front_xy[:, 1]).tolist()
+        sumo_lane = paper_to_sumo_lane(np.asarray(lanes, dtype=int)).tolist()
+        v = to_sumo_length(speed).tolist()
+        api = self._api
+        try:
+            for i, vid in enumerate(ids):
+                edge, pos, _ = api.simulation.convertRoad(x[i], y[i], False, "passenger")
+                lane_id = f"{edge}_{sumo_lane[i]}"
+                try:
+                    api.vehicle.moveTo(vid, lane_id, pos)
+                except _TRACI_ERRORS:
+                    here = api.vehicle.getRoute(vid)[api.vehicle.getRouteIndex(vid)]
+                    other = EDGE_IDS[1 - EDGE_IDS.index(here)]
+                    api.vehicle.setRoute(vid, [here, other, here])
+                    api.vehicle.moveTo(vid, lane_id, pos)
+                api.vehicle.setPreviousSpeed(vid, v[i])
+        except _TRACI_ERRORS as exc:
+            self._lost(exc)
+
+    def hold_speeds(self, ids: list[str], speed: np.ndarray) -> None:
+        """Have SUMO keep these vehicles at ``speed`` through the next step (unless they must brake)."""
+        try:
+            for vid, value in zip(ids, to_sumo_length(speed).tolist(), strict=True):
+                self._api.vehicle.setSpeed(vid, value)
         except _TRACI_ERRORS as exc:
             self._lost(exc)
 

@@ -11,7 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from comocavs_sumo.evaluation.tables import PAPER_BY_BACKBONE, PAPER_BY_THRESHOLD, PAPER_SETTING, THIS_PROJECT
+from comocavs_sumo.evaluation.tables import (
+    BASELINES,
+    PAPER_BY_BACKBONE,
+    PAPER_BY_THRESHOLD,
+    PAPER_SETTING,
+    THIS_PROJECT,
+)
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -99,14 +105,14 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     for threshold in ("0.5", "1", "1.5", "2"):
         for setting in ("paper setting", "this project"):
             assert md.count(f"| CDGMP, threshold {threshold} m | {setting} |") == 1
-    for baseline in ("rule", "rule-shield", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "monolithic"):
+    for baseline in BASELINES:
         assert md.count(f"| {baseline} | baseline |") == 2, baseline
     # The paper's numbers stand beside the paper setting's rows only: its backbone table is its 2.0 m row.
     assert md.count("| 6.67 / 1.64 / 2 |") == 2 and md.count("| 2.67 / 3.20 / 0 |") == 1
     data = json.loads((out / "tables.json").read_text())
     assert data["seeds"] == [0, 1] and data["steps"] == 30
-    # 12 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 6 baselines.
-    assert len(data["results"]) == 12 + 6
+    # 12 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 7 baselines.
+    assert len(BASELINES) == 7 and len(data["results"]) == 12 + 7
     paper_rows = [r for r in data["by_backbone"] + data["by_threshold"] if r["setting"] == "paper setting"]
     assert all(r["paper"] for r in paper_rows) and len(paper_rows) == 3 + 4
     assert not any(r["paper"] for r in data["by_backbone"] + data["by_threshold"] if r["setting"] != "paper setting")
@@ -151,7 +157,7 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
     assert "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper`" in md
     assert "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper`" in md
     data = json.loads((out / "tables.json").read_text())
-    assert len(data["results"]) == 12 - 2 + 6  # the gates that are there and the 6 baselines
+    assert len(data["results"]) == 12 - 2 + len(BASELINES)  # the gates that are there and the baselines
     missing = [r for r in data["by_backbone"] + data["by_threshold"] if r.get("missing")]
     assert [(r["label"], r["summary"]) for r in missing] == [
         ("CDGMP, mlp gate, 2 m", None),
