@@ -55,6 +55,10 @@ def test_small_batches_run_on_one_thread_and_the_count_is_restored(rows, threads
         obs = np.zeros((rows, model.observation_space.shape[0]), dtype=np.float32)
         got = deterministic_actions(model, obs)
         assert seen == [threads_inside] and torch.get_num_threads() == 2
+        # The same code on the same number of threads gives the same bits; on another count a matrix product may
+        # sum in another order (on some CPUs 1.5e-8 apart, 1 vs 2 threads), so only within float32 rounding.
+        np.testing.assert_allclose(got, model.policy.predict(obs, deterministic=True)[0], rtol=1e-5, atol=1e-6)
+        torch.set_num_threads(threads_inside)
         np.testing.assert_array_equal(got, model.policy.predict(obs, deterministic=True)[0])
     finally:
         hook.remove()
