@@ -69,9 +69,46 @@ def add_net_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
 
 
+def seed_range(text: str) -> list[int]:
+    """One seed (``4``) or an inclusive range of them (``0-29``)."""
+    first, dash, last = text.partition("-")
+    if not dash or not first:
+        return [non_negative_int(text)]  # a plain number, or a negative one (refused there)
+    low, high = non_negative_int(first), non_negative_int(last)
+    if high < low:
+        raise argparse.ArgumentTypeError(f"{text} ends before it starts; allowed: a range A-B with A <= B")
+    return list(range(low, high + 1))
+
+
+class _JoinSeedRanges(argparse.Action):
+    """``--seeds 0-2 7`` -> [0, 1, 2, 7]."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        setattr(namespace, self.dest, [seed for seeds in values for seed in seeds])
+
+
 def add_seeds_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--seeds", type=non_negative_int, nargs="+", default=DEFAULT_SEEDS, help="scenario seeds (default: 0 1 2 3 4 5)"
+        "--seeds",
+        type=seed_range,
+        action=_JoinSeedRanges,
+        nargs="+",
+        default=DEFAULT_SEEDS,
+        help="scenario seeds, each a number or a range A-B (default: 0-5)",
+    )
+
+
+REFERENCE_CONTROLLER = "sumo-lc2013"
+"""What every controller's speed is compared with unless ``--reference`` names another."""
+
+
+def add_reference_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--reference",
+        default=REFERENCE_CONTROLLER,
+        choices=CONTROLLER_NAMES,
+        help="the controller every other one's chance of driving faster is measured against, run too when not among "
+        "the controllers (default: %(default)s)",
     )
 
 

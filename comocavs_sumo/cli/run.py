@@ -11,6 +11,7 @@ from comocavs_sumo.cli.args import (
     CONTROLLER_NAMES,
     add_net_args,
     add_ray_arg,
+    add_reference_arg,
     add_run_args,
     add_scenario_args,
     add_seeds_arg,
@@ -90,7 +91,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
 
 def compare_command(args: argparse.Namespace) -> int:
     # Heavy (torch, matplotlib): imported when used.
-    from comocavs_sumo.evaluation.results import comparison_markdown, comparison_text
+    from comocavs_sumo.evaluation.results import comparison_markdown, comparison_text, faster_probability
     from comocavs_sumo.evaluation.runner import compare
     from comocavs_sumo.viz.charts import save_comparison_plot
     from comocavs_sumo.viz.figures import check_picture_path
@@ -99,18 +100,19 @@ def compare_command(args: argparse.Namespace) -> int:
     check_outputs(args.json, args.markdown, args.plot)
     if len(set(args.controllers)) != len(args.controllers):
         raise ComocavsError(f"--controllers {' '.join(args.controllers)} names a controller twice")
-    for name in args.controllers:
+    controllers = list(args.controllers) + ([] if args.reference in args.controllers else [args.reference])
+    for name in controllers:
         controller_class(name)  # unknown names fail before any run
     if args.plot is not None:
         check_picture_path(args.plot, (".png",))
     cfg = scenario_from_args(args)
     options = options_from_args(args)
     per_controller = {
-        name: options if set(options.given()) <= controller_class(name).accepts else None for name in args.controllers
+        name: options if set(options.given()) <= controller_class(name).accepts else None for name in controllers
     }
     with ray_context(args):
         results = compare(
-            args.controllers,
+            controllers,
             cfg,
             args.seeds,
             args.steps,
@@ -121,9 +123,20 @@ def compare_command(args: argparse.Namespace) -> int:
             workers=args.workers,
             ray=args.ray is not None,
         )
-    print(comparison_text(results))
-    write_output(args.json, {"seeds": args.seeds, "steps": args.steps, "results": [r.to_dict() for r in results]})
-    write_output(args.markdown, comparison_markdown(results))
+    reference = results[controllers.index(args.reference)]
+    print(comparison_text(results, reference))
+    faster = {r.controller: faster_probability(r, reference).to_dict() for r in results}
+    write_output(
+        args.json,
+        {
+            "seeds": args.seeds,
+            "steps": args.steps,
+            "reference": args.reference,
+            "p_faster_than_reference": faster,
+            "results": [r.to_dict() for r in results],
+        },
+    )
+    write_output(args.markdown, comparison_markdown(results, reference))
     if args.plot:
         save_comparison_plot(results, args.plot)
         report_written(args.plot)
@@ -187,6 +200,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("compare", help="several controllers on the same seeds, side by side")
     p.add_argument("--controllers", required=True, nargs="+", choices=CONTROLLER_NAMES, help="controllers to compare")
+    add_reference_arg(p)
     add_seeds_arg(p)
     p.add_argument("--json", type=Path, default=None, help="write all results as JSON (atomically)")
     p.add_argument("--markdown", type=Path, default=None, help="write the side-by-side table as Markdown (atomically)")

@@ -13,6 +13,7 @@ from comocavs_sumo.cli.args import (
     add_cdgmp_setting_args,
     add_net_args,
     add_ray_arg,
+    add_reference_arg,
     add_suite_scope_args,
     add_workers_arg,
     cdgmp_settings,
@@ -31,13 +32,14 @@ def suite_command(args: argparse.Namespace) -> int:
     # Heavy (torch, matplotlib): imported when used.
     from comocavs_sumo.evaluation.suite import run_suite, suite_entries, suite_markdown, suite_text
     from comocavs_sumo.learning.backbones import backbone_class
-    from comocavs_sumo.viz.charts import save_suite_plot
+    from comocavs_sumo.viz.charts import save_performance_profile, save_suite_plot
     from comocavs_sumo.viz.figures import check_picture_path
 
     check_seeds(args.seeds)
-    check_outputs(args.json, args.markdown, args.plot)
-    if args.plot is not None:
-        check_picture_path(args.plot, (".png",))
+    check_outputs(args.json, args.markdown, args.plot, args.profile)
+    for picture in (args.plot, args.profile):
+        if picture is not None:
+            check_picture_path(picture, (".png",))
     if len(set(args.controllers)) != len(args.controllers):
         raise ComocavsError(f"--controllers {' '.join(args.controllers)} names a controller twice")
     if len(set(args.backbones)) != len(args.backbones):
@@ -52,7 +54,11 @@ def suite_command(args: argparse.Namespace) -> int:
     with ray_context(args):
         suite = run_suite(
             suite_entries(
-                args.controllers, args.backbones, args.checkpoints, ControllerOptions(**cdgmp_settings(args))
+                args.controllers,
+                args.backbones,
+                args.checkpoints,
+                ControllerOptions(**cdgmp_settings(args)),
+                args.reference,
             ),
             args.scenarios,
             args.seeds,
@@ -63,6 +69,7 @@ def suite_command(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             announce=announce,
             ray=args.ray is not None,
+            reference=args.reference,
         )
     print(suite_text(suite))
     write_output(args.json, suite.to_dict())
@@ -70,6 +77,9 @@ def suite_command(args: argparse.Namespace) -> int:
     if args.plot is not None:
         save_suite_plot(suite, args.plot)
         report_written(args.plot)
+    if args.profile is not None:
+        save_performance_profile(suite, args.profile)
+        report_written(args.profile)
     return 0
 
 
@@ -97,12 +107,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder with the gates to run, gate_<backbone>_t1/ (default: the shipped ones, training/checkpoints)",
     )
     add_cdgmp_setting_args(p)
+    add_reference_arg(p)
     add_suite_scope_args(p)
     add_workers_arg(p, default=2)
     add_ray_arg(p)
     p.add_argument("--json", type=Path, default=None, help="write every cell and evaluation as JSON (atomically)")
     p.add_argument("--markdown", type=Path, default=None, help="write the suite's tables as Markdown (atomically)")
     p.add_argument("--plot", type=Path, default=None, help="write speed against collisions per scenario (.png)")
+    p.add_argument(
+        "--profile",
+        type=Path,
+        default=None,
+        help="write the performance profile: share of runs above each speed ratio to the reference (.png)",
+    )
     add_net_args(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=suite_command)

@@ -14,6 +14,7 @@ import numpy as np
 from comocavs_sumo import __version__
 from comocavs_sumo.base.config import ScenarioConfig, from_dict
 from comocavs_sumo.evaluation.metrics import REACH_DEADLINE_S, REGIMES, SeedResult
+from comocavs_sumo.evaluation.statistics import Interval, improvement_probability, mean_interval
 
 
 @dataclass
@@ -75,7 +76,30 @@ class EvaluationResult:
             "decide_ms": float(np.mean([r.decide_ms for r in self.per_seed])),
             "steps_per_s": float(np.mean([r.steps_per_s for r in self.per_seed])),
             **self._regime_summary(),
+            **self._intervals(),
         }
+
+    def _intervals(self) -> dict[str, Any]:
+        """The number of runs, the share of them without a collision, and the 95 % intervals of the collisions and
+        the mean speed (see :mod:`~comocavs_sumo.evaluation.statistics`)."""
+        if not self.per_seed:
+            return {}
+        collisions = mean_interval([r.collisions for r in self.per_seed])
+        speed = mean_interval([r.mean_speed for r in self.per_seed])
+        return {
+            "runs": len(self.per_seed),
+            "collision_free_share": float(np.mean([r.collisions == 0 for r in self.per_seed])),
+            "collisions_ci": [collisions.low, collisions.high],
+            "mean_speed_ci": [speed.low, speed.high],
+        }
+
+    def speed_interval(self) -> Interval:
+        """The mean CAV speed over the runs with its 95 % interval."""
+        return mean_interval([r.mean_speed for r in self.per_seed])
+
+    def collisions_interval(self) -> Interval:
+        """Collisions per run with their 95 % interval."""
+        return mean_interval([r.collisions for r in self.per_seed])
 
     def _regime_summary(self) -> dict[str, Any]:
         """Regime shares and speeds over all seeds (every seed has the same CAV time, so shares average exactly)."""
@@ -198,22 +222,33 @@ def _fmt_gap(gap: float | None) -> str:
     return "-" if gap is None else f"{gap:.3f}"
 
 
-COMPARISON_COLUMNS = (
-    "controller",
-    "collisions avg",
-    "std",
-    "best",
-    "CAV-CAV",
-    "CAV-slow",
-    "road dep.",
-    "mean speed (m/s)",
-    "lane changes /CAV/min",
-    "min gap (m)",
-    "hesitations",
-)
+def comparison_columns(reference: str | None) -> tuple[str, ...]:
+    """The comparison table's header (the probability-of-improvement column names the reference)."""
+    return (
+        "controller",
+        "collisions avg [95 % CI]",
+        "std",
+        "best",
+        "runs without collision",
+        "CAV-CAV",
+        "CAV-slow",
+        "road dep.",
+        "mean speed (m/s) [95 % CI]",
+        f"P(faster than {reference or '-'})",
+        "lane changes /CAV/min",
+        "min gap (m)",
+        "hesitations",
+    )
 
 
-def comparison_rows(results: Sequence[EvaluationResult]) -> list[tuple[str, ...]]:
+def faster_probability(result: EvaluationResult, reference: EvaluationResult) -> Interval:
+    """P(a run of ``result`` has a higher mean CAV speed than a run of ``reference``), with its interval."""
+    return improvement_probability([r.mean_speed for r in result.per_seed], [r.mean_speed for r in reference.per_seed])
+
+
+def comparison_rows(
+    results: Sequence[EvaluationResult], reference: EvaluationResult | None = None
+) -> list[tuple[str, ...]]:
     rows = []
     for r in results:
         s = r.summary()
@@ -221,13 +256,15 @@ def comparison_rows(results: Sequence[EvaluationResult]) -> list[tuple[str, ...]
         rows.append(
             (
                 name,
-                f"{s['collisions_avg']:.2f}",
+                r.collisions_interval().text(2),
                 f"{s['collisions_std']:.2f}",
                 str(s["collisions_best"]),
+                f"{100 * s['collision_free_share']:.0f} %",
                 f"{s['cav_cav_avg']:.2f}",
                 f"{s['cav_slow_avg']:.2f}",
                 f"{s['road_departures_avg']:.2f}",
-                f"{s['mean_speed']:.3f}",
+                r.speed_interval().text(3),
+                "-" if reference is None else faster_probability(r, reference).text(2),
                 f"{s['lane_changes_per_cav_per_min']:.2f}",
                 _fmt_gap(s["min_gap"]),
                 f"{s['hesitations_avg']:.1f}",
@@ -236,30 +273,31 @@ def comparison_rows(results: Sequence[EvaluationResult]) -> list[tuple[str, ...]
     return rows
 
 
-def comparison_markdown(results: Sequence[EvaluationResult]) -> str:
-    """A side-by-side Markdown table (collisions are per run of ``steps`` steps, averaged over seeds)."""
+def comparison_markdown(results: Sequence[EvaluationResult], reference: EvaluationResult | None = None) -> str:
+    """A side-by-side Markdown table (collisions are per run of ``steps`` steps, averaged over seeds), with each
+    controller's probability of driving faster than ``reference``."""
     r0 = results[0]
+    columns = comparison_columns(None if reference is None else reference.controller)
     lines = [
         f"Seeds {', '.join(map(str, r0.seeds))}; {r0.steps} steps of {r0.scenario.dt} s; {r0.scenario.n_cavs} CAVs, "
         f"{r0.scenario.n_slow} slow vehicles. Collisions are onsets per run (CAV-CAV + CAV-slow + road departures), "
-        "std is the population standard deviation over seeds.",
+        "std is the population standard deviation over seeds. [low, high]: the 95 % stratified bootstrap confidence "
+        "interval over the runs (rliable). P(faster than X): the probability that a run of the controller has a "
+        "higher mean CAV speed than a run of X, with its interval (0.5: not distinguishable).",
         "",
-        "| " + " | ".join(COMPARISON_COLUMNS) + " |",
-        "|" + "|".join("---" if i == 0 else "---:" for i in range(len(COMPARISON_COLUMNS))) + "|",
+        "| " + " | ".join(columns) + " |",
+        "|" + "|".join("---" if i == 0 else "---:" for i in range(len(columns))) + "|",
     ]
-    lines += ["| " + " | ".join(row) + " |" for row in comparison_rows(results)]
+    lines += ["| " + " | ".join(row) + " |" for row in comparison_rows(results, reference)]
     return "\n".join(lines) + "\n"
 
 
-def comparison_text(results: Sequence[EvaluationResult]) -> str:
+def comparison_text(results: Sequence[EvaluationResult], reference: EvaluationResult | None = None) -> str:
     """The comparison as aligned plain text for the terminal."""
-    rows = comparison_rows(results)
-    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(COMPARISON_COLUMNS)]
-    lines = [
-        "  ".join(
-            h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(COMPARISON_COLUMNS, widths, strict=True))
-        )
-    ]
+    rows = comparison_rows(results, reference)
+    columns = comparison_columns(None if reference is None else reference.controller)
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(columns)]
+    lines = ["  ".join(h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(columns, widths, strict=True)))]
     lines += [
         "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True)))
         for row in rows

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from comocavs_sumo.base.config import load_scenario, named_scenario_path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
@@ -21,6 +23,13 @@ from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.metrics import REGIMES
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import EvaluationBatch
+from comocavs_sumo.evaluation.statistics import (
+    Interval,
+    improvement_probability,
+    improvement_statement,
+    iqm_interval,
+    mean_interval,
+)
 from comocavs_sumo.learning.checkpoints import gate_checkpoint
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
 
@@ -55,10 +64,14 @@ def suite_entries(
     backbones: Sequence[str],
     checkpoints_dir: Path | None = None,
     cdgmp_settings: ControllerOptions | None = None,
+    reference: str = REFERENCE,
 ) -> list[SuiteEntry]:
     """The suite's columns: ``cdgmp`` once per backbone (its gate at the default threshold, from
-    ``checkpoints_dir`` when given, run with ``cdgmp_settings``), every other controller once; sumo-lc2013 is added
-    (the reference of the speed ratio) when missing."""
+    ``checkpoints_dir`` when given, run with ``cdgmp_settings``), every other controller once; sumo-lc2013 (the
+    targets' reference) and ``reference`` (the probabilities' and aggregates', a controller other than cdgmp) are
+    added when missing."""
+    if reference == "cdgmp":
+        raise ComocavsError("--reference cdgmp: the suite runs cdgmp once per backbone; allowed: any other controller")
     entries: list[SuiteEntry] = []
     settings = cdgmp_settings or ControllerOptions()
     for name in controllers:
@@ -74,8 +87,9 @@ def suite_entries(
             ]
         else:
             entries.append(SuiteEntry(name))
-    if REFERENCE not in controllers:
-        entries.append(SuiteEntry(REFERENCE))
+    for name in dict.fromkeys((REFERENCE, reference)):
+        if name not in controllers:
+            entries.append(SuiteEntry(name))
     return entries
 
 
@@ -87,6 +101,36 @@ class Suite:
     entries: list[SuiteEntry]
     results: dict[str, dict[str, EvaluationResult]]
     """scenario -> entry label -> its evaluation."""
+    reference: str = REFERENCE
+    """The controller the probabilities of driving faster and the aggregate speed ratios are measured against (the
+    targets and the ``speed / LC2013`` column stay against sumo-lc2013)."""
+
+    def speeds(self, label: str) -> np.ndarray:
+        """Every run's mean CAV speed, (runs, scenarios): the rows of one scenario's column are its seeds."""
+        return np.array(
+            [[r.mean_speed for r in self.results[name][label].per_seed] for name in self.scenarios], dtype=float
+        ).T
+
+    def speed_ratios(self, label: str) -> np.ndarray:
+        """Every run's mean CAV speed over the reference's mean speed on its scenario, (runs, scenarios)."""
+        reference = self.speeds(self.reference).mean(axis=0)
+        return self.speeds(label) / reference[None, :]
+
+    def faster_probability(self, label: str, scenario: str | None = None) -> Interval:
+        """P(a run of ``label`` has a higher mean CAV speed than a run of the reference), on one scenario or averaged
+        over the suite's (runs resampled within each scenario)."""
+        columns = slice(None) if scenario is None else [self.scenarios.index(scenario)]
+        return improvement_probability(self.speeds(label)[:, columns], self.speeds(self.reference)[:, columns])
+
+    def aggregate(self, label: str) -> dict[str, Interval]:
+        """Over every scenario and seed, against the reference: the probability of driving faster, and the mean and
+        interquartile mean of the speed ratio."""
+        ratios = self.speed_ratios(label)
+        return {
+            "p_faster_than_reference": self.faster_probability(label),
+            "speed_ratio_mean": mean_interval(ratios),
+            "speed_ratio_iqm": iqm_interval(ratios),
+        }
 
     def cell(self, scenario: str, label: str) -> dict[str, Any]:
         """One cell's summary plus its speed ratio to sumo-lc2013 on the same scenario."""
@@ -108,12 +152,18 @@ class Suite:
         return {
             "seeds": self.seeds,
             "steps": self.steps,
-            "reference": REFERENCE,
+            "reference": self.reference,
             "targets": TARGETS,
+            "aggregate": {
+                e.label: {key: value.to_dict() for key, value in self.aggregate(e.label).items()} for e in self.entries
+            },
             "scenarios": {
                 name: {
                     "scenario": next(iter(self.results[name].values())).scenario.to_dict(),
                     "cells": {e.label: self.cell(name, e.label) for e in self.entries},
+                    "p_faster_than_reference": {
+                        e.label: self.faster_probability(e.label, name).to_dict() for e in self.entries
+                    },
                     "cdgmp_targets": {
                         e.label: self.meets_targets(name, e.label) for e in self.entries if e.controller == "cdgmp"
                     },
@@ -135,6 +185,7 @@ def run_suite(
     progress: bool = True,
     announce: Callable[[str], None] | None = None,
     ray: bool = False,
+    reference: str = REFERENCE,
 ) -> Suite:
     """Evaluate every entry on every scenario on the same seeds (all at once with ``ray``, see
     :class:`~comocavs_sumo.evaluation.runner.EvaluationBatch`); scenario files are all read (and checked) first."""
@@ -149,48 +200,86 @@ def run_suite(
             batch.add(f"{name}\0{entry.label}", entry.controller, cfg, seeds, steps, entry.options(), net_dir, map_path)
     done = batch.results()
     results = {name: {e.label: done[f"{name}\0{e.label}"] for e in entries} for name in configs}
-    return Suite([int(s) for s in seeds], steps, list(scenarios), list(entries), results)
+    if reference not in results[scenarios[0]]:
+        raise ComocavsError(f"the reference {reference!r} is not one of the suite's controllers")
+    return Suite([int(s) for s in seeds], steps, list(scenarios), list(entries), results, reference)
 
 
-SUITE_COLUMNS = (
-    "scenario",
-    "controller",
-    "collisions avg",
-    "std",
-    "best",
-    "CAV-CAV",
-    "CAV-slow",
-    "slow into CAV",
-    "road dep.",
-    "mean speed (m/s)",
-    "speed / LC2013",
-    "slow vehicles' speed (m/s)",
-    "lane changes /CAV/min",
-    "min gap (m)",
-    "steps beyond steering / rate limit",
-)
+def suite_columns(reference: str) -> tuple[str, ...]:
+    """The header of the suite's table of every cell."""
+    return (
+        "scenario",
+        "controller",
+        "collisions avg [95 % CI]",
+        "std",
+        "best",
+        "runs without collision",
+        "CAV-CAV",
+        "CAV-slow",
+        "slow into CAV",
+        "road dep.",
+        "mean speed (m/s) [95 % CI]",
+        "speed / LC2013",
+        f"P(faster than {reference})",
+        "slow vehicles' speed (m/s)",
+        "lane changes /CAV/min",
+        "min gap (m)",
+        "steps beyond steering / rate limit",
+    )
 
 
 def _suite_row(suite: Suite, scenario: str, entry: SuiteEntry) -> list[str]:
     c = suite.cell(scenario, entry.label)
+    result = suite.results[scenario][entry.label]
     ratio = c["speed_ratio_to_lc2013"]
     return [
         scenario,
         entry.label,
-        f"{c['collisions_avg']:.2f}",
+        result.collisions_interval().text(2),
         f"{c['collisions_std']:.2f}",
         str(c["collisions_best"]),
+        f"{100 * c['collision_free_share']:.0f} %",
         f"{c['cav_cav_avg']:.2f}",
         f"{c['cav_slow_avg']:.2f}",
         f"{c.get('slow_into_cav_avg', 0.0):.2f}",
         f"{c['road_departures_avg']:.2f}",
-        f"{c['mean_speed']:.3f}",
+        result.speed_interval().text(3),
         "-" if ratio is None else f"{ratio:.2f}",
+        suite.faster_probability(entry.label, scenario).text(2),
         "-" if c.get("background_speed") is None else f"{c['background_speed']:.3f}",
         f"{c['lane_changes_per_cav_per_min']:.2f}",
         "-" if c["min_gap"] is None else f"{c['min_gap']:.3f}",
         _beyond_limits(c),
     ]
+
+
+def _aggregate_lines(suite: Suite) -> list[str]:
+    """Every controller against the reference over the whole suite, as a table and as sentences computed from the
+    probability of driving faster."""
+    ref = suite.reference
+    lines = [
+        f"## Against {ref} over the whole suite",
+        "",
+        f"Every scenario and seed: {len(suite.seeds)} seeds x {len(suite.scenarios)} scenarios. The speed ratio is a "
+        f"run's mean CAV speed over {ref}'s mean on its scenario; the IQM is the mean of its middle 50 %. P(faster) "
+        f"is the chance that a run drives faster than a run of {ref} on the same scenario, averaged over the "
+        "scenarios. [low, high]: 95 % stratified bootstrap confidence intervals (runs resampled within each "
+        "scenario; rliable).",
+        "",
+        f"| controller | P(faster than {ref}) | speed ratio, mean | speed ratio, IQM |",
+        "|---|---:|---:|---:|",
+    ]
+    statements = []
+    for e in suite.entries:
+        agg = suite.aggregate(e.label)
+        lines.append(
+            f"| {e.label} | {agg['p_faster_than_reference'].text(2)} | {agg['speed_ratio_mean'].text(3)} | "
+            f"{agg['speed_ratio_iqm'].text(3)} |"
+        )
+        if e.label != ref:
+            statement = improvement_statement(e.label, ref, "mean speed", agg["p_faster_than_reference"])
+            statements.append(f"- {statement}")
+    return [*lines, "", *statements]
 
 
 def _beyond_limits(cell: dict[str, Any]) -> str:
@@ -244,14 +333,16 @@ def suite_markdown(suite: Suite, command: str = "") -> str:
                 speed = "-" if ratio is None else f"{ratio:.2f}x"
                 marks.append(("met" if not missed else "missed: " + ", ".join(missed)) + f" ({speed})")
             lines.append(f"| {name} | " + " | ".join(marks) + " |")
+    lines += ["", *_aggregate_lines(suite)]
     regimes = _regime_lines(suite)
     lines += ["", *regimes] if regimes else []
+    columns = suite_columns(suite.reference)
     lines += [
         "",
         "## Every cell",
         "",
-        "| " + " | ".join(SUITE_COLUMNS) + " |",
-        "|" + "|".join("---" if i < 2 else "---:" for i in range(len(SUITE_COLUMNS))) + "|",
+        "| " + " | ".join(columns) + " |",
+        "|" + "|".join("---" if i < 2 else "---:" for i in range(len(columns))) + "|",
     ]
     for name in suite.scenarios:
         lines += ["| " + " | ".join(_suite_row(suite, name, e)) + " |" for e in suite.entries]
@@ -284,11 +375,12 @@ def _regime_lines(suite: Suite) -> list[str]:
 def suite_text(suite: Suite) -> str:
     """Every cell as aligned plain text for the terminal."""
     rows = [_suite_row(suite, name, e) for name in suite.scenarios for e in suite.entries]
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(SUITE_COLUMNS)]
+    columns = suite_columns(suite.reference)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(columns)]
 
     def line(cells: Sequence[str]) -> str:
         return "  ".join(
             c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
         )
 
-    return "\n".join([line(SUITE_COLUMNS), *(line(r) for r in rows)])
+    return "\n".join([line(columns), *(line(r) for r in rows)])

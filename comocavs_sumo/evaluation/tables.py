@@ -21,6 +21,7 @@ from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import EvaluationBatch
+from comocavs_sumo.evaluation.statistics import Interval, improvement_probability, improvement_statement
 from comocavs_sumo.learning.checkpoints import (
     CHECKPOINT_DIR,
     GATE_FAMILY,
@@ -115,11 +116,20 @@ class Tables:
                 for r in table
             ]
 
+        ranking = {}
+        for setting in SETTINGS:
+            pairs = backbone_ranking(self, setting)
+            if pairs is not None:
+                ranking[setting.name] = [
+                    {"x": x, "y": y, "p_more_collisions": p.to_dict(), "supports_x_fewer": p.high < 0.5}
+                    for x, y, p in pairs
+                ]
         return {
             "seeds": self.seeds,
             "steps": self.steps,
             "by_backbone": rows(self.by_backbone),
             "by_threshold": rows(self.by_threshold),
+            "paper_backbone_ranking": ranking,
             "results": {k: r.to_dict() for k, r in self.results.items()},
         }
 
@@ -242,14 +252,15 @@ def make_tables(
 TABLE_COLUMNS = (
     "",
     "setting",
-    "collisions avg",
+    "collisions avg [95 % CI]",
     "std",
     "best",
     "paper avg / std / best",
+    "runs without collision",
     "CAV-CAV",
     "CAV-slow",
     "road dep.",
-    "mean speed (m/s)",
+    "mean speed (m/s) [95 % CI]",
     "lane changes /CAV/min",
     "decide (ms/step)",
 )
@@ -266,27 +277,72 @@ def _markdown_table(tables: Tables, rows: list[TableRow]) -> list[str]:
             cells = [row.label, row.setting, f"not trained yet: `{row.missing}`", "", "", paper]
             lines.append("| " + " | ".join(cells + [""] * (len(TABLE_COLUMNS) - len(cells))) + " |")
             continue
-        s = tables.results[row.key].summary()
+        result = tables.results[row.key]
+        s = result.summary()
         lines.append(
             "| "
             + " | ".join(
                 (
                     row.label,
                     row.setting,
-                    f"{s['collisions_avg']:.2f}",
+                    result.collisions_interval().text(2),
                     f"{s['collisions_std']:.2f}",
                     str(s["collisions_best"]),
                     paper,
+                    f"{100 * s['collision_free_share']:.0f} %",
                     f"{s['cav_cav_avg']:.2f}",
                     f"{s['cav_slow_avg']:.2f}",
                     f"{s['road_departures_avg']:.2f}",
-                    f"{s['mean_speed']:.3f}",
+                    result.speed_interval().text(3),
                     f"{s['lane_changes_per_cav_per_min']:.2f}",
                     f"{s['decide_ms']:.2f}",
                 )
             )
             + " |"
         )
+    return lines
+
+
+PAPER_BACKBONE_RANKING = ("transformer", "lstm", "mlp")
+"""The paper's backbones from the fewest collisions to the most."""
+
+
+def backbone_ranking(tables: Tables, setting: GateSetting) -> list[tuple[str, str, Interval]] | None:
+    """For each neighbouring pair (X, Y) of the paper's ranking, P(a run of X's gate has more collisions than a run
+    of Y's); None where a gate of the setting is not trained."""
+    keys = [gate_key(setting, b, setting.backbone_threshold) for b in PAPER_BACKBONE_RANKING]
+    if any(key not in tables.results for key in keys):
+        return None
+    collisions = [[r.collisions for r in tables.results[key].per_seed] for key in keys]
+    return [
+        (
+            PAPER_BACKBONE_RANKING[i],
+            PAPER_BACKBONE_RANKING[i + 1],
+            improvement_probability(collisions[i], collisions[i + 1]),
+        )
+        for i in range(len(keys) - 1)
+    ]
+
+
+def _ranking_lines(tables: Tables) -> list[str]:
+    """Whether each setting's runs support the paper's ranking of the backbones by collisions, computed from the
+    probability that one gate's run collides more than the next one's (its interval must lie below 0.5)."""
+    lines = [
+        f"The paper's ranking by collisions ({' < '.join(PAPER_BACKBONE_RANKING)}), tested on these runs (P(X > Y): "
+        "the chance that a run of X has more collisions than a run of Y, with its 95 % interval; it supports "
+        "X < Y where the interval lies below 0.5):",
+        "",
+    ]
+    for setting in SETTINGS:
+        pairs = backbone_ranking(tables, setting)
+        where = f"{setting.name}, {setting.backbone_threshold:g} m"
+        if pairs is None:
+            lines.append(f"- {where}: not every backbone's gate is trained")
+            continue
+        supported = all(p.high < 0.5 for _, _, p in pairs)
+        verdict = "supported" if supported else "not supported"
+        parts = "; ".join(improvement_statement(x, y, "collisions", p) for x, y, p in pairs)
+        lines.append(f"- {where}: {verdict}. {parts}.")
     return lines
 
 
@@ -319,6 +375,8 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
         "## Collisions by gate backbone",
         "",
         *_markdown_table(tables, tables.by_backbone),
+        "",
+        *_ranking_lines(tables),
         "",
         "## Collisions by safety threshold (Transformer gate)",
         "",

@@ -38,33 +38,52 @@ class Lc2013LaneChoice:
     def __init__(self, files: NetFiles, cfg: ScenarioConfig, track: RingTrack) -> None:
         twin_cfg = cfg.replace(sumo=dataclasses.replace(cfg.sumo, sumo_collision_check=False))
         self.sumo = SumoSimulation(
-            files, twin_cfg, SUMO_DRIVEN_CAV_TYPES["LC2013"], SumoBackend("traci"), instant_lane_changes=True
+            files,
+            twin_cfg,
+            SUMO_DRIVEN_CAV_TYPES["LC2013"],
+            SumoBackend("traci"),
+            instant_lane_changes=True,
+            rerouters=False,
         )
         self.track = track
         self.cfg = cfg
         self._ids: list[str] = []
         self._cav_ids: list[str] = []
+        self._resubscribe = False
 
     def start(self, snap: Snapshot, cav_lanes: np.ndarray) -> None:
         """Start (or restart) the twins' SUMO with a twin of every vehicle of ``snap``, the CAVs' twins on
         ``cav_lanes``."""
         self.sumo.start(TWIN_SEED)
+        self._resubscribe = False
         n = snap.n_cavs
         self._ids = list(snap.ids)
         self._cav_ids = self._ids[:n]
-        for vid in self._cav_ids:
-            self.sumo.add_placed(vid, self.sumo.cav_type)
-        for vid in self._ids[n:]:
-            self.sumo.add_placed(vid, SLOW_TYPE)
+        for vid in self._ids:
+            self._add(vid)
         self._place(snap, cav_lanes)
         self.sumo.step()
         self.sumo.subscribe(self._cav_ids)
+
+    def _add(self, vid: str) -> None:
+        self.sumo.add_placed(vid, self.sumo.cav_type if vid in self._cav_ids else SLOW_TYPE)
 
     def choose(self, snap: Snapshot, cav_lanes: np.ndarray) -> np.ndarray:
         """Place every twin as ``snap`` has its vehicle, the CAVs' twins on ``cav_lanes``; after one step of the
         twins' SUMO, the paper lane each CAV's twin is on (``cav_lanes`` where it is on a junction's lane)."""
         self._place(snap, cav_lanes)
         self.sumo.step()
+        if self._resubscribe:
+            self.sumo.subscribe(self._cav_ids)  # once the new twins are in (a vehicle not in yet takes none)
+            self._resubscribe = False
+        missing = set(self._ids) - set(self.sumo.vehicle_ids())
+        if missing:
+            # SUMO removed a twin (none should reach its route's end, see SumoSimulation.place_on_lanes): a new one,
+            # put in place at the next step; the CAVs keep their lanes for this one.
+            for vid in sorted(missing):
+                self._add(vid)
+            self._resubscribe = bool(missing & set(self._cav_ids))
+            return cav_lanes.copy()
         raw, _ = self.sumo.read_raw(self._cav_ids)
         index = raw[:, 4].astype(int)
         return np.where(index < 0, cav_lanes, sumo_to_paper_lane(np.maximum(index, 0)))

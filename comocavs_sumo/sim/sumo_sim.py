@@ -172,6 +172,7 @@ class SumoSimulation:
         cav_type: str = CAV_TYPE,
         backend: SumoBackend = LIBSUMO,
         instant_lane_changes: bool = False,
+        rerouters: bool = True,
     ) -> None:
         files.check()
         allowed = (CAV_TYPE, *SUMO_DRIVEN_CAV_TYPES.values())
@@ -186,6 +187,13 @@ class SumoSimulation:
         self.instant_lane_changes = instant_lane_changes
         """SUMO's drivers change lanes in one step (SUMO's default), not over ``sumo_driver.lane_change_duration``
         (the LC2013 twins of :mod:`~comocavs_sumo.sim.lane_choice`, which are placed anew every step)."""
+        self.rerouters = rerouters
+        """Whether the net's rerouters keep every vehicle looping: on every edge a vehicle enters, its route becomes
+        that edge and the next. Without them (the twins), :meth:`place_on_lanes` gives each vehicle that route."""
+        self._placed_edge: dict[str, str] = {}
+        """The edge each vehicle was last put on by :meth:`place_on_lanes` (its route starts there)."""
+        self._route_off: set[str] = set()
+        """Placed vehicles whose route was changed to reach a place (given the looping route at the next edge)."""
         self._api: Any = libsumo if backend.api == "libsumo" else None
         """libsumo itself, or the TraCI connection of the SUMO process (both have .vehicle, .simulation, ...)."""
         self._process: subprocess.Popen | None = None
@@ -206,9 +214,11 @@ class SumoSimulation:
 
     # -- lifecycle -------------------------------------------------------------------------
     def _args(self, seed: int, fcd: Path | None) -> list[str]:
+        inputs = ["-c", str(self.files.sumocfg)]
+        if not self.rerouters:
+            inputs = ["-n", str(self.files.net), "-r", str(self.files.routes)]  # the config without the additional
         args = [
-            "-c",
-            str(self.files.sumocfg),
+            *inputs,
             "--step-length",
             repr(self.cfg.dt),
             "--seed",
@@ -300,6 +310,8 @@ class SumoSimulation:
         self._resubscribe = []
         self._straddling = set()
         self._widened = []
+        self._placed_edge = {}
+        self._route_off = set()
         self._apply_vtypes()
 
     def _apply_vtypes(self) -> None:
@@ -409,13 +421,12 @@ class SumoSimulation:
         edge, pos, lane_index = self._api.simulation.convertRoad(float(x), float(y), False, "passenger")
         return edge, pos, lane_index
 
-    def _route_from(self, edge: str, laps: float = 1.0) -> str:
-        """A route that starts on ``edge`` (the rerouters keep every vehicle looping afterwards) and goes round the
-        ring ``laps`` times (1 or 1.5: back onto ``edge``, so that both junctions' lanes are on it)."""
-        route_id = f"ring_from_{edge}" if laps == 1.0 else f"ring_from_{edge}_{laps:g}_laps"
+    def _route_from(self, edge: str) -> str:
+        """A route that starts on ``edge`` (the rerouters keep every vehicle looping afterwards)."""
+        route_id = f"ring_from_{edge}"
         if route_id not in self._api.route.getIDList():
             i = EDGE_IDS.index(edge)
-            self._api.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i], EDGE_IDS[i]][: int(2 * laps)])
+            self._api.route.add(route_id, [EDGE_IDS[i], EDGE_IDS[1 - i]])
         return route_id
 
     def front_on_junction(self, centre_xy: np.ndarray, heading: float, length: float) -> bool:
@@ -483,7 +494,7 @@ class SumoSimulation:
         if type_id not in lengths or type_id == CAV_TYPE:
             allowed = ", ".join(t for t in lengths if t != CAV_TYPE)
             raise SimulationError(f"unknown vType {type_id!r} for a placed vehicle; allowed: {allowed}")
-        self._api.vehicle.add(vid, self._route_from(EDGE_IDS[0], laps=1.5), typeID=type_id, depart="now")
+        self._api.vehicle.add(vid, self._route_from(EDGE_IDS[0]), typeID=type_id, depart="now")
         if type_id == SLOW_TYPE:
             self._api.vehicle.setLaneChangeMode(vid, 0)
         else:
@@ -517,6 +528,7 @@ class SumoSimulation:
         self._api.vehicle.remove(vid)
         self._lengths.pop(vid, None)
         self._straddling.discard(vid)
+        self._placed_edge.pop(vid, None)
         self._shown_lanes.pop(vid, None)  # a re-inserted vehicle starts with its vType's colour
         self._half_cache = {}
 
@@ -569,9 +581,12 @@ class SumoSimulation:
         paper lanes ``lanes``), driving at ``speed``, for SUMO's own models to go on from there in the next step.
 
         ``vehicle.moveTo`` does that; moveToXY would take each vehicle out of SUMO's lane-change model for the step
-        (SUMO evaluates no lane change of a remote-controlled vehicle). moveTo goes only to lanes of the vehicle's
-        route: where a place lies off it (the ring's rerouters keep just the next edge on it), the route becomes
-        the ring from where the vehicle is."""
+        (SUMO evaluates no lane change of a remote-controlled vehicle). Each vehicle's route is kept as the rerouters
+        keep a driven one's (the edge it is on and the next; LC2013 looks ahead along it), set when a vehicle is put
+        on another edge, in a simulation without rerouters (``rerouters=False``: moveTo's re-insertions do not
+        always trigger them). moveTo goes only to lanes of the route, searched from where the vehicle is, then from
+        the route's start; a place on a junction needs the edge after it on the route too, and where that is
+        missing (a vehicle put back behind a junction it had passed), the route becomes the ring from there."""
         x, y = to_sumo_length(front_xy[:, 0]).tolist(), to_sumo_length(front_xy[:, 1]).tolist()
         sumo_lane = paper_to_sumo_lane(np.asarray(lanes, dtype=int)).tolist()
         v = to_sumo_length(speed).tolist()
@@ -583,10 +598,14 @@ class SumoSimulation:
                 try:
                     api.vehicle.moveTo(vid, lane_id, pos)
                 except _TRACI_ERRORS:
-                    here = api.vehicle.getRoute(vid)[api.vehicle.getRouteIndex(vid)]
-                    other = EDGE_IDS[1 - EDGE_IDS.index(here)]
-                    api.vehicle.setRoute(vid, [here, other, here])
+                    here = EDGE_IDS.index(api.vehicle.getRoute(vid)[api.vehicle.getRouteIndex(vid)])
+                    api.vehicle.setRoute(vid, [EDGE_IDS[here], EDGE_IDS[1 - here], EDGE_IDS[here]])
+                    self._route_off.add(vid)
                     api.vehicle.moveTo(vid, lane_id, pos)
+                if edge in EDGE_IDS and (edge != self._placed_edge.get(vid) or vid in self._route_off):
+                    api.vehicle.setRoute(vid, [edge, EDGE_IDS[1 - EDGE_IDS.index(edge)]])
+                    self._placed_edge[vid] = edge
+                    self._route_off.discard(vid)
                 api.vehicle.setPreviousSpeed(vid, v[i])
         except _TRACI_ERRORS as exc:
             self._lost(exc)

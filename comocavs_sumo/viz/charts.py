@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from comocavs_sumo.evaluation.results import EvaluationResult
+from comocavs_sumo.evaluation.statistics import performance_profiles
 from comocavs_sumo.evaluation.suite import Suite
 from comocavs_sumo.evaluation.tables import PAPER_SETTING, THIS_PROJECT, Tables
 from comocavs_sumo.viz.figures import png_figure
@@ -112,21 +113,55 @@ def save_suite_plot(suite: Suite, out: Path) -> None:
         for ax, name in zip(axes.flat[:n], suite.scenarios, strict=True):
             cells = [suite.cell(name, e.label) for e in suite.entries]
             for entry, cell, colour in zip(suite.entries, cells, colours, strict=True):
+                (c_low, c_high), (v_low, v_high) = cell["collisions_ci"], cell["mean_speed_ci"]
                 ax.errorbar(
                     cell["collisions_avg"],
                     cell["mean_speed"],
-                    xerr=cell["collisions_std"],
+                    xerr=[[cell["collisions_avg"] - c_low], [c_high - cell["collisions_avg"]]],
+                    yerr=[[cell["mean_speed"] - v_low], [v_high - cell["mean_speed"]]],
                     fmt="o",
                     color=colour,
                     capsize=3,
                     label=entry.label,
                 )
-            ax.set_xlim(-0.3, max(1.0, 1.2 * max(c["collisions_avg"] + c["collisions_std"] for c in cells)))
+            ax.set_xlim(-0.3, max(1.0, 1.2 * max(c["collisions_ci"][1] for c in cells)))
             ax.set_title(name, fontsize=10)
-            ax.set_xlabel("collisions per run (avg, std)")
-            ax.set_ylabel("mean CAV speed (m/s)")
+            ax.set_xlabel("collisions per run (mean, 95 % CI)")
+            ax.set_ylabel("mean CAV speed (m/s, 95 % CI)")
             ax.grid(alpha=0.3)
         handles, labels = axes.flat[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9)
         fig.suptitle(f"the scenario suite: seeds {', '.join(map(str, suite.seeds))}, {suite.steps} steps each")
         fig.tight_layout(rect=(0, 0.06, 1, 1))
+
+
+PROFILE_POINTS = 121
+"""Speed ratios (to the reference) at which the performance profile is drawn, from just below the lowest run's to
+just above the highest's."""
+
+
+def save_performance_profile(suite: Suite, out: Path) -> None:
+    """The suite's performance profile: per controller, the share of its runs (every scenario and seed) whose speed
+    ratio to the reference is above each value, with 95 % intervals (rliable); a curve above another is better."""
+    ratios = {e.label: suite.speed_ratios(e.label) for e in suite.entries}
+    every = np.concatenate([r.ravel() for r in ratios.values()])
+    taus = np.linspace(
+        max(0.0, np.floor(20 * every.min()) / 20 - 0.05), np.ceil(20 * every.max()) / 20 + 0.05, PROFILE_POINTS
+    )
+    profiles, intervals = performance_profiles(ratios, taus)
+    colours = plt.get_cmap("tab10")(np.arange(len(suite.entries)) % 10)
+    with png_figure(out, figsize=(8, 5), dpi=110) as (fig, ax):
+        for entry, colour in zip(suite.entries, colours, strict=True):
+            ax.plot(taus, profiles[entry.label], color=colour, label=entry.label)
+            low, high = intervals[entry.label]
+            ax.fill_between(taus, low, high, color=colour, alpha=0.15, linewidth=0)
+        ax.axvline(1.0, color="grey", linewidth=0.8, linestyle="--")
+        ax.set_xlabel(f"speed ratio to {suite.reference}'s mean on the run's scenario (tau)")
+        ax.set_ylabel("share of runs with a ratio > tau")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(
+            f"performance profile: {len(suite.scenarios)} scenarios x {len(suite.seeds)} seeds, {suite.steps} steps"
+        )
+        fig.tight_layout()

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.evaluation.statistics import improvement_probability, mean_interval
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -173,7 +174,7 @@ def test_compare_writes_table_json_and_plot(tmp_path):
         "rule",
         "sumo-sl2015",
         "--seeds",
-        "2",
+        "2-3",
         "--steps",
         "60",
         "--markdown",
@@ -186,8 +187,19 @@ def test_compare_writes_table_json_and_plot(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     table = md.read_text()
-    assert "| rule |" in table and "| sumo-sl2015 |" in table and "collisions avg" in table
-    assert [r["controller"] for r in json.loads(js.read_text())["results"]] == ["rule", "sumo-sl2015"]
+    assert "| rule |" in table and "| sumo-sl2015 |" in table and "collisions avg [95 % CI]" in table
+    data = json.loads(js.read_text())
+    # The reference (sumo-lc2013 unless --reference says otherwise) runs too, and every controller's chance of
+    # driving faster than it is rliable's on the runs' speeds.
+    assert data["seeds"] == [2, 3] and data["reference"] == "sumo-lc2013"
+    assert [r["controller"] for r in data["results"]] == ["rule", "sumo-sl2015", "sumo-lc2013"]
+    speeds = {r["controller"]: [s["mean_speed"] for s in r["per_seed"]] for r in data["results"]}
+    for name, p in data["p_faster_than_reference"].items():
+        assert p == improvement_probability(speeds[name], speeds["sumo-lc2013"]).to_dict()
+    assert data["p_faster_than_reference"]["sumo-lc2013"]["value"] == 0.5
+    summary = data["results"][0]["summary"]
+    interval = mean_interval(speeds["rule"])
+    assert summary["runs"] == 2 and summary["mean_speed_ci"] == [interval.low, interval.high]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -6,10 +6,12 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from comocavs_sumo.base.config import load_scenario, named_scenario_path, scenario_names
 from comocavs_sumo.base.paths import SCENARIO_DIR
+from comocavs_sumo.evaluation.statistics import improvement_probability, iqm_interval, mean_interval
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -84,6 +86,46 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_suite_aggregates_over_scenarios_and_seeds_against_the_reference(tmp_path):
+    """Over two scenarios and --seeds 0-2: every controller's chance of driving faster than the reference and its
+    speed ratio's mean and IQM, each with its interval, as rliable gives them on the runs; the performance profile."""
+    js, md, profile = tmp_path / "suite.json", tmp_path / "suite.md", tmp_path / "profile.png"
+    res = cli("suite", "--controllers", "rule", "rule-shield", "--reference", "rule", "--scenarios", "default",
+              "free_road", "--seeds", "0-2", "--steps", "40", "--workers", "1", "--json", str(js), "--markdown",
+              str(md), "--profile", str(profile), "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = json.loads(js.read_text())
+    assert data["seeds"] == [0, 1, 2] and data["reference"] == "rule"
+    scenarios = ["default", "free_road"]
+
+    def speeds(label):  # (runs, scenarios)
+        return np.array(
+            [[r["mean_speed"] for r in data["scenarios"][s]["results"][label]["per_seed"]] for s in scenarios]
+        ).T
+
+    for label in ("rule", "rule-shield", "sumo-lc2013"):  # sumo-lc2013 joins for the targets
+        aggregate = data["aggregate"][label]
+        assert aggregate["p_faster_than_reference"] == improvement_probability(speeds(label), speeds("rule")).to_dict()
+        ratios = speeds(label) / speeds("rule").mean(axis=0)
+        assert aggregate["speed_ratio_mean"] == mean_interval(ratios).to_dict()
+        assert aggregate["speed_ratio_iqm"] == iqm_interval(ratios).to_dict()
+        assert aggregate["speed_ratio_mean"]["n_runs"] == 6
+        for s in scenarios:
+            p = data["scenarios"][s]["p_faster_than_reference"][label]
+            assert (
+                p
+                == improvement_probability(
+                    speeds(label)[:, scenarios.index(s)], speeds("rule")[:, scenarios.index(s)]
+                ).to_dict()
+            )
+    assert data["aggregate"]["rule"]["p_faster_than_reference"]["value"] == 0.5
+    table = md.read_text()
+    assert "## Against rule over the whole suite" in table
+    for label in ("rule-shield", "sumo-lc2013"):  # one computed sentence each
+        assert table.count(f"\n- {label} ") == 1 and f"P({label} > rule) = " in table
+    assert profile.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_suite_runs_cdgmp_with_the_settings_given_and_marks_them(tmp_path):
     js = tmp_path / "suite.json"
     res = cli("suite", "--controllers", "cdgmp", "rule", "--scenarios", "default", "--seeds", "0", "--steps", "30",
@@ -106,6 +148,9 @@ def test_suite_runs_cdgmp_with_the_settings_given_and_marks_them(tmp_path):
         (["--backbones", "cnn"], "unknown backbone 'cnn'"),
         (["--controllers", "rule", "rule"], "names a controller twice"),
         (["--plot", "suite.jpg"], "unknown picture type '.jpg'"),
+        (["--profile", "profile.svg"], "unknown picture type '.svg'"),
+        (["--reference", "cdgmp"], "--reference cdgmp: the suite runs cdgmp once per backbone"),
+        (["--seeds", "5-2"], "5-2 ends before it starts"),
         (["--checkpoints", "nowhere"], "--checkpoints nowhere is not a folder"),
     ],
 )

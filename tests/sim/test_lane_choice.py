@@ -66,6 +66,34 @@ def test_every_twin_is_where_its_vehicle_is(make_cosim, track):
         assert twins.sumo_paper_lane[0] in (RIGHT_LANE, LEFT_LANE)
 
 
+def test_a_twin_sumo_removes_is_put_back(make_cosim, track):
+    """A twin SUMO removes (at the end of its route, which place_on_lanes keeps from happening) comes back where its
+    vehicle is at the step after, and the lane choice goes on."""
+    sim = make_cosim(n_cavs=2, n_slow=2)
+    snap = sim.reset(1)
+    choice = Lc2013LaneChoice(sim.sumo.files, sim.cfg, track)
+    lanes = snap.lane[:2].copy()
+    twin_step = choice.sumo.step
+
+    def step_losing_two_twins() -> None:  # as if they had driven past their routes' ends in this step
+        choice.sumo.remove("cav1")
+        choice.sumo.remove("slow0")
+        twin_step()
+
+    try:
+        choice.start(snap, lanes)
+        for step in range(30):
+            choice.sumo.step = step_losing_two_twins if step == 10 else twin_step
+            snap = sim.step(snap.speed[:2], np.zeros(2)).snapshot
+            chosen = choice.choose(snap, lanes)
+            if step == 10:
+                assert np.array_equal(chosen, lanes)  # no choice from the step that lost them
+        twins = choice.sumo.read_unsubscribed(list(snap.ids))
+    finally:
+        choice.close()
+    assert np.all(np.linalg.norm(twins.xy - snap.xy, axis=1) <= snap.speed * sim.cfg.dt + 0.02)
+
+
 def test_rule_lc2013_drives_by_lc2013s_choices_and_closes_its_sumo(track):
     result = evaluate("rule-lc2013", ScenarioConfig(), [1], steps=600, progress=False).per_seed[0]
     rule = evaluate("rule", ScenarioConfig(), [1], steps=600, progress=False).per_seed[0]
