@@ -17,6 +17,7 @@ from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.control.shield import LANE_CHANGE_CHECKS
 from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
+from comocavs_sumo.learning.seeds import policy_files
 from comocavs_sumo.sim.sumo_net import SUMO_APIS
 
 if TYPE_CHECKING:
@@ -80,7 +81,7 @@ def seed_range(text: str) -> list[int]:
     return list(range(low, high + 1))
 
 
-class _JoinSeedRanges(argparse.Action):
+class JoinSeedRanges(argparse.Action):
     """``--seeds 0-2 7`` -> [0, 1, 2, 7]."""
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
@@ -91,7 +92,7 @@ def add_seeds_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--seeds",
         type=seed_range,
-        action=_JoinSeedRanges,
+        action=JoinSeedRanges,
         nargs="+",
         default=DEFAULT_SEEDS,
         help="scenario seeds, each a number or a range A-B (default: 0-5)",
@@ -220,7 +221,15 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
     )
     add_scenario_args(p)
     p.add_argument("--backbone", default=None, help="gate backbone, for learned controllers")
-    p.add_argument("--checkpoint", type=Path, default=None, help="policy checkpoint, for learned controllers")
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="policy checkpoint, for learned controllers: a model.zip, a folder with one, or a folder of seed<S>/ "
+        "folders (`train-* --seeds`); evaluate and compare take several as one variant, whose runs are every "
+        "(policy, seed) pair",
+    )
     p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
     add_cdgmp_setting_args(p)
     p.add_argument(
@@ -317,14 +326,29 @@ def require_cavs(cfg: ScenarioConfig) -> None:
         )
 
 
+def policy_variants(args: argparse.Namespace) -> list[ControllerOptions]:
+    """The controller options of the command line, one per policy file that ``--checkpoint`` names (one without)."""
+    files = [None] if args.checkpoint is None else policy_files(args.checkpoint)
+    return [
+        ControllerOptions(
+            backbone=args.backbone,
+            checkpoint=file,
+            lane=args.lane,
+            allow_mismatch=args.allow_mismatch,
+            **cdgmp_settings(args),
+        )
+        for file in files
+    ]
+
+
 def options_from_args(args: argparse.Namespace) -> ControllerOptions:
-    return ControllerOptions(
-        backbone=args.backbone,
-        checkpoint=args.checkpoint,
-        lane=args.lane,
-        allow_mismatch=args.allow_mismatch,
-        **cdgmp_settings(args),
-    )
+    """The controller options of a command that runs one policy (``--checkpoint`` naming one)."""
+    variants = policy_variants(args)
+    if len(variants) > 1:
+        raise ComocavsError(
+            f"--checkpoint names {len(variants)} policies; this command runs one (evaluate and compare take several)"
+        )
+    return variants[0]
 
 
 def cdgmp_settings(args: argparse.Namespace) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from comocavs_sumo.cli.args import (
     check_seeds,
     non_negative_int,
     options_from_args,
+    policy_variants,
     ray_context,
     scenario_file,
     scenario_from_args,
@@ -67,19 +68,28 @@ def evaluate_command(args: argparse.Namespace) -> int:
     cfg = scenario_from_args(args, [args.controller])
     with ray_context(args):
         batch = EvaluationBatch(args.workers, ray=args.ray is not None, progress=not args.no_progress)
-        batch.add(
-            args.controller,
-            args.controller,
-            cfg,
-            args.seeds,
-            args.steps,
-            options_from_args(args),
-            args.net_dir,
-            args.map,
-            args.trace,
-            backend,
-            args.fcd,
-        )
+        variants = policy_variants(args)
+        if len(variants) == 1:
+            batch.add(
+                args.controller,
+                args.controller,
+                cfg,
+                args.seeds,
+                args.steps,
+                variants[0],
+                args.net_dir,
+                args.map,
+                args.trace,
+                backend,
+                args.fcd,
+            )
+        else:
+            if backend.gui or args.fcd is not None:
+                raise ComocavsError("--gui and --fcd show one policy's runs: give --checkpoint one policy")
+            batch.add_policies(
+                args.controller, args.controller, cfg, args.seeds, args.steps, variants, args.net_dir, args.map,
+                args.trace,
+            )  # fmt: skip
         result = batch.results()[args.controller]
     print(result.table())
     write_output(args.json, result.to_dict())
@@ -106,9 +116,9 @@ def compare_command(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_picture_path(args.plot, (".png",))
     cfg = scenario_from_args(args)
-    options = options_from_args(args)
+    variants = policy_variants(args)
     per_controller = {
-        name: options if set(options.given()) <= controller_class(name).accepts else None for name in controllers
+        name: variants if set(variants[0].given()) <= controller_class(name).accepts else None for name in controllers
     }
     with ray_context(args):
         results = compare(

@@ -8,16 +8,24 @@ from pathlib import Path
 from typing import Any
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.cli.args import add_net_args, command_line, non_negative_int, positive_float, positive_int
+from comocavs_sumo.cli.args import (
+    JoinSeedRanges,
+    add_net_args,
+    command_line,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    seed_range,
+)
+from comocavs_sumo.learning.seeds import seed_dir
 
 
-def _training_out(args: argparse.Namespace, default: Path) -> Path:
-    """The output folder of a training command; refuses to resume nothing or to overwrite silently."""
+def _training_out(args: argparse.Namespace, out: Path) -> Path:
+    """The output folder of a training run; refuses to resume nothing or to overwrite silently."""
     # Heavy (torch, SB3): imported when used.
     from comocavs_sumo.learning.checkpoints import MODEL_FILE, latest_checkpoint
     from comocavs_sumo.learning.training import INIT_WITH_RESUME
 
-    out = args.out if args.out is not None else default
     if args.init is not None and args.resume:  # before the resume checks below, which it makes moot
         raise ComocavsError(INIT_WITH_RESUME)
     if args.resume and not latest_checkpoint(out).is_file():
@@ -40,11 +48,25 @@ def _with_training_overrides(cfg: Any, args: argparse.Namespace, **changes: Any)
 
 
 def _run_training(kind: str, cfg: Any, args: argparse.Namespace, what: str) -> int:
-    """Train a policy of ``kind`` with the shared CLI arguments, draw its learning curve and report what it wrote."""
-    from comocavs_sumo.learning.kinds import default_out_dir, train  # heavy: imported when used
+    """Train a policy of ``kind`` with the shared CLI arguments (with ``--seeds``, one per seed into ``seed<S>/``
+    folders of the output folder, one after the other), draw each one's learning curve and report what it wrote."""
+    from comocavs_sumo.learning.kinds import default_out_dir  # heavy: imported when used
+
+    out = args.out if args.out is not None else default_out_dir(kind, cfg)
+    if args.seeds is None:
+        return _train_one(kind, cfg, args, what, _training_out(args, out))
+    if len(set(args.seeds)) != len(args.seeds):
+        raise ComocavsError(f"--seeds {' '.join(map(str, args.seeds))} repeats a seed; give each seed once")
+    outs = {seed: _training_out(args, seed_dir(out, seed)) for seed in args.seeds}  # every check before any training
+    for seed, seed_out in outs.items():
+        _train_one(kind, dataclasses.replace(cfg, seed=seed), args, f"{what}, training seed {seed}", seed_out)
+    return 0
+
+
+def _train_one(kind: str, cfg: Any, args: argparse.Namespace, what: str, out: Path) -> int:
+    from comocavs_sumo.learning.kinds import train  # heavy: imported when used
     from comocavs_sumo.viz.curves import save_training_curve
 
-    out = _training_out(args, default_out_dir(kind, cfg))
     report = train(
         kind,
         cfg,
@@ -113,7 +135,17 @@ def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str
         default=None,
         help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)",
     )
-    p.add_argument("--seed", type=non_negative_int, default=None, help="training seed (default: the config's)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=non_negative_int, default=None, help="training seed (default: the config's)")
+    seeds.add_argument(
+        "--seeds",
+        type=seed_range,
+        action=JoinSeedRanges,
+        nargs="+",
+        default=None,
+        help="train one policy per training seed (numbers or ranges A-B), each into <out>/seed<S>/: a folder that "
+        "evaluate and compare take as one variant (--checkpoint <out>)",
+    )
     p.add_argument(
         "--workers",
         type=non_negative_int,

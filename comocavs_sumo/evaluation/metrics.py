@@ -105,6 +105,9 @@ class SeedResult:
     sumo_unregistrable: float = 0.0
     """Share of CAV steps in which a moved CAV's box reached into the other lane where SUMO's rule cannot register it
     (SUMO then keeps the shadow lane it had; see ``sumo.partial_lanes``)."""
+    policy: str | None = None
+    """The policy file this run drove with, where a variant is several (one per training seed); a run is one
+    (policy, seed) pair. Left out of the JSON where there is one."""
 
 
 STEERING_TOLERANCE = 1e-6

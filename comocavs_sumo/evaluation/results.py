@@ -35,6 +35,11 @@ class EvaluationResult:
     """Controller settings this run changed from how the policy was trained (e.g. ``--lane-check``); written to the
     JSON only when there is any."""
 
+    @property
+    def policies(self) -> list[str]:
+        """The policy files of a variant of several (one per training seed), in the order of the runs; empty for one."""
+        return list(dict.fromkeys(r.policy for r in self.per_seed if r.policy is not None))
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EvaluationResult:
         """Rebuild a result from its JSON (e.g. to re-plot or re-tabulate without re-running)."""
@@ -137,8 +142,9 @@ class EvaluationResult:
             "seeds": list(self.seeds),
             "scenario": self.scenario.to_dict(),
             "lateral_resolution_used": self.lateral_resolution_used,
+            **({"policies": self.policies} if self.policies else {}),
             **marks,
-            "per_seed": [asdict(r) for r in self.per_seed],
+            "per_seed": [{k: v for k, v in asdict(r).items() if k != "policy" or v is not None} for r in self.per_seed],
             "summary": self.summary(),
         }
 
@@ -158,7 +164,7 @@ class EvaluationResult:
         )
         rows = [
             (
-                str(r.seed),
+                str(r.seed) if r.policy is None else f"{r.seed} (policy {self.policies.index(r.policy)})",
                 str(r.collisions),
                 str(r.cav_cav),
                 str(r.cav_slow),
@@ -176,10 +182,13 @@ class EvaluationResult:
         lines += ["  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in rows]
         s = self.summary()
         name = self.controller + (f" ({self.backbone})" if self.backbone else "")
+        runs = f"{len(self.per_seed)} seed(s)"
+        if self.policies:
+            runs = f"{len(self.per_seed)} runs ({len(self.policies)} policies x {len(self.seeds)} seeds)"
         lines.append(
-            f"{name}: collisions avg {s['collisions_avg']:.2f} / std {s['collisions_std']:.2f} / best "
-            f"{s['collisions_best']} "
-            f"over {len(self.per_seed)} seed(s) x {self.steps} steps; mean speed {s['mean_speed']:.3f} m/s; "
+            f"{name}: collisions avg {self.collisions_interval().text(2)} / std {s['collisions_std']:.2f}"
+            f" / best {s['collisions_best']} over {runs} x {self.steps} steps; mean speed "
+            f"{self.speed_interval().text(3)} m/s ([low, high]: 95 % CI); "
             f"{s['lane_changes_per_cav_per_min']:.2f} lane changes per CAV per min"
         )
         if s["lateral_rms"] is not None:

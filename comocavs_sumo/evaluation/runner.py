@@ -8,6 +8,7 @@ The standard deviation over seeds is the population one (numpy ``ddof=0``).
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import tempfile
 import time
@@ -345,6 +346,8 @@ class EvaluationBatch:
         self.progress = progress
         self._done: dict[str, EvaluationResult] = {}
         self._pending: dict[str, _Pending] = {}
+        self._groups: dict[str, list[tuple[str, str]]] = {}
+        """Variant key -> its policies' evaluation keys and policy files (see :meth:`add_policies`)."""
         self._task: Any = None
 
     def add(
@@ -387,11 +390,44 @@ class EvaluationBatch:
         ]
         self._pending[key] = _Pending(result, refs, None if trace_path is None else Path(trace_path), fcd)
 
+    def add_policies(
+        self,
+        key: str,
+        controller_name: str,
+        cfg: ScenarioConfig,
+        seeds: Sequence[int],
+        steps: int,
+        variants: Sequence[ControllerOptions],
+        net_dir: Path = SUMO_NET_DIR,
+        map_path: Path = MAP_PATH,
+        trace_path: Path | None = None,
+    ) -> None:
+        """One variant of several policies (``variants``: the same options but for each one's ``checkpoint``, e.g. one
+        per training seed) as one evaluation: its runs are every (policy, seed) pair, each marked with its policy."""
+        if len(variants) == 1:
+            self.add(key, controller_name, cfg, seeds, steps, variants[0], net_dir, map_path, trace_path)
+            return
+        if trace_path is not None:
+            raise ComocavsError(f"a trace is of one policy's runs: {len(variants)} policies given; allowed: one")
+        for i, options in enumerate(variants):
+            self.add(f"{key}\0policy{i}", controller_name, cfg, seeds, steps, options, net_dir, map_path)
+        self._groups[key] = [(f"{key}\0policy{i}", str(options.checkpoint)) for i, options in enumerate(variants)]
+
     def results(self) -> dict[str, EvaluationResult]:
         """Every evaluation's result, by key, in the order they were added (waits for the Ray tasks)."""
         if self._pending:
             self._collect()
-        return dict(self._done)
+        done: dict[str, EvaluationResult] = {}
+        for key in self._done:
+            group = next((k for k, parts in self._groups.items() if any(key == part for part, _ in parts)), None)
+            if group is None:
+                done[key] = self._done[key]
+            elif group not in done:
+                parts = self._groups[group]
+                done[group] = dataclasses.replace(self._done[parts[0][0]], per_seed=[])
+                for part, policy in parts:
+                    done[group].per_seed += [dataclasses.replace(r, policy=policy) for r in self._done[part].per_seed]
+        return done
 
     def _collect(self) -> None:
         import ray
@@ -440,7 +476,7 @@ def compare(
     cfg: ScenarioConfig,
     seeds: Sequence[int],
     steps: int,
-    options: dict[str, ControllerOptions] | None = None,
+    options: dict[str, Sequence[ControllerOptions] | None] | None = None,
     net_dir: Path = SUMO_NET_DIR,
     map_path: Path = MAP_PATH,
     progress: bool = True,
@@ -448,9 +484,10 @@ def compare(
     ray: bool = False,
 ) -> list[EvaluationResult]:
     """Evaluate several controllers on the same seeds (the same traffic): one after the other, or all at once on
-    Ray (see :class:`EvaluationBatch`)."""
+    Ray (see :class:`EvaluationBatch`). ``options`` gives a controller its options, one per policy of a variant of
+    several (see :meth:`EvaluationBatch.add_policies`)."""
     options = options or {}
     batch = EvaluationBatch(workers, ray, progress)
     for name in controller_names:
-        batch.add(name, name, cfg, seeds, steps, options.get(name), net_dir, map_path)
+        batch.add_policies(name, name, cfg, seeds, steps, options.get(name) or [ControllerOptions()], net_dir, map_path)
     return list(batch.results().values())

@@ -73,7 +73,7 @@ def _estimate(scores: tuple[np.ndarray, ...], func: Callable[..., np.ndarray]) -
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     """rliable's ``metrics.probability_of_improvement`` (the same number to the last bit, tested), vectorised: P(X > Y)
     per task is the Mann-Whitney U of X over Y, divided by the number of pairs, ties counting half; averaged over
-    tasks. rliable calls scipy's Mann-Whitney test for U, which also computes an exact p-value nobody reads here: 100x
+    tasks. rliable calls scipy's Mann-Whitney test for U, which also computes an exact p-value nobody reads here: 60x
     slower, and a bootstrap calls it 2,000 times per task."""
     a, b = x[:, None, :], y[None, :, :]
     u = (a > b).sum(axis=(0, 1)) + 0.5 * (a == b).sum(axis=(0, 1))

@@ -32,6 +32,7 @@ from comocavs_sumo.evaluation.statistics import (
 )
 from comocavs_sumo.learning.checkpoints import gate_checkpoint
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
+from comocavs_sumo.learning.seeds import policy_files
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
@@ -48,6 +49,7 @@ class SuiteEntry:
     controller: str
     backbone: str | None = None
     checkpoint: Path | None = None
+    """The gate's run folder (or folder of training seeds, all of them one variant); None: the shipped gate."""
     settings: ControllerOptions = field(default_factory=ControllerOptions)
     """CDGMP settings other than its gate's training (lane check, announced lanes, experts, edge guard)."""
 
@@ -55,8 +57,11 @@ class SuiteEntry:
     def label(self) -> str:
         return self.controller + (f" ({self.backbone})" if self.backbone else "")
 
-    def options(self) -> ControllerOptions:
-        return dataclasses.replace(self.settings, backbone=self.backbone, checkpoint=self.checkpoint)
+    def variants(self) -> list[ControllerOptions]:
+        """The options of each policy this column runs: one, or one per training seed (see
+        :meth:`~comocavs_sumo.evaluation.runner.EvaluationBatch.add_policies`)."""
+        files = [None] if self.checkpoint is None else policy_files([self.checkpoint])
+        return [dataclasses.replace(self.settings, backbone=self.backbone, checkpoint=f) for f in files]
 
 
 def suite_entries(
@@ -80,7 +85,7 @@ def suite_entries(
                 SuiteEntry(
                     name,
                     b,
-                    None if checkpoints_dir is None else gate_checkpoint(b, DEFAULT_THRESHOLD, checkpoints_dir),
+                    None if checkpoints_dir is None else gate_checkpoint(b, DEFAULT_THRESHOLD, checkpoints_dir).parent,
                     settings,
                 )
                 for b in backbones
@@ -197,7 +202,8 @@ def run_suite(
         for entry in entries:
             if announce is not None:
                 announce(f"{name}: {entry.label}")
-            batch.add(f"{name}\0{entry.label}", entry.controller, cfg, seeds, steps, entry.options(), net_dir, map_path)
+            key = f"{name}\0{entry.label}"
+            batch.add_policies(key, entry.controller, cfg, seeds, steps, entry.variants(), net_dir, map_path)
     done = batch.results()
     results = {name: {e.label: done[f"{name}\0{e.label}"] for e in entries} for name in configs}
     if reference not in results[scenarios[0]]:

@@ -359,7 +359,31 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
     )
     assert res.returncode == 2 and "is a 'transformer' gate; --backbone asked for 'mlp'" in res.stderr
     res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(tmp_path / "lane_expert.zip"), "--steps", "5")
-    assert res.returncode == 2 and "checkpoint not found" in res.stderr
+    assert res.returncode == 2 and f"no policy at {tmp_path / 'lane_expert.zip'}" in res.stderr
+
+
+def test_a_gate_trained_with_several_seeds_is_evaluated_as_one_variant(tmp_path):
+    """``--seeds`` writes one seed<S>/ folder per training seed; ``--checkpoint`` of that folder makes every
+    (policy, evaluation seed) pair a run of one result."""
+    config = tmp_path / "gate.yaml"
+    config.write_text(TINY_GATE)
+    out = tmp_path / "gates"
+    res = cli("train-gate", "--backbone", "mlp", "--seeds", "5-6", "--config", str(config), "--out", str(out),
+              "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert [read_metadata(out / f"seed{s}" / "model.zip")["seed"] for s in (5, 6)] == [5, 6]
+    ev = tmp_path / "variant.json"
+    res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(out), "--seeds", "0-1", "--steps", "30",
+              "--json", str(ev), "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = json.loads(ev.read_text())
+    policies = [str(out / f"seed{s}" / "model.zip") for s in (5, 6)]
+    assert data["policies"] == policies and data["summary"]["runs"] == 4
+    assert [(r["policy"], r["seed"]) for r in data["per_seed"]] == [(p, s) for p in policies for s in (0, 1)]
+    res = cli("simulate", "--controller", "cdgmp", "--checkpoint", str(out), "--steps", "5")
+    assert res.returncode == 2 and "--checkpoint names 2 policies; this command runs one" in res.stderr
+    res = cli("train-gate", "--backbone", "mlp", "--seeds", "6", "--config", str(config), "--out", str(out))
+    assert res.returncode == 2 and "seed6/model.zip exists" in res.stderr
     res = cli("train-gate", "--backbone", "cnn", "--config", str(config), "--out", str(tmp_path / "x"))
     assert res.returncode == 2 and "invalid choice: 'cnn'" in res.stderr
     res = cli("train-gate", "--safety-threshold", "-1", "--config", str(config), "--out", str(tmp_path / "x"))
