@@ -30,6 +30,7 @@ from comocavs_sumo.learning.checkpoints import (
     monolithic_checkpoint,
 )
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
+from comocavs_sumo.learning.seeds import policy_files, seed_folders
 
 PAPER_BY_BACKBONE: dict[str, tuple[float, float, int]] = {
     "transformer": (6.67, 1.64, 2),
@@ -172,12 +173,17 @@ def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Pa
     return groups
 
 
+def _trained(path: Path) -> bool:
+    """Whether a gate's ``model.zip`` is there, or its folder is a folder of training seeds (``train-gate --seeds``)."""
+    return path.is_file() or bool(seed_folders(path.parent))
+
+
 def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
     """Fail before any run when a gate or the monolithic policy is missing, naming the commands that make them."""
     missing = [
         f"{path} ({setting.train_command(b, t)})"
         for path, setting, b, t in _gate_checkpoints(checkpoints_dir).values()
-        if setting.required and not path.is_file()
+        if setting.required and not _trained(path)
     ]
     mono = monolithic_checkpoint(_root(checkpoints_dir))
     if not mono.is_file():
@@ -199,7 +205,7 @@ def _table_rows(by_threshold: bool, gates: dict[str, tuple[Path, GateSetting, st
             paper = PAPER_BY_THRESHOLD[threshold] if by_threshold else PAPER_BY_BACKBONE[backbone]
             label = f"CDGMP, threshold {threshold:g} m" if by_threshold else f"CDGMP, {backbone} gate, {threshold:g} m"
             key = gate_key(setting, backbone, threshold)
-            trained = gates[key][0].is_file()
+            trained = _trained(gates[key][0])
             rows.append(
                 TableRow(
                     label,
@@ -228,23 +234,23 @@ def make_tables(
     :class:`~comocavs_sumo.evaluation.runner.EvaluationBatch`)."""
     check_table_checkpoints(checkpoints_dir)
     gates = _gate_checkpoints(checkpoints_dir)
-    runs: dict[str, tuple[str, ControllerOptions]] = {
-        key: ("cdgmp", ControllerOptions(checkpoint=str(path)))
+    runs: dict[str, tuple[str, list[ControllerOptions]]] = {
+        key: ("cdgmp", [ControllerOptions(checkpoint=file) for file in policy_files([path.parent])])
         for key, (path, _, _, _) in gates.items()
-        if path.is_file()
-    }
+        if _trained(path)
+    }  # a gate trained with several seeds is one variant: a run per (training seed, seed)
     for name in BASELINES:
         options = (
             ControllerOptions(checkpoint=str(monolithic_checkpoint(_root(checkpoints_dir))))
             if name == "monolithic"
             else ControllerOptions()
         )
-        runs[name] = (name, options)
+        runs[name] = (name, [options])
     batch = EvaluationBatch(workers, ray, progress)
-    for key, (name, options) in runs.items():
+    for key, (name, variants) in runs.items():
         if announce is not None:
             announce(key)
-        batch.add(key, name, cfg, seeds, steps, options, net_dir, map_path)
+        batch.add_policies(key, name, cfg, seeds, steps, variants, net_dir, map_path)
     results = batch.results()
     return Tables([int(s) for s in seeds], steps, results, _table_rows(False, gates), _table_rows(True, gates))
 
@@ -279,11 +285,12 @@ def _markdown_table(tables: Tables, rows: list[TableRow]) -> list[str]:
             continue
         result = tables.results[row.key]
         s = result.summary()
+        seeds = f" ({len(result.policies)} training seeds)" if result.policies else ""
         lines.append(
             "| "
             + " | ".join(
                 (
-                    row.label,
+                    row.label + seeds,
                     row.setting,
                     result.collisions_interval().text(2),
                     f"{s['collisions_std']:.2f}",

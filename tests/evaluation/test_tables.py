@@ -163,3 +163,23 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
         ("CDGMP, mlp gate, 2 m", None),
         ("CDGMP, threshold 0.5 m", None),
     ]
+
+
+def test_a_gate_trained_with_several_seeds_is_one_row_of_all_its_runs(checkpoints, tmp_path):
+    """A gate folder of seed<S>/ folders (``train-gate --seeds``) is one variant: its row is over every (training
+    seed, seed) pair and says how many training seeds it has."""
+    variant = tmp_path / "ckpt"
+    shutil.copytree(checkpoints, variant)
+    gate = variant / "gate_mlp_t1"
+    shutil.copytree(gate, tmp_path / "seed_run")
+    shutil.rmtree(gate)
+    for seed in (4, 7):
+        shutil.copytree(tmp_path / "seed_run", gate / f"seed{seed}")
+    out = tmp_path / "reports"
+    res = cli("tables", "--seeds", "0-1", "--steps", "10", "--workers", "1", "--checkpoints", str(variant),
+              "--out-dir", str(out), "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    result = json.loads((out / "tables.json").read_text())["results"]["cdgmp/mlp/t1"]
+    assert result["policies"] == [str(gate / f"seed{s}" / "model.zip") for s in (4, 7)]
+    assert result["summary"]["runs"] == 4
+    assert "| CDGMP, mlp gate, 1 m (2 training seeds) | this project |" in (out / "tables.md").read_text()
