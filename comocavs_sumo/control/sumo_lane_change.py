@@ -16,9 +16,10 @@ from comocavs_sumo.base.config import ScenarioConfig, SumoDriverParams, from_dic
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, RIGHT_LANE, lane_from_offset
 from comocavs_sumo.base.paths import LC2013_TUNED_PATH
-from comocavs_sumo.control.base import Commands, Controller
+from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.control.gaps import LaneGaps
-from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.control.rule import RuleController, RuleDriverParams
+from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.lane_choice import Lc2013LaneChoice
 from comocavs_sumo.sim.snapshot import Snapshot
 from comocavs_sumo.sim.sumo_net import NetFiles
@@ -98,8 +99,14 @@ class RuleLc2013Controller(RuleController):
     name = "rule-lc2013"
     accepts: frozenset[str] = frozenset()
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
+    def __init__(
+        self,
+        track: RingTrack,
+        cfg: ScenarioConfig,
+        options: ControllerOptions | None = None,
+        params: RuleDriverParams | None = None,
+    ) -> None:
+        super().__init__(track, cfg, options, params)
         self._net: NetFiles | None = None
         self._lane_choice: Lc2013LaneChoice | None = None
 

@@ -46,7 +46,6 @@ class Lc2013LaneChoice:
             rerouters=False,
         )
         self.track = track
-        self.cfg = cfg
         self._ids: list[str] = []
         self._cav_ids: list[str] = []
         self._resubscribe = False
