@@ -13,10 +13,19 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from types import ModuleType
 
 import numpy as np
-from rliable import library as rly
-from rliable import metrics
+
+
+@lru_cache(maxsize=1)
+def _rliable() -> tuple[ModuleType, ModuleType]:
+    """rliable's ``library`` and ``metrics``, imported on first use: importing them takes 2-3 s (arch, statsmodels,
+    scipy.stats), which every worker process and CLI command that computes no interval would pay otherwise."""
+    from rliable import library, metrics
+
+    return library, metrics
+
 
 CONFIDENCE = 0.95
 """Coverage of every interval."""
@@ -59,6 +68,7 @@ def _runs_by_task(scores: np.ndarray | list[float]) -> np.ndarray:
 def _estimate(scores: tuple[np.ndarray, ...], func: Callable[..., np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """rliable's point estimate and interval of ``func`` over one method's scores (one array) or a pair (two)."""
     data = scores[0] if len(scores) == 1 else list(scores)
+    rly, _ = _rliable()
     state = np.random.get_state()
     np.random.seed(BOOTSTRAP_SEED)  # what rliable's resampling draws from (see the module docstring)
     try:
@@ -86,6 +96,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
 @lru_cache(maxsize=4096)
 def _cached(kind: str, shape: tuple[int, ...], values: tuple[float, ...], other: tuple[float, ...]) -> Interval:
     scores = np.array(values).reshape(shape)
+    _, metrics = _rliable()
     if kind == "mean":
         point, ci = _estimate((scores,), lambda s: np.array([metrics.aggregate_mean(s)]))
     elif kind == "iqm":
@@ -122,6 +133,7 @@ def performance_profiles(
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Per method, the share of its runs (over all tasks) that score above each of ``taus``, and the (2, len(taus))
     interval of each share."""
+    rly, _ = _rliable()
     profiles, intervals = {}, {}
     for name, values in scores.items():
         runs = _runs_by_task(values)
