@@ -89,8 +89,7 @@ class EvaluationResult:
         the mean speed (see :mod:`~comocavs_sumo.evaluation.statistics`)."""
         if not self.per_seed:
             return {}
-        collisions = mean_interval([r.collisions for r in self.per_seed])
-        speed = mean_interval([r.mean_speed for r in self.per_seed])
+        collisions, speed = self.collisions_interval(), self.speed_interval()
         return {
             "runs": len(self.per_seed),
             "collision_free_share": float(np.mean([r.collisions == 0 for r in self.per_seed])),

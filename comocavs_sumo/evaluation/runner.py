@@ -348,6 +348,8 @@ class EvaluationBatch:
         self._pending: dict[str, _Pending] = {}
         self._groups: dict[str, list[tuple[str, str]]] = {}
         """Variant key -> its policies' evaluation keys and policy files (see :meth:`add_policies`)."""
+        self._variant_of: dict[str, str] = {}
+        """A policy's evaluation key -> its variant's key."""
         self._task: Any = None
 
     def add(
@@ -412,21 +414,24 @@ class EvaluationBatch:
         for i, options in enumerate(variants):
             self.add(f"{key}\0policy{i}", controller_name, cfg, seeds, steps, options, net_dir, map_path)
         self._groups[key] = [(f"{key}\0policy{i}", str(options.checkpoint)) for i, options in enumerate(variants)]
+        self._variant_of.update((part, key) for part, _ in self._groups[key])
 
     def results(self) -> dict[str, EvaluationResult]:
         """Every evaluation's result, by key, in the order they were added (waits for the Ray tasks)."""
         if self._pending:
             self._collect()
         done: dict[str, EvaluationResult] = {}
-        for key in self._done:
-            group = next((k for k, parts in self._groups.items() if any(key == part for part, _ in parts)), None)
-            if group is None:
-                done[key] = self._done[key]
-            elif group not in done:
-                parts = self._groups[group]
-                done[group] = dataclasses.replace(self._done[parts[0][0]], per_seed=[])
-                for part, policy in parts:
-                    done[group].per_seed += [dataclasses.replace(r, policy=policy) for r in self._done[part].per_seed]
+        for key, result in self._done.items():
+            variant = self._variant_of.get(key)
+            if variant is None:
+                done[key] = result
+            elif variant not in done:  # its first policy: the variant takes its place, with every policy's runs
+                runs = [
+                    dataclasses.replace(r, policy=policy)
+                    for part, policy in self._groups[variant]
+                    for r in self._done[part].per_seed
+                ]
+                done[variant] = dataclasses.replace(result, per_seed=runs)
         return done
 
     def _collect(self) -> None:

@@ -529,6 +529,7 @@ class SumoSimulation:
         self._lengths.pop(vid, None)
         self._straddling.discard(vid)
         self._placed_edge.pop(vid, None)
+        self._route_off.discard(vid)
         self._shown_lanes.pop(vid, None)  # a re-inserted vehicle starts with its vType's colour
         self._half_cache = {}
 
