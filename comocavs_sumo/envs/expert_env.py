@@ -31,7 +31,7 @@ from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges
 from comocavs_sumo.envs.observations import ExpertObservationBuilder, ExpertObservationParams
-from comocavs_sumo.envs.rewards import ExpertRewards, ExpertRewardWeights
+from comocavs_sumo.envs.rewards import REWARD_TERMS, ExpertRewards, ExpertRewardWeights
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -96,6 +96,8 @@ def load_expert_env_config(path: Path | None, **overrides: Any) -> ExpertEnvConf
 
 class MultiAgentExpertEnv(MultiAgentCoSimEnv):
     """All CAVs of one simulation as agents of one shared expert policy (see module docstring)."""
+
+    reward_term_names = REWARD_TERMS
 
     def __init__(
         self, cfg: ExpertEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH

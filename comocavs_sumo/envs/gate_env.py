@@ -25,7 +25,7 @@ from comocavs_sumo.base.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
 from comocavs_sumo.control.shield import ShieldParams
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges, check_episode_settings
 from comocavs_sumo.envs.observations import GateObservationBuilder, GateObservationParams
-from comocavs_sumo.envs.rewards import GateRewardWeights, gate_reward_terms
+from comocavs_sumo.envs.rewards import GATE_REWARD_TERMS, GateRewardWeights, gate_reward_terms
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
@@ -77,6 +77,8 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
     ``make_driver`` builds, for the env's track, what carries the decisions out (the trained
     experts behind the shield); the policy kinds of :mod:`comocavs_sumo.learning.kinds` pass it.
     """
+
+    reward_term_names = GATE_REWARD_TERMS
 
     def __init__(
         self,

@@ -31,7 +31,13 @@ from comocavs_sumo.envs.observations import (
     ObservationSchema,
     monolithic_schema,
 )
-from comocavs_sumo.envs.rewards import ExpertRewards, ExpertRewardWeights, GateRewardWeights, gate_reward_terms
+from comocavs_sumo.envs.rewards import (
+    REWARD_TERMS,
+    ExpertRewards,
+    ExpertRewardWeights,
+    GateRewardWeights,
+    gate_reward_terms,
+)
 from comocavs_sumo.sim.collisions import CollisionEvents
 from comocavs_sumo.sim.snapshot import Snapshot
 
@@ -81,6 +87,8 @@ def shielded_speed(shield: SafetyShield, snap: Snapshot, speed: np.ndarray, stee
 
 class MultiAgentMonolithicEnv(MultiAgentCoSimEnv):
     """All CAVs of one simulation as agents of one monolithic policy: Box(2) = (speed, steering) in [-1, 1]."""
+
+    reward_term_names = REWARD_TERMS + LANE_CHOICE_TERMS
 
     def __init__(
         self, cfg: MonolithicEnvConfig, seed: int = 0, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH

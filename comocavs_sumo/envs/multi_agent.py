@@ -16,6 +16,7 @@ import dataclasses
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -111,6 +112,8 @@ class MultiAgentCoSimEnv(ABC):
     """All CAVs of one simulation as agents of one shared policy (see module docstring)."""
 
     render_mode = None
+    reward_term_names: ClassVar[tuple[str, ...]] = ()
+    """The keys of :meth:`reward_terms`, in its order (a subclass names its own)."""
 
     def __init__(
         self,

@@ -1,4 +1,4 @@
-"""A PettingZoo ``ParallelEnv`` over one co-simulation: every CAV is an agent (``"cav0"``, ``"cav1"``, ...).
+"""A PettingZoo ``ParallelEnv`` over one co-simulation: every CAV is an agent (``"cav_0"``, ``"cav_1"``, ...).
 
 It is the second thin adapter of :class:`~comocavs_sumo.envs.multi_agent.MultiAgentCoSimEnv` (the
 first is the SB3 :class:`~comocavs_sumo.envs.vec_env.CoSimVecEnv`): the multi-agent step is the same
@@ -11,10 +11,21 @@ The agent life cycle in PettingZoo's terms:
   *truncated* and ``agents`` is empty until the next reset.
 - A CAV that collides or leaves the road is **kept alive with a penalty**: its reward carries the
   collision or departure term, it is re-spawned at a free place as in training and evaluation,
-  and its info says ``"respawned": True`` with the ``"terminal_observation"`` before the
-  re-spawn. It is never *terminated*, because PettingZoo forbids reviving an agent under its
+  and its info says ``"respawned": True``; its ``"terminal_observation"`` is the observation before
+  the re-spawn. It is never *terminated*, because PettingZoo forbids reviving an agent under its
   name and the CAV keeps driving. A learner that wants the SB3 semantics (a terminal
   transition) reads ``respawned``.
+
+Every info, at reset and at every step, has the same flat keys (:data:`INFO_KEYS`, then one
+``"reward_terms/<term>"`` float per reward term), because TorchRL and others build their info
+specs from the reset infos and cannot hold a nested dict. An agent is named ``cav_<n>`` (the
+``name_<n>`` form by which TorchRL puts agents into one group); the simulation's own vehicle ids
+(traces, FCD) stay ``cav<n>``.
+
+An env can be copied (pickle, ``copy.deepcopy``; SuperSuit's vector envs do it): a copy is a
+fresh env of the same factory and config, in whatever process it lands, whose unseeded resets
+follow a scenario stream of its own (:func:`copy_seed`); ``reset(seed=s)`` gives scenario ``s`` in
+every copy.
 
 The first env of a process runs its simulation here, any further live one in a worker process
 (:mod:`comocavs_sumo.envs.hosting`; the README's "Multi-agent API" section has the measured cost).
@@ -23,6 +34,8 @@ The first env of a process runs its simulation here, any further live one in a w
 from __future__ import annotations
 
 import copy
+import multiprocessing as mp
+import zlib
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -42,8 +55,33 @@ STATE_FIELDS = ("present", "x", "y", "cos_heading", "sin_heading", "speed_over_v
 can draw, ``present`` 0 for a missing one)."""
 
 
+INFO_KEYS = ("respawned", "terminal_observation")
+"""The keys of every agent's info besides its ``"reward_terms/<term>"`` floats."""
+
+REWARD_TERM_KEY = "reward_terms/{}"
+"""An info key of one weighted reward term (the same name as the training curves' columns)."""
+
+COPY_SEED_SPACE = 2**29
+"""Copies' scenario seeds are drawn below this (room for SUMO's 32-bit seeds after 1,000 episodes' strides)."""
+
+
 def agent_names(n_agents: int) -> list[str]:
-    return [f"cav{i}" for i in range(n_agents)]
+    return [f"cav_{i}" for i in range(n_agents)]
+
+
+def copy_seed(seed: int, lineage: tuple[int, ...]) -> int:
+    """The scenario seed of a copy of an env seeded ``seed``: one of numpy's independent seed streams, keyed by the
+    copy's lineage (which copy of which copy), so that copies draw distinct scenarios, reproducibly."""
+    if not lineage:
+        return seed
+    state = np.random.SeedSequence(seed, spawn_key=lineage).generate_state(1, np.uint32)
+    return int(state[0]) % COPY_SEED_SPACE
+
+
+def _process_key() -> int:
+    """This process's place in its program's process tree (multiprocessing names children in creation order), so
+    that copies made in forked children of one parent differ."""
+    return zlib.crc32(mp.current_process().name.encode())
 
 
 @dataclass(frozen=True)
@@ -133,12 +171,17 @@ class CoSimParallelEnv(ParallelEnv):
         render_mode: str | None = None,
         in_process: bool | None = None,
         name: str = "comocavs",
+        lineage: tuple[int, ...] = (),
     ) -> None:
         check_render_mode(render_mode)
         self.closed = True  # until the host is up
         self.render_mode = render_mode
         self.name = name
-        self._host = SimulationHost(factory, seed, in_process)
+        self._recipe = {"factory": factory, "seed": seed, "render_mode": render_mode, "name": name}
+        self._in_process_request = in_process
+        self._lineage = lineage
+        self._copies = 0
+        self._host = SimulationHost(factory, copy_seed(seed, lineage), in_process)
         self.in_process = self._host.in_process
         self.closed = False
         self.n_agents = self._host.n_agents
@@ -147,11 +190,12 @@ class CoSimParallelEnv(ParallelEnv):
         obs_space, act_space = self._host.observation_space, self._host.action_space
         self._observation_spaces = {a: copy.deepcopy(obs_space) for a in self.possible_agents}
         self._action_spaces = {a: copy.deepcopy(act_space) for a in self.possible_agents}
-        track, v_max, self._state_vehicles = self._host.call(_describe)
+        track, v_max, self._state_vehicles, term_names = self._host.call(_describe)
         self.state_space = gym.spaces.Box(
             -OBSERVATION_BOUND, OBSERVATION_BOUND, (self._state_vehicles * len(STATE_FIELDS),), np.float32
         )
         self._v_max = v_max
+        self._term_keys = tuple(REWARD_TERM_KEY.format(t) for t in term_names)
         self._renderer = RingRenderer(track, name)
         self._colliding = np.zeros(0, dtype=int)
         self._collisions = 0
@@ -173,7 +217,9 @@ class CoSimParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._colliding = np.zeros(0, dtype=int)
         self._collisions = 0
-        return self._per_agent(obs), {a: {} for a in self.agents}
+        zeros = dict.fromkeys(self._term_keys, 0.0)
+        infos = {a: {"respawned": False, "terminal_observation": obs[i], **zeros} for i, a in enumerate(self.agents)}
+        return self._per_agent(obs), infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """One simulation step with every live agent's action; see the module docstring for re-spawns."""
@@ -188,13 +234,15 @@ class CoSimParallelEnv(ParallelEnv):
         rewards = {a: float(r) for a, r in zip(self.possible_agents, reply.rewards.tolist(), strict=True)}
         terminations = dict.fromkeys(self.possible_agents, False)
         truncations = dict.fromkeys(self.possible_agents, over)
+        keys = tuple(REWARD_TERM_KEY.format(t) for t in reply.term_names)
         rows = reply.terms.T.tolist() if reply.term_names else [[] for _ in self.possible_agents]
         infos: dict[str, dict[str, Any]] = {}
         for i, agent in enumerate(self.possible_agents):
-            info: dict[str, Any] = {"reward_terms": dict(zip(reply.term_names, rows[i], strict=True))}
-            info["respawned"] = bool(reply.respawned[i])
-            if reply.respawned[i]:
-                info["terminal_observation"] = reply.terminal_observations[i]
+            info: dict[str, Any] = {
+                "respawned": bool(reply.respawned[i]),
+                "terminal_observation": reply.terminal_observations[i],
+            }
+            info.update(zip(keys, rows[i], strict=True))
             infos[agent] = info
         if over:
             self.agents = []
@@ -224,6 +272,17 @@ class CoSimParallelEnv(ParallelEnv):
         self.closed = True
         self.agents = []
 
+    # -- copies ------------------------------------------------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        """What a copy is made from (see the module docstring); each copy taken gets the next place in the lineage."""
+        self._copies += 1
+        in_process = False if self._in_process_request is False else None  # a copy takes the slot only if free
+        lineage = (*self._lineage, _process_key(), self._copies)
+        return {**self._recipe, "in_process": in_process, "lineage": lineage}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)  # type: ignore[misc]
+
     # -- helpers -------------------------------------------------------------------------------
     def _check_open(self) -> None:
         if self.closed:
@@ -231,7 +290,7 @@ class CoSimParallelEnv(ParallelEnv):
 
     def _check_agent(self, agent: str) -> str:
         if agent not in self._observation_spaces:
-            raise ComocavsError(f"unknown agent {agent!r}; allowed: cav0 .. cav{self.n_agents - 1}")
+            raise ComocavsError(f"unknown agent {agent!r}; allowed: cav_0 .. cav_{self.n_agents - 1}")
         return agent
 
     def _per_agent(self, rows: np.ndarray) -> dict[str, np.ndarray]:
@@ -248,6 +307,6 @@ class CoSimParallelEnv(ParallelEnv):
         return np.stack([np.asarray(actions[a]) for a in self.possible_agents])
 
 
-def _describe(env: MultiAgentCoSimEnv, _: Any) -> tuple[Any, float, int]:
-    """(track, CAV top speed, most vehicles a scenario of this env can have)."""
-    return env.track, env.scenario.cav.v_max, _max_vehicles(env)
+def _describe(env: MultiAgentCoSimEnv, _: Any) -> tuple[Any, float, int, tuple[str, ...]]:
+    """(track, CAV top speed, most vehicles a scenario of this env can have, reward term names)."""
+    return env.track, env.scenario.cav.v_max, _max_vehicles(env), env.reward_term_names

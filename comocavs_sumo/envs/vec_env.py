@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -30,6 +31,25 @@ logger = logging.getLogger(__name__)
 
 WORKER_SEED_STRIDE = 7919
 """Worker k's scenarios are seeded with seed + k * this (distinct, reproducible)."""
+
+
+_FORKED = False
+"""Whether this process was forked from a parent that imported this module (SuperSuit's and gymnasium's vector envs
+fork their workers): the forkserver it inherited is its parent's, which it cannot use (``os.waitpid`` fails)."""
+
+
+def _note_fork() -> None:
+    global _FORKED
+    _FORKED = True
+
+
+os.register_at_fork(after_in_child=_note_fork)
+
+
+def worker_context(start_method: str) -> Any:
+    """The multiprocessing context of new worker processes: ``start_method``, but "spawn" in place of a forkserver
+    that a forked process cannot reach (spawn re-imports the main module, as a forkserver does once)."""
+    return mp.get_context("spawn" if start_method == "forkserver" and _FORKED else start_method)
 
 
 EnvFactory = Callable[[int], MultiAgentCoSimEnv]
@@ -178,7 +198,7 @@ class CoSimVecEnv(VecEnv):
         if n_workers == 0:
             self._remotes = [_InProcess(factory, self._seed)]
         else:
-            self._ctx = mp.get_context(start_method)
+            self._ctx = worker_context(start_method)
             for k in range(n_workers):
                 remote, proc = self._spawn(self._worker_seed(k))
                 self._remotes.append(remote)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
@@ -9,13 +12,18 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import comocavs_sumo
 from comocavs_sumo.base.errors import ComocavsError, ConfigError, SimulationError
-from comocavs_sumo.envs.parallel import STATE_FIELDS
+from comocavs_sumo.envs.expert_env import MultiAgentExpertEnv
+from comocavs_sumo.envs.gate_env import MultiAgentGateEnv
+from comocavs_sumo.envs.monolithic_env import MultiAgentMonolithicEnv
+from comocavs_sumo.envs.parallel import INFO_KEYS, STATE_FIELDS
+from comocavs_sumo.envs.rewards import REWARD_TERMS
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.learning.kinds import PolicyEnvFactory, env_config
 
 pytestmark = pytest.mark.sumo
 
 KINDS = ("expert", "gate", "monolithic")
+ENV_CLASSES = {"expert": MultiAgentExpertEnv, "gate": MultiAgentGateEnv, "monolithic": MultiAgentMonolithicEnv}
 SMALL = {"max_steps": 40, "scenario": {"n_cavs": 3, "n_slow": 1}}
 """A short episode on a small scenario (PettingZoo's tests step until every agent is done)."""
 
@@ -84,7 +92,7 @@ def test_same_seed_and_actions_give_what_the_sb3_vec_env_gives(kind):
             assert np.array_equal(respawned, dones)
             assert not any(terminations.values()) and not any(truncations.values())
             for i in np.flatnonzero(dones):
-                assert np.array_equal(pz_infos[f"cav{i}"]["terminal_observation"], infos[i]["terminal_observation"])
+                assert np.array_equal(pz_infos[f"cav_{i}"]["terminal_observation"], infos[i]["terminal_observation"])
             respawns += int(respawned.sum())
         if kind == "expert":
             assert respawns > 0  # random actions crash: the re-spawn path was compared too
@@ -107,7 +115,8 @@ def test_a_collided_cav_is_kept_alive_with_its_penalty():
             if hit:
                 break
         assert hit, "full speed and full steering must leave the road within 39 steps"
-        terms = infos[hit[0]]["reward_terms"]
+        terms = {k.removeprefix("reward_terms/"): v for k, v in infos[hit[0]].items() if k.startswith("reward_terms/")}
+        assert set(terms) == set(REWARD_TERMS)
         assert min(terms["agent_collision"], terms["road_boundary_collision"]) < 0
         assert rewards[hit[0]] == pytest.approx(sum(terms.values()), abs=1e-4)
         assert env.agents == env.possible_agents  # nobody left the episode
@@ -124,11 +133,12 @@ def test_state_render_and_spaces():
         picture = env.render()
         assert picture.ndim == 3 and picture.shape[2] == 3 and picture.dtype == np.uint8
         assert picture.std() > 0  # something was drawn
-        assert env.action_space("cav0") is not env.action_space("cav1")  # seeded one by one
-        with pytest.raises(ComocavsError, match="unknown agent 'cav9'"):
+        assert env.possible_agents == ["cav_0", "cav_1", "cav_2"]
+        assert env.action_space("cav_0") is not env.action_space("cav_1")  # seeded one by one
+        with pytest.raises(ComocavsError, match=r"unknown agent 'cav9'; allowed: cav_0 \.\. cav_2"):
             env.observation_space("cav9")
-        with pytest.raises(ComocavsError, match="missing cav2"):
-            env.step({"cav0": 0, "cav1": 1})
+        with pytest.raises(ComocavsError, match="missing cav_2"):
+            env.step({"cav_0": 0, "cav_1": 1})
     finally:
         env.close()
 
@@ -152,3 +162,52 @@ def test_a_forced_second_simulation_in_this_process_gets_libsumo_guard_error():
     finally:
         second.close()
         first.close()
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_reset_infos_have_the_keys_of_the_step_infos(kind):
+    """Libraries that build their info specs from reset (TorchRL) see the re-spawn flag and every reward term."""
+    env = small_env(kind)
+    try:
+        _, reset_infos = env.reset(seed=0)
+        _, _, _, _, step_infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+        terms = [k.removeprefix("reward_terms/") for k in step_infos["cav_0"] if k.startswith("reward_terms/")]
+        assert tuple(terms) == ENV_CLASSES[kind].reward_term_names
+        keys = [*INFO_KEYS, *(f"reward_terms/{t}" for t in terms)]
+        for agent in env.possible_agents:
+            assert list(reset_infos[agent]) == list(step_infos[agent]) == keys
+            assert reset_infos[agent]["respawned"] is False
+            assert all(reset_infos[agent][f"reward_terms/{t}"] == 0.0 for t in terms)
+    finally:
+        env.close()
+
+
+def test_a_copy_is_a_fresh_env_with_a_scenario_stream_of_its_own():
+    """SuperSuit copies an env by pickling it: each copy runs where the libsumo slot is free (else in a worker), draws
+    scenarios of its own when unseeded, the same scenario for the same seed, and copies are reproducible."""
+    env = small_env("expert", seed=4)
+    copies = []
+    try:
+        first, _ = env.reset()
+        copies = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+        assert [c.in_process for c in copies] == [False, False]  # the original holds this process's slot
+        unseeded = [np.stack(list(c.reset()[0].values())) for c in copies]
+        assert not np.array_equal(unseeded[0], np.stack(list(first.values())))
+        assert not np.array_equal(unseeded[0], unseeded[1])
+        seeded = [np.stack(list(e.reset(seed=9)[0].values())) for e in (env, *copies)]
+        assert all(np.array_equal(seeded[0], s) for s in seeded[1:])
+        env.close()
+        again = small_env("expert", seed=4)  # a new original with the same seed: its first copy is the same copy
+        try:
+            twin = pickle.loads(pickle.dumps(again))
+            assert twin.in_process is False  # `again` took the slot the closed env freed
+            assert np.array_equal(np.stack(list(twin.reset()[0].values())), unseeded[0])
+            twin.close()
+        finally:
+            again.close()
+        freed = copy.deepcopy(env)  # a copy of a closed env, with the slot free: it runs here
+        copies.append(freed)
+        assert freed.in_process is True and freed.reset(seed=9)[0].keys() == set(env.possible_agents)
+    finally:
+        for c in (env, *copies):
+            c.close()
