@@ -17,7 +17,7 @@ from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.control.shield import LANE_CHANGE_CHECKS
 from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
-from comocavs_sumo.learning.seeds import policy_files
+from comocavs_sumo.learning.seeds import policy_variants as variants_of
 from comocavs_sumo.sim.sumo_net import SUMO_APIS
 
 if TYPE_CHECKING:
@@ -262,8 +262,8 @@ def add_cdgmp_setting_args(p: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="for cdgmp: drive with the lane experts in DIR/expert_lane{0,1}/ (default: those the gate was trained "
-        "with; marked in the JSON)",
+        help="for cdgmp: drive with the lane experts in DIR/expert_lane{0,1}/, or with each training seed's of "
+        "DIR/expert_lane{0,1}/seed<S>/ as one variant (default: those the gate was trained with; marked in the JSON)",
     )
     p.add_argument(
         "--edge-guard",
@@ -327,18 +327,12 @@ def require_cavs(cfg: ScenarioConfig) -> None:
 
 
 def policy_variants(args: argparse.Namespace) -> list[ControllerOptions]:
-    """The controller options of the command line, one per policy file that ``--checkpoint`` names (one without)."""
-    files = [None] if args.checkpoint is None else policy_files(args.checkpoint)
-    return [
-        ControllerOptions(
-            backbone=args.backbone,
-            checkpoint=file,
-            lane=args.lane,
-            allow_mismatch=args.allow_mismatch,
-            **cdgmp_settings(args),
-        )
-        for file in files
-    ]
+    """The controller options of the command line, one per policy that ``--checkpoint`` and ``--experts`` name (see
+    :func:`comocavs_sumo.learning.seeds.policy_variants`)."""
+    options = ControllerOptions(
+        backbone=args.backbone, lane=args.lane, allow_mismatch=args.allow_mismatch, **cdgmp_settings(args)
+    )
+    return variants_of(options, args.checkpoint)
 
 
 def options_from_args(args: argparse.Namespace) -> ControllerOptions:
@@ -346,7 +340,8 @@ def options_from_args(args: argparse.Namespace) -> ControllerOptions:
     variants = policy_variants(args)
     if len(variants) > 1:
         raise ComocavsError(
-            f"--checkpoint names {len(variants)} policies; this command runs one (evaluate and compare take several)"
+            f"--checkpoint and --experts name {len(variants)} policies; this command runs one (evaluate and compare "
+            "take several)"
         )
     return variants[0]
 

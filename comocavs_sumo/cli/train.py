@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,7 @@ from comocavs_sumo.cli.args import (
     positive_int,
     seed_range,
 )
-from comocavs_sumo.learning.seeds import seed_dir
+from comocavs_sumo.learning.seeds import expert_seeds, seed_dir
 
 
 def _training_out(args: argparse.Namespace, out: Path) -> Path:
@@ -47,19 +48,24 @@ def _with_training_overrides(cfg: Any, args: argparse.Namespace, **changes: Any)
     )
 
 
-def _run_training(kind: str, cfg: Any, args: argparse.Namespace, what: str) -> int:
+def _run_training(
+    kind: str, cfg: Any, args: argparse.Namespace, what: str, for_seed: Callable[[Any, int], Any] | None = None
+) -> int:
     """Train a policy of ``kind`` with the shared CLI arguments (with ``--seeds``, one per seed into ``seed<S>/``
-    folders of the output folder, one after the other), draw each one's learning curve and report what it wrote."""
+    folders of the output folder, one after the other), draw each one's learning curve and report what it wrote.
+    ``for_seed(cfg, seed)`` gives a training seed's config (the gate's: its experts of the same seed)."""
     from comocavs_sumo.learning.kinds import default_out_dir  # heavy: imported when used
 
     out = args.out if args.out is not None else default_out_dir(kind, cfg)
+    configure = for_seed or (lambda c, _: c)
     if args.seeds is None:
-        return _train_one(kind, cfg, args, what, _training_out(args, out))
+        return _train_one(kind, configure(cfg, cfg.seed), args, what, _training_out(args, out))
     if len(set(args.seeds)) != len(args.seeds):
         raise ComocavsError(f"--seeds {' '.join(map(str, args.seeds))} repeats a seed; give each seed once")
+    configs = {seed: configure(dataclasses.replace(cfg, seed=seed), seed) for seed in args.seeds}
     outs = {seed: _training_out(args, seed_dir(out, seed)) for seed in args.seeds}  # every check before any training
     for seed, seed_out in outs.items():
-        _train_one(kind, dataclasses.replace(cfg, seed=seed), args, f"{what}, training seed {seed}", seed_out)
+        _train_one(kind, configs[seed], args, f"{what}, training seed {seed}", seed_out)
     return 0
 
 
@@ -107,8 +113,23 @@ def train_gate_command(args: argparse.Namespace) -> int:
     if args.experts is not None:
         env = dataclasses.replace(env, experts_dir=str(args.experts.resolve()))
     cfg = _with_training_overrides(cfg, args, env=env, backbone=args.backbone or cfg.backbone)
+    experts = expert_seeds(cfg.env.experts_path())
+
+    def on_experts_of_seed(c: Any, seed: int) -> Any:
+        """A folder of expert seeds: training seed S trains on the experts of seed S."""
+        if seed not in experts:
+            raise ComocavsError(
+                f"training seed {seed}: the experts in {cfg.env.experts_path()} have seeds "
+                f"{' '.join(map(str, experts))}; allowed: a training seed among them (gate seed S on experts seed S)"
+            )
+        return dataclasses.replace(c, env=dataclasses.replace(c.env, experts_seed=seed))
+
     return _run_training(
-        "gate", cfg, args, f"the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m)"
+        "gate",
+        cfg,
+        args,
+        f"the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m)",
+        on_experts_of_seed if experts else None,
     )
 
 
@@ -194,7 +215,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--experts",
         type=Path,
         default=None,
-        help="folder with expert_lane0/ and expert_lane1/ (default: training/checkpoints)",
+        help="folder with expert_lane0/ and expert_lane1/, each a run or a folder of training seeds (then gate seed S "
+        "trains on experts seed S) (default: training/checkpoints)",
     )
     _add_training_args(p, "training/configs/gate.yaml", "training/checkpoints/gate_<backbone>_t<threshold>")
     p.set_defaults(func=train_gate_command)

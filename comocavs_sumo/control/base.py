@@ -63,6 +63,9 @@ class ControllerOptions:
     what the gate was trained with (marked in the results)."""
     experts: Path | None = None
     """The lane experts' folder CDGMP drives with, instead of the gate's training experts (marked in the results)."""
+    experts_seed: int | None = None
+    """Which training seed's experts of ``experts`` drive, when its lane folders are folders of seeds (set by
+    :func:`comocavs_sumo.learning.seeds.policy_variants`, one variant's policy per seed)."""
     edge_guard: float | None = None
     """The look-ahead (s) of CDGMP's edge guard (``ShieldParams.edge_horizon``), 0 for none, instead of what the gate
     was trained with (marked in the results)."""

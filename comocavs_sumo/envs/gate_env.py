@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
-from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, N_LANES, current_lanes
 from comocavs_sumo.base.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
 from comocavs_sumo.control.shield import ShieldParams
@@ -41,7 +41,9 @@ class GateEnvConfig:
     """A slower vehicle ahead in the target lane closer than this (m) makes the lane risky."""
     experts_dir: str = "training/checkpoints"
     """Folder with ``expert_lane0/model.zip`` and ``expert_lane1/model.zip`` (relative paths are from the repository
-    root)."""
+    root), or with ``expert_lane<L>/seed<S>/model.zip`` (experts trained with several seeds; see ``experts_seed``)."""
+    experts_seed: int | None = None
+    """Which training seed's experts of ``experts_dir`` drive (None: its lane folders hold one expert each)."""
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     traffic: TrafficRanges = field(default_factory=TrafficRanges)
     """Traffic drawn with every scenario re-draw (off by default: the scenario's own)."""
@@ -51,6 +53,8 @@ class GateEnvConfig:
 
     def __post_init__(self) -> None:
         check_episode_settings("gate", self.max_steps, self.resample_every, self.scenario.n_cavs, self.safety_threshold)
+        if self.experts_seed is not None and (isinstance(self.experts_seed, bool) or self.experts_seed < 0):
+            raise ConfigError(f"env.experts_seed = {self.experts_seed!r} is out of range; allowed: >= 0, or null")
 
     def experts_path(self) -> Path:
         path = Path(self.experts_dir)

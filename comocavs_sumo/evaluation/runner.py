@@ -327,6 +327,14 @@ class _Pending:
     fcd: dict[int, Path]
 
 
+def policy_label(options: ControllerOptions) -> str:
+    """How a variant's policy is named in its runs: its gate file, and the training seed of its experts if several."""
+    gate = "the shipped gate" if options.checkpoint is None else str(options.checkpoint)
+    return (
+        gate if options.experts_seed is None else f"{gate} with experts {options.experts} seed {options.experts_seed}"
+    )
+
+
 class EvaluationBatch:
     """Evaluations started together and collected together (``compare``, ``tables``, ``suite``).
 
@@ -413,7 +421,7 @@ class EvaluationBatch:
             raise ComocavsError(f"a trace is of one policy's runs: {len(variants)} policies given; allowed: one")
         for i, options in enumerate(variants):
             self.add(f"{key}\0policy{i}", controller_name, cfg, seeds, steps, options, net_dir, map_path)
-        self._groups[key] = [(f"{key}\0policy{i}", str(options.checkpoint)) for i, options in enumerate(variants)]
+        self._groups[key] = [(f"{key}\0policy{i}", policy_label(options)) for i, options in enumerate(variants)]
         self._variant_of.update((part, key) for part, _ in self._groups[key])
 
     def results(self) -> dict[str, EvaluationResult]:
@@ -426,12 +434,14 @@ class EvaluationBatch:
             if variant is None:
                 done[key] = result
             elif variant not in done:  # its first policy: the variant takes its place, with every policy's runs
-                runs = [
-                    dataclasses.replace(r, policy=policy)
-                    for part, policy in self._groups[variant]
-                    for r in self._done[part].per_seed
-                ]
-                done[variant] = dataclasses.replace(result, per_seed=runs)
+                parts = [(self._done[part], policy) for part, policy in self._groups[variant]]
+                runs = [dataclasses.replace(r, policy=policy) for part, policy in parts for r in part.per_seed]
+                done[variant] = dataclasses.replace(
+                    result,
+                    per_seed=runs,
+                    controller_overrides=list(dict.fromkeys(o for part, _ in parts for o in part.controller_overrides)),
+                    contract_mismatches=list(dict.fromkeys(o for part, _ in parts for o in part.contract_mismatches)),
+                )
         return done
 
     def _collect(self) -> None:

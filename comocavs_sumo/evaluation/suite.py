@@ -32,7 +32,7 @@ from comocavs_sumo.evaluation.statistics import (
 )
 from comocavs_sumo.learning.checkpoints import gate_checkpoint
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
-from comocavs_sumo.learning.seeds import policy_files
+from comocavs_sumo.learning.seeds import policy_variants
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
@@ -60,8 +60,8 @@ class SuiteEntry:
     def variants(self) -> list[ControllerOptions]:
         """The options of each policy this column runs: one, or one per training seed (see
         :meth:`~comocavs_sumo.evaluation.runner.EvaluationBatch.add_policies`)."""
-        files = [None] if self.checkpoint is None else policy_files([self.checkpoint])
-        return [dataclasses.replace(self.settings, backbone=self.backbone, checkpoint=f) for f in files]
+        options = dataclasses.replace(self.settings, backbone=self.backbone)
+        return policy_variants(options, None if self.checkpoint is None else [self.checkpoint])
 
 
 def suite_entries(

@@ -29,7 +29,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import atomic_path, write_json_atomic, write_text_atomic
 from comocavs_sumo.base.paths import REPO_ROOT
 from comocavs_sumo.learning.inference import prepare_for_inference
-from comocavs_sumo.learning.seeds import MODEL_FILE
+from comocavs_sumo.learning.seeds import MODEL_FILE, expert_dir, seed_dir
 
 CHECKPOINT_SUFFIX = ".zip"
 CHECKPOINT_DIR = REPO_ROOT / "training" / "checkpoints"
@@ -44,11 +44,6 @@ EXPERT_KIND, GATE_KIND, MONOLITHIC_KIND = "expert", "gate", "monolithic"
 """The ``kind`` a checkpoint's metadata records (and the keys of :data:`comocavs_sumo.learning.kinds.POLICY_KINDS`)."""
 
 
-def expert_dir(lane: int) -> str:
-    """Folder name of the lane-``lane`` expert (under CHECKPOINT_DIR or a run's output folder)."""
-    return f"expert_lane{lane}"
-
-
 GATE_FAMILY, PAPER_GATE_FAMILY = "gate", "paper"
 """Folder prefixes of the shipped gates: the project's own (``gate_``: shield, ``fast`` preset) and the paper's
 setting (``paper_``: its hyper-parameters and rewards, shield off)."""
@@ -60,8 +55,11 @@ def gate_dir(backbone: str, safety_threshold: float, family: str = GATE_FAMILY) 
     return f"{family}_{backbone}_t{safety_threshold:g}"
 
 
-def expert_checkpoint(lane: int, root: Path = CHECKPOINT_DIR) -> Path:
-    return Path(root) / expert_dir(lane) / MODEL_FILE
+def expert_checkpoint(lane: int, root: Path = CHECKPOINT_DIR, seed: int | None = None) -> Path:
+    """The lane-``lane`` expert of the experts folder ``root``; with ``seed``, that training seed's of its folder of
+    seeds (``expert_lane<L>/seed<S>/``, what ``train-expert --seeds`` writes)."""
+    lane_dir = Path(root) / expert_dir(lane)
+    return (lane_dir if seed is None else seed_dir(lane_dir, seed)) / MODEL_FILE
 
 
 def gate_checkpoint(

@@ -75,6 +75,10 @@ def _env_settings(path: Path, meta: dict, cls: type, what: str):
         raise ComocavsError(f"checkpoint metadata of {path} has no {what} env settings") from None
 
 
+def _experts_word(folder: object, seed: int | None) -> str:
+    return str(folder) if seed is None else f"{folder} seed {seed}"
+
+
 def _word(value: object) -> str:
     """A setting as the YAML writes it (true/false for booleans, null for none)."""
     if value is None:
@@ -134,9 +138,17 @@ class CdgmpController(Controller):
             self.overrides.append(f"shield.{name} = {_word(value)} (trained with {_word(trained)})")
         if shield_changes:
             env_cfg = dataclasses.replace(env_cfg, shield=dataclasses.replace(env_cfg.shield, **shield_changes))
-        if o.experts is not None and Path(o.experts).resolve() != env_cfg.experts_path().resolve():
-            self.overrides.append(f"experts_dir = {o.experts} (trained with {env_cfg.experts_dir})")
-            env_cfg = dataclasses.replace(env_cfg, experts_dir=str(Path(o.experts).resolve()))
+        if o.experts is not None and (
+            Path(o.experts).resolve() != env_cfg.experts_path().resolve() or o.experts_seed != env_cfg.experts_seed
+        ):
+            given, trained = (
+                _experts_word(o.experts, o.experts_seed),
+                _experts_word(env_cfg.experts_dir, env_cfg.experts_seed),
+            )
+            self.overrides.append(f"experts_dir = {given} (trained with {trained})")
+            env_cfg = dataclasses.replace(
+                env_cfg, experts_dir=str(Path(o.experts).resolve()), experts_seed=o.experts_seed
+            )
         return env_cfg
 
     @property

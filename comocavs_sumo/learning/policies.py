@@ -24,6 +24,7 @@ from comocavs_sumo.learning.checkpoints import (
     read_metadata,
 )
 from comocavs_sumo.learning.inference import deterministic_actions
+from comocavs_sumo.learning.seeds import expert_seeds
 from comocavs_sumo.sim.snapshot import Snapshot
 
 
@@ -63,11 +64,23 @@ class ExpertPolicy:
 def load_experts(
     cfg: GateEnvConfig, track: RingTrack, scenario: ScenarioConfig, allow_mismatch: bool = False
 ) -> list[ExpertPolicy]:
-    """The frozen lane experts of ``cfg.experts_dir``, in lane order; their observation settings must agree."""
+    """The frozen lane experts of ``cfg.experts_dir`` (of training seed ``cfg.experts_seed``), in lane order; their
+    observation settings must agree."""
     root = cfg.experts_path()
-    experts = [
-        ExpertPolicy(expert_checkpoint(lane, root), lane, track, scenario, allow_mismatch) for lane in range(N_LANES)
-    ]
+    paths = [expert_checkpoint(lane, root, cfg.experts_seed) for lane in range(N_LANES)]
+    if not all(path.is_file() for path in paths):
+        seeds = expert_seeds(root)
+        if cfg.experts_seed is None and seeds:
+            raise ComocavsError(
+                f"the experts in {root} were trained with seeds {' '.join(map(str, seeds))}; choose one (experts_seed "
+                "in the gate config), or evaluate them all as one variant with --experts"
+            )
+        if cfg.experts_seed is not None:
+            raise ComocavsError(
+                f"no experts of training seed {cfg.experts_seed} in {root}; allowed: "
+                f"{' '.join(map(str, seeds)) or 'none (its lane folders hold one expert each: experts_seed null)'}"
+            )
+    experts = [ExpertPolicy(path, lane, track, scenario, allow_mismatch) for lane, path in enumerate(paths)]
     if experts[0].builder.p != experts[1].builder.p:
         raise ComocavsError(f"the experts in {root} were trained with different observation settings; retrain one")
     return experts

@@ -148,6 +148,36 @@ def test_experts_and_announced_lanes_run_cdgmp_with_other_settings_and_mark_the_
     assert res.returncode == 2 and "controller 'rule' takes no --announced-lanes" in res.stderr
 
 
+def test_experts_of_several_training_seeds_are_one_variant(tmp_path):
+    """An experts folder of seeds (``train-expert --seeds``) is one variant: a run per (experts seed, seed), each
+    marked with its experts; two seeds that are copies of the shipped experts drive as the shipped experts do."""
+    shipped = Path(__file__).resolve().parents[2] / "training" / "checkpoints"
+    experts = tmp_path / "experts"
+    for lane in (0, 1):
+        for seed in (3, 8):
+            shutil.copytree(shipped / f"expert_lane{lane}", experts / f"expert_lane{lane}" / f"seed{seed}",
+                            ignore=shutil.ignore_patterns("tb"))  # fmt: skip
+    common = ["evaluate", "--controller", "cdgmp", "--scenario", "dense", "--seeds", "1", "--steps", "150"]
+    res = run(*common, "--experts", str(experts), "--json", str(tmp_path / "seeds.json"), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    res = run(*common, "--json", str(tmp_path / "shipped.json"), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    variant, default = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("seeds", "shipped"))
+    assert variant["summary"]["runs"] == 2
+    assert [r["policy"] for r in variant["per_seed"]] == [
+        f"the shipped gate with experts {experts} seed {s}" for s in (3, 8)
+    ]
+    assert variant["controller_overrides"] == [
+        f"experts_dir = {experts} seed {s} (trained with training/checkpoints)" for s in (3, 8)
+    ]
+    speeds = {r["mean_speed"] for r in variant["per_seed"]}
+    assert speeds == {default["per_seed"][0]["mean_speed"]}
+    shutil.rmtree(experts / "expert_lane1" / "seed8")
+    res = run(*common, "--experts", str(experts), "--no-progress")
+    assert res.returncode == 2 and res.stderr.count("\n") == 1
+    assert "other training seeds per lane (expert_lane0: 3 8, expert_lane1: 3)" in res.stderr
+
+
 def test_edge_guard_runs_cdgmp_with_the_guard_and_marks_the_json(tmp_path):
     common = ["evaluate", "--controller", "cdgmp", "--scenario", "crawling_blockers", "--seeds", "2", "--steps", "300"]
     for name, extra in (("off", ["--edge-guard", "off"]), ("on", ["--edge-guard", "0.2"])):

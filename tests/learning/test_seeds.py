@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.learning.seeds import policy_files, seed_dir
+from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.learning.seeds import expert_seeds, policy_files, policy_variants, seed_dir
 
 
 def test_policy_files_of_files_run_folders_and_folders_of_seeds(tmp_path):
@@ -26,3 +27,34 @@ def test_policy_files_of_files_run_folders_and_folders_of_seeds(tmp_path):
         policy_files([run, run / "model.zip"])
     with pytest.raises(ComocavsError, match=r"no policy at .*nowhere: allowed: a model.zip, a folder with one"):
         policy_files([tmp_path / "nowhere"])
+
+
+def _policies(folder, seeds):
+    for seed in seeds:
+        seed_dir(folder, seed).mkdir(parents=True)
+        (seed_dir(folder, seed) / "model.zip").write_bytes(b"zip")
+
+
+def test_experts_of_several_seeds_are_one_variant_and_pair_with_gate_seeds(tmp_path):
+    experts = tmp_path / "experts"
+    for lane in (0, 1):
+        _policies(experts / f"expert_lane{lane}", (0, 1, 2))
+    assert expert_seeds(experts) == [0, 1, 2]
+    assert expert_seeds(tmp_path / "training") == []  # lane folders with one expert each (or none): no seeds
+    base = ControllerOptions(experts=experts, lane_check="safe_speed")
+    one_gate = policy_variants(base, None)
+    expected = [(None, seed, "safe_speed") for seed in (0, 1, 2)]
+    assert [(v.checkpoint, v.experts_seed, v.lane_check) for v in one_gate] == expected
+    _policies(tmp_path / "gates", (0, 1, 2))
+    paired = policy_variants(base, [tmp_path / "gates"])
+    assert [(v.checkpoint.parent.name, v.experts_seed) for v in paired] == [("seed0", 0), ("seed1", 1), ("seed2", 2)]
+    _policies(tmp_path / "other_gates", (0, 5))
+    with pytest.raises(ComocavsError, match=r"gates of training seeds 0 5 and --experts .* experts of seeds 0 1 2"):
+        policy_variants(base, [tmp_path / "other_gates"])
+    assert [v.checkpoint for v in policy_variants(ControllerOptions(), [tmp_path / "other_gates"])] == [
+        tmp_path / "other_gates" / "seed0" / "model.zip",
+        tmp_path / "other_gates" / "seed5" / "model.zip",
+    ]
+    (seed_dir(experts / "expert_lane1", 2) / "model.zip").unlink()  # lane 1's seed 2 did not finish
+    with pytest.raises(ComocavsError, match=r"other training seeds per lane \(expert_lane0: 0 1 2, expert_lane1: 0 1"):
+        expert_seeds(experts)
