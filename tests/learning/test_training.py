@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.learning.checkpoints import latest_checkpoint, load_policy, read_metadata
+from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, latest_checkpoint, load_policy, read_metadata
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -381,13 +382,43 @@ def test_a_gate_trained_with_several_seeds_is_evaluated_as_one_variant(tmp_path)
     assert data["policies"] == policies and data["summary"]["runs"] == 4
     assert [(r["policy"], r["seed"]) for r in data["per_seed"]] == [(p, s) for p in policies for s in (0, 1)]
     res = cli("simulate", "--controller", "cdgmp", "--checkpoint", str(out), "--steps", "5")
-    assert res.returncode == 2 and "--checkpoint names 2 policies; this command runs one" in res.stderr
+    assert res.returncode == 2 and "--checkpoint and --experts name 2 policies; this command runs one" in res.stderr
     res = cli("train-gate", "--backbone", "mlp", "--seeds", "6", "--config", str(config), "--out", str(out))
     assert res.returncode == 2 and "seed6/model.zip exists" in res.stderr
     res = cli("train-gate", "--backbone", "cnn", "--config", str(config), "--out", str(tmp_path / "x"))
     assert res.returncode == 2 and "invalid choice: 'cnn'" in res.stderr
     res = cli("train-gate", "--safety-threshold", "-1", "--config", str(config), "--out", str(tmp_path / "x"))
     assert res.returncode == 2 and "allowed: a number > 0" in res.stderr
+
+
+
+def test_gate_seed_s_trains_on_experts_seed_s(tmp_path):
+    """``train-gate --experts E --seeds`` with an experts folder of seeds: each gate drives (in training, and by default
+    in evaluation) the experts of its own seed, recorded in its metadata."""
+    config = tmp_path / "gate.yaml"
+    config.write_text(TINY_GATE)
+    experts = tmp_path / "experts"
+    for lane in (0, 1):
+        for seed in (5, 6):
+            shutil.copytree(CHECKPOINT_DIR / f"expert_lane{lane}", experts / f"expert_lane{lane}" / f"seed{seed}",
+                            ignore=shutil.ignore_patterns("tb"))  # fmt: skip
+    out = tmp_path / "gates"
+    res = cli("train-gate", "--backbone", "mlp", "--seeds", "5-6", "--experts", str(experts), "--config", str(config),
+              "--out", str(out), "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    envs = [read_metadata(out / f"seed{s}" / "model.zip")["config"]["env"] for s in (5, 6)]
+    assert [(e["experts_dir"], e["experts_seed"]) for e in envs] == [(str(experts), 5), (str(experts), 6)]
+    ev = tmp_path / "variant.json"
+    res = cli("evaluate", "--controller", "cdgmp", "--checkpoint", str(out), "--seeds", "0", "--steps", "20",
+              "--json", str(ev), "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = json.loads(ev.read_text())
+    assert data["summary"]["runs"] == 2 and "controller_overrides" not in data  # each gate with its own experts
+    res = cli("train-gate", "--backbone", "mlp", "--seeds", "6-7", "--experts", str(experts), "--config", str(config),
+              "--out", str(tmp_path / "more"))  # fmt: skip
+    assert res.returncode == 2 and res.stderr.count("\n") == 1
+    assert "training seed 7: the experts in" in res.stderr and "have seeds 5 6" in res.stderr
+    assert not (tmp_path / "more").exists()  # refused before any training
 
 
 TINY_MONOLITHIC = """
