@@ -391,7 +391,6 @@ def test_a_gate_trained_with_several_seeds_is_evaluated_as_one_variant(tmp_path)
     assert res.returncode == 2 and "allowed: a number > 0" in res.stderr
 
 
-
 def test_gate_seed_s_trains_on_experts_seed_s(tmp_path):
     """``train-gate --experts E --seeds`` with an experts folder of seeds: each gate drives (in training, and by default
     in evaluation) the experts of its own seed, recorded in its metadata."""
