@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,32 +27,132 @@ def check_output_path(path: Path) -> Path:
     return path
 
 
+_PROCESS_START = time.time()
+"""About when this process started: temp files of this project's writers older than this are leftovers of a process
+that was killed (``kill -9``, power loss) before it could remove them."""
+
+_TEMP_CHARS = "[a-z0-9_]{8}"
+"""What :mod:`tempfile` puts in the middle of a temp name."""
+
+_STAGES: list[list[tuple[Path, Path, Path | None]]] = []
+"""The open :func:`outputs_land_together` blocks, innermost last: the (temp file, output, temp folder) of each write
+that lands at its end."""
+
+
+class OutputError(ComocavsError):
+    """An output could not be written (a full disk, no permission, a read-only file system); ``cause`` says why."""
+
+    def __init__(self, message: str, cause: str = "") -> None:
+        super().__init__(message, cause)  # both in args: the error pickles whole from a worker process
+        self.cause = cause
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def temp_names(path: Path) -> re.Pattern[str]:
+    """The names of this project's temp files and folders beside ``path`` while it is being written."""
+    stem, suffix = re.escape(path.stem), re.escape(path.suffix)
+    return re.compile(rf"\.{stem}\.({_TEMP_CHARS}\.tmp{suffix}|{_TEMP_CHARS}|parts-{_TEMP_CHARS})")
+
+
+def remove_stale_temps(path: Path) -> list[Path]:
+    """Remove the temp files and folders that writes of ``path`` by killed processes left beside it (older than this
+    process), and say which."""
+    path = Path(path)
+    names = temp_names(path)
+    stale = []
+    for entry in path.parent.iterdir() if path.parent.is_dir() else ():
+        try:
+            if names.fullmatch(entry.name) and entry.lstat().st_mtime < _PROCESS_START:
+                shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
+                stale.append(entry)
+        except OSError:  # gone meanwhile, or not ours to remove: leave it
+            continue
+    return stale
+
+
+@contextmanager
+def outputs_land_together() -> Iterator[None]:
+    """Every :func:`atomic_path` write inside the block lands at its end, all together; on any error or stop signal
+    none does (each one's temp file is removed). A run's trace, JSON and pictures then never disagree."""
+    pending: list[tuple[Path, Path, Path | None]] = []
+    _STAGES.append(pending)
+    try:
+        yield
+    except BaseException:
+        for tmp, _, folder in pending:
+            _discard(tmp, folder)
+        raise
+    finally:
+        _STAGES.remove(pending)
+    for tmp, final, folder in pending:
+        os.replace(tmp, final)
+        if folder is not None:
+            folder.rmdir()
+
+
+def _discard(tmp: Path, folder: Path | None) -> None:
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+    else:
+        tmp.unlink(missing_ok=True)
+
+
 @contextmanager
 def atomic_path(path: Path, *, keep_name: bool = False) -> Iterator[Path]:
     """Yield a temp path beside ``path`` (same suffix, so writers that go by it still work); rename it into place on
-    success. With ``keep_name`` the temp file has ``path``'s own name, in a hidden folder beside it (for writers that
-    record their file name inside the file, as SUMO does in its outputs' headers).
+    success (at the end of the enclosing :func:`outputs_land_together`, if any). With ``keep_name`` the temp file has
+    ``path``'s own name, in a hidden folder beside it (for writers that record their file name inside the file, as
+    SUMO does in its outputs' headers).
 
-    On any error the temp file is removed and ``path`` is left as it was.
+    On any error the temp file is removed and ``path`` is left as it was; an ``OSError`` (a full disk, no permission)
+    becomes one :class:`OutputError` naming ``path``. Temp files that killed writers of ``path`` left are removed
+    first.
     """
     path = check_output_path(path)
-    if keep_name:
-        with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.stem}.") as folder:
-            tmp_path = Path(folder) / path.name
-            yield tmp_path
-            os.chmod(tmp_path, 0o644)
-            os.replace(tmp_path, path)
-        return
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
-    tmp_path = Path(tmp)
+    remove_stale_temps(path)
+    folder: Path | None = None
+    try:
+        if keep_name:
+            folder = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.stem}."))
+            tmp_path = folder / path.name
+        else:
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+            os.close(fd)
+            tmp_path = Path(tmp)
+    except OSError as exc:
+        raise cannot_write(path, exc) from exc
     try:
         yield tmp_path
         os.chmod(tmp_path, 0o644)
+        if _STAGES:
+            _STAGES[-1].append((tmp_path, path, folder))
+            return
         os.replace(tmp_path, path)
+        if folder is not None:
+            folder.rmdir()
+    except OSError as exc:
+        _discard(tmp_path, folder)
+        raise cannot_write(path, exc) from exc
     except BaseException:
-        tmp_path.unlink(missing_ok=True)
+        _discard(tmp_path, folder)
         raise
+
+
+def cannot_write(path: Path, exc: OSError | OutputError) -> OutputError:
+    """The one error of an output that could not be written, naming it and the cause."""
+    cause = exc.cause if isinstance(exc, OutputError) else f"{exc.strerror or exc} (errno {exc.errno})"
+    unwritten = "; no output of this run was written" if _STAGES else ""
+    return OutputError(f"cannot write {path}: {cause}{unwritten}", cause)
+
+
+def parts_folder(path: Path | None) -> tempfile.TemporaryDirectory[str]:
+    """A temp folder for the parts that are merged into ``path`` (beside it, so a leftover is found and removed by
+    the next write of ``path``; in the system's temp folder without one)."""
+    if path is None:
+        return tempfile.TemporaryDirectory(prefix="comocavs-parts-")
+    return tempfile.TemporaryDirectory(dir=Path(path).parent, prefix=f".{Path(path).stem}.parts-")
 
 
 def write_text_atomic(path: Path, text: str) -> None:

@@ -25,4 +25,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("build-net", help="regenerate sumo_net/ from the CPM Lab map with netconvert")
     p.add_argument("--map", type=Path, default=MAP_PATH, help="CommonRoad map (default: %(default)s)")
     p.add_argument("--out", type=Path, default=SUMO_NET_DIR, help="output directory (default: %(default)s)")
-    p.set_defaults(func=build_net_command)
+    p.set_defaults(func=build_net_command, outputs_as_they_come=True)

@@ -55,4 +55,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue a stopped sweep; finished trials are not re-run")
     p.add_argument("--out", type=Path, default=None, help="where the trials' folders land (default: the grid's `out`)")
     p.add_argument("--no-progress", action="store_true", help="hide Ray Tune's trial table")
-    p.set_defaults(func=sweep_command)
+    p.set_defaults(func=sweep_command, outputs_as_they_come=True)

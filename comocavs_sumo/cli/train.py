@@ -21,7 +21,7 @@ from comocavs_sumo.cli.args import (
 from comocavs_sumo.learning.seeds import expert_seeds, seed_dir
 
 
-def _training_out(args: argparse.Namespace, out: Path) -> Path:
+def _training_out(args: argparse.Namespace, out: Path, resume: bool) -> Path:
     """The output folder of a training run; refuses to resume nothing or to overwrite silently."""
     # Heavy (torch, SB3): imported when used.
     from comocavs_sumo.learning.checkpoints import MODEL_FILE, latest_checkpoint
@@ -29,9 +29,9 @@ def _training_out(args: argparse.Namespace, out: Path) -> Path:
 
     if args.init is not None and args.resume:  # before the resume checks below, which it makes moot
         raise ComocavsError(INIT_WITH_RESUME)
-    if args.resume and not latest_checkpoint(out).is_file():
+    if resume and not latest_checkpoint(out).is_file():
         raise ComocavsError(f"--resume: no checkpoint to resume from in {latest_checkpoint(out).parent}")
-    if not args.resume and (out / MODEL_FILE).exists() and not args.overwrite:
+    if not resume and (out / MODEL_FILE).exists() and not args.overwrite:
         raise ComocavsError(
             f"{out / MODEL_FILE} exists; pass --resume to continue it, --overwrite to train a new one, or --out DIR"
         )
@@ -59,17 +59,29 @@ def _run_training(
     out = args.out if args.out is not None else default_out_dir(kind, cfg)
     configure = for_seed or (lambda c, _: c)
     if args.seeds is None:
-        return _train_one(kind, configure(cfg, cfg.seed), args, what, _training_out(args, out))
+        return _train_one(
+            kind, configure(cfg, cfg.seed), args, what, _training_out(args, out, args.resume), args.resume
+        )
     if len(set(args.seeds)) != len(args.seeds):
         raise ComocavsError(f"--seeds {' '.join(map(str, args.seeds))} repeats a seed; give each seed once")
     configs = {seed: configure(dataclasses.replace(cfg, seed=seed), seed) for seed in args.seeds}
-    outs = {seed: _training_out(args, seed_dir(out, seed)) for seed in args.seeds}  # every check before any training
+    # --resume continues the seeds that have a checkpoint and starts the others (a stop left them unstarted)
+    resumes = {seed: args.resume and _has_checkpoint(seed_dir(out, seed)) for seed in args.seeds}
+    if args.resume and not any(resumes.values()):
+        raise ComocavsError(f"--resume: no checkpoint to resume from in any {out}/seed<S>/checkpoints")
+    outs = {seed: _training_out(args, seed_dir(out, seed), resumes[seed]) for seed in args.seeds}  # before training
     for seed, seed_out in outs.items():
-        _train_one(kind, configs[seed], args, f"{what}, training seed {seed}", seed_out)
+        _train_one(kind, configs[seed], args, f"{what}, training seed {seed}", seed_out, resumes[seed])
     return 0
 
 
-def _train_one(kind: str, cfg: Any, args: argparse.Namespace, what: str, out: Path) -> int:
+def _has_checkpoint(out: Path) -> bool:
+    from comocavs_sumo.learning.checkpoints import latest_checkpoint  # heavy: imported when used
+
+    return latest_checkpoint(out).is_file()
+
+
+def _train_one(kind: str, cfg: Any, args: argparse.Namespace, what: str, out: Path, resume: bool) -> int:
     from comocavs_sumo.learning.kinds import train  # heavy: imported when used
     from comocavs_sumo.viz.curves import save_training_curve
 
@@ -78,7 +90,7 @@ def _train_one(kind: str, cfg: Any, args: argparse.Namespace, what: str, out: Pa
         cfg,
         out,
         total_steps=args.total_steps,
-        resume=args.resume,
+        resume=resume,
         progress=not args.no_progress,
         command=command_line(),
         net_dir=args.net_dir,
@@ -194,7 +206,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train-expert", help="train the low-level expert of one lane with SB3 PPO")
     p.add_argument("--lane", type=int, choices=(0, 1), required=True, help="the expert's target lane")
     _add_training_args(p, "training/configs/expert.yaml", "training/checkpoints/expert_lane<L>")
-    p.set_defaults(func=train_expert_command)
+    p.set_defaults(func=train_expert_command, outputs_as_they_come=True)
 
     p = sub.add_parser(
         "train-gate", help="train the high-level gate (lane decisions over the frozen experts) with SB3 PPO"
@@ -219,7 +231,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "trains on experts seed S) (default: training/checkpoints)",
     )
     _add_training_args(p, "training/configs/gate.yaml", "training/checkpoints/gate_<backbone>_t<threshold>")
-    p.set_defaults(func=train_gate_command)
+    p.set_defaults(func=train_gate_command, outputs_as_they_come=True)
 
     p = sub.add_parser(
         "train-monolithic",
@@ -232,4 +244,4 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="risky-lane distance in m (default: the config's, 1.0)",
     )
     _add_training_args(p, "training/configs/monolithic.yaml", "training/checkpoints/monolithic")
-    p.set_defaults(func=train_monolithic_command)
+    p.set_defaults(func=train_monolithic_command, outputs_as_they_come=True)

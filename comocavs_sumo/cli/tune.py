@@ -77,4 +77,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--markdown", type=Path, default=None, help="write the trials' table as Markdown (atomically)")
     add_net_args(p)
     p.add_argument("--no-progress", action="store_true", help="say nothing while trials run")
-    p.set_defaults(func=tune_command)
+    p.set_defaults(func=tune_command, outputs_as_they_come=True)

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
+import os
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -26,7 +28,7 @@ from tqdm import tqdm
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError, SimulationError
-from comocavs_sumo.base.io import atomic_path, write_bytes_atomic
+from comocavs_sumo.base.io import OutputError, atomic_path, cannot_write, parts_folder, write_bytes_atomic
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.evaluation.fcd import fcd_paths
@@ -245,6 +247,37 @@ def _single_threaded_worker() -> None:
     torch.set_num_threads(1)
 
 
+PARENT_CHECK_S = 0.5
+"""How often an evaluation worker checks that the process that started it is still there."""
+
+
+def _init_worker(parent: int) -> None:
+    """A worker process of :func:`_evaluate_in_processes`: single-threaded, and gone (with its SUMO) within
+    :data:`PARENT_CHECK_S` of its parent, however the parent ended (``kill -9`` included)."""
+    _single_threaded_worker()
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_CHECK_S)
+            try:
+                os.kill(parent, 0)
+            except ProcessLookupError:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """End a pool's work now: pending seeds cancelled, running ones' processes (and their SUMO) terminated. (Python
+    3.14's ``terminate_workers`` does this; 3.11 keeps the processes in ``_processes``.)"""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(5.0)
+
+
 def _evaluate_in_processes(
     controller_name: str,
     cfg: ScenarioConfig,
@@ -259,14 +292,13 @@ def _evaluate_in_processes(
     backend: SumoBackend,
     fcd: dict[int, Path],
 ) -> list[SeedResult]:
-    with tempfile.TemporaryDirectory(
-        dir=None if trace_path is None else Path(trace_path).parent, prefix=".trace-parts-"
-    ) as tmp:
+    with parts_folder(trace_path) as tmp:
         parts = [None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds]
         with ProcessPoolExecutor(
             max_workers=min(workers, len(seeds)),
             mp_context=mp.get_context("forkserver"),
-            initializer=_single_threaded_worker,
+            initializer=_init_worker,
+            initargs=(os.getpid(),),
         ) as pool:
             futures = [
                 pool.submit(
@@ -286,12 +318,18 @@ def _evaluate_in_processes(
                     for future in as_completed(futures):
                         future.result()
                         bar.update(steps)
+                except OutputError as exc:  # a worker's part of the trace
+                    _stop_workers(pool)
+                    raise cannot_write(Path(trace_path or "."), exc) from None
                 except BrokenProcessPool:
                     raise SimulationError(
                         f"an evaluation process died while running {controller_name} on seeds "
                         f"{' '.join(map(str, seeds))} (SUMO crashed or the process was killed); --workers 1 runs the "
                         "seeds here, one after the other"
                     ) from None
+                except BaseException:  # an error in one seed, or a stop signal: the other seeds stop too
+                    _stop_workers(pool)
+                    raise
             per_seed = [f.result() for f in futures]
         if trace_path is not None:
             merge_traces(parts, Path(trace_path))
@@ -462,7 +500,7 @@ class EvaluationBatch:
             outputs = ray.get(p.refs)
             p.result.per_seed = [seed_result for seed_result, _, _ in outputs]
             if p.trace_path is not None:
-                with tempfile.TemporaryDirectory(dir=p.trace_path.parent, prefix=".trace-parts-") as tmp:
+                with parts_folder(p.trace_path) as tmp:
                     parts = []
                     for seed, (_, data, _) in zip(p.result.seeds, outputs, strict=True):
                         parts.append(Path(tmp) / f"seed{seed}.csv")

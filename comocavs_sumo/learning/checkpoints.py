@@ -121,8 +121,19 @@ def save_checkpoint(model: Any, path: Path, metadata: dict[str, Any]) -> None:
     with atomic_path(path) as tmp:
         model.save(tmp)
     with atomic_path(rng_path(path)) as tmp:
-        torch.save({"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}, tmp)
+        torch.save(rng_states(), tmp)
     write_json_atomic(metadata_path(path), {"version": __version__, **metadata})
+
+
+def rng_states() -> dict[str, Any]:
+    """The process's torch, numpy and Python RNG states (what a checkpoint saves and a resume restores)."""
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_rng_states(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
 
 
 def restore_rng_state(model_path: Path) -> bool:
@@ -131,10 +142,7 @@ def restore_rng_state(model_path: Path) -> bool:
     if not path.is_file():
         return False
     try:
-        state = torch.load(path, weights_only=False)
-        torch.set_rng_state(state["torch"])
-        np.random.set_state(state["numpy"])
-        random.setstate(state["python"])
+        set_rng_states(torch.load(path, weights_only=False))
     except Exception as exc:  # a damaged file must not stop a resume; say so
         raise ComocavsError(
             f"RNG state {path} cannot be read ({type(exc).__name__}: {exc}); delete it to resume without it"

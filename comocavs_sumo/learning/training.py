@@ -26,7 +26,8 @@ from tqdm import tqdm
 
 from comocavs_sumo.base.config import from_dict, load_yaml
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
-from comocavs_sumo.base.io import write_text_atomic
+from comocavs_sumo.base.io import atomic_path, write_text_atomic
+from comocavs_sumo.base.signals import StopFlag, Stopped, deferred_stop
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig
 from comocavs_sumo.envs.gate_env import GateEnvConfig
 from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig
@@ -39,8 +40,10 @@ from comocavs_sumo.learning.checkpoints import (
     load_model,
     read_metadata,
     restore_rng_state,
+    rng_states,
     save_checkpoint,
     save_latest_checkpoint,
+    set_rng_states,
 )
 from comocavs_sumo.learning.rollouts import CoSimPPO
 
@@ -234,21 +237,53 @@ class _Statistics(BaseCallback):
             self.on_iteration(row)
 
 
-class _PeriodicCheckpoint(BaseCallback):
-    def __init__(self, out_dir: Path, every: int, metadata: dict[str, Any]) -> None:
+class _IterationBoundary(BaseCallback):
+    """Checkpoints at iteration boundaries (every ``every`` iterations, before the next rollout: after the last
+    update, so that a resume neither repeats nor skips one), and the stop of a run at a stop signal.
+
+    After the first stop signal (``stop``), the run ends at its next step (mid-rollout, or before the next rollout)
+    with :class:`_StopAtBoundary`; :func:`run_training` then saves the state of the boundary where that iteration
+    began: its step count and RNG states (the rollout's partial data is dropped; the rollout seeds are a function of
+    the iteration, so the resumed run samples that iteration anew)."""
+
+    def __init__(self, out_dir: Path, every: int, metadata: dict[str, Any], stop: StopFlag) -> None:
         super().__init__()
-        self.out_dir, self.every, self.metadata = out_dir, every, metadata
+        self.out_dir, self.every, self.metadata, self.stop = out_dir, every, metadata, stop
         self.iterations = 0
+        self.boundary: tuple[int, dict[str, Any]] | None = None
+        """(steps, RNG states) where the current iteration began."""
+
+    def _on_rollout_start(self) -> None:
+        self.boundary = (int(self.model.num_timesteps), rng_states())
+        if self.stop:
+            raise _StopAtBoundary
+        if self.iterations and self.iterations % self.every == 0:
+            self.save()
 
     def _on_step(self) -> bool:
+        if self.stop:
+            raise _StopAtBoundary
         return True
 
     def _on_rollout_end(self) -> None:
         self.iterations += 1
-        if self.iterations % self.every == 0:
-            save_latest_checkpoint(
-                self.model, self.out_dir, {**self.metadata, "num_timesteps": int(self.model.num_timesteps)}
-            )
+
+    def save(self) -> Path:
+        return save_latest_checkpoint(
+            self.model, self.out_dir, {**self.metadata, "num_timesteps": int(self.model.num_timesteps)}
+        )
+
+    def save_boundary(self) -> Path:
+        """Put the model back at the boundary where the current iteration began and checkpoint it there."""
+        assert self.boundary is not None
+        steps, rng = self.boundary
+        self.model.num_timesteps = steps
+        set_rng_states(rng)
+        return self.save()
+
+
+class _StopAtBoundary(Exception):
+    """Raised inside ``learn`` by :class:`_IterationBoundary` after a stop signal."""
 
 
 @dataclass
@@ -375,6 +410,7 @@ def run_training(
             )
             model = load_model(latest, env=venv, algorithm=CoSimPPO, tensorboard_log=str(out_dir / "tb"))
             restore_rng_state(latest)
+            trim_curve(curve_path, model.num_timesteps)
             if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
                 trained_envs = cfg.ppo.frames_per_batch // model.n_steps
                 raise ConfigError(
@@ -391,18 +427,23 @@ def run_training(
         model.update_threads = update_threads
         remaining = max(total - model.num_timesteps, 0)
         stats = _Statistics(venv, curve_path, on_iteration)
-        callbacks = CallbackList(
-            [
-                _Progress(total, f"train {job.title}", progress),
-                stats,
-                _PeriodicCheckpoint(out_dir, cfg.ppo.checkpoint_every, metadata),
-            ]
-        )
         t0 = time.perf_counter()
         start_steps = model.num_timesteps
         model.set_logger(configure(str(out_dir / "tb" / "ppo"), ["tensorboard"]))
-        if remaining:
-            model.learn(remaining, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
+        with deferred_stop() as stop:
+            boundaries = _IterationBoundary(out_dir, cfg.ppo.checkpoint_every, metadata, stop)
+            callbacks = CallbackList([_Progress(total, f"train {job.title}", progress), stats, boundaries])
+            try:
+                if remaining:
+                    model.learn(remaining, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
+            except _StopAtBoundary:
+                callbacks.on_training_end()
+                saved = boundaries.save_boundary()
+                raise Stopped(
+                    stop.signum or 0,
+                    f"saved a checkpoint at {model.num_timesteps} of {total} transitions ({saved}): "
+                    "continue with the same command and --resume",
+                ) from None
         wall = time.perf_counter() - t0
         metadata = {**metadata, "num_timesteps": int(model.num_timesteps), "wall_s": wall}
         save_latest_checkpoint(model, out_dir, metadata)
@@ -415,6 +456,23 @@ def run_training(
     )
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
     return report
+
+
+def trim_curve(path: Path, steps: int) -> None:
+    """Drop the curve's rows past ``steps`` (iterations after the checkpoint a killed run resumes from: the resumed
+    run writes them anew)."""
+    if not path.is_file():
+        return
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        fields, rows = reader.fieldnames, list(reader)
+    kept = [row for row in rows if float(row["timesteps"]) <= steps]
+    if fields is None or len(kept) == len(rows):
+        return
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(kept)
 
 
 def _check_init(init: Path, job: TrainingJob) -> None:

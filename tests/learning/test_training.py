@@ -301,6 +301,55 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     assert load_policy(out / "model.zip", "expert", 57, lane=0).num_timesteps == 60 * 64
 
 
+def _group_members(pgid: int) -> list[str]:
+    """The command lines of the running processes of process group ``pgid`` (a run started in a session of its own;
+    zombies, which have ended, are not running)."""
+    members = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if not entry.name.isdigit():
+                continue
+            state, _, group = (entry / "stat").read_text().rsplit(")", 1)[1].split()[:3]
+            if int(group) == pgid and state != "Z":
+                members.append((entry / "cmdline").read_bytes().replace(b"\0", b" ").decode())
+        except OSError:
+            continue
+    return members
+
+
+@pytest.mark.parametrize("signum", ("SIGTERM", "SIGINT"))
+def test_a_stop_signal_saves_a_checkpoint_that_resume_continues(tmp_path, signum):
+    """A scheduler's SIGTERM or a Ctrl-C: the run stops at the iteration boundary, saves a checkpoint there, names it
+    in one line and exits 143 / 130 with nothing left running; --resume then ends at the same total with the curve of
+    an uninterrupted run (every iteration once, none lost)."""
+    import signal
+    import time
+
+    config = tmp_path / "long.yaml"
+    config.write_text(TINY.replace("n_iters: 2", "n_iters: 40").replace("checkpoint_every: 1", "checkpoint_every: 50"))
+    out = tmp_path / "run"
+    command = ["train-expert", "--lane", "0", "--config", str(config), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *command], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    curve = out / "training_curve.csv"
+    deadline = time.time() + 240
+    while time.time() < deadline and not (curve.is_file() and len(curve.read_text().splitlines()) > 5):
+        time.sleep(0.1)
+    proc.send_signal(getattr(signal, signum))  # to the trainer alone: it stops its SUMO worker itself
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + getattr(signal, signum), stderr
+    assert stderr.count("\n") == 1 and stderr.startswith(f"comocavs: stopped by {signum}; saved a checkpoint at ")
+    saved = read_metadata(latest_checkpoint(out))["num_timesteps"]
+    assert f"at {saved} of {40 * 64} transitions ({latest_checkpoint(out)})" in stderr and saved % 64 == 0
+    assert [int(r["timesteps"]) for r in _curve_without_timings(curve)] == list(range(64, saved + 1, 64))
+    time.sleep(1.0)
+    assert _group_members(proc.pid) == []  # no worker, forkserver or SUMO left
+    res = cli(*command, "--resume")
+    assert res.returncode == 0, res.stderr
+    assert read_metadata(out / "model.zip")["num_timesteps"] == 40 * 64
+    assert [int(r["timesteps"]) for r in _curve_without_timings(curve)] == list(range(64, 40 * 64 + 1, 64))
+
+
 TINY_GATE = """
 seed: 1
 backbone: lstm
