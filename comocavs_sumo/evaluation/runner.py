@@ -255,6 +255,9 @@ def _init_worker(parent: int) -> None:
     """A worker process of :func:`_evaluate_in_processes`: single-threaded, and gone (with its SUMO) within
     :data:`PARENT_CHECK_S` of its parent, however the parent ended (``kill -9`` included)."""
     _single_threaded_worker()
+    # tqdm's default lock is a multiprocessing semaphore, which a worker terminated by _stop_workers would leave to
+    # the resource tracker (a "leaked semaphore" warning at the end); one process needs only a thread lock.
+    tqdm.set_lock(threading.RLock())
 
     def watch() -> None:
         while True:

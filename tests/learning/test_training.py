@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import running_in_group
 
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, latest_checkpoint, load_policy, read_metadata
@@ -301,22 +302,6 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     assert load_policy(out / "model.zip", "expert", 57, lane=0).num_timesteps == 60 * 64
 
 
-def _group_members(pgid: int) -> list[str]:
-    """The command lines of the running processes of process group ``pgid`` (a run started in a session of its own;
-    zombies, which have ended, are not running)."""
-    members = []
-    for entry in Path("/proc").iterdir():
-        try:
-            if not entry.name.isdigit():
-                continue
-            state, _, group = (entry / "stat").read_text().rsplit(")", 1)[1].split()[:3]
-            if int(group) == pgid and state != "Z":
-                members.append((entry / "cmdline").read_bytes().replace(b"\0", b" ").decode())
-        except OSError:
-            continue
-    return members
-
-
 @pytest.mark.parametrize("signum", ("SIGTERM", "SIGINT"))
 def test_a_stop_signal_saves_a_checkpoint_that_resume_continues(tmp_path, signum):
     """A scheduler's SIGTERM or a Ctrl-C: the run stops at the iteration boundary, saves a checkpoint there, names it
@@ -343,7 +328,7 @@ def test_a_stop_signal_saves_a_checkpoint_that_resume_continues(tmp_path, signum
     assert f"at {saved} of {40 * 64} transitions ({latest_checkpoint(out)})" in stderr and saved % 64 == 0
     assert [int(r["timesteps"]) for r in _curve_without_timings(curve)] == list(range(64, saved + 1, 64))
     time.sleep(1.0)
-    assert _group_members(proc.pid) == []  # no worker, forkserver or SUMO left
+    assert running_in_group(proc.pid) == []  # no worker, forkserver or SUMO left
     res = cli(*command, "--resume")
     assert res.returncode == 0, res.stderr
     assert read_metadata(out / "model.zip")["num_timesteps"] == 40 * 64

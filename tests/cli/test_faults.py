@@ -1,0 +1,101 @@
+"""Faults of the machine, not of the input: a full disk, stop signals, leftovers of killed runs (all real)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from processes import running_in_group
+
+pytestmark = pytest.mark.sumo
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A real file system of 200 KB (tmpfs; mounting needs root, as CI runs), made full."""
+    mount = tmp_path / "full"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({done.stderr.decode().strip()}); CI runs this as root")
+    try:
+        with open(mount / "filler", "wb") as fh:  # fill it, but for a few KB: small files still fit
+            try:
+                fh.write(b"\0" * (200 * 1024 - 8 * 1024))
+            except OSError:
+                pass
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=True)
+
+
+def _files(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_a_full_disk_is_one_line_and_no_output_lands(full_disk, tmp_path):
+    common = ["evaluate", "--controller", "rule", "--seeds", "1", "--steps", "300", "--no-progress"]
+    res = cli(*common, "--trace", str(full_disk / "t.csv"), "--json", str(full_disk / "r.json"))
+    assert res.returncode != 0 and res.stderr.count("\n") == 1, res.stderr
+    assert res.stderr.startswith(f"comocavs: error: cannot write {full_disk / 't.csv'}: No space left on device")
+    assert _files(full_disk) == ["filler"]  # no temp file, nothing half-written
+    # The trace fits elsewhere, the JSON does not: neither lands (a run's outputs land together or not at all).
+    elsewhere = tmp_path / "out"
+    elsewhere.mkdir()
+    for args in (["--workers", "1"], ["--seeds", "1", "2", "--workers", "2"]):  # the trace written here, or merged
+        res = cli(*common, *args, "--trace", str(elsewhere / "t.csv"), "--json", str(full_disk / "r.json"))
+        assert res.returncode != 0 and res.stderr.count("\n") == 1, res.stderr
+        assert f"cannot write {full_disk / 'r.json'}: No space left on device" in res.stderr
+        assert res.stderr.rstrip().endswith("no output of this run was written")
+        assert _files(elsewhere) == [] and _files(full_disk) == ["filler"]
+
+
+def test_temp_files_that_killed_runs_left_are_removed_by_the_next_write(tmp_path):
+    out = tmp_path / "out.csv"
+    old = time.time() - 3600
+    stale = [tmp_path / ".out.ab12cd34.tmp.csv", tmp_path / ".out.parts-x9y8z7w6"]
+    stale[0].write_text("half a trace")
+    stale[1].mkdir()
+    (stale[1] / "seed1.csv").write_text("a part")
+    others = [tmp_path / ".other.ab12cd34.tmp.csv", tmp_path / ".out.ef56gh78.tmp.csv"]  # another output; a live one
+    for path in others:
+        path.write_text("not ours to remove")
+    for path in (*stale, stale[1] / "seed1.csv", others[0]):
+        os.utime(path, (old, old))
+    os.utime(others[1], (time.time() + 3600,) * 2)  # newer than the next run's start: a writer still at work
+    res = cli("evaluate", "--controller", "rule", "--seeds", "1", "--steps", "20", "--trace", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert not any(p.exists() for p in stale) and all(p.exists() for p in others) and out.is_file()
+
+
+@pytest.mark.parametrize("signum", (signal.SIGTERM, signal.SIGINT))
+def test_a_stop_signal_ends_an_evaluation_and_its_workers_at_once(tmp_path, signum):
+    """SIGTERM (a scheduler) or SIGINT to the command alone: its worker processes and their SUMO end too, nothing is
+    written, one line, 128 + the signal."""
+    args = ["evaluate", "--controller", "cdgmp", "--seeds", "0-3", "--workers", "2", "--trace", str(tmp_path / "t.csv"),
+            "--json", str(tmp_path / "r.json"), "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    deadline = time.time() + 120
+    while time.time() < deadline and len(running_in_group(proc.pid)) < 4:  # itself, a forkserver, two workers
+        time.sleep(0.2)
+    time.sleep(3.0)  # the workers are driving
+    started = time.time()
+    proc.send_signal(signum)
+    _, stderr = proc.communicate(timeout=60)
+    assert time.time() - started < 15
+    assert proc.returncode == 128 + signum and stderr == f"comocavs: stopped by {signal.Signals(signum).name}\n"
+    time.sleep(1.0)
+    assert running_in_group(proc.pid) == []
+    assert _files(tmp_path) == []
