@@ -23,16 +23,17 @@ def cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
 
 @pytest.fixture
 def full_disk(tmp_path):
-    """A real file system of 200 KB (tmpfs; mounting needs root, as CI runs), made full."""
+    """A real file system of 200 KB (tmpfs; mounting needs root, as CI runs), full."""
     mount = tmp_path / "full"
     mount.mkdir()
     done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(mount)], capture_output=True)
     if done.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here ({done.stderr.decode().strip()}); CI runs this as root")
     try:
-        with open(mount / "filler", "wb") as fh:  # fill it, but for a few KB: small files still fit
+        with open(mount / "filler", "wb", buffering=0) as fh:  # to the last block
             try:
-                fh.write(b"\0" * (200 * 1024 - 8 * 1024))
+                while True:
+                    fh.write(b"\0" * 4096)
             except OSError:
                 pass
         yield mount
