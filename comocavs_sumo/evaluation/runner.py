@@ -260,14 +260,25 @@ def _init_worker(parent: int) -> None:
     tqdm.set_lock(threading.RLock())
 
     def watch() -> None:
-        while True:
+        while _running(parent):
             time.sleep(PARENT_CHECK_S)
-            try:
-                os.kill(parent, 0)
-            except ProcessLookupError:
-                os._exit(1)
+        os._exit(1)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` runs (a killed parent that nobody reaped is a zombie: it has ended)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel whether the pid exists
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:

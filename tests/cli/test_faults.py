@@ -100,3 +100,21 @@ def test_a_stop_signal_ends_an_evaluation_and_its_workers_at_once(tmp_path, sign
     time.sleep(1.0)
     assert running_in_group(proc.pid) == []
     assert _files(tmp_path) == []
+
+
+def test_the_workers_of_a_killed_evaluation_end_with_it(tmp_path):
+    """``kill -9`` cannot be caught: the workers watch their parent and end (with their SUMO) when it is gone, not
+    when their seed (20,000 steps, about 20 s) is done."""
+    args = ["evaluate", "--controller", "rule", "--seeds", "0-3", "--steps", "20000", "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    deadline = time.time() + 120
+    while time.time() < deadline and len(running_in_group(proc.pid)) < 4:
+        time.sleep(0.2)
+    assert len(running_in_group(proc.pid)) >= 4  # itself, a forkserver, two workers (and a resource tracker)
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline and running_in_group(proc.pid):
+        time.sleep(0.2)
+    assert running_in_group(proc.pid) == []
