@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.paths import REPO_ROOT
 from comocavs_sumo.cli.args import (
     JoinSeedRanges,
     add_net_args,
@@ -123,7 +124,7 @@ def train_gate_command(args: argparse.Namespace) -> int:
     if args.safety_threshold is not None:
         env = dataclasses.replace(env, safety_threshold=args.safety_threshold)
     if args.experts is not None:
-        env = dataclasses.replace(env, experts_dir=str(args.experts.resolve()))
+        env = dataclasses.replace(env, experts_dir=_portable(args.experts))
     cfg = _with_training_overrides(cfg, args, env=env, backbone=args.backbone or cfg.backbone)
     experts = expert_seeds(cfg.env.experts_path())
 
@@ -143,6 +144,13 @@ def train_gate_command(args: argparse.Namespace) -> int:
         f"the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m)",
         on_experts_of_seed if experts else None,
     )
+
+
+def _portable(path: Path) -> str:
+    """A folder as a config records it: from the repository root when inside it (as the shipped configs do, so that
+    a shipped policy's metadata holds in any clone), else absolute."""
+    resolved = path.resolve()
+    return str(resolved.relative_to(REPO_ROOT)) if resolved.is_relative_to(REPO_ROOT) else str(resolved)
 
 
 def train_monolithic_command(args: argparse.Namespace) -> int:
