@@ -50,23 +50,32 @@ class OutputError(ComocavsError):
         return str(self.args[0])
 
 
-def temp_names(path: Path) -> re.Pattern[str]:
-    """The names of this project's temp files and folders beside ``path`` while it is being written."""
+def _is_temp_of(entry: Path, path: Path) -> bool:
+    """Whether ``entry`` is a temp file or folder of this project's writes of ``path``: ``.NAME.<8>.tmp.EXT`` (a file),
+    ``.NAME.<8>/`` holding nothing but ``path``'s name (``keep_name``), ``.NAME.parts-<8>/`` (a trace's parts)."""
     stem, suffix = re.escape(path.stem), re.escape(path.suffix)
-    return re.compile(rf"\.{stem}\.({_TEMP_CHARS}\.tmp{suffix}|{_TEMP_CHARS}|parts-{_TEMP_CHARS})")
+    if re.fullmatch(rf"\.{stem}\.{_TEMP_CHARS}\.tmp{suffix}", entry.name):
+        return entry.is_file() and not entry.is_symlink()
+    if entry.is_symlink() or not entry.is_dir():
+        return False
+    if re.fullmatch(rf"\.{stem}\.parts-{_TEMP_CHARS}", entry.name):
+        return True
+    return bool(re.fullmatch(rf"\.{stem}\.{_TEMP_CHARS}", entry.name)) and {e.name for e in entry.iterdir()} <= {
+        path.name
+    }
 
 
 def remove_stale_temps(path: Path) -> list[Path]:
     """Remove the temp files and folders that writes of ``path`` by killed processes left beside it (older than this
     process), and say which."""
     path = Path(path)
-    names = temp_names(path)
     stale = []
     for entry in path.parent.iterdir() if path.parent.is_dir() else ():
         try:
-            if names.fullmatch(entry.name) and entry.lstat().st_mtime < _PROCESS_START:
-                shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
-                stale.append(entry)
+            if entry.name.startswith(f".{path.stem}.") and _is_temp_of(entry, path):
+                if entry.lstat().st_mtime < _PROCESS_START:
+                    shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+                    stale.append(entry)
         except OSError:  # gone meanwhile, or not ours to remove: leave it
             continue
     return stale

@@ -65,16 +65,18 @@ def test_a_full_disk_is_one_line_and_no_output_lands(full_disk, tmp_path):
 def test_temp_files_that_killed_runs_left_are_removed_by_the_next_write(tmp_path):
     out = tmp_path / "out.csv"
     old = time.time() - 3600
-    stale = [tmp_path / ".out.ab12cd34.tmp.csv", tmp_path / ".out.parts-x9y8z7w6"]
+    stale = [tmp_path / ".out.ab12cd34.tmp.csv", tmp_path / ".out.parts-x9y8z7w6", tmp_path / ".out.qr34st56"]
     stale[0].write_text("half a trace")
-    stale[1].mkdir()
-    (stale[1] / "seed1.csv").write_text("a part")
-    others = [tmp_path / ".other.ab12cd34.tmp.csv", tmp_path / ".out.ef56gh78.tmp.csv"]  # another output; a live one
+    for folder, name in ((stale[1], "seed1.csv"), (stale[2], "out.csv")):  # a trace's parts; a keep_name write
+        folder.mkdir()
+        (folder / name).write_text("a part")
+    # Another output's temp file, a live writer's (newer than the next run), a user's file of the same form.
+    others = [tmp_path / ".other.ab12cd34.tmp.csv", tmp_path / ".out.ef56gh78.tmp.csv", tmp_path / ".out.20261217"]
     for path in others:
         path.write_text("not ours to remove")
-    for path in (*stale, stale[1] / "seed1.csv", others[0]):
+    for path in (*stale, stale[1] / "seed1.csv", stale[2] / "out.csv", others[0], others[2]):
         os.utime(path, (old, old))
-    os.utime(others[1], (time.time() + 3600,) * 2)  # newer than the next run's start: a writer still at work
+    os.utime(others[1], (time.time() + 3600,) * 2)
     res = cli("evaluate", "--controller", "rule", "--seeds", "1", "--steps", "20", "--trace", str(out), "--no-progress")
     assert res.returncode == 0, res.stderr
     assert not any(p.exists() for p in stale) and all(p.exists() for p in others) and out.is_file()
