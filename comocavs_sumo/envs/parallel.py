@@ -94,9 +94,8 @@ class ParallelReply:
     """(n_agents,) bool: collided or left the road this step, and re-spawned."""
     terminal_observations: np.ndarray
     """(n_agents, obs size): the observations before any re-spawn or re-draw of this step."""
-    term_names: tuple[str, ...]
     terms: np.ndarray
-    """(len(term_names), n_agents): the weighted reward terms."""
+    """(len(reward_term_names), n_agents): the weighted reward terms, in the env class's ``reward_term_names`` order."""
     episode_over: bool
     colliding: np.ndarray
     """Vehicles in a collision onset or road departure this step (drawn red by ``render``)."""
@@ -113,7 +112,7 @@ def _host_reset(env: MultiAgentCoSimEnv, seed: int | None) -> np.ndarray:
 
 def _host_step(env: MultiAgentCoSimEnv, actions: np.ndarray) -> ParallelReply:
     out = env.step(actions)
-    names = tuple(out.terms)
+    names = env.reward_term_names
     terms = np.stack([out.terms[name] for name in names]) if names else np.zeros((0, env.n_agents))
     over = env.sim_steps == 0 or env.sim_steps >= env.max_steps  # sim_steps 0: the step ended in a re-draw
     return ParallelReply(
@@ -121,7 +120,6 @@ def _host_step(env: MultiAgentCoSimEnv, actions: np.ndarray) -> ParallelReply:
         out.rewards,
         out.terminated.copy(),
         out.terminal_observations,
-        names,
         terms,
         over,
         colliding_vehicles(out.events),
@@ -234,15 +232,14 @@ class CoSimParallelEnv(ParallelEnv):
         rewards = {a: float(r) for a, r in zip(self.possible_agents, reply.rewards.tolist(), strict=True)}
         terminations = dict.fromkeys(self.possible_agents, False)
         truncations = dict.fromkeys(self.possible_agents, over)
-        keys = tuple(REWARD_TERM_KEY.format(t) for t in reply.term_names)
-        rows = reply.terms.T.tolist() if reply.term_names else [[] for _ in self.possible_agents]
+        rows = reply.terms.T.tolist() if self._term_keys else [[] for _ in self.possible_agents]
         infos: dict[str, dict[str, Any]] = {}
         for i, agent in enumerate(self.possible_agents):
             info: dict[str, Any] = {
                 "respawned": bool(reply.respawned[i]),
                 "terminal_observation": reply.terminal_observations[i],
             }
-            info.update(zip(keys, rows[i], strict=True))
+            info.update(zip(self._term_keys, rows[i], strict=True))
             infos[agent] = info
         if over:
             self.agents = []

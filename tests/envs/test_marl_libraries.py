@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import supersuit as ss
 import torch
 from pettingzoo.utils.conversions import parallel_to_aec
+from processes import descendants
 from stable_baselines3 import PPO
 from stable_baselines3.common.utils import set_random_seed
 
@@ -23,29 +23,6 @@ SMALL = {"max_steps": 40, "scenario": {"n_cavs": 3, "n_slow": 1}}
 """Three agents, episodes of 40 steps."""
 
 
-def _descendants() -> dict[int, tuple[int, str]]:
-    """Every live process below this one: pid -> (parent pid, command line)."""
-    parents: dict[int, int] = {}
-    commands: dict[int, str] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-            commands[int(entry.name)] = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-    found, frontier = {}, [os.getpid()]
-    while frontier:
-        pid = frontier.pop()
-        for child, parent in parents.items():
-            if parent == pid and child not in found:
-                found[child] = (parent, commands.get(child, ""))
-                frontier.append(child)
-    return found
-
-
 def _left_behind(before: dict[int, tuple[int, str]]) -> list[str]:
     """Processes started since ``before`` that are still running, but multiprocessing's own servers of this process
     (a forkserver or resource tracker started on first use stays for the process's life)."""
@@ -53,7 +30,7 @@ def _left_behind(before: dict[int, tuple[int, str]]) -> list[str]:
     while True:
         new = {
             pid: cmd
-            for pid, (parent, cmd) in _descendants().items()
+            for pid, (parent, cmd) in descendants().items()
             if pid not in before and not (parent == os.getpid() and ("forkserver" in cmd or "resource_tracker" in cmd))
         }
         if not new or time.monotonic() > deadline:
@@ -87,7 +64,7 @@ def _train_on_two_copies(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def test_supersuit_sb3_two_copies_in_one_process_train_reproducibly():
-    before = _descendants()
+    before = descendants()
     first, trained, untrained = _train_on_two_copies(seed=5)
     assert first.shape == (6, 57)
     assert not np.array_equal(first[:3], first[3:])  # SuperSuit seeds the copies 5 and 6: distinct scenarios
@@ -108,7 +85,7 @@ def test_supersuit_sb3_two_copies_in_one_process_train_reproducibly():
 def test_supersuit_sb3_four_copies_on_two_cpus():
     """Two copies per SuperSuit worker process (each forked from this one): the copies still run (each where a libsumo
     slot is free) and draw distinct scenarios when the wrapper does not seed them."""
-    before = _descendants()
+    before = descendants()
     env = comocavs_sumo.parallel_env("expert", **SMALL, seed=0)
     vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 4, num_cpus=2, base_class="stable_baselines3")
     try:
