@@ -21,8 +21,8 @@ def running_in_group(pgid: int) -> list[str]:
     return found
 
 
-def descendants() -> dict[int, tuple[int, str]]:
-    """Every live process below this one: pid -> (parent pid, command line)."""
+def descendants(root: int | None = None) -> dict[int, tuple[int, str]]:
+    """Every live process below ``root`` (default: this one): pid -> (parent pid, command line)."""
     parents: dict[int, int] = {}
     commands: dict[int, str] = {}
     for entry in Path("/proc").iterdir():
@@ -34,7 +34,7 @@ def descendants() -> dict[int, tuple[int, str]]:
         except OSError:
             continue
         parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-    found, frontier = {}, [os.getpid()]
+    found, frontier = {}, [os.getpid() if root is None else root]
     while frontier:
         pid = frontier.pop()
         for child, parent in parents.items():
@@ -42,3 +42,11 @@ def descendants() -> dict[int, tuple[int, str]]:
                 found[child] = (parent, commands.get(child, ""))
                 frontier.append(child)
     return found
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie has ended)."""
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

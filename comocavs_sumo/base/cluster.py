@@ -70,6 +70,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         ray.init(address=address, log_to_driver=False, configure_logging=False)
     else:
         ray.init(
+            address="local",  # a Ray of its own, even where a cluster runs on this machine (Ray would join that one)
             num_cpus=num_cpus or cpu_count(),
             include_dashboard=False,
             log_to_driver=False,

@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from types import FrameType
+
+from comocavs_sumo.base.io import write_text_atomic
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -62,6 +66,33 @@ class StopFlag:
 
     def __bool__(self) -> bool:
         return self.signum is not None
+
+
+class StopFile(StopFlag):
+    """A stop that another process asks for by writing a file holding the signal's number: how a sweep's driver,
+    stopped by a signal, asks its Ray trials (other processes, maybe other machines on a shared file system) to stop
+    at their next iteration boundary. Reads the file at most every ``every`` seconds."""
+
+    def __init__(self, path: Path, every: float = 0.5) -> None:
+        super().__init__()
+        self.path, self.every = Path(path), every
+        self._next_look = 0.0
+
+    def __bool__(self) -> bool:
+        if self.signum is None and time.monotonic() >= self._next_look:
+            self._next_look = time.monotonic() + self.every
+            try:
+                self.signum = int(self.path.read_text())
+            except FileNotFoundError:
+                pass
+        return self.signum is not None
+
+    def request(self, signum: int) -> None:
+        """Ask every reader of the file to stop (``signum``: the signal the asker got)."""
+        write_text_atomic(self.path, str(signum))
+
+    def withdraw(self) -> None:
+        self.path.unlink(missing_ok=True)
 
 
 @contextmanager

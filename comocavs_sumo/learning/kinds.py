@@ -16,6 +16,7 @@ from typing import Any
 from comocavs_sumo.base.config import from_dict
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR, TRAINING_CONFIG_DIR
+from comocavs_sumo.base.signals import StopFlag
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
 from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
 from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, MultiAgentMonolithicEnv
@@ -187,11 +188,14 @@ def train(
     on_iteration: Callable[[dict[str, float]], None] | None = None,
     update_threads: int | None = None,
     init: Path | None = None,
+    stop: StopFlag | None = None,
 ) -> TrainingReport:
     """Train (or resume) a policy of kind ``kind`` with training config ``cfg`` (see
     :func:`~comocavs_sumo.learning.training.run_training`)."""
     job = training_job(kind, cfg, net_dir, map_path)
-    return run_training(job, cfg, out_dir, total_steps, resume, progress, command, on_iteration, update_threads, init)
+    return run_training(
+        job, cfg, out_dir, total_steps, resume, progress, command, on_iteration, update_threads, init, stop
+    )
 
 
 def training_job(kind: str, cfg: Any, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> TrainingJob:

@@ -13,6 +13,11 @@ trial that finished. A trial whose folder already holds the finished training of
 config is not trained again. Every trial start, resume and finish is one line of
 ``<out>/sweeps/<name>/trials.jsonl``; the sweep writes its results table beside it.
 
+A stop signal (SIGINT, SIGTERM) to the sweep asks every running trial to stop at its next iteration boundary (a
+file beside the trial log, ``STOP``): each saves a checkpoint there and holds; then Ray Tune ends the run with its
+experiment state saved, and ``resume`` continues every trial from where it stopped. A second signal stops at once
+(the trials resume from their last periodic checkpoint).
+
 On a cluster, every node needs the project installed at the same path (``make setup``) and
 ``<out>`` on a file system all nodes share.
 """
@@ -21,17 +26,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
+import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from comocavs_sumo.base.config import from_dict, load_yaml
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 from comocavs_sumo.base.paths import REPO_ROOT, TRAINING_CONFIG_DIR
+from comocavs_sumo.base.signals import StopFile, StopFlag, Stopped, deferred_stop
 from comocavs_sumo.learning.backbones import backbone_class
 from comocavs_sumo.learning.checkpoints import (
     EXPERT_KIND,
@@ -55,6 +63,12 @@ GROUP_KEYS = {
 GRID_KEYS = ("name", "out", "max_failures", "trials")
 STAGES = ("experts", "policies")
 """Experts first (with the monolithic policy, which needs none); the gates after them."""
+STOP_FILE = "STOP"
+STOP_WAIT_S = 600.0
+"""How long a stopped sweep waits for its running trials' checkpoints (an iteration's PPO update) before it ends
+without them."""
+HOLD_S = 3600.0
+"""How long a trial that stopped waits for the sweep to end it (the sweep is gone if nothing ends it by then)."""
 
 
 @dataclass(frozen=True)
@@ -237,10 +251,14 @@ def run_trial(config: dict[str, Any], specs: dict[str, dict[str, Any]]) -> None:
     trial = Trial(**spec["trial"])
     log = Path(spec["log"])
     out = Path(trial.out_dir)
+    stop = StopFile(log.parent / STOP_FILE)
     if finished(trial):
         log_event(log, trial, "already trained")
         tune.report({"timesteps": int(read_metadata(out / MODEL_FILE)["num_timesteps"]), "done": 1})
         return
+    if stop:  # started after the sweep was stopped: train nothing
+        log_event(log, trial, "stopped", pid=os.getpid(), timesteps=None)
+        _hold(stop)
     resume = latest_checkpoint(out).is_file()
     start = int(read_metadata(latest_checkpoint(out)).get("num_timesteps", 0)) if resume else 0
     log_event(log, trial, "resume" if resume else "start", pid=os.getpid(), from_timesteps=start)
@@ -248,31 +266,102 @@ def run_trial(config: dict[str, Any], specs: dict[str, dict[str, Any]]) -> None:
     def report(row: dict[str, float]) -> None:
         tune.report({"timesteps": int(row["timesteps"]), "ep_rew_mean": float(row["ep_rew_mean"]), "done": 0})
 
-    result = train(
-        trial.kind,
-        trial.training_config(),
-        out,
-        total_steps=trial.total_steps,
-        resume=resume,
-        progress=False,
-        command=spec["command"],
-        on_iteration=report,
-        update_threads=trial.cpus,  # the CPUs this trial reserved, not every core of its node
-    )
+    try:
+        result = train(
+            trial.kind,
+            trial.training_config(),
+            out,
+            total_steps=trial.total_steps,
+            resume=resume,
+            progress=False,
+            command=spec["command"],
+            on_iteration=report,
+            update_threads=trial.cpus,  # the CPUs this trial reserved, not every core of its node
+            stop=stop,
+        )
+    except Stopped:
+        timesteps = int(read_metadata(latest_checkpoint(out))["num_timesteps"])
+        log_event(log, trial, "stopped", pid=os.getpid(), timesteps=timesteps)
+        _hold(stop)
     log_event(log, trial, "finish", timesteps=result.num_timesteps, wall_s=round(result.wall_s, 1))
     tune.report({"timesteps": result.num_timesteps, "done": 1})
+
+
+def _hold(stop: StopFile) -> NoReturn:
+    """Wait, stopped, for the sweep to end this trial (returning would make Ray Tune count it as finished, and a
+    resumed sweep would not continue it). Raises if the sweep never does."""
+    deadline = time.monotonic() + HOLD_S
+    while stop.path.exists() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    raise ComocavsError(f"trial stopped by {stop.path}, and the sweep did not end it")
+
+
+def _stop_trials(flag: StopFlag, stop: StopFile, log: Path) -> Any:
+    """A Ray Tune callback of the sweep's driver: after a stop signal (``flag``) it asks the running trials to stop
+    (``stop``), and once each has logged that it stopped (or after ``STOP_WAIT_S``) ends the Tune run the way Ray
+    Tune has for a graceful stop, a SIGUSR1 to the driver (Tune saves its experiment state and stops the trials)."""
+    from ray import tune
+
+    class StopTrials(tune.Callback):
+        asked_at: float | None = None
+        log_lines = 0
+        ended = False
+
+        def on_step_begin(self, iteration: int, trials: list[Any], **info: Any) -> None:
+            if not flag or self.ended:
+                return
+            if self.asked_at is None:
+                self.asked_at = time.monotonic()
+                self.log_lines = len(_read_log(log))
+                stop.request(flag.signum or 0)
+            stopped = {e["trial"] for e in _read_log(log)[self.log_lines :] if e["event"] == "stopped"}
+            running = {t.config["trial"] for t in trials if t.status == "RUNNING"}
+            if running <= stopped or time.monotonic() - self.asked_at > STOP_WAIT_S:
+                self.ended = True
+                # Tune's lines on this stop name its own restore API; the sweep's one line names --resume
+                logging.getLogger("ray.tune.tune").setLevel(logging.ERROR)
+                os.kill(os.getpid(), signal.SIGUSR1)
+
+    return StopTrials()
+
+
+def _read_log(log: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in log.read_text().splitlines()] if log.is_file() else []
 
 
 def run_sweep(
     grid: Grid, resume: bool, command: str, say: Callable[[str], None] = print, verbose: int = 1
 ) -> list[dict[str, Any]]:
     """Run the grid's stages with Ray Tune (inside :func:`comocavs_sumo.base.cluster.ray_session`); returns the
-    results table (a row per trial) and writes it as ``results.json`` / ``results.md`` in the sweep's log folder."""
-    from ray import tune
-
+    results table (a row per trial) and writes it as ``results.json`` / ``results.md`` in the sweep's log folder.
+    A stop signal ends it with :class:`~comocavs_sumo.base.signals.Stopped` once the running trials have saved a
+    checkpoint."""
     grid.log_dir.mkdir(parents=True, exist_ok=True)
     log = grid.log_dir / "trials.jsonl"
     check_folders(grid)
+    stop = StopFile(grid.log_dir / STOP_FILE)
+    stop.withdraw()  # the request of a stopped run before this one
+    # SIGINT is the sweep's, as SIGTERM is: Tune's own handler would end the run without the trials' checkpoints
+    os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"
+    try:
+        with deferred_stop() as flag:
+            return _run_stages(grid, resume, command, say, verbose, log, _stop_trials(flag, stop, log), flag)
+    finally:
+        stop.withdraw()
+
+
+def _run_stages(
+    grid: Grid,
+    resume: bool,
+    command: str,
+    say: Callable[[str], None],
+    verbose: int,
+    log: Path,
+    stop_trials: Any,
+    flag: StopFlag,
+) -> list[dict[str, Any]]:
+    from ray import tune
+
     rows: list[dict[str, Any]] = []
     for stage in STAGES:
         trials = grid.stage(stage)
@@ -301,9 +390,23 @@ def run_sweep(
                     storage_path=str(grid.log_dir / "tune"),
                     failure_config=tune.FailureConfig(max_failures=grid.max_failures),
                     verbose=verbose,
+                    callbacks=[stop_trials],
                 ),
             )
-        results = tuner.fit()
+        try:
+            results = tuner.fit()
+        except (Stopped, SystemError) as exc:  # a second signal; raised inside Ray's core worker it comes wrapped
+            second = exc if isinstance(exc, Stopped) else exc.__cause__
+            if not isinstance(second, Stopped):
+                raise
+            raise Stopped(second.signum, "at once: --resume continues each trial from its last checkpoint") from None
+        if flag:
+            stopped = sorted({e["trial"] for e in _read_log(log)[stop_trials.log_lines :] if e["event"] == "stopped"})
+            raise Stopped(
+                flag.signum or 0,
+                f"stage {stage}: {len(stopped)} trial(s) saved a checkpoint ({', '.join(stopped) or 'none running'}); "
+                "continue with the same command and --resume",
+            )
         failed = []
         for result in results:
             trial = Trial(**specs[result.config["trial"]]["trial"])

@@ -14,6 +14,7 @@ import csv
 import dataclasses
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -375,12 +376,14 @@ def run_training(
     on_iteration: Callable[[dict[str, float]], None] | None = None,
     update_threads: int | None = None,
     init: Path | None = None,
+    stop: StopFlag | None = None,
 ) -> TrainingReport:
     """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and
     TRAINING.md. ``on_iteration`` gets each iteration's curve row (a sweep reports it to Ray Tune);
     ``update_threads`` caps the update's threads (default: every core of this process). ``init`` (a trained
     policy of the same kind, lane and observation schema) gives the network's starting weights: a fine-tuning
-    run, with a fresh optimizer and learning-rate schedule."""
+    run, with a fresh optimizer and learning-rate schedule. ``stop`` (default: this process's stop signals) ends
+    the run at its next iteration boundary with a checkpoint there and :class:`~comocavs_sumo.base.signals.Stopped`."""
     if init is not None:  # before any work: a bad source leaves nothing behind
         if resume:
             raise ComocavsError(INIT_WITH_RESUME)
@@ -430,7 +433,7 @@ def run_training(
         t0 = time.perf_counter()
         start_steps = model.num_timesteps
         model.set_logger(configure(str(out_dir / "tb" / "ppo"), ["tensorboard"]))
-        with deferred_stop() as stop:
+        with deferred_stop() if stop is None else nullcontext(stop) as stop:
             boundaries = _IterationBoundary(out_dir, cfg.ppo.checkpoint_every, metadata, stop)
             callbacks = CallbackList([_Progress(total, f"train {job.title}", progress), stats, boundaries])
             try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -60,6 +61,57 @@ def test_a_full_disk_is_one_line_and_no_output_lands(full_disk, tmp_path):
         assert f"cannot write {full_disk / 'r.json'}: No space left on device" in res.stderr
         assert res.stderr.rstrip().endswith("no output of this run was written")
         assert _files(elsewhere) == [] and _files(full_disk) == ["filler"]
+
+
+@pytest.fixture
+def read_only(tmp_path):
+    """A real read-only file system (a tmpfs mounted ``ro``; mounting needs root, as CI runs)."""
+    mount = tmp_path / "ro"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=200k", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a read-only tmpfs here ({done.stderr.decode().strip()}); CI runs this as root")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=True)
+
+
+@pytest.fixture
+def forbidden(tmp_path):
+    """A folder the command may not write in (mode 555), and how to run the command: root writes anywhere, so as
+    root the command runs without the capability that lets it (``setpriv``, of util-linux)."""
+    folder = tmp_path / "forbidden"
+    folder.mkdir()
+    folder.chmod(0o555)
+    prefix = []
+    if os.getuid() == 0:
+        if shutil.which("setpriv") is None:
+            pytest.skip("root writes in any folder, and setpriv (util-linux) is not here to drop that right")
+        prefix = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search"]
+    try:
+        yield folder, prefix
+    finally:
+        folder.chmod(0o755)
+
+
+@pytest.mark.parametrize("fault", ("read_only", "forbidden"))
+def test_a_read_only_or_forbidden_output_is_one_line(fault, request, tmp_path):
+    if fault == "read_only":
+        folder, prefix, cause = request.getfixturevalue("read_only"), [], "Read-only file system"
+    else:
+        (folder, prefix), cause = request.getfixturevalue("forbidden"), "Permission denied"
+    elsewhere = tmp_path / "out"
+    elsewhere.mkdir()
+    args = ("evaluate", "--controller", "rule", "--seeds", "1", "--steps", "50", "--no-progress")
+    res = subprocess.run(
+        [*prefix, sys.executable, "-m", "comocavs_sumo.cli", *args, "--trace", str(elsewhere / "t.csv"),
+         "--json", str(folder / "r.json")],
+        capture_output=True, text=True, cwd=ROOT,
+    )  # fmt: skip
+    assert res.returncode != 0 and res.stderr.count("\n") == 1, res.stderr
+    assert res.stderr.startswith(f"comocavs: error: cannot write {folder / 'r.json'}: {cause}"), res.stderr
+    assert _files(folder) == [] and _files(elsewhere) == []  # neither output landed, no temp file
 
 
 def test_temp_files_that_killed_runs_left_are_removed_by_the_next_write(tmp_path):

@@ -1,5 +1,5 @@
 """A real two-node Ray cluster on this machine's loopback address (1 CPU per node, stopped at the end): evaluations
-through it equal local ones, and a sweep survives a killed trial process."""
+through it equal local ones, a sweep survives a killed trial process, and a stopped sweep resumes where it stopped."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from processes import alive, descendants
 
 from comocavs_sumo.base.cluster import LOOPBACK_RAY_ENV, use_loopback
 from comocavs_sumo.base.paths import REPO_ROOT
@@ -210,3 +211,67 @@ def test_a_sweep_on_the_cluster_survives_a_killed_trial(cluster, tmp_path):
     assert again.returncode == 0, output[-3000:]
     rerun = [json.loads(line) for line in log.read_text().splitlines()][len(events) :]
     assert not [e for e in rerun if e["event"] in ("start", "resume", "finish")]  # nothing that finished re-ran
+
+
+@pytest.mark.parametrize("signum", (signal.SIGTERM, signal.SIGINT))
+def test_a_stopped_sweep_saves_its_trials_and_resume_continues(cluster, tmp_path, signum):
+    """A stop signal to an embedded sweep mid-training: each running trial saves a checkpoint at its next iteration
+    boundary, the sweep exits 128 + signal with one line naming them and leaves no Ray process or stop request
+    behind; ``--resume`` ends every trial at its total steps, one curve row per iteration (none repeated or lost).
+    The cluster on this machine (``cluster``) is not joined: an embedded sweep runs a Ray of its own."""
+    grid_path, out = tmp_path / "tiny.yaml", tmp_path / "out"
+    iterations = 40
+    grid_path.write_text(
+        yaml.safe_dump(
+            {"name": "tiny", "trials": [{"kind": EXPERT_KIND, "lanes": [0, 1], "workers": 0,
+                                         "overrides": {"ppo": {**TINY_PPO, "n_iters": iterations}, "env": TINY_ENV}}]}
+        )
+    )  # fmt: skip
+    grid = load_grid(grid_path, out)
+    log = grid.log_dir / "trials.jsonl"
+    run = ("sweep", "--grid", str(grid_path), "--out", str(out), "--no-progress")
+    sweep = _comocavs(*run, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and sweep.poll() is None:
+            if all(latest_checkpoint(Path(t.out_dir)).is_file() for t in grid.trials):
+                break  # both trials are mid-training
+            time.sleep(0.2)
+        ray_processes = descendants(sweep.pid)
+        sweep.send_signal(signum)
+        stdout, stderr = sweep.communicate(timeout=300)
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+    assert sweep.returncode == 128 + signum, stdout + stderr
+    name = signal.Signals(signum).name
+    assert (
+        stderr.strip().splitlines()[-1].startswith(f"comocavs: stopped by {name}; stage experts: 2 trial(s) saved")
+    ), stderr
+    events = [json.loads(line) for line in log.read_text().splitlines()]
+    stopped = {e["trial"]: e["timesteps"] for e in events if e["event"] == "stopped"}
+    assert sorted(stopped) == sorted(t.name for t in grid.trials)
+    for trial in grid.trials:
+        saved = json.loads(latest_checkpoint(Path(trial.out_dir)).with_suffix(".json").read_text())
+        assert 0 < stopped[trial.name] == saved["num_timesteps"] < trial.total()
+    deadline = time.time() + 30
+    while time.time() < deadline and [pid for pid in ray_processes if alive(pid)]:
+        time.sleep(0.5)
+    assert {pid: ray_processes[pid] for pid in ray_processes if alive(pid)} == {}
+    assert not (grid.log_dir / "STOP").exists()
+
+    again = _comocavs(*run, "--resume", cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    output, _ = again.communicate(timeout=600)
+    assert again.returncode == 0, output[-3000:]
+    events = [json.loads(line) for line in log.read_text().splitlines()]
+    frames = TINY_PPO["frames_per_batch"]
+    for trial in grid.trials:
+        mine = [e for e in events if e["trial"] == trial.name]
+        assert [e["event"] for e in mine] == ["start", "stopped", "resume", "finish"], mine
+        assert mine[2]["from_timesteps"] == stopped[trial.name]
+        model = Path(trial.out_dir) / MODEL_FILE
+        assert (
+            json.loads(model.with_suffix(".json").read_text())["num_timesteps"] == trial.total() == iterations * frames
+        )
+        curve = (Path(trial.out_dir) / "training_curve.csv").read_text().splitlines()[1:]
+        assert [float(row.split(",")[0]) for row in curve] == [frames * k for k in range(1, iterations + 1)]
