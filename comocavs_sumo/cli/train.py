@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.paths import REPO_ROOT
+from comocavs_sumo.base.paths import DATA_ROOT, TRAINING_CONFIG_DIR
 from comocavs_sumo.cli.args import (
     JoinSeedRanges,
     add_net_args,
@@ -150,7 +150,7 @@ def _portable(path: Path) -> str:
     """A folder as a config records it: from the repository root when inside it (as the shipped configs do, so that
     a shipped policy's metadata holds in any clone), else absolute."""
     resolved = path.resolve()
-    return str(resolved.relative_to(REPO_ROOT)) if resolved.is_relative_to(REPO_ROOT) else str(resolved)
+    return str(resolved.relative_to(DATA_ROOT)) if resolved.is_relative_to(DATA_ROOT) else str(resolved)
 
 
 def train_monolithic_command(args: argparse.Namespace) -> int:
@@ -166,9 +166,10 @@ def train_monolithic_command(args: argparse.Namespace) -> int:
     return _run_training("monolithic", cfg, args, "the monolithic policy")
 
 
-def _add_training_args(p: argparse.ArgumentParser, config: str, out_default: str) -> None:
-    """Flags shared by the training commands."""
-    p.add_argument("--config", type=Path, default=Path(config), help="training YAML (default: %(default)s)")
+def _add_training_args(p: argparse.ArgumentParser, config: Path, out_default: str) -> None:
+    """Flags shared by the training commands (the config from the project's data, the outputs from the working
+    directory)."""
+    p.add_argument("--config", type=Path, default=config, help="training YAML (default: %(default)s)")
     p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
     p.add_argument(
         "--total-steps",
@@ -213,7 +214,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("train-expert", help="train the low-level expert of one lane with SB3 PPO")
     p.add_argument("--lane", type=int, choices=(0, 1), required=True, help="the expert's target lane")
-    _add_training_args(p, "training/configs/expert.yaml", "training/checkpoints/expert_lane<L>")
+    _add_training_args(p, TRAINING_CONFIG_DIR / "expert.yaml", "training/checkpoints/expert_lane<L>")
     p.set_defaults(func=train_expert_command, outputs_as_they_come=True)
 
     p = sub.add_parser(
@@ -238,7 +239,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder with expert_lane0/ and expert_lane1/, each a run or a folder of training seeds (then gate seed S "
         "trains on experts seed S) (default: training/checkpoints)",
     )
-    _add_training_args(p, "training/configs/gate.yaml", "training/checkpoints/gate_<backbone>_t<threshold>")
+    _add_training_args(p, TRAINING_CONFIG_DIR / "gate.yaml", "training/checkpoints/gate_<backbone>_t<threshold>")
     p.set_defaults(func=train_gate_command, outputs_as_they_come=True)
 
     p = sub.add_parser(
@@ -251,5 +252,5 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="risky-lane distance in m (default: the config's, 1.0)",
     )
-    _add_training_args(p, "training/configs/monolithic.yaml", "training/checkpoints/monolithic")
+    _add_training_args(p, TRAINING_CONFIG_DIR / "monolithic.yaml", "training/checkpoints/monolithic")
     p.set_defaults(func=train_monolithic_command, outputs_as_they_come=True)

@@ -21,7 +21,7 @@ import numpy as np
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, N_LANES, current_lanes
-from comocavs_sumo.base.paths import MAP_PATH, REPO_ROOT, SUMO_NET_DIR
+from comocavs_sumo.base.paths import DATA_ROOT, MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.shield import ShieldParams
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND, MultiAgentCoSimEnv, TrafficRanges, check_episode_settings
 from comocavs_sumo.envs.observations import GateObservationBuilder, GateObservationParams
@@ -58,7 +58,7 @@ class GateEnvConfig:
 
     def experts_path(self) -> Path:
         path = Path(self.experts_dir)
-        return path if path.is_absolute() else REPO_ROOT / path
+        return path if path.is_absolute() else DATA_ROOT / path
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -27,13 +27,11 @@ from comocavs_sumo import __version__
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import atomic_path, write_json_atomic, write_text_atomic
-from comocavs_sumo.base.paths import REPO_ROOT
+from comocavs_sumo.base.paths import CHECKPOINT_DIR
 from comocavs_sumo.learning.inference import prepare_for_inference
 from comocavs_sumo.learning.seeds import MODEL_FILE, expert_dir, seed_dir
 
 CHECKPOINT_SUFFIX = ".zip"
-CHECKPOINT_DIR = REPO_ROOT / "training" / "checkpoints"
-"""Where trained policies ship (and where the learned controllers look for them by default)."""
 LATEST_FILE = "latest.zip"
 """The periodic checkpoint of runs written before ``LATEST`` (still read)."""
 LATEST_POINTER = "LATEST"

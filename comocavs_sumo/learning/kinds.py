@@ -15,7 +15,7 @@ from typing import Any
 
 from comocavs_sumo.base.config import from_dict
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
-from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR, TRAINING_CONFIG_DIR
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR, TRAINED_OUT_DIR, TRAINING_CONFIG_DIR
 from comocavs_sumo.base.signals import StopFlag
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig, MultiAgentExpertEnv
 from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
@@ -23,7 +23,6 @@ from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, MultiAgentMon
 from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
 from comocavs_sumo.learning.backbones import backbone_class
 from comocavs_sumo.learning.checkpoints import (
-    CHECKPOINT_DIR,
     EXPERT_KIND,
     GATE_KIND,
     MONOLITHIC_DIR,
@@ -171,8 +170,9 @@ def env_config(kind: str, config: Any = None, **overrides: Any) -> Any:
 
 
 def default_out_dir(kind: str, cfg: Any) -> Path:
-    """Where a trained policy of this config ships: ``training/checkpoints/<folder>``."""
-    return CHECKPOINT_DIR / policy_kind(kind).checkpoint_dir(cfg)
+    """Where a training of this config writes by default, ``training/checkpoints/<folder>``: the shipped policy's
+    folder in a clone (:data:`~comocavs_sumo.base.paths.TRAINED_OUT_DIR`)."""
+    return TRAINED_OUT_DIR / policy_kind(kind).checkpoint_dir(cfg)
 
 
 def train(

@@ -38,7 +38,7 @@ from typing import Any, NoReturn
 from comocavs_sumo.base.config import from_dict, load_yaml
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
-from comocavs_sumo.base.paths import REPO_ROOT, TRAINING_CONFIG_DIR
+from comocavs_sumo.base.paths import DATA_ROOT, TRAINING_CONFIG_DIR
 from comocavs_sumo.base.signals import StopFile, StopFlag, Stopped, deferred_stop
 from comocavs_sumo.learning.backbones import backbone_class
 from comocavs_sumo.learning.checkpoints import (
@@ -123,7 +123,7 @@ def _list(group: dict[str, Any], key: str, default: list[Any], where: str) -> li
 
 def _resolve(path: str | Path) -> Path:
     path = Path(path)
-    return path if path.is_absolute() else REPO_ROOT / path
+    return path if path.is_absolute() else DATA_ROOT / path
 
 
 def _group_trials(group: Any, index: int, out: Path, trains_experts: bool) -> list[Trial]:
@@ -193,7 +193,8 @@ def load_grid(path: Path, out: Path | None = None, max_failures: int | None = No
     groups = data.get("trials")
     if not isinstance(groups, list) or not groups:
         raise ConfigError(f"{path} has no trials: list groups under `trials:`")
-    out = _resolve(out if out is not None else data.get("out", "training/checkpoints"))
+    # outputs, as every command's, from the working directory (absolute: the trials may run elsewhere)
+    out = Path(out if out is not None else data.get("out", "training/checkpoints")).resolve()
     failures = max_failures if max_failures is not None else int(data.get("max_failures", 2))
     if failures < 0:
         raise ConfigError(f"max_failures = {failures} is out of range; allowed: an integer >= 0")

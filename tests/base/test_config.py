@@ -45,6 +45,6 @@ def test_bad_values_name_the_key(data, message):
 
 
 def test_shipped_scenario_yaml_is_the_default():
-    from comocavs_sumo.base.paths import REPO_ROOT
+    from comocavs_sumo.base.paths import SOURCE_ROOT
 
-    assert load_scenario(REPO_ROOT / "training" / "configs" / "scenario.yaml") == ScenarioConfig()
+    assert load_scenario(SOURCE_ROOT / "training" / "configs" / "scenario.yaml") == ScenarioConfig()

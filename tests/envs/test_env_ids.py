@@ -14,7 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check
 
 import comocavs_sumo
 from comocavs_sumo.base.errors import ConfigError
-from comocavs_sumo.base.paths import REPO_ROOT
+from comocavs_sumo.base.paths import SOURCE_ROOT
 
 pytestmark = pytest.mark.sumo
 
@@ -83,7 +83,7 @@ def test_bad_keyword_arguments_are_one_clear_error():
 def test_rl_zoo3_trains_an_expert_view(tmp_path):
     cmd = [
         sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "comocavs/Expert-v0",
-        "--gym-packages", "comocavs_sumo", "--conf-file", str(REPO_ROOT / "training/configs/zoo/ppo.yml"),
+        "--gym-packages", "comocavs_sumo", "--conf-file", str(SOURCE_ROOT / "training/configs/zoo/ppo.yml"),
         "-n", "300", "--seed", "0", "--log-folder", str(tmp_path), "--eval-freq", "-1",
     ]  # fmt: skip
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)

@@ -9,7 +9,7 @@ import pytest
 from rliable import library as rly
 from rliable import metrics
 
-from comocavs_sumo.base.paths import REPO_ROOT
+from comocavs_sumo.base.paths import SOURCE_ROOT
 from comocavs_sumo.evaluation import statistics as st
 from comocavs_sumo.evaluation.results import EvaluationResult
 
@@ -68,7 +68,7 @@ def test_the_same_runs_give_the_same_interval_whatever_ran_before():
 
 
 def test_every_result_carries_its_runs_intervals(tmp_path):
-    data = json.loads((REPO_ROOT / "training" / "reports" / "baselines.json").read_text())
+    data = json.loads((SOURCE_ROOT / "training" / "reports" / "baselines.json").read_text())
     for entry in data["results"]:
         result = EvaluationResult.from_dict(entry)
         summary = result.summary()

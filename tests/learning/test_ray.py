@@ -17,7 +17,7 @@ import yaml
 from processes import alive, descendants
 
 from comocavs_sumo.base.cluster import LOOPBACK_RAY_ENV, use_loopback
-from comocavs_sumo.base.paths import REPO_ROOT
+from comocavs_sumo.base.paths import SOURCE_ROOT
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, load_policy
 from comocavs_sumo.learning.sweep import load_grid
 
@@ -125,7 +125,7 @@ def _comocavs(*args: str, cwd: Path, **popen) -> subprocess.Popen:
 def _assert_same_results(a: Path, b: Path) -> None:
     """The project's own comparison of two result files (every number; timings aside)."""
     same = subprocess.run(
-        [sys.executable, str(REPO_ROOT / "scripts/same_results.py"), str(a), str(b)], capture_output=True, text=True
+        [sys.executable, str(SOURCE_ROOT / "scripts/same_results.py"), str(a), str(b)], capture_output=True, text=True
     )
     assert same.returncode == 0, same.stdout + same.stderr
 
