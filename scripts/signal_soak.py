@@ -151,9 +151,10 @@ def soak_round(index: int, name: str, rng: random.Random, out: Path, ray_before:
     folder.mkdir(parents=True)
     spec = COMMANDS[name](folder)
     signum = rng.choice((signal.SIGINT, signal.SIGTERM))
-    stop = run(spec["args"], signum, rng.uniform(8.0, 60.0))
+    delay = rng.uniform(8.0, 45.0)
+    stop = run(spec["args"], signum, delay)
     problems = []
-    if stop["status"] not in (0, 128 + signum):
+    if stop["status"] != 128 + signum and (stop["signalled"] or stop["status"] != 0):
         problems.append(f"stopped run: exit status {stop['status']}, want {128 + signum}")
     if stop["status"] == 128 + signum and not stop["last_line"].startswith(f"comocavs: stopped by {signum.name}"):
         problems.append(f"stopped run: last line {stop['last_line']!r}")
@@ -178,7 +179,8 @@ def soak_round(index: int, name: str, rng: random.Random, out: Path, ray_before:
     problems += [f"temp file left: {t}" for t in temp_files(folder)]
     time.sleep(1.0)
     problems += [f"Ray process left: {cmd}" for _, cmd in sorted(ray_processes() - ray_before)]
-    return {"round": index, "command": name, "signal": signum.name, "stop": stop, "again": again,
+    return {"round": index, "command": name, "signal": signum.name, "delay_s": round(delay, 1), "stop": stop,
+            "again": again,
             "problems": problems}  # fmt: skip
 
 
@@ -189,6 +191,9 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/signal_soak"), help="folder of the rounds' outputs")
     parser.add_argument("--json", type=Path, help="write the rounds as JSON")
     args = parser.parse_args()
+    # A shell starts background jobs with SIGINT ignored, and an ignored signal stays ignored in every child (the
+    # commands respect that): the commands under test get SIGINT as a terminal's Ctrl-C would give it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     out = args.out.resolve()
     if out.exists() and any(out.iterdir()):
         parser.error(f"--out {out} is not empty; give a new folder")
@@ -199,9 +204,10 @@ def main() -> int:
         result = soak_round(len(rounds), name, rng, out, ray_before)
         rounds.append(result)
         stop = result["stop"]
-        print(f"round {result['round']:2d} {name:12s} {result['signal']:7s} stop exit {stop['status']} after "
-              f"{stop['wall_s']:6.1f} s; then {'exit ' + str(result['again']['status']) if result['again'] else '-'}"
-              f"; {len(result['problems'])} problem(s) {result['problems'][:2]}", flush=True)  # fmt: skip
+        again = f"exit {result['again']['status']}" if result["again"] else "-"
+        print(f"round {result['round']:2d} {name:12s} {result['signal']} at {result['delay_s']:4.1f} s: exit "
+              f"{stop['status']} after {stop['wall_s']:5.1f} s; then {again}; {len(result['problems'])} problem(s) "
+              f"{result['problems'][:2]}", flush=True)  # fmt: skip
     failed = [r for r in rounds if r["problems"]]
     summary = {"minutes": round((time.monotonic() - start) / 60, 1), "rounds": len(rounds), "failed": len(failed),
                "rounds_detail": rounds}  # fmt: skip

@@ -8,6 +8,8 @@ alone in seconds; a test without the marker that starts a simulation fails (see
 
 from __future__ import annotations
 
+import signal
+
 import libsumo
 import pytest
 
@@ -16,6 +18,11 @@ from comocavs_sumo.base.paths import MAP_PATH
 from comocavs_sumo.geometry.track import load_track
 from comocavs_sumo.sim.cosim import CoSimulation
 from comocavs_sumo.sim.sumo_sim import SumoSimulation
+
+# A shell starts a background job with SIGINT ignored, and an ignored signal stays ignored in every child: the tests
+# that send SIGINT to a command (as Ctrl-C would) need it caught there, wherever pytest was started.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
