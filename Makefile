@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 NET := sumo_net/cpm_ring.net.xml
 
-.PHONY: demo test setup net lint clean-venv
+.PHONY: demo test setup net lint docs docs-serve clean-venv
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run make PYTHON=/path/to/python3.11"; exit 1; }
@@ -33,6 +33,12 @@ demo: setup $(NET)
 
 test: setup $(NET)
 	$(BIN)/python -m pytest
+
+docs: setup
+	$(BIN)/mkdocs build --strict --site-dir site
+
+docs-serve: setup
+	$(BIN)/mkdocs serve --dev-addr 127.0.0.1:8000
 
 lint: setup
 	$(BIN)/ruff check .

@@ -1,5 +1,5 @@
 """What running an env's simulation in a worker process costs: PettingZoo env steps/s in this process and in a
-worker, paired rounds, medians (the README's "Multi-agent API" figures).
+worker, paired rounds, medians (the figures of docs/environments.md).
 
     .venv/bin/python scripts/host_cost.py [--rounds 3] [--steps 400]
 """

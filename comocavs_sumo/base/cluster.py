@@ -35,7 +35,7 @@ def check_address(address: str) -> tuple[str, int]:
     except OSError as exc:
         raise ComocavsError(
             f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); start one with "
-            "`ray start --head` (see the README's 'Running on a cluster')"
+            "`ray start --head` (see the documentation's 'Scale-out with Ray' page, docs/ray.md)"
         ) from None
     return host, port
 

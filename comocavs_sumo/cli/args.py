@@ -175,7 +175,7 @@ def add_sumo_args(p: argparse.ArgumentParser, *, fcd: bool = True) -> None:
             type=Path,
             default=None,
             metavar="OUT.xml",
-            help="write SUMO's floating-car data of every vehicle, in SUMO's units (see README); several seeds "
+            help="write SUMO's floating-car data of every vehicle, in SUMO's units (see docs/gui.md); several seeds "
             "write OUT.seedS.xml each",
         )
 

@@ -28,7 +28,7 @@ follow a scenario stream of its own (:func:`copy_seed`); ``reset(seed=s)`` gives
 every copy.
 
 The first env of a process runs its simulation here, any further live one in a worker process
-(:mod:`comocavs_sumo.envs.hosting`; the README's "Multi-agent API" section has the measured cost).
+(:mod:`comocavs_sumo.envs.hosting`; the documentation's Environments page has the measured cost).
 """
 
 from __future__ import annotations
