@@ -8,6 +8,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -22,15 +24,23 @@ def cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
+@contextmanager
+def _tmpfs(mount: Path, options: str) -> Iterator[Path]:
+    """A real tmpfs mounted at ``mount`` for the block (mounting needs root, as CI runs; skips elsewhere)."""
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mount)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs ({options}) here ({done.stderr.decode().strip()}); CI runs this as root")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=True)
+
+
 @pytest.fixture
 def full_disk(tmp_path):
-    """A real file system of 200 KB (tmpfs; mounting needs root, as CI runs), full."""
-    mount = tmp_path / "full"
-    mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({done.stderr.decode().strip()}); CI runs this as root")
-    try:
+    """A real file system of 200 KB, full."""
+    with _tmpfs(tmp_path / "full", "size=200k") as mount:
         with open(mount / "filler", "wb", buffering=0) as fh:  # to the last block
             try:
                 while True:
@@ -38,8 +48,6 @@ def full_disk(tmp_path):
             except OSError:
                 pass
         yield mount
-    finally:
-        subprocess.run(["umount", str(mount)], check=True)
 
 
 def _files(folder: Path) -> list[str]:
@@ -65,16 +73,9 @@ def test_a_full_disk_is_one_line_and_no_output_lands(full_disk, tmp_path):
 
 @pytest.fixture
 def read_only(tmp_path):
-    """A real read-only file system (a tmpfs mounted ``ro``; mounting needs root, as CI runs)."""
-    mount = tmp_path / "ro"
-    mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=200k", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a read-only tmpfs here ({done.stderr.decode().strip()}); CI runs this as root")
-    try:
+    """A real read-only file system."""
+    with _tmpfs(tmp_path / "ro", "ro,size=200k") as mount:
         yield mount
-    finally:
-        subprocess.run(["umount", str(mount)], check=True)
 
 
 @pytest.fixture
