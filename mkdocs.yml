@@ -64,6 +64,7 @@ nav:
       - Benchmark: benchmark.md
   - Reference:
       - Command line: cli.md
+      - Environment reference: env-reference.md
       - Python API: api.md
   - Project:
       - Architecture: architecture.md

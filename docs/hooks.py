@@ -2,7 +2,9 @@
 
 - ``reports/*``: every file of ``training/reports/`` (the committed report tables and their pictures);
 - ``trained-policies.md``: ``training/checkpoints/README.md``;
-- ``cli.md``: every command and option of ``comocavs``, with its help, from the argparse parsers.
+- ``cli.md``: every command and option of ``comocavs``, with its help, from the argparse parsers;
+- ``env-reference.md``: every environment's observation (each field, its size and meaning), actions, reward terms
+  (weights of the training YAML's top level, each term's docstring) and episode end, from the code and configs.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ def on_files(files: Files, config) -> Files:
         )
     )
     files.append(File.generated(config, "cli.md", content=cli_reference()))
+    files.append(File.generated(config, "env-reference.md", content=env_reference()))
     return files
 
 
@@ -68,4 +71,71 @@ def cli_reference() -> str:
             text = text.replace(f"{DATA_ROOT}/", "").replace("|", "\\|").replace("\n", " ")
             lines.append(f"| {flags} | {text} |")
         lines.append("")
+    return "\n".join(lines)
+
+
+ACTIONS = {
+    "expert": "`Box(-1, 1, (2,))`: speed, mapped linearly onto [`cav.v_min`, `cav.v_max`], and steering, onto "
+    "[-`cav.steer_max`, `cav.steer_max`]; the bicycle model then applies the acceleration and steering-rate limits",
+    "gate": "`Discrete(2)`: the CAV's target lane (0 left, 1 right); that lane's expert drives, behind the shield as "
+    "the config says",
+    "monolithic": "`Box(-1, 1, (2,))`: speed and steering as for an expert, behind the shield's speed caps",
+}
+
+
+def env_reference() -> str:
+    """Observation, action, reward and episode tables of each environment kind."""
+    import dataclasses
+
+    import griffe
+
+    from comocavs_sumo import ENV_IDS
+    from comocavs_sumo.base.paths import TRAINING_CONFIG_DIR
+    from comocavs_sumo.envs.monolithic_env import LANE_CHOICE_TERMS
+    from comocavs_sumo.envs.observations import FIELD_MEANINGS, NEIGHBOUR_FIELD_MEANINGS
+    from comocavs_sumo.learning.kinds import load_config, policy_kind
+
+    rewards_module = griffe.load("comocavs_sumo.envs.rewards", search_paths=[str(ROOT)])
+    ids = {kind: env_id for env_id, kind in ENV_IDS.items()}
+    lines = [
+        "# Environment reference",
+        "",
+        "Generated from the code and the training YAMLs' top level (the paper's settings; presets override them). "
+        "Each kind is a multi-agent env (every CAV an agent of one shared policy), a PettingZoo `ParallelEnv` "
+        "(`comocavs_sumo.parallel_env(kind)`) and a gymnasium id (CAV 0 follows the actions); see "
+        "[Environments](environments.md).",
+        "",
+    ]
+    for kind in ("expert", "gate", "monolithic"):
+        cfg = load_config(kind, TRAINING_CONFIG_DIR / f"{kind}.yaml")
+        schema = policy_kind(kind).schema(cfg)
+        env = cfg.env
+        lines += [f"## {kind}", "", f"`gym.make(\"{ids[kind]}\")`, `comocavs_sumo.parallel_env(\"{kind}\")`; "
+                  f"config `training/configs/{kind}.yaml` (`env:`).", "",
+                  f"**Observation**: `Box` of {sum(schema.values())} floats, in this order:", "",
+                  "| field | size | meaning |", "|---|---:|---|"]  # fmt: skip
+        for name, size in schema.items():
+            base = name.split("_", 1)[1] if name.startswith(("lane0_", "lane1_", "gate_")) else name
+            where = {"lane0": " (towards lane 0)", "lane1": " (towards lane 1)", "gate": " (the gate's)"}.get(
+                name.split("_", 1)[0], ""
+            )
+            lines.append(f"| `{name}` | {size} | {FIELD_MEANINGS.get(base, '')}{where} |")
+        lines += ["", "Per neighbour: " + "; ".join(f"`{k}`: {v}" for k, v in NEIGHBOUR_FIELD_MEANINGS.items())
+                  + ".", "", f"**Action**: {ACTIONS[kind]}.", "", "**Reward**: the sum of these terms "
+                  "(each one is also in the step's info as `reward_terms/<term>`):", "", "| term | weight | what |",
+                  "|---|---:|---|"]  # fmt: skip
+        tables = [("ExpertRewardWeights" if kind != "gate" else "GateRewardWeights", env.rewards, None)]
+        if kind == "monolithic":
+            tables.append(("GateRewardWeights", env.lane_rewards, LANE_CHOICE_TERMS))
+        for class_name, weights, only in tables:
+            members = rewards_module[class_name].members
+            for f in dataclasses.fields(weights):
+                if only is not None and f.name not in only:
+                    continue
+                doc = members[f.name].docstring.value.replace("\n", " ") if members[f.name].docstring else ""
+                lines.append(f"| `{f.name}` | {getattr(weights, f.name)} | {doc} |")
+        lines += ["", f"**Episode**: every agent is truncated after `max_steps` = {env.max_steps} steps; the "
+                  f"scenario is re-drawn every `resample_every` = {env.resample_every} steps. A CAV that collides or "
+                  "leaves the road earns the penalty and is re-spawned at a free place (info `respawned`), never "
+                  "terminated.", ""]  # fmt: skip
     return "\n".join(lines)

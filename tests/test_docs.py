@@ -31,6 +31,9 @@ def test_the_site_builds_strictly(tmp_path):
     assert "--safety-threshold" in cli and "--resume" in cli
     api = (site / "api" / "index.html").read_text()
     assert "CoSimParallelEnv" in api and "GateEnvConfig" in api and "make_controller" in api
+    envs = (site / "env-reference" / "index.html").read_text()
+    assert all(f"comocavs/{kind}-v0" in envs for kind in ("Expert", "Gate", "Monolithic"))
+    assert "ego_reference_path" in envs and "risky_lane" in envs and "lane0_ego_ring_phase" in envs
     assert (site / "reports" / "tables" / "index.html").is_file() and (site / "reports" / "suite.png").is_file()
 
 

@@ -298,6 +298,34 @@ GATE_NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "rel_heading", "speed", "lane", "dist
 NEIGHBOUR_FIELDS."""
 _IS_AHEAD = GATE_NEIGHBOUR_FIELDS.index("is_ahead")
 
+FIELD_MEANINGS = {
+    "ego_ring_phase": "cos and sin of the ego's progress around the ring (2 pi x arc length / ring length)",
+    "ego_heading_error": "the ego's heading minus the road's, wrapped, per pi",
+    "ego_speed_steering": "speed per `cav.v_max`; steering angle per `cav.steer_max`",
+    "ego_speed": "speed per `cav.v_max`",
+    "ego_target_lane": "the gate's last decision as a lane code (+1 lane 0, the left; -1 lane 1)",
+    "ego_reference_path": "the next `reference_points` points of the target lane's centre line, `reference_spacing` "
+    "apart, in the ego frame (x ahead, y to the left), per `reference_scale` (m)",
+    "ego_reference_distance": "offset from the target lane's centre line, per lane width",
+    "ego_boundaries_offset": "distance to each solid boundary (half road width -/+ offset) per lane width, and the "
+    "offset from the dashed line per half road width",
+    "neighbours": "the `neighbours` nearest vehicles within `sensing_range` (centre to centre), the fields below each; "
+    "an empty slot is zeros with distance 1",
+}
+"""What each observation field means, in its units (the documentation's environment reference is made from it)."""
+NEIGHBOUR_FIELD_MEANINGS = {
+    "rel_x": "its position ahead of the ego, per `sensing_range`",
+    "rel_y": "its position to the ego's left, per `sensing_range`",
+    "rel_heading": "its heading minus the ego's, wrapped, per pi",
+    "speed": "its speed per `cav.v_max`",
+    "lane": "its lane code: +1 lane 0 (left), -1 lane 1 (right), 0 off the road",
+    "distance": "centre-to-centre distance per `sensing_range` (1: nobody there)",
+    "is_ahead": "1 when it is ahead of the ego along the ring (within half a ring), else 0",
+    "reference_points": "(experts) its own next `neighbour_reference_points` reference-path points (a CAV's target "
+    "lane, a slow vehicle's lane), in the ego frame per `sensing_range`",
+}
+"""What each per-neighbour field means (``NEIGHBOUR_FIELDS``, ``GATE_NEIGHBOUR_FIELDS``)."""
+
 
 GateFieldStarts = NamedTuple("GateFieldStarts", [(name, int) for name, _ in GateObservationParams().schema().fields])
 """Where each field of :meth:`GateObservationParams.schema` starts in the flat vector (named as the schema's fields)."""
