@@ -83,7 +83,9 @@ class RuleController(Controller):
     def lane_gaps(self, snap: Snapshot) -> LaneGaps:
         return lane_gaps(snap, self.track, self.p.occupancy_margin, self.p.desired_speed)
 
-    def _choose_lanes(self, snap: Snapshot, gaps: LaneGaps) -> None:
+    def choose_lanes(self, snap: Snapshot, gaps: LaneGaps) -> None:
+        """Update ``target_lane`` (and the hold counters) with this step's lane decisions; public so that a learner
+        can be taught them (:mod:`comocavs_sumo.learning.imitation`)."""
         p = self.p
         n = snap.n_cavs
         rows = np.arange(n)
@@ -104,11 +106,11 @@ class RuleController(Controller):
     def act(self, snap: Snapshot) -> Commands:
         gaps = self.lane_gaps(snap)
         if self.options.lane is None:
-            self._choose_lanes(snap, gaps)
-        speed, steering = self._motion(snap, gaps)
+            self.choose_lanes(snap, gaps)
+        speed, steering = self.motion(snap, gaps)
         return Commands(speed=speed, steering=steering, target_lane=self.target_lane.copy())
 
-    def _motion(self, snap: Snapshot, gaps: LaneGaps) -> tuple[np.ndarray, np.ndarray]:
+    def motion(self, snap: Snapshot, gaps: LaneGaps) -> tuple[np.ndarray, np.ndarray]:
         """Speed (IDM) and steering (Stanley) commands towards the current target lanes."""
         p = self.p
         n = snap.n_cavs
@@ -171,11 +173,11 @@ class ShieldedRuleController(RuleController):
         shield_gaps = self.shield.gaps(snap, current)
         chosen = current
         if self.options.lane is None:
-            self._choose_lanes(snap, gaps)
+            self.choose_lanes(snap, gaps)
             chosen = self.target_lane
             self.target_lane = self.shield.lanes(snap, shield_gaps, current, chosen)
             self.hold = np.where(self.target_lane != chosen, 0, self.hold)  # vetoed: free to try again
-        speed, steering = self._motion(snap, gaps)
+        speed, steering = self.motion(snap, gaps)
         caps = self.shield.capped_speed(snap, shield_gaps, self.target_lane, speed, steering)
         report = ShieldReport(caps.by_safe_speed, caps.by_lane_change, caps.by_edge, vetoed=self.target_lane != chosen)
         return Commands(speed=caps.speed, steering=steering, target_lane=self.target_lane.copy(), shield=report)

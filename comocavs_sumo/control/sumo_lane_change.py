@@ -121,7 +121,7 @@ class RuleLc2013Controller(RuleController):
             self._lane_choice = Lc2013LaneChoice(self._net, self.cfg, self.track)
         self._lane_choice.start(snapshot, self.target_lane)
 
-    def _choose_lanes(self, snap: Snapshot, gaps: LaneGaps) -> None:
+    def choose_lanes(self, snap: Snapshot, gaps: LaneGaps) -> None:
         assert self._lane_choice is not None, "reset() starts the lane choice"
         chosen = self._lane_choice.choose(snap, self.target_lane)
         change = (chosen != self.target_lane) & (self.hold <= 0)

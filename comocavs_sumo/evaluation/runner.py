@@ -9,13 +9,10 @@ The standard deviation over seeds is the population one (numpy ``ddof=0``).
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing as mp
-import os
 import tempfile
-import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -23,13 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError, SimulationError
 from comocavs_sumo.base.io import OutputError, atomic_path, cannot_write, parts_folder, write_bytes_atomic
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.workers import single_threaded_worker, stop_workers, worker_pool
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.evaluation.fcd import fcd_paths
 from comocavs_sumo.evaluation.metrics import FOLLOWING_TIME_S, EpisodeMetrics, SeedResult
@@ -241,57 +238,6 @@ def _evaluate_one_seed(
     ).per_seed[0]
 
 
-def _single_threaded_worker() -> None:
-    """One torch thread per worker process: with several processes on few cores, torch's own threads
-    spin against each other and made a policy's decision 10-20 times slower (measured)."""
-    torch.set_num_threads(1)
-
-
-PARENT_CHECK_S = 0.5
-"""How often an evaluation worker checks that the process that started it is still there."""
-
-
-def _init_worker(parent: int) -> None:
-    """A worker process of :func:`_evaluate_in_processes`: single-threaded, and gone (with its SUMO) within
-    :data:`PARENT_CHECK_S` of its parent, however the parent ended (``kill -9`` included)."""
-    _single_threaded_worker()
-    # tqdm's default lock is a multiprocessing semaphore, which a worker terminated by _stop_workers would leave to
-    # the resource tracker (a "leaked semaphore" warning at the end); one process needs only a thread lock.
-    tqdm.set_lock(threading.RLock())
-
-    def watch() -> None:
-        while _running(parent):
-            time.sleep(PARENT_CHECK_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
-
-def _running(pid: int) -> bool:
-    """Whether process ``pid`` runs (a killed parent that nobody reaped is a zombie: it has ended)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-    except OSError:  # no /proc: ask the kernel whether the pid exists
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        return True
-
-
-def _stop_workers(pool: ProcessPoolExecutor) -> None:
-    """End a pool's work now: pending seeds cancelled, running ones' processes (and their SUMO) terminated. (Python
-    3.14's ``terminate_workers`` does this; 3.11 keeps the processes in ``_processes``.)"""
-    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(5.0)
-
-
 def _evaluate_in_processes(
     controller_name: str,
     cfg: ScenarioConfig,
@@ -308,12 +254,7 @@ def _evaluate_in_processes(
 ) -> list[SeedResult]:
     with parts_folder(trace_path) as tmp:
         parts = [None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds]
-        with ProcessPoolExecutor(
-            max_workers=min(workers, len(seeds)),
-            mp_context=mp.get_context("forkserver"),
-            initializer=_init_worker,
-            initargs=(os.getpid(),),
-        ) as pool:
+        with worker_pool(min(workers, len(seeds))) as pool:
             futures = [
                 pool.submit(
                     _evaluate_one_seed,
@@ -333,7 +274,7 @@ def _evaluate_in_processes(
                         future.result()
                         bar.update(steps)
                 except OutputError as exc:  # a worker's part of the trace
-                    _stop_workers(pool)
+                    stop_workers(pool)
                     raise cannot_write(Path(trace_path or "."), exc) from None
                 except BrokenProcessPool:
                     raise SimulationError(
@@ -342,7 +283,7 @@ def _evaluate_in_processes(
                         "seeds here, one after the other"
                     ) from None
                 except BaseException:  # an error in one seed, or a stop signal: the other seeds stop too
-                    _stop_workers(pool)
+                    stop_workers(pool)
                     raise
             per_seed = [f.result() for f in futures]
         if trace_path is not None:
@@ -363,7 +304,7 @@ def _ray_seed(
 ) -> tuple[SeedResult, bytes | None, bytes | None]:
     """One seed as a Ray task: its result and, with ``with_trace`` and an ``fcd_name``, its trace part and its FCD (the
     bytes travel back, since the task may run on another node; SUMO records the file's name in it)."""
-    _single_threaded_worker()
+    single_threaded_worker()
     with tempfile.TemporaryDirectory(prefix="comocavs-seed-") as tmp:
         part = Path(tmp) / f"seed{seed}.csv" if with_trace else None
         fcd = Path(tmp) / fcd_name if fcd_name else None

@@ -1,0 +1,675 @@
+"""Imitation of a teacher driver inside CDGMP's own loop (DAgger): a warm start for the lane experts and the gate.
+
+The teacher is the ``rule`` driver (:class:`~comocavs_sumo.control.rule.RuleController`): its lane decisions teach
+the gate, its speed and steering towards each CAV's target lane teach that lane's expert. Each round runs episodes
+of CDGMP's loop as it drives in evaluation (the gate's decision, the shield's lane check, the target lane's expert,
+the shield's speed cap) on traffic drawn from the scenario suite's ranges, on scenario seeds no evaluation uses. In
+the first round the teacher drives every CAV; in round r the learned parts drive each CAV with probability
+1 - ``teacher_share_decay`` ** r (DAgger's mixture), so that they meet the states their own mistakes lead to, and
+the teacher labels every state either visits. After each round the experts and the gate are fitted to all data so
+far: each expert's Gaussian mean to the teacher's action (mean squared error), the gate's logits to the teacher's
+lane (cross-entropy).
+
+The result is a CDGMP variant in the layout the evaluation reads: ``<out>/expert_lane<L>/model.zip`` and
+``<out>/gate_<backbone>_t<threshold>/model.zip``, whose metadata names those experts and the shield they were taught
+with (``evaluate --controller cdgmp --checkpoint <out>/gate_.../model.zip``). Each policy can start a PPO run
+(``train-gate --init``, ``train-expert --init``). Every round's data is kept (``<out>/data/round<r>.npz``), so a
+stopped run continues with ``resume``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import time
+from collections.abc import Callable
+from concurrent.futures import as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from tqdm import tqdm
+
+from comocavs_sumo.base.config import ScenarioConfig, from_dict
+from comocavs_sumo.base.errors import ComocavsError, ConfigError, SimulationError
+from comocavs_sumo.base.io import atomic_path, write_text_atomic
+from comocavs_sumo.base.lanes import N_LANES, current_lanes
+from comocavs_sumo.base.paths import DATA_ROOT, MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.workers import stop_workers, worker_pool
+from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.control.shield import SafetyShield, ShieldParams
+from comocavs_sumo.envs.actions import commands_to_action
+from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
+from comocavs_sumo.envs.observations import (
+    ExpertObservationBuilder,
+    ExpertObservationParams,
+    GateObservationBuilder,
+    GateObservationParams,
+)
+from comocavs_sumo.geometry.track import RingTrack, load_track
+from comocavs_sumo.learning.checkpoints import (
+    EXPERT_KIND,
+    GATE_KIND,
+    expert_checkpoint,
+    gate_checkpoint,
+    load_policy,
+    read_metadata,
+    save_checkpoint,
+)
+from comocavs_sumo.learning.inference import deterministic_actions
+from comocavs_sumo.learning.kinds import policy_kind
+from comocavs_sumo.learning.policies import ExpertPolicy
+from comocavs_sumo.learning.training import ExpertTrainingConfig, GateTrainingConfig, load_training_config
+from comocavs_sumo.sim.cosim import CoSimulation
+from comocavs_sumo.sim.placement import check_capacity
+from comocavs_sumo.sim.snapshot import Snapshot
+
+TEACHER = "rule"
+LOG_FILE = "imitation_log.csv"
+SUMMARY_FILE = "IMITATION.md"
+DATA_DIR = "data"
+
+
+def _check_range(name: str, value: tuple, low: float) -> None:
+    if not low <= value[0] <= value[1]:
+        raise ConfigError(f"{name} = {list(value)} is out of range; allowed: [low, high], {low} <= low <= high")
+
+
+@dataclass(frozen=True)
+class DrawnTraffic:
+    """Each episode's traffic, drawn from these ranges (by default the scenario suite's)."""
+
+    n_cavs: tuple[int, int] = (4, 16)
+    n_slow: tuple[int, int] = (0, 8)
+    slow_speed: tuple[float, float] = (0.1, 0.6)
+    """Two speeds drawn from [low, high] (m/s) become the episode's slow.speed_min and speed_max."""
+
+    def __post_init__(self) -> None:
+        _check_range("traffic.n_cavs", self.n_cavs, 1)
+        _check_range("traffic.n_slow", self.n_slow, 0)
+        _check_range("traffic.slow_speed", self.slow_speed, 0.01)
+
+    def draw(self, base: ScenarioConfig, rng: np.random.Generator) -> ScenarioConfig:
+        """``base`` with one draw of the traffic."""
+        low, high = sorted(float(v) for v in rng.uniform(self.slow_speed[0], self.slow_speed[1], 2))
+        return base.replace(
+            n_cavs=int(rng.integers(self.n_cavs[0], self.n_cavs[1] + 1)),
+            n_slow=int(rng.integers(self.n_slow[0], self.n_slow[1] + 1)),
+            slow=dataclasses.replace(base.slow, speed_min=low, speed_max=high),
+        )
+
+
+@dataclass(frozen=True)
+class FitParams:
+    """The supervised fit after each round (Adam over minibatches of the data so far)."""
+
+    epochs: int = 8
+    batch_size: int = 512
+    lr: float = 1.0e-3
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"fit.{name} = {getattr(self, name)} is out of range; allowed: an integer >= 1")
+        if not self.lr > 0:
+            raise ConfigError(f"fit.lr = {self.lr} is out of range; allowed: > 0")
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """``training/configs/imitation.yaml``: the rounds, the traffic, the fit, the shield, and the training configs
+    whose observation settings and networks the experts and the gate take."""
+
+    seed: int = 0
+    rounds: int = 4
+    """DAgger rounds; round 0 is the teacher's driving alone."""
+    episodes_per_round: int = 8
+    episode_steps: int = 1000
+    teacher_share_decay: float = 0.5
+    """The teacher drives each CAV of a round-r episode with probability decay ** r."""
+    scenario_seed_base: int = 1_000_000
+    """Episode k of round r of training seed s runs scenario seed base + 100,000 s + 1,000 r + k: no evaluation seed."""
+    n_workers: int = 2
+    """Processes running episodes (one SUMO each)."""
+    traffic: DrawnTraffic = field(default_factory=DrawnTraffic)
+    fit: FitParams = field(default_factory=FitParams)
+    shield: ShieldParams = field(default_factory=ShieldParams)
+    """The shield CDGMP drives with while it learns, and (recorded in the gate) in evaluation."""
+    expert_config: str = "training/configs/expert.yaml"
+    """The experts' observation settings and networks (relative paths are from the repository root)."""
+    expert_preset: str | None = "tuned_starts"
+    gate_config: str = "training/configs/gate.yaml"
+    gate_preset: str | None = "fast"
+    backbone: str = "transformer"
+    safety_threshold: float = 1.0
+    """Recorded in the gate (its folder name, and the gate env's risky-lane reward should PPO go on from it)."""
+
+    def __post_init__(self) -> None:
+        for name in ("rounds", "episodes_per_round", "episode_steps", "n_workers"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} = {getattr(self, name)} is out of range; allowed: an integer >= 1")
+        if not 0.0 <= self.teacher_share_decay < 1.0:
+            raise ConfigError(f"teacher_share_decay = {self.teacher_share_decay} is out of range; allowed: 0 <= d < 1")
+        if self.seed < 0 or self.scenario_seed_base < 0:
+            raise ConfigError("seed and scenario_seed_base must be integers >= 0")
+        if self.safety_threshold <= 0:
+            raise ConfigError(f"safety_threshold = {self.safety_threshold} is out of range; allowed: > 0 m")
+
+    def teacher_share(self, round_index: int) -> float:
+        return self.teacher_share_decay**round_index
+
+    def scenario_seed(self, round_index: int, episode: int) -> int:
+        return self.scenario_seed_base + 100_000 * self.seed + 1_000 * round_index + episode
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def load_imitation_config(path: Path | None, preset: str | None = None, **overrides: Any) -> ImitationConfig:
+    """The YAML (and one of its presets), then top-level ``overrides`` that are not None (e.g. ``seed``)."""
+    cfg = load_training_config(ImitationConfig, path, preset)
+    changes = {k: v for k, v in overrides.items() if v is not None}
+    return from_dict(ImitationConfig, {**cfg.to_dict(), **changes}) if changes else cfg
+
+
+def _data_path(relative: str) -> Path:
+    path = Path(relative)
+    return path if path.is_absolute() else DATA_ROOT / path
+
+
+def expert_training_config(cfg: ImitationConfig, lane: int) -> ExpertTrainingConfig:
+    """The lane-``lane`` expert's training config (what its metadata records and a PPO run from it would use)."""
+    base = load_training_config(ExpertTrainingConfig, _data_path(cfg.expert_config), cfg.expert_preset)
+    return dataclasses.replace(base, env=base.env.replace(lane=lane), seed=cfg.seed)
+
+
+def gate_training_config(cfg: ImitationConfig, experts_dir: Path) -> GateTrainingConfig:
+    """The gate's training config: the gate YAML's with this run's backbone, threshold, shield and experts."""
+    base = load_training_config(GateTrainingConfig, _data_path(cfg.gate_config), cfg.gate_preset)
+    try:
+        experts = str(experts_dir.resolve().relative_to(DATA_ROOT.resolve()))
+    except ValueError:
+        experts = str(experts_dir.resolve())
+    env = dataclasses.replace(
+        base.env, safety_threshold=cfg.safety_threshold, shield=cfg.shield, experts_dir=experts, experts_seed=None
+    )
+    return dataclasses.replace(base, env=env, backbone=cfg.backbone, seed=cfg.seed)
+
+
+# --------------------------------------------------------------------------------------------------- the episodes
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode of a round, as a worker process runs it (picklable)."""
+
+    scenario: ScenarioConfig
+    seed: int
+    steps: int
+    teacher_share: float
+    shield: ShieldParams
+    expert_observation: ExpertObservationParams
+    gate_observation: GateObservationParams
+    experts: tuple[Path, ...] | None
+    """The learned experts, in lane order (None: the teacher drives every CAV)."""
+    gate: Path | None
+    net_dir: Path = SUMO_NET_DIR
+    map_path: Path = MAP_PATH
+
+
+@dataclass
+class EpisodeData:
+    """What one episode taught (every CAV, every step) and how it went."""
+
+    gate_obs: np.ndarray
+    gate_label: np.ndarray
+    """The teacher's lane decision."""
+    gate_current: np.ndarray
+    """The target lane before the decision (what a decision changes)."""
+    expert_obs: np.ndarray
+    expert_lane: np.ndarray
+    """Whose expert's data a row is: the CAV's target lane."""
+    expert_action: np.ndarray
+    """The teacher's (speed, steering) as the experts' action in [-1, 1]^2."""
+    cav_steps: int
+    collisions: int
+    road_departures: int
+    speed_sum: float
+
+
+class ImitationLoop:
+    """CDGMP's loop with the teacher beside it: every step, the teacher's lane decision and motion for every CAV (the
+    labels), and the commands of whoever drives each CAV this episode (teacher or learner) through the shield."""
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, spec: EpisodeSpec) -> None:
+        self.cfg = cfg
+        self.teacher = RuleController(track, cfg)
+        self.shield = SafetyShield(track, cfg, spec.shield)
+        self.gate_observer = GateObservationBuilder(track, cfg, spec.gate_observation)
+        self.expert_observer = ExpertObservationBuilder(track, cfg, spec.expert_observation)
+        self.gate = None if spec.gate is None else load_policy(spec.gate, GATE_KIND, self.gate_observer.size)
+        self.experts = (
+            None
+            if spec.experts is None
+            else [ExpertPolicy(path, lane, track, cfg) for lane, path in enumerate(spec.experts)]
+        )
+        rng = np.random.default_rng(spec.seed)
+        self.taught = rng.random(cfg.n_cavs) < spec.teacher_share
+        """The CAVs the teacher drives (the others: the learned parts, once there are any)."""
+        if self.gate is None or self.experts is None:
+            self.taught[:] = True
+        self.target = np.zeros(cfg.n_cavs, dtype=int)
+        self.rows: dict[str, list[np.ndarray]] = {name: [] for name in _ROW_FIELDS}
+
+    def reset(self, snap: Snapshot) -> None:
+        self.teacher.reset(snap)
+        self.target = current_lanes(snap)
+
+    def on_respawn(self, cavs: np.ndarray, snap: Snapshot) -> None:
+        self.teacher.on_respawn(cavs, snap)
+        self.target[cavs] = current_lanes(snap)[cavs]
+
+    def act(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+        current, teacher = self.target, self.teacher
+        teacher.target_lane = current.copy()
+        teacher_gaps = teacher.lane_gaps(snap)
+        teacher.choose_lanes(snap, teacher_gaps)
+        taught_lane = teacher.target_lane.copy()
+        gate_obs = np.clip(self.gate_observer.build(snap, current), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        chosen = taught_lane.copy()
+        if self.gate is not None and not self.taught.all():
+            learned = np.asarray(deterministic_actions(self.gate, gate_obs), dtype=int).reshape(-1)
+            chosen = np.where(self.taught, taught_lane, learned)
+        gaps = self.shield.gaps(snap, current) if self.shield.enabled else None
+        target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else chosen
+        expert_obs = np.clip(self.expert_observer.build(snap, target), -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        teacher.target_lane = target.copy()
+        taught_speed, taught_steering = teacher.motion(snap, teacher_gaps)
+        speed, steering = taught_speed.copy(), taught_steering.copy()
+        if self.experts is not None:
+            for lane, expert in enumerate(self.experts):
+                rows = np.flatnonzero((target == lane) & ~self.taught)
+                if len(rows):
+                    speed[rows], steering[rows] = expert.predict(expert_obs[rows])
+        if gaps is not None:
+            speed = self.shield.capped_speed(snap, gaps, target, speed, steering).speed
+        # The teacher's hold: a change that was made holds; one it wanted that was not made may be tried again.
+        teacher.hold = np.where(
+            target != current, teacher.p.hold_steps, np.where(taught_lane != current, 0, teacher.hold)
+        )
+        for name, value in (
+            ("gate_obs", gate_obs.astype(np.float32)),
+            ("gate_label", taught_lane.astype(np.int8)),
+            ("gate_current", current.astype(np.int8)),
+            ("expert_obs", expert_obs.astype(np.float32)),
+            ("expert_lane", target.astype(np.int8)),
+            ("expert_action", commands_to_action(taught_speed, taught_steering, self.cfg.cav).astype(np.float32)),
+        ):
+            self.rows[name].append(value)
+        self.target = target
+        return speed, steering
+
+
+_ROW_FIELDS = ("gate_obs", "gate_label", "gate_current", "expert_obs", "expert_lane", "expert_action")
+
+
+def run_imitation_episode(spec: EpisodeSpec) -> EpisodeData:
+    """One episode in this process (a worker's task): its data and how it went."""
+    torch.set_num_threads(1)
+    track = load_track(spec.map_path)
+    cfg = spec.scenario
+    collisions = departures = 0
+    speed_sum = 0.0
+    with CoSimulation(cfg, net_dir=spec.net_dir, map_path=spec.map_path, track=track) as sim:
+        snap = sim.reset(spec.seed)
+        loop = ImitationLoop(track, cfg, spec)
+        loop.reset(snap)
+        for _ in range(spec.steps):
+            speed, steering = loop.act(snap)
+            result = sim.step(speed, steering)
+            snap, events = result.snapshot, result.events
+            collisions += events.total
+            departures += len(events.road_departures)
+            speed_sum += float(snap.speed[: cfg.n_cavs].sum())
+            respawned = events.involved_cavs()
+            if len(respawned):
+                snap = sim.respawn(respawned)
+                loop.on_respawn(respawned, snap)
+    rows = {name: np.concatenate(values) for name, values in loop.rows.items()}
+    return EpisodeData(**rows, cav_steps=spec.steps * cfg.n_cavs, collisions=collisions,
+                       road_departures=departures, speed_sum=speed_sum)  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------------------ the fits
+
+
+def new_policy_model(kind: str, training_cfg: Any, observation_size: int, seed: int) -> PPO:
+    """An untrained SB3 PPO model with kind ``kind``'s network for ``training_cfg`` (as a PPO run would start it),
+    set up without an environment the way SB3 loads a saved model."""
+    action_space = gym.spaces.Discrete(N_LANES) if kind == GATE_KIND else gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    model = PPO(
+        "MlpPolicy",
+        env=None,
+        policy_kwargs=policy_kind(kind).policy_kwargs(training_cfg),
+        seed=seed,
+        device="cpu",
+        _init_setup_model=False,
+    )
+    model.observation_space = gym.spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (observation_size,), np.float32)
+    model.action_space = action_space
+    model.n_envs = 1
+    model._setup_model()
+    return model
+
+
+def fit_policy(model: PPO, obs: np.ndarray, targets: np.ndarray, fit: FitParams, seed: int) -> float:
+    """Fit the policy's action head to ``targets`` (lanes: cross-entropy on the logits; actions: squared error of
+    the Gaussian's mean); returns the last epoch's mean loss. The value network is left as it is."""
+    policy = model.policy
+    discrete = isinstance(model.action_space, gym.spaces.Discrete)
+    x = torch.as_tensor(obs, dtype=torch.float32)
+    y = torch.as_tensor(targets, dtype=torch.long if discrete else torch.float32)
+    loss_fn = torch.nn.functional.cross_entropy if discrete else torch.nn.functional.mse_loss
+    optimizer = torch.optim.Adam(
+        [p for name, p in policy.named_parameters() if not name.startswith(("value_net", "mlp_extractor.value_net"))],
+        lr=fit.lr,
+    )
+    generator = torch.Generator().manual_seed(seed)
+    policy.set_training_mode(True)
+    last = float("nan")
+    for _ in range(fit.epochs):
+        order = torch.randperm(len(x), generator=generator)
+        total, batches = 0.0, 0
+        for start in range(0, len(x), fit.batch_size):
+            idx = order[start : start + fit.batch_size]
+            features = policy.pi_features_extractor(x[idx])
+            out = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            loss = loss_fn(out, y[idx])
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
+            optimizer.step()
+            total, batches = total + loss.item(), batches + 1
+        last = total / max(batches, 1)
+    policy.set_training_mode(False)
+    return last
+
+
+# ----------------------------------------------------------------------------------------------------- the run
+
+
+@dataclass(frozen=True)
+class ImitationReport:
+    out_dir: Path
+    gate: Path
+    experts: tuple[Path, ...]
+    rows: list[dict[str, float]]
+    wall_s: float
+
+
+def _round_file(out: Path, r: int) -> Path:
+    return out / DATA_DIR / f"round{r}.npz"
+
+
+def _done_rounds(out: Path) -> int:
+    """How many rounds' data a run in ``out`` has (0, 1, ... in order)."""
+    r = 0
+    while _round_file(out, r).is_file():
+        r += 1
+    return r
+
+
+def _save_round(path: Path, data: list[EpisodeData], row: dict[str, float]) -> None:
+    arrays = {name: np.concatenate([getattr(d, name) for d in data]) for name in _ROW_FIELDS}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays, log=np.array([list(row.items())], dtype=object))
+
+
+def _load_rounds(out: Path, rounds: int) -> tuple[dict[str, np.ndarray], list[dict[str, float]]]:
+    parts, rows = [], []
+    for r in range(rounds):
+        with np.load(_round_file(out, r), allow_pickle=True) as z:
+            parts.append({name: z[name] for name in _ROW_FIELDS})
+            rows.append(dict(z["log"][0]))
+    return {name: np.concatenate([p[name] for p in parts]) for name in _ROW_FIELDS}, rows
+
+
+def run_imitation(
+    cfg: ImitationConfig,
+    out_dir: Path,
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
+    net_dir: Path = SUMO_NET_DIR,
+    map_path: Path = MAP_PATH,
+    say: Callable[[str], None] = print,
+) -> ImitationReport:
+    """Run (or continue) the rounds of the module docstring; writes the policies, the per-round log and summary."""
+    out = Path(out_dir)
+    track = load_track(Path(map_path))
+    base = ScenarioConfig()
+    rng = np.random.default_rng(cfg.seed)
+    plans = [
+        [cfg.traffic.draw(base, rng) for _ in range(cfg.episodes_per_round)] for _ in range(cfg.rounds)
+    ]  # drawn up front: the same episodes whatever round a resumed run starts from
+    for scenario in {s.n_cavs + s.n_slow: s for plan in plans for s in plan}.values():
+        check_capacity(track, scenario)
+    experts_cfg = [expert_training_config(cfg, lane) for lane in range(N_LANES)]
+    gate_cfg = gate_training_config(cfg, out)
+    if experts_cfg[0].env.observation != experts_cfg[1].env.observation:
+        raise ConfigError("the two experts' observation settings differ")
+    expert_size = experts_cfg[0].env.observation.schema().size
+    gate_size = gate_cfg.env.observation.schema().size
+    expert_paths = tuple(expert_checkpoint(lane, out) for lane in range(N_LANES))
+    gate_path = gate_checkpoint(cfg.backbone, cfg.safety_threshold, out)
+    for path in (*expert_paths, gate_path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+    done = _done_rounds(out) if resume else 0
+    if resume and done == 0:
+        raise ComocavsError(f"--resume: no round to continue from in {out / DATA_DIR}")
+    if not resume and (out / DATA_DIR).exists() and any((out / DATA_DIR).iterdir()):
+        raise ComocavsError(f"{out / DATA_DIR} holds an imitation run; pass --resume to continue it, or --out DIR")
+    if resume:
+        _check_resumable(out, cfg)
+    models = {
+        **{lane: new_policy_model(EXPERT_KIND, experts_cfg[lane], expert_size, cfg.seed + lane) for lane in range(2)},
+        GATE_KIND: new_policy_model(GATE_KIND, gate_cfg, gate_size, cfg.seed),
+    }
+    t0 = time.perf_counter()
+    rows: list[dict[str, float]] = []
+    data: dict[str, np.ndarray] | None = None
+    if done:
+        data, rows = _load_rounds(out, done)
+        for lane in range(N_LANES):
+            models[lane].policy.load_state_dict(PPO.load(expert_paths[lane], device="cpu").policy.state_dict())
+        models[GATE_KIND].policy.load_state_dict(PPO.load(gate_path, device="cpu").policy.state_dict())
+        say(f"imitation: continuing from round {done} of {cfg.rounds} in {out}")
+    for r in range(done, cfg.rounds):
+        learned = r > 0
+        specs = [
+            EpisodeSpec(
+                scenario=scenario,
+                seed=cfg.scenario_seed(r, k),
+                steps=cfg.episode_steps,
+                teacher_share=cfg.teacher_share(r),
+                shield=cfg.shield,
+                expert_observation=experts_cfg[0].env.observation,
+                gate_observation=gate_cfg.env.observation,
+                experts=expert_paths if learned else None,
+                gate=gate_path if learned else None,
+                net_dir=Path(net_dir),
+                map_path=Path(map_path),
+            )
+            for k, scenario in enumerate(plans[r])
+        ]
+        episodes = _run_episodes(specs, cfg.n_workers, progress, f"imitation round {r + 1}/{cfg.rounds}")
+        row = _round_row(r, cfg.teacher_share(r), episodes)
+        new = {name: np.concatenate([getattr(e, name) for e in episodes]) for name in _ROW_FIELDS}
+        data = new if data is None else {name: np.concatenate([data[name], new[name]]) for name in _ROW_FIELDS}
+        row.update(_fit_all(models, data, cfg))
+        rows.append(row)
+        for lane in range(N_LANES):
+            meta = _metadata(EXPERT_KIND, experts_cfg[lane], expert_size, cfg, command, row, {"lane": lane})
+            save_checkpoint(models[lane], expert_paths[lane], meta)
+        gate_meta = {"backbone": cfg.backbone, "safety_threshold": cfg.safety_threshold}
+        save_checkpoint(
+            models[GATE_KIND], gate_path, _metadata(GATE_KIND, gate_cfg, gate_size, cfg, command, row, gate_meta)
+        )
+        _save_round(_round_file(out, r), episodes, row)  # last: a round counts as done once its policies are saved
+        _write_log(out / LOG_FILE, rows)
+        say(_row_line(row))
+    wall = time.perf_counter() - t0
+    write_text_atomic(out / SUMMARY_FILE, imitation_summary(cfg, rows, command, gate_path, wall))
+    return ImitationReport(out, gate_path, expert_paths, rows, wall)
+
+
+def _check_resumable(out: Path, cfg: ImitationConfig) -> None:
+    """A resumed run must be the same run: the config its policies record."""
+    paths = list((out).glob("gate_*/model.json"))
+    if not paths:
+        raise ComocavsError(f"--resume: no gate of an imitation run in {out}")
+    recorded = read_metadata(paths[0].with_suffix(".zip")).get("imitation", {}).get("config")
+    if recorded != _jsonable(cfg.to_dict()):
+        raise ComocavsError(
+            f"--resume: the run in {out} was made with another imitation config; give the same config, or --out DIR"
+        )
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def _run_episodes(specs: list[EpisodeSpec], workers: int, progress: bool, desc: str) -> list[EpisodeData]:
+    """The episodes in ``workers`` processes, in order; a stop signal or an error ends them all."""
+    results: dict[int, EpisodeData] = {}
+    with worker_pool(min(workers, len(specs))) as pool:
+        futures = {pool.submit(run_imitation_episode, spec): k for k, spec in enumerate(specs)}
+        with tqdm(total=len(specs), desc=desc, unit="episode", disable=not progress, leave=False) as bar:
+            try:
+                for future in as_completed(futures):
+                    results[futures[future]] = future.result()
+                    bar.update(1)
+            except BrokenProcessPool:
+                raise SimulationError(
+                    "an imitation episode's process died (SUMO crashed or the process was killed); --resume "
+                    "continues from the last whole round"
+                ) from None
+            except BaseException:
+                stop_workers(pool)
+                raise
+    return [results[k] for k in range(len(specs))]
+
+
+def _round_row(r: int, share: float, episodes: list[EpisodeData]) -> dict[str, float]:
+    cav_steps = sum(e.cav_steps for e in episodes)
+    return {
+        "round": r,
+        "teacher_share": share,
+        "episodes": len(episodes),
+        "cav_steps": cav_steps,
+        "collisions_per_1k": 1000.0 * sum(e.collisions for e in episodes) / cav_steps,
+        "departures_per_1k": 1000.0 * sum(e.road_departures for e in episodes) / cav_steps,
+        "mean_speed": sum(e.speed_sum for e in episodes) / cav_steps,
+    }
+
+
+def _fit_all(models: dict[Any, PPO], data: dict[str, np.ndarray], cfg: ImitationConfig) -> dict[str, float]:
+    """Fit both experts and the gate to all data so far; the fits' losses and the gate's agreement with the
+    teacher."""
+    row: dict[str, float] = {"samples": len(data["gate_label"])}
+    for lane in range(N_LANES):
+        rows = data["expert_lane"] == lane
+        row[f"expert{lane}_samples"] = int(rows.sum())
+        row[f"expert{lane}_mse"] = fit_policy(
+            models[lane], data["expert_obs"][rows], data["expert_action"][rows], cfg.fit, cfg.seed + lane
+        )
+    gate = models[GATE_KIND]
+    row["gate_cross_entropy"] = fit_policy(gate, data["gate_obs"], data["gate_label"], cfg.fit, cfg.seed)
+    predicted = np.asarray(deterministic_actions(gate, data["gate_obs"])).reshape(-1)
+    label, current = data["gate_label"], data["gate_current"]
+    changes = label != current
+    row["gate_agreement"] = float(np.mean(predicted == label))
+    row["gate_changes_taught"] = int(changes.sum())
+    row["gate_changes_recalled"] = float(np.mean(predicted[changes] == label[changes])) if changes.any() else 1.0
+    return row
+
+
+def _metadata(
+    kind: str, training_cfg: Any, size: int, cfg: ImitationConfig, command: str, row: dict, extra: dict
+) -> dict[str, Any]:
+    return {
+        "kind": kind,
+        **extra,
+        "observation_size": size,
+        "observation_schema": policy_kind(kind).schema(training_cfg),
+        "config": training_cfg.to_dict(),
+        "command": command,
+        "seed": cfg.seed,
+        "num_timesteps": 0,
+        "imitation": {
+            "teacher": TEACHER,
+            "round": int(row["round"]),
+            "samples": int(row["samples"]),
+            "config": _jsonable(cfg.to_dict()),
+        },
+    }
+
+
+LOG_FIELDS = (
+    "round", "teacher_share", "episodes", "cav_steps", "collisions_per_1k", "departures_per_1k", "mean_speed",
+    "samples", "expert0_samples", "expert0_mse", "expert1_samples", "expert1_mse", "gate_cross_entropy",
+    "gate_agreement", "gate_changes_taught", "gate_changes_recalled",
+)  # fmt: skip
+
+
+def _write_log(path: Path, rows: list[dict[str, float]]) -> None:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=LOG_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _row_line(row: dict[str, float]) -> str:
+    return (
+        f"round {int(row['round'])}: teacher share {row['teacher_share']:.2f}, {row['collisions_per_1k']:.2f} "
+        f"collisions and {row['departures_per_1k']:.2f} departures per 1k CAV steps at {row['mean_speed']:.3f} m/s; "
+        f"fitted on {int(row['samples'])} samples: expert MSE {row['expert0_mse']:.4f} / {row['expert1_mse']:.4f}, "
+        f"gate agrees {row['gate_agreement']:.3f} (changes {row['gate_changes_recalled']:.2f})"
+    )
+
+
+def imitation_summary(cfg: ImitationConfig, rows: list[dict], command: str, gate: Path, wall_s: float) -> str:
+    """The record that ships beside an imitation run's policies."""
+    lines = [
+        f"# CDGMP imitating the `{TEACHER}` driver (DAgger)",
+        "",
+        f"- command: `{command}`",
+        f"- seed: {cfg.seed}; rounds: {cfg.rounds} x {cfg.episodes_per_round} episodes of {cfg.episode_steps} steps; "
+        f"traffic: {list(cfg.traffic.n_cavs)} CAVs, {list(cfg.traffic.n_slow)} slow vehicles at "
+        f"{list(cfg.traffic.slow_speed)} m/s",
+        f"- wall time (this run): {wall_s:.0f} s; gate: `{gate.parent.name}/`; config: each `model.json` (key "
+        "`imitation`); per-round log: `imitation_log.csv`",
+        "",
+        "| round | teacher share | collisions /1k CAV steps | departures /1k | mean speed (m/s) | samples | "
+        "expert MSE (lane 0 / 1) | gate agreement | changes recalled |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {int(r['round'])} | {r['teacher_share']:.2f} | {r['collisions_per_1k']:.2f} | "
+            f"{r['departures_per_1k']:.2f} | {r['mean_speed']:.3f} | {int(r['samples'])} | "
+            f"{r['expert0_mse']:.4f} / {r['expert1_mse']:.4f} | {r['gate_agreement']:.3f} | "
+            f"{r['gate_changes_recalled']:.2f} |"
+        )
+    lines += ["", "Each round's driving is the mixture of that round (the teacher's share above); the fit follows it."]
+    return "\n".join(lines) + "\n"
