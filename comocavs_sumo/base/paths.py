@@ -44,3 +44,10 @@ TRAINED_OUT_DIR = CHECKPOINT_DIR if IN_SOURCE_TREE else Path("training") / "chec
 """Where a training command writes by default: beside the shipped policies in a clone, under the working directory
 with an installed wheel (whose package folder is no place for a user's runs)."""
 NET_BASENAME = "cpm_ring"
+
+
+def portable_path(path: Path) -> str:
+    """A folder as a config records it: from the repository root when inside it (as the shipped configs do, so that
+    a shipped policy's metadata holds in any clone), else absolute."""
+    resolved = Path(path).resolve()
+    return str(resolved.relative_to(DATA_ROOT)) if resolved.is_relative_to(DATA_ROOT) else str(resolved)

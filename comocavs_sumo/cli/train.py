@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.base.paths import DATA_ROOT, TRAINING_CONFIG_DIR
+from comocavs_sumo.base.paths import TRAINED_OUT_DIR, TRAINING_CONFIG_DIR, portable_path
 from comocavs_sumo.cli.args import (
     JoinSeedRanges,
     add_net_args,
@@ -124,7 +124,7 @@ def train_gate_command(args: argparse.Namespace) -> int:
     if args.safety_threshold is not None:
         env = dataclasses.replace(env, safety_threshold=args.safety_threshold)
     if args.experts is not None:
-        env = dataclasses.replace(env, experts_dir=_portable(args.experts))
+        env = dataclasses.replace(env, experts_dir=portable_path(args.experts))
     cfg = _with_training_overrides(cfg, args, env=env, backbone=args.backbone or cfg.backbone)
     experts = expert_seeds(cfg.env.experts_path())
 
@@ -144,13 +144,6 @@ def train_gate_command(args: argparse.Namespace) -> int:
         f"the {cfg.backbone} gate (safety threshold {cfg.env.safety_threshold:g} m)",
         on_experts_of_seed if experts else None,
     )
-
-
-def _portable(path: Path) -> str:
-    """A folder as a config records it: from the repository root when inside it (as the shipped configs do, so that
-    a shipped policy's metadata holds in any clone), else absolute."""
-    resolved = path.resolve()
-    return str(resolved.relative_to(DATA_ROOT)) if resolved.is_relative_to(DATA_ROOT) else str(resolved)
 
 
 def train_monolithic_command(args: argparse.Namespace) -> int:
@@ -254,3 +247,64 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     _add_training_args(p, TRAINING_CONFIG_DIR / "monolithic.yaml", "training/checkpoints/monolithic")
     p.set_defaults(func=train_monolithic_command, outputs_as_they_come=True)
+
+    p = sub.add_parser(
+        "imitate",
+        help="teach CDGMP's lane experts and gate the rule driver's decisions and motion in CDGMP's own loop (DAgger)",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=TRAINING_CONFIG_DIR / "imitation.yaml",
+        help="imitation YAML (default: %(default)s)",
+    )
+    p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
+    p.add_argument("--backbone", choices=sorted(BACKBONES), default=None, help="the gate's feature extractor")
+    p.add_argument("--safety-threshold", type=positive_float, default=None, help="the gate's risky-lane distance in m")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=non_negative_int, default=None, help="training seed (default: the config's)")
+    seeds.add_argument(
+        "--seeds",
+        type=seed_range,
+        action=JoinSeedRanges,
+        nargs="+",
+        default=None,
+        help="one run per training seed (numbers or ranges A-B), each into <out>/seed<S>/ (evaluate --checkpoint "
+        "<out> runs their gates as one variant)",
+    )
+    p.add_argument("--workers", type=positive_int, default=None, help="episode processes (default: the config's)")
+    p.add_argument(
+        "--out", type=Path, default=None, help=f"output directory (default: {TRAINED_OUT_DIR / 'imitation'})"
+    )
+    p.add_argument("--resume", action="store_true", help="continue a stopped run from its last whole round")
+    p.add_argument("--overwrite", action="store_true", help="start a new run in an <out> that holds one")
+    add_net_args(p)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=imitate_command, outputs_as_they_come=True)
+
+
+def imitate_command(args: argparse.Namespace) -> int:
+    from comocavs_sumo.learning.imitation import load_imitation_config, run_imitation  # heavy: imported when used
+
+    if args.resume and args.overwrite:
+        raise ComocavsError("--resume continues a run, --overwrite starts a new one: give one of them")
+    out = args.out if args.out is not None else TRAINED_OUT_DIR / "imitation"
+    seeds = args.seeds if args.seeds is not None else [args.seed]
+    overrides = {"backbone": args.backbone, "safety_threshold": args.safety_threshold, "n_workers": args.workers}
+    configs = {seed: load_imitation_config(args.config, args.preset, seed=seed, **overrides) for seed in seeds}
+    for seed, cfg in configs.items():  # every seed's config is checked before the first runs
+        run_out = out if args.seeds is None else seed_dir(out, seed)
+        report = run_imitation(
+            cfg,
+            run_out,
+            resume=args.resume,
+            progress=not args.no_progress,
+            command=command_line(),
+            net_dir=args.net_dir,
+            map_path=args.map,
+            overwrite=args.overwrite,
+        )
+        print(
+            f"imitation (training seed {cfg.seed}): {cfg.rounds} rounds in {report.wall_s:.0f} s; wrote {report.gate}"
+        )
+    return 0

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import time
 from collections.abc import Callable
 from concurrent.futures import as_completed
@@ -39,7 +40,7 @@ from comocavs_sumo.base.config import ScenarioConfig, from_dict
 from comocavs_sumo.base.errors import ComocavsError, ConfigError, SimulationError
 from comocavs_sumo.base.io import atomic_path, write_text_atomic
 from comocavs_sumo.base.lanes import N_LANES, current_lanes
-from comocavs_sumo.base.paths import DATA_ROOT, MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.paths import DATA_ROOT, MAP_PATH, SUMO_NET_DIR, portable_path
 from comocavs_sumo.base.workers import stop_workers, worker_pool
 from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.control.shield import SafetyShield, ShieldParams
@@ -191,12 +192,12 @@ def expert_training_config(cfg: ImitationConfig, lane: int) -> ExpertTrainingCon
 def gate_training_config(cfg: ImitationConfig, experts_dir: Path) -> GateTrainingConfig:
     """The gate's training config: the gate YAML's with this run's backbone, threshold, shield and experts."""
     base = load_training_config(GateTrainingConfig, _data_path(cfg.gate_config), cfg.gate_preset)
-    try:
-        experts = str(experts_dir.resolve().relative_to(DATA_ROOT.resolve()))
-    except ValueError:
-        experts = str(experts_dir.resolve())
     env = dataclasses.replace(
-        base.env, safety_threshold=cfg.safety_threshold, shield=cfg.shield, experts_dir=experts, experts_seed=None
+        base.env,
+        safety_threshold=cfg.safety_threshold,
+        shield=cfg.shield,
+        experts_dir=portable_path(experts_dir),
+        experts_seed=None,
     )
     return dataclasses.replace(base, env=env, backbone=cfg.backbone, seed=cfg.seed)
 
@@ -424,20 +425,36 @@ def _done_rounds(out: Path) -> int:
     return r
 
 
-def _save_round(path: Path, data: list[EpisodeData], row: dict[str, float]) -> None:
-    arrays = {name: np.concatenate([getattr(d, name) for d in data]) for name in _ROW_FIELDS}
+def _save_round(path: Path, data: dict[str, np.ndarray], row: dict[str, float]) -> None:
+    """One round's data and how its driving went (``row``), atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays, log=np.array([list(row.items())], dtype=object))
+        np.savez_compressed(fh, **data, row=np.array(json.dumps(row)))
 
 
-def _load_rounds(out: Path, rounds: int) -> tuple[dict[str, np.ndarray], list[dict[str, float]]]:
-    parts, rows = [], []
-    for r in range(rounds):
-        with np.load(_round_file(out, r), allow_pickle=True) as z:
-            parts.append({name: z[name] for name in _ROW_FIELDS})
-            rows.append(dict(z["log"][0]))
-    return {name: np.concatenate([p[name] for p in parts]) for name in _ROW_FIELDS}, rows
+def _load_round(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    with np.load(path) as z:
+        return {name: z[name] for name in _ROW_FIELDS}, json.loads(str(z["row"]))
+
+
+def _fitted(gate_path: Path, cfg: ImitationConfig) -> tuple[int, list[dict[str, float]]]:
+    """The last round whose fit a run's gate holds (-1: none yet) and the log rows up to it; a run made with another
+    config (see :func:`_comparable`) is refused."""
+    if not gate_path.is_file():
+        return -1, []
+    recorded = read_metadata(gate_path, GATE_KIND).get("imitation", {})
+    if _comparable(recorded.get("config", {})) != _comparable(_jsonable(cfg.to_dict())):
+        raise ComocavsError(
+            f"--resume: the run in {gate_path.parent.parent} was made with another imitation config; give the same "
+            "config, or --out DIR"
+        )
+    return int(recorded.get("round", -1)), list(recorded.get("log", []))
+
+
+def _comparable(config: dict[str, Any]) -> dict[str, Any]:
+    """What a resumed run must share with the run it continues: all but the process count (it changes no number)
+    and the number of rounds (more rounds continue a finished run; earlier rounds do not depend on it)."""
+    return {k: v for k, v in config.items() if k not in ("n_workers", "rounds")}
 
 
 def run_imitation(
@@ -449,14 +466,16 @@ def run_imitation(
     net_dir: Path = SUMO_NET_DIR,
     map_path: Path = MAP_PATH,
     say: Callable[[str], None] = print,
+    overwrite: bool = False,
 ) -> ImitationReport:
-    """Run (or continue) the rounds of the module docstring; writes the policies, the per-round log and summary."""
+    """Run (or continue, ``resume``) the rounds of the module docstring; writes the policies, the per-round log and
+    summary. A run's folder is not reused unless ``resume`` or ``overwrite`` says so. Each round's data is saved
+    before its fit and its policies after it, so a run stopped anywhere continues to the same numbers."""
     out = Path(out_dir)
     track = load_track(Path(map_path))
-    base = ScenarioConfig()
     rng = np.random.default_rng(cfg.seed)
     plans = [
-        [cfg.traffic.draw(base, rng) for _ in range(cfg.episodes_per_round)] for _ in range(cfg.rounds)
+        [cfg.traffic.draw(ScenarioConfig(), rng) for _ in range(cfg.episodes_per_round)] for _ in range(cfg.rounds)
     ]  # drawn up front: the same episodes whatever round a resumed run starts from
     for scenario in {s.n_cavs + s.n_slow: s for plan in plans for s in plan}.values():
         check_capacity(track, scenario)
@@ -468,60 +487,67 @@ def run_imitation(
     gate_size = gate_cfg.env.observation.schema().size
     expert_paths = tuple(expert_checkpoint(lane, out) for lane in range(N_LANES))
     gate_path = gate_checkpoint(cfg.backbone, cfg.safety_threshold, out)
+    collected = _done_rounds(out)
+    if resume and collected == 0:
+        raise ComocavsError(f"--resume: no round to continue from in {out / DATA_DIR}")
+    if not resume and collected and not overwrite:
+        raise ComocavsError(
+            f"{out} holds an imitation run; pass --resume to continue it, --overwrite to start a new one, or --out DIR"
+        )
+    fitted, rows = _fitted(gate_path, cfg) if resume else (-1, [])
+    if not resume:
+        for r in range(collected):
+            _round_file(out, r).unlink()
+        collected = 0
     for path in (*expert_paths, gate_path):
         path.parent.mkdir(parents=True, exist_ok=True)
-    done = _done_rounds(out) if resume else 0
-    if resume and done == 0:
-        raise ComocavsError(f"--resume: no round to continue from in {out / DATA_DIR}")
-    if not resume and (out / DATA_DIR).exists() and any((out / DATA_DIR).iterdir()):
-        raise ComocavsError(f"{out / DATA_DIR} holds an imitation run; pass --resume to continue it, or --out DIR")
-    if resume:
-        _check_resumable(out, cfg)
     models = {
         **{lane: new_policy_model(EXPERT_KIND, experts_cfg[lane], expert_size, cfg.seed + lane) for lane in range(2)},
         GATE_KIND: new_policy_model(GATE_KIND, gate_cfg, gate_size, cfg.seed),
     }
-    t0 = time.perf_counter()
-    rows: list[dict[str, float]] = []
-    data: dict[str, np.ndarray] | None = None
-    if done:
-        data, rows = _load_rounds(out, done)
+    if fitted >= 0:
         for lane in range(N_LANES):
             models[lane].policy.load_state_dict(PPO.load(expert_paths[lane], device="cpu").policy.state_dict())
         models[GATE_KIND].policy.load_state_dict(PPO.load(gate_path, device="cpu").policy.state_dict())
-        say(f"imitation: continuing from round {done} of {cfg.rounds} in {out}")
-    for r in range(done, cfg.rounds):
-        learned = r > 0
-        specs = [
-            EpisodeSpec(
-                scenario=scenario,
-                seed=cfg.scenario_seed(r, k),
-                steps=cfg.episode_steps,
-                teacher_share=cfg.teacher_share(r),
-                shield=cfg.shield,
-                expert_observation=experts_cfg[0].env.observation,
-                gate_observation=gate_cfg.env.observation,
-                experts=expert_paths if learned else None,
-                gate=gate_path if learned else None,
-                net_dir=Path(net_dir),
-                map_path=Path(map_path),
-            )
-            for k, scenario in enumerate(plans[r])
-        ]
-        episodes = _run_episodes(specs, cfg.n_workers, progress, f"imitation round {r + 1}/{cfg.rounds}")
-        row = _round_row(r, cfg.teacher_share(r), episodes)
-        new = {name: np.concatenate([getattr(e, name) for e in episodes]) for name in _ROW_FIELDS}
+        say(f"imitation: continuing {out} after round {fitted} of {cfg.rounds}")
+    t0 = time.perf_counter()
+    data: dict[str, np.ndarray] | None = None
+    for r in range(cfg.rounds):
+        if r < collected:
+            new, row = _load_round(_round_file(out, r))
+        else:
+            specs = [
+                EpisodeSpec(
+                    scenario=scenario,
+                    seed=cfg.scenario_seed(r, k),
+                    steps=cfg.episode_steps,
+                    teacher_share=cfg.teacher_share(r),
+                    shield=cfg.shield,
+                    expert_observation=experts_cfg[0].env.observation,
+                    gate_observation=gate_cfg.env.observation,
+                    experts=expert_paths if r > 0 else None,
+                    gate=gate_path if r > 0 else None,
+                    net_dir=Path(net_dir),
+                    map_path=Path(map_path),
+                )
+                for k, scenario in enumerate(plans[r])
+            ]
+            episodes = _run_episodes(specs, cfg.n_workers, progress, f"imitation round {r + 1}/{cfg.rounds}")
+            new = {name: np.concatenate([getattr(e, name) for e in episodes]) for name in _ROW_FIELDS}
+            row = _round_row(r, cfg.teacher_share(r), episodes)
+            _save_round(_round_file(out, r), new, row)
         data = new if data is None else {name: np.concatenate([data[name], new[name]]) for name in _ROW_FIELDS}
-        row.update(_fit_all(models, data, cfg))
+        if r <= fitted:
+            continue
+        row = {**row, **_fit_all(models, data, cfg)}
         rows.append(row)
         for lane in range(N_LANES):
-            meta = _metadata(EXPERT_KIND, experts_cfg[lane], expert_size, cfg, command, row, {"lane": lane})
+            meta = _metadata(EXPERT_KIND, experts_cfg[lane], expert_size, cfg, command, rows, {"lane": lane})
             save_checkpoint(models[lane], expert_paths[lane], meta)
         gate_meta = {"backbone": cfg.backbone, "safety_threshold": cfg.safety_threshold}
         save_checkpoint(
-            models[GATE_KIND], gate_path, _metadata(GATE_KIND, gate_cfg, gate_size, cfg, command, row, gate_meta)
-        )
-        _save_round(_round_file(out, r), episodes, row)  # last: a round counts as done once its policies are saved
+            models[GATE_KIND], gate_path, _metadata(GATE_KIND, gate_cfg, gate_size, cfg, command, rows, gate_meta)
+        )  # the gate last: its round says which fit the run holds
         _write_log(out / LOG_FILE, rows)
         say(_row_line(row))
     wall = time.perf_counter() - t0
@@ -529,19 +555,8 @@ def run_imitation(
     return ImitationReport(out, gate_path, expert_paths, rows, wall)
 
 
-def _check_resumable(out: Path, cfg: ImitationConfig) -> None:
-    """A resumed run must be the same run: the config its policies record."""
-    paths = list((out).glob("gate_*/model.json"))
-    if not paths:
-        raise ComocavsError(f"--resume: no gate of an imitation run in {out}")
-    recorded = read_metadata(paths[0].with_suffix(".zip")).get("imitation", {}).get("config")
-    if recorded != _jsonable(cfg.to_dict()):
-        raise ComocavsError(
-            f"--resume: the run in {out} was made with another imitation config; give the same config, or --out DIR"
-        )
-
-
 def _jsonable(value: Any) -> Any:
+    """A config as its JSON metadata reads back (tuples as lists)."""
     if isinstance(value, dict):
         return {k: _jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -605,7 +620,7 @@ def _fit_all(models: dict[Any, PPO], data: dict[str, np.ndarray], cfg: Imitation
 
 
 def _metadata(
-    kind: str, training_cfg: Any, size: int, cfg: ImitationConfig, command: str, row: dict, extra: dict
+    kind: str, training_cfg: Any, size: int, cfg: ImitationConfig, command: str, rows: list[dict], extra: dict
 ) -> dict[str, Any]:
     return {
         "kind": kind,
@@ -618,9 +633,10 @@ def _metadata(
         "num_timesteps": 0,
         "imitation": {
             "teacher": TEACHER,
-            "round": int(row["round"]),
-            "samples": int(row["samples"]),
+            "round": int(rows[-1]["round"]),
+            "samples": int(rows[-1]["samples"]),
             "config": _jsonable(cfg.to_dict()),
+            "log": rows,
         },
     }
 
