@@ -16,7 +16,9 @@ fit:
   epochs: 8
   batch_size: 512
   lr: 1.0e-3
-shield: {}                     # the shield's defaults (comocavs_sumo/control/shield.py)
+shield:                        # the shield's defaults (comocavs_sumo/control/shield.py), but:
+  lane_change_speed: null      # no speed cap while changing lanes: the taught experts change lanes as the rule
+                               # driver does, at speed (the cap was for the PPO experts, which overshoot)
 expert_config: training/configs/expert.yaml
 expert_preset: tuned_starts    # the shipped experts' observation and network
 gate_config: training/configs/gate.yaml
