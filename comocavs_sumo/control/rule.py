@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions, ShieldReport
@@ -35,6 +36,12 @@ class RuleDriverParams:
     heading_gain: float = 1.0
     max_approach_angle: float = 0.2
     """Largest angle (rad) to the lane direction while moving across to the target lane."""
+    approach_full_speed: float | None = None
+    """Below this speed (m/s) the largest approach angle shrinks with the speed, to ``approach_floor`` of it at rest;
+    None keeps it constant (the ``rule`` baseline). At low speed the Stanley term stays at its largest angle until
+    close to the target lane's centre and the CAV overshoots it: changing lanes outwards in a bend, over the road's
+    edge (measured: most of the rule driver's road departures in crawling_blockers and dense)."""
+    approach_floor: float = 0.5
     change_threshold: float = 1.2
     """Consider changing lanes when a slower leader is closer than this (m)."""
     min_front_gap: float = 0.6
@@ -46,6 +53,14 @@ class RuleDriverParams:
     """After a lane decision, keep it at least this many steps."""
     occupancy_margin: float = 0.01
     """A vehicle occupies a lane once its box reaches this far (m) over the lane line."""
+
+    def __post_init__(self) -> None:
+        if self.approach_full_speed is not None and not self.approach_full_speed > 0:
+            raise ConfigError(
+                f"teacher.approach_full_speed = {self.approach_full_speed} is out of range; allowed: > 0 m/s, or null"
+            )
+        if not 0.0 < self.approach_floor <= 1.0:
+            raise ConfigError(f"teacher.approach_floor = {self.approach_floor} is out of range; allowed: 0 < f <= 1")
 
 
 class RuleController(Controller):
@@ -140,9 +155,11 @@ class RuleController(Controller):
         cav = self.cfg.cav
         beta_ff = np.arcsin(np.clip(kappa_lane * cav.lr, -1.0, 1.0))
         feed_forward = np.arctan(np.tan(beta_ff) * (cav.lf + cav.lr) / cav.lr)
-        approach = np.clip(
-            np.arctan(p.lateral_gain * error / (v + p.soft_speed)), -p.max_approach_angle, p.max_approach_angle
-        )
+        largest = p.max_approach_angle
+        if p.approach_full_speed is not None:
+            share = p.approach_floor + (1.0 - p.approach_floor) * v / p.approach_full_speed
+            largest = p.max_approach_angle * np.clip(share, p.approach_floor, 1.0)
+        approach = np.clip(np.arctan(p.lateral_gain * error / (v + p.soft_speed)), -largest, largest)
         # At the centre of gravity the velocity points along heading + slip angle: aim the course, not the body.
         heading_error = wrap_angle(road_heading - approach - beta_ff - snap.heading[:n])
         steering = feed_forward + p.heading_gain * heading_error

@@ -42,7 +42,7 @@ from comocavs_sumo.base.io import atomic_path, write_text_atomic
 from comocavs_sumo.base.lanes import N_LANES, current_lanes
 from comocavs_sumo.base.paths import DATA_ROOT, MAP_PATH, SUMO_NET_DIR, portable_path
 from comocavs_sumo.base.workers import stop_workers, worker_pool
-from comocavs_sumo.control.rule import RuleController
+from comocavs_sumo.control.rule import RuleController, RuleDriverParams
 from comocavs_sumo.control.shield import SafetyShield, ShieldParams
 from comocavs_sumo.envs.actions import commands_to_action
 from comocavs_sumo.envs.multi_agent import OBSERVATION_BOUND
@@ -141,6 +141,8 @@ class ImitationConfig:
     fit: FitParams = field(default_factory=FitParams)
     shield: ShieldParams = field(default_factory=ShieldParams)
     """The shield CDGMP drives with while it learns, and (recorded in the gate) in evaluation."""
+    teacher: RuleDriverParams = field(default_factory=RuleDriverParams)
+    """The teacher's settings (the ``rule`` baseline's by default)."""
     expert_config: str = "training/configs/expert.yaml"
     """The experts' observation settings and networks (relative paths are from the repository root)."""
     expert_preset: str | None = "tuned_starts"
@@ -214,6 +216,7 @@ class EpisodeSpec:
     steps: int
     teacher_share: float
     shield: ShieldParams
+    teacher: RuleDriverParams
     expert_observation: ExpertObservationParams
     gate_observation: GateObservationParams
     experts: tuple[Path, ...] | None
@@ -249,7 +252,7 @@ class ImitationLoop:
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, spec: EpisodeSpec) -> None:
         self.cfg = cfg
-        self.teacher = RuleController(track, cfg)
+        self.teacher = RuleController(track, cfg, params=spec.teacher)
         self.shield = SafetyShield(track, cfg, spec.shield)
         self.gate_observer = GateObservationBuilder(track, cfg, spec.gate_observation)
         self.expert_observer = ExpertObservationBuilder(track, cfg, spec.expert_observation)
@@ -523,6 +526,7 @@ def run_imitation(
                     steps=cfg.episode_steps,
                     teacher_share=cfg.teacher_share(r),
                     shield=cfg.shield,
+                    teacher=cfg.teacher,
                     expert_observation=experts_cfg[0].env.observation,
                     gate_observation=gate_cfg.env.observation,
                     experts=expert_paths if r > 0 else None,
