@@ -55,6 +55,7 @@ def _config(tmp_path: Path, text: str = TINY, **overrides) -> ImitationConfig:
         ("traffic: {slow_speed: [0.0, 0.3]}", "traffic.slow_speed = [0.0, 0.3] is out of range"),
         ("fit: {lr: 0}", "fit.lr = 0.0 is out of range; allowed: > 0"),
         ("shield: {lane_change_check: nope}", "shield.lane_change_check = 'nope' is not a rule"),
+        ("teacher: {approach_floor: 0}", "teacher.approach_floor = 0.0 is out of range; allowed: 0 < f <= 1"),
         ("epochs: 3", "unknown config key epochs"),
     ],
 )
