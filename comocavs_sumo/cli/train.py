@@ -159,6 +159,13 @@ def train_monolithic_command(args: argparse.Namespace) -> int:
     return _run_training("monolithic", cfg, args, "the monolithic policy")
 
 
+def _add_seed_args(p: argparse.ArgumentParser, seeds_help: str) -> None:
+    """``--seed S`` or ``--seeds S1 S2 ...`` (one run per training seed)."""
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=non_negative_int, default=None, help="training seed (default: the config's)")
+    seeds.add_argument("--seeds", type=seed_range, action=JoinSeedRanges, nargs="+", default=None, help=seeds_help)
+
+
 def _add_training_args(p: argparse.ArgumentParser, config: Path, out_default: str) -> None:
     """Flags shared by the training commands (the config from the project's data, the outputs from the working
     directory)."""
@@ -170,15 +177,9 @@ def _add_training_args(p: argparse.ArgumentParser, config: Path, out_default: st
         default=None,
         help="transitions to train (default: ppo.n_iters x ppo.frames_per_batch)",
     )
-    seeds = p.add_mutually_exclusive_group()
-    seeds.add_argument("--seed", type=non_negative_int, default=None, help="training seed (default: the config's)")
-    seeds.add_argument(
-        "--seeds",
-        type=seed_range,
-        action=JoinSeedRanges,
-        nargs="+",
-        default=None,
-        help="train one policy per training seed (numbers or ranges A-B), each into <out>/seed<S>/: a folder that "
+    _add_seed_args(
+        p,
+        "train one policy per training seed (numbers or ranges A-B), each into <out>/seed<S>/: a folder that "
         "evaluate and compare take as one variant (--checkpoint <out>)",
     )
     p.add_argument(
@@ -261,16 +262,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
     p.add_argument("--backbone", choices=sorted(BACKBONES), default=None, help="the gate's feature extractor")
     p.add_argument("--safety-threshold", type=positive_float, default=None, help="the gate's risky-lane distance in m")
-    seeds = p.add_mutually_exclusive_group()
-    seeds.add_argument("--seed", type=non_negative_int, default=None, help="training seed (default: the config's)")
-    seeds.add_argument(
-        "--seeds",
-        type=seed_range,
-        action=JoinSeedRanges,
-        nargs="+",
-        default=None,
-        help="one run per training seed (numbers or ranges A-B), each into <out>/seed<S>/ (evaluate --checkpoint "
-        "<out> runs their gates as one variant)",
+    _add_seed_args(
+        p,
+        "one run per training seed (numbers or ranges A-B), each into <out>/seed<S>/ (evaluate --checkpoint "
+        "<out>/seed*/gate_<backbone>_t<threshold>/model.zip runs their gates, each with its experts, as one variant)",
     )
     p.add_argument("--workers", type=positive_int, default=None, help="episode processes (default: the config's)")
     p.add_argument(
