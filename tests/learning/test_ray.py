@@ -213,6 +213,11 @@ def test_a_sweep_on_the_cluster_survives_a_killed_trial(cluster, tmp_path):
     assert not [e for e in rerun if e["event"] in ("start", "resume", "finish")]  # nothing that finished re-ran
 
 
+def _recorded_failures(grid, trial: str) -> int:
+    """How often Ray Tune recorded trial ``trial`` as failed (its error file has one "Failure #" entry per failure)."""
+    return sum(path.read_text().count("Failure #") for path in grid.log_dir.glob(f"tune/*/{trial}/error.txt"))
+
+
 @pytest.mark.parametrize("signum", (signal.SIGTERM, signal.SIGINT))
 def test_a_stopped_sweep_saves_its_trials_and_resume_continues(cluster, tmp_path, signum):
     """A stop signal to an embedded sweep mid-training: each running trial saves a checkpoint at its next iteration
@@ -267,7 +272,11 @@ def test_a_stopped_sweep_saves_its_trials_and_resume_continues(cluster, tmp_path
     frames = TINY_PPO["frames_per_batch"]
     for trial in grid.trials:
         mine = [e for e in events if e["trial"] == trial.name]
-        assert [e["event"] for e in mine] == ["start", "stopped", "resume", "finish"], mine
+        # A worker that dies mid-training (SUMO once segfaulted in MSLCHelper::getRoundaboutDistBonus here) is
+        # retried from the trial's last checkpoint: one more resume per failure Ray Tune recorded, and the curve
+        # below still has every iteration once.
+        retries = _recorded_failures(grid, trial.name)
+        assert [e["event"] for e in mine] == ["start", "stopped", "resume"] + ["resume"] * retries + ["finish"], mine
         assert mine[2]["from_timesteps"] == stopped[trial.name]
         model = Path(trial.out_dir) / MODEL_FILE
         assert (
