@@ -559,6 +559,15 @@ def training_summary(cfg: Any, report: TrainingReport, command: str, title: str)
         f"{cfg.env.scenario.n_slow}",
         "- config: `model.json` (key `config`); TensorBoard logs: `tb/`; per-iteration curve: `training_curve.csv` and "
         "`training_curve.png`",
+    ]
+    restarts = int(rows[-1].get("workers/restarts", 0)) if rows else 0
+    if restarts:
+        lines.append(
+            f"- simulation restarts: {restarts} (a simulation worker died or raised, SUMO segfaulting in its step "
+            "for one; it went on with a fresh simulation of another seed, so another run of this command need not "
+            "give this policy bit for bit)"
+        )
+    lines += [
         "",
         "| transitions | mean episode return | collisions /1k steps | departures /1k steps | env steps/s |",
         "|---:|---:|---:|---:|---:|",

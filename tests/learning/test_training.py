@@ -532,3 +532,19 @@ def test_monolithic_rewards_take_the_lane_the_cav_is_in_as_its_target():
         assert np.all(out.terms["forward_progress"] > 0)
     finally:
         env.close()
+
+
+def test_the_training_record_says_when_a_simulation_was_restarted(tmp_path):
+    """A run whose simulation worker died went on with a fresh simulation of another seed: its TRAINING.md says so,
+    and a run without restarts has no such line (the records that ship stay as they were)."""
+    from comocavs_sumo.learning.training import GateTrainingConfig, TrainingReport, training_summary
+
+    def record(restarts: float) -> str:
+        row = {"timesteps": 4096, "ep_rew_mean": -1.0, "rates/collisions_per_1k_steps": 0.0,
+               "rates/departures_per_1k_steps": 0.0, "workers/restarts": restarts,
+               "time/env_steps_per_s": 1.0}  # fmt: skip
+        report = TrainingReport(tmp_path, tmp_path / "model.zip", 4096, 1.0, 1.0, [row], "gate")
+        return training_summary(GateTrainingConfig(), report, "comocavs train-gate", "gate")
+
+    assert "simulation restarts" not in record(0.0)
+    assert "- simulation restarts: 2 (" in record(2.0)
