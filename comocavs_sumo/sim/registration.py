@@ -18,8 +18,14 @@ import numpy as np
 from numba import njit
 
 from comocavs_sumo.base.lanes import LEFT_LANE, lane_at_offset
+from comocavs_sumo.base.units import from_sumo_length
 from comocavs_sumo.geometry.track import road_frame_into
 from comocavs_sumo.sim.collisions import corners_into
+
+SHADOW_MARGIN = 2.0 * from_sumo_length(0.001)
+"""lab m: SUMO registers a second lane only where the overlap exceeds its NUMERICAL_EPS (0.001 SUMO m,
+``MSAbstractLaneChangeModel::getShadowLane``): a box that reaches over the line is given this much more width, so
+that one just reaching over is registered too."""
 
 
 class LaneRegistration(NamedTuple):
@@ -31,7 +37,8 @@ class LaneRegistration(NamedTuple):
     """Whether the turned box reaches over the dashed line into the other lane too."""
     sumo_width: np.ndarray
     """Width (lab m) with which SUMO's own rule, applied at a re-insertion, registers exactly the lanes the box
-    reaches: twice the box's reach past the front bumper towards the other lane. Where the front bumper lies
+    reaches: twice the box's reach past the front bumper towards the other lane (plus ``SHADOW_MARGIN`` where it reaches
+    over the line). Where the front bumper lies
     beyond its lane's centre, away from the other lane, SUMO looks towards the road's edge and registers no second
     lane whatever the width: there it is the true width (``registrable`` is False if the box reaches over)."""
     registrable: np.ndarray
@@ -95,4 +102,9 @@ def _registration_kernel(
         front_lane[i] = lane
         both_lanes[i] = front * towards + reach > 0.0
         registrable[i] = pos_lat > 0.0 or not both_lanes[i]
-        sumo_width[i] = 2.0 * reach if pos_lat > 0.0 else width[i]
+        if pos_lat <= 0.0:
+            sumo_width[i] = width[i]
+        elif both_lanes[i]:
+            sumo_width[i] = 2.0 * (reach + SHADOW_MARGIN)
+        else:
+            sumo_width[i] = 2.0 * reach

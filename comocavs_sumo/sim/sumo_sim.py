@@ -208,6 +208,8 @@ class SumoSimulation:
         self._half_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._straddling: set[str] = set()
         """Moved vehicles whose box reached into both lanes at the last move (their registration is refreshed)."""
+        self._registered: set[str] = set()
+        """Straddling CAVs that SUMO has in both lanes since the last move (re-inserted with the width for it)."""
         self._widened: list[str] = []
         """Moved vehicles given another width for this step's re-insertion (given back their own after the step)."""
         self._match_radius = float(to_sumo_length(cfg.sumo.move_match_radius))
@@ -309,6 +311,7 @@ class SumoSimulation:
         self._subscribed = []
         self._resubscribe = []
         self._straddling = set()
+        self._registered = set()
         self._widened = []
         self._placed_edge = {}
         self._route_off = set()
@@ -528,6 +531,7 @@ class SumoSimulation:
         self._api.vehicle.remove(vid)
         self._lengths.pop(vid, None)
         self._straddling.discard(vid)
+        self._registered.discard(vid)
         self._placed_edge.pop(vid, None)
         self._route_off.discard(vid)
         self._shown_lanes.pop(vid, None)  # a re-inserted vehicle starts with its vType's colour
@@ -631,18 +635,24 @@ class SumoSimulation:
                 self._straddling.add(vid)
             else:
                 self._straddling.discard(vid)
+            registered = vid in self._registered
+            self._registered.discard(vid)
             if not registrable[i]:
                 continue  # SUMO's rule cannot say "both" here: keep the shadow lane SUMO has (from the crossing)
             lane_id = v.getLaneID(vid)
             if lane_id == "" or lane_id[0] == ":":
                 continue  # off the road or on a junction: SUMO re-inserts it when it is back on an edge
-            edge = lane_id.rsplit("_", 1)[0]
-            hop = f"{edge}_{1 - int(paper_to_sumo_lane(int(reg.front_lane[i])))}"
             v.setWidth(vid, float(to_sumo_length(reg.sumo_width[i])))
             self._widened.append(vid)
-            # Where the CAV is on that lane already (its front crosses the line in this move, so SUMO re-inserts it
-            # anyway), moveTo only sets its place along that lane anew; the committed results were made with that
-            # call (leaving it out moved rule-shield's speed on default, seeds 0-5, by 1 %).
+            if both[i]:
+                self._registered.add(vid)
+                if registered:
+                    # SUMO has it in both lanes already, and any re-insertion of this move (its front crossing the
+                    # line, the next edge) gets the width just set. A hop now would take it out of its own lane
+                    # for the step's planMove, where that lane's followers would plan without it.
+                    continue
+            edge = lane_id.rsplit("_", 1)[0]
+            hop = f"{edge}_{1 - int(paper_to_sumo_lane(int(reg.front_lane[i])))}"
             v.moveTo(vid, hop, v.getLanePosition(vid))
 
     def step(self) -> None:

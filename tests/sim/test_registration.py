@@ -73,6 +73,39 @@ def test_a_slow_vehicle_brakes_for_a_moved_cav_whose_box_reaches_into_its_lane(m
         assert contacts > 0  # the slow vehicle drives into its corner
 
 
+@pytest.mark.parametrize("beyond", [-0.05, -0.03])
+def test_a_slow_vehicle_brakes_for_a_straddling_cav_in_its_own_lane(make_cosim, track, beyond):
+    """The CAV's centre and front bumper in the slow vehicle's lane, its box reaching over the line into the other:
+    SUMO has it in both lanes, and the refresh that registers it there must not take it out of its own lane for
+    SUMO's planning (with a hop every step the slow vehicle planned without it and drove into it)."""
+    sim = make_cosim(n_cavs=1, n_slow=1)
+    sim.reset(0)
+    lane = park(sim, track, beyond, -TURN)
+    snap = sim.step(np.zeros(1), np.zeros(1)).snapshot
+    right, left = snap.lateral_extent[0]
+    assert right < 0 < left and snap.lane[0] == lane
+    snap, contacts, leaders = drive_up(sim)
+    assert leaders == {"cav0"} and contacts == 0 and snap.speed[1] < 0.01
+
+
+def test_a_box_reaching_over_the_line_by_a_hair_is_registered_there(make_cosim, track):
+    """SUMO registers a second lane only past its numerical epsilon (0.1 mm here); a box just over the line must be
+    registered too, since the next moves along the lane keep whatever SUMO decided at this re-insertion."""
+    hair, beyond = 5e-5, 0.05
+    for probe in (True, False):  # the road bends there: find the centre's offset that puts a corner a hair over
+        sim = make_cosim(n_cavs=1, n_slow=1)
+        sim.reset(0)
+        lane = park(sim, track, beyond, 0.0)
+        snap = sim.step(np.zeros(1), np.zeros(1)).snapshot
+        reach = -snap.lateral_extent[0, 0] if lane == 1 else snap.lateral_extent[0, 1]
+        beyond += reach - hair
+        if probe:
+            sim.close()
+    assert snap.lane[0] != lane and 0 < reach < 1e-4  # over the line by less than SUMO's epsilon
+    snap, contacts, leaders = drive_up(sim)
+    assert leaders == {"cav0"} and contacts == 0 and snap.speed[1] < 0.01
+
+
 def test_a_cav_that_has_left_the_lane_is_not_followed_there(make_cosim, track):
     """After a straddle the CAV moves wholly into the other lane: SUMO must let go of it in the old one."""
     sim = make_cosim(n_cavs=1, n_slow=1)
