@@ -559,11 +559,13 @@ class SumoSimulation:
         lane its turned box reaches into. SUMO updates a moved vehicle's shadow lane only when a move re-inserts it
         on another lane (``Influencer::postProcessRemoteControl``; SUMO issue #7496); a move along its lane keeps
         the shadow lane it had, which then stays behind after the vehicle has left that lane. So for every vehicle
-        whose box reaches into both lanes now or did at the last move, SUMO is made to re-insert it at this pose
-        (unless SUMO's rule cannot express the answer there, see ``LaneRegistration.registrable``):
-        ``moveTo`` puts it on the other lane of its edge at once, and the step's moveToXY then re-inserts it on its
-        own lane, where SUMO computes the shadow lane afresh, with the width given for that (see
-        :class:`~comocavs_sumo.sim.registration.LaneRegistration`).
+        whose box starts or stops reaching into both lanes, SUMO is made to re-insert it at this pose (unless
+        SUMO's rule cannot express the answer there, see ``LaneRegistration.registrable``): ``moveTo`` puts it on
+        the other lane of its edge at once, and the step's moveToXY then re-inserts it on its own lane, where SUMO
+        computes the shadow lane afresh, with the width given for that (see
+        :class:`~comocavs_sumo.sim.registration.LaneRegistration`; every straddling step gets that width, for the
+        re-insertions SUMO makes itself). Not while SUMO has it in both lanes already: for the step's planning the
+        hop leaves it on the other lane only, unseen by the followers in its own lane.
         """
         half = self._half_lengths(ids)
         fx = to_sumo_length(xy[:, 0] + half * np.cos(heading)).tolist()

@@ -1,0 +1,66 @@
+"""The documentation's condensed view of a suite report: one row per scenario (collisions / mean speed of every
+controller, CDGMP's ratio to the reference, the slow vehicles' speed, CDGMP's time capped by the shield), then the
+aggregates over the suite, so that docs/suite.md copies numbers from the JSON rather than by hand.
+
+    .venv/bin/python scripts/suite_summary.py training/reports/suite.json [--cdgmp "cdgmp (transformer)"]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def scenario_table(data: dict, cdgmp: str) -> list[str]:
+    ref = data["reference"]
+    first = next(iter(data["scenarios"].values()))["results"]
+    others = [c for c in first if c != cdgmp and not c.startswith("cdgmp")]
+    head = [f"{cdgmp} collisions / speed (m/s)", f"/ {ref}", *others, f"slow vehicles' speed: {cdgmp} / {ref}"]
+    lines = [
+        "| scenario | " + " | ".join(head) + f" | {cdgmp} time capped by the shield |",
+        "|---|" + "---:|" * (len(head) + 1),
+    ]
+    for name, scenario in data["scenarios"].items():
+        res = {c: r["summary"] for c, r in scenario["results"].items()}
+        mine, theirs = res[cdgmp], res[ref]
+        ratio = mine["mean_speed"] / theirs["mean_speed"] if theirs["mean_speed"] else float("nan")
+        cells = [f"{mine['collisions_avg']:.2f} / {mine['mean_speed']:.3f}", f"{ratio:.2f}"]
+        cells += [f"{res[c]['collisions_avg']:.2f} / {res[c]['mean_speed']:.3f}" for c in others]
+        slow = [res[c].get("background_speed") for c in (cdgmp, ref)]
+        cells.append(" / ".join("-" if v is None else f"{v:.3f}" for v in slow))
+        capped = mine.get("regime_share", {}).get("shield_capped")
+        cells.append("-" if capped is None else f"{100 * capped:.0f} %")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def aggregate_table(data: dict) -> list[str]:
+    ref = data["reference"]
+    lines = [
+        f"| controller | P(faster than {ref}) | speed ratio, mean | speed ratio, IQM |",
+        "|---|---:|---:|---:|",
+    ]
+    for controller, agg in data.get("aggregate", {}).items():
+        cells = []
+        for key, digits in (("p_faster_than_reference", 2), ("speed_ratio_mean", 3), ("speed_ratio_iqm", 3)):
+            v = agg[key]
+            cells.append(f"{v['value']:.{digits}f} [{v['low']:.{digits}f}, {v['high']:.{digits}f}]")
+        lines.append(f"| {controller} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("suite", type=Path, help="a `comocavs suite --json` output")
+    p.add_argument("--cdgmp", default="cdgmp (transformer)", help="the CDGMP column the rows are about")
+    args = p.parse_args()
+    data = json.loads(args.suite.read_text())
+    print("\n".join(scenario_table(data, args.cdgmp)))
+    if data.get("aggregate"):
+        print()
+        print("\n".join(aggregate_table(data)))
+
+
+if __name__ == "__main__":
+    main()
