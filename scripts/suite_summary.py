@@ -1,6 +1,7 @@
 """The documentation's condensed view of a suite report: one row per scenario (collisions / mean speed of every
-controller, CDGMP's ratio to the reference, the slow vehicles' speed, CDGMP's time capped by the shield), then the
-aggregates over the suite, so that docs/suite.md copies numbers from the JSON rather than by hand.
+controller, CDGMP's ratio to the reference, the slow vehicles' speed, CDGMP's time capped by the shield), so that
+docs/suite.md copies numbers from the JSON rather than by hand. The aggregates over the suite and their sentences
+are the suite's own Markdown (`comocavs suite --markdown`, "Against ... over the whole suite").
 
     .venv/bin/python scripts/suite_summary.py training/reports/suite.json [--cdgmp "cdgmp (transformer)"]
 """
@@ -35,21 +36,6 @@ def scenario_table(data: dict, cdgmp: str) -> list[str]:
     return lines
 
 
-def aggregate_table(data: dict) -> list[str]:
-    ref = data["reference"]
-    lines = [
-        f"| controller | P(faster than {ref}) | speed ratio, mean | speed ratio, IQM |",
-        "|---|---:|---:|---:|",
-    ]
-    for controller, agg in data.get("aggregate", {}).items():
-        cells = []
-        for key, digits in (("p_faster_than_reference", 2), ("speed_ratio_mean", 3), ("speed_ratio_iqm", 3)):
-            v = agg[key]
-            cells.append(f"{v['value']:.{digits}f} [{v['low']:.{digits}f}, {v['high']:.{digits}f}]")
-        lines.append(f"| {controller} | " + " | ".join(cells) + " |")
-    return lines
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("suite", type=Path, help="a `comocavs suite --json` output")
@@ -57,9 +43,6 @@ def main() -> None:
     args = p.parse_args()
     data = json.loads(args.suite.read_text())
     print("\n".join(scenario_table(data, args.cdgmp)))
-    if data.get("aggregate"):
-        print()
-        print("\n".join(aggregate_table(data)))
 
 
 if __name__ == "__main__":
