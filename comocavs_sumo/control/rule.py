@@ -17,7 +17,12 @@ from comocavs_sumo.control.base import Commands, Controller, ControllerOptions, 
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
 from comocavs_sumo.control.shield import SafetyShield, ShieldParams
 from comocavs_sumo.geometry.track import RingTrack
+from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle
+from comocavs_sumo.sim.collisions import box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
+
+_EDGE_CANDIDATES = 9
+"""Reachable steering angles (evenly spaced) the edge check tries when a command fails it."""
 
 
 @dataclass(frozen=True)
@@ -42,8 +47,33 @@ class RuleDriverParams:
     close to the target lane's centre and the CAV overshoots it: changing lanes outwards in a bend, over the road's
     edge (measured: most of the rule driver's road departures in crawling_blockers and dense)."""
     approach_floor: float = 0.5
+    heading_gain_speed: float | None = None
+    """Below this speed (m/s) the heading gain grows as 1/speed (up to ``max_heading_gain_factor`` times), so that the
+    heading settles within the same road length at any speed; None keeps it constant (the ``rule`` baseline). At a
+    constant gain the heading turns back per metre driven no faster at 0.2 m/s than at 1 m/s, where the 10 Hz steps
+    bound the gain, and a slow lane change over-runs the lane's centre by more than the 2 cm between box and edge."""
+    max_heading_gain_factor: float = 4.0
+    edge_preview_steps: int = 0
+    """With > 0, each steering command is checked against the road's edges before it is given: the CAV's box is moved
+    ahead with the project's bicycle model, one step at the command and then this many minus one steps steering its
+    course back along the road; a command after which a corner would cross an edge is replaced by the reachable
+    steering closest to it that keeps every corner on the road (or, where none does, by the one that leaves it
+    least). 0 turns the check off (the ``rule`` baseline)."""
+    edge_margin: float = 0.003
+    """Distance (m) the previewed corners keep from the edges."""
+    turn_back_curvature: float | None = None
+    """Path curvature (1/m) the driver keeps in hand to turn back onto the target lane: the approach angle stays below
+    sqrt(2 x this x the distance to the lane's centre), the angle from which that curvature brings the CAV onto the
+    centre line with its heading along the lane. The bound is in road length, not time, so it holds at any speed;
+    None leaves the angle to ``max_approach_angle`` (and ``approach_full_speed``) alone (the ``rule`` baseline)."""
     change_threshold: float = 1.2
     """Consider changing lanes when a slower leader is closer than this (m)."""
+    lane_speed_horizon: float | None = None
+    """With a value (s), a lane change must promise speed, not only room: each lane is worth
+    min(desired speed, its leader's speed + (gap - min_front_gap) / this horizon), the speed that closes the gap to
+    the leader over the horizon, and the other lane must be worth ``min_speed_gain`` more. None compares the gaps
+    (the ``rule`` baseline): there a CAV changes lanes for a longer gap behind a slower leader."""
+    min_speed_gain: float = 0.05
     min_front_gap: float = 0.6
     """The other lane needs at least this much free road ahead (m), and more than the current lane."""
     min_rear_gap: float = 0.25
@@ -79,6 +109,7 @@ class RuleController(Controller):
     ) -> None:
         super().__init__(track, cfg, options)
         self.p = params or RuleDriverParams()
+        self.bicycle = KinematicBicycle(cfg.cav, cfg.dt)
         self.target_lane = np.zeros(cfg.n_cavs, dtype=int)
         self.hold = np.zeros(cfg.n_cavs, dtype=int)
 
@@ -109,9 +140,15 @@ class RuleController(Controller):
         blocked = (gaps.front_gap[rows, cur] < p.change_threshold) & (
             gaps.front_speed[rows, cur] < p.desired_speed - 0.05
         )
-        front_ok = (gaps.front_gap[rows, other] > p.min_front_gap) & (
-            gaps.front_gap[rows, other] > gaps.front_gap[rows, cur] + 0.1
-        )
+        if p.lane_speed_horizon is None:
+            better = gaps.front_gap[rows, other] > gaps.front_gap[rows, cur] + 0.1
+        else:
+            worth = np.minimum(
+                gaps.front_speed + np.maximum(gaps.front_gap - p.min_front_gap, 0.0) / p.lane_speed_horizon,
+                p.desired_speed,
+            )
+            better = worth[rows, other] > worth[rows, cur] + p.min_speed_gain
+        front_ok = (gaps.front_gap[rows, other] > p.min_front_gap) & better
         closing = np.maximum(gaps.rear_speed[rows, other] - v, 0.0)
         rear_ok = gaps.rear_gap[rows, other] > p.min_rear_gap + closing * p.min_rear_time_gap
         change = blocked & front_ok & rear_ok & (self.hold <= 0)
@@ -159,11 +196,67 @@ class RuleController(Controller):
         if p.approach_full_speed is not None:
             share = p.approach_floor + (1.0 - p.approach_floor) * v / p.approach_full_speed
             largest = p.max_approach_angle * np.clip(share, p.approach_floor, 1.0)
+        if p.turn_back_curvature is not None:
+            # The distance left once this step's command has been held for the step, at today's course.
+            course = wrap_angle(snap.heading[:n] - snap.road_heading[:n])
+            left = np.maximum(np.abs(error) - np.sign(error) * -v * self.cfg.dt * np.sin(course), 0.0)
+            largest = np.minimum(largest, np.sqrt(2.0 * p.turn_back_curvature * left))
         approach = np.clip(np.arctan(p.lateral_gain * error / (v + p.soft_speed)), -largest, largest)
         # At the centre of gravity the velocity points along heading + slip angle: aim the course, not the body.
         heading_error = wrap_angle(road_heading - approach - beta_ff - snap.heading[:n])
-        steering = feed_forward + p.heading_gain * heading_error
+        gain = p.heading_gain
+        if p.heading_gain_speed is not None:
+            # The faster of today's and the commanded speed: the command holds while the CAV speeds up.
+            v_step = np.maximum(np.maximum(v, speed), 1e-3)
+            gain = p.heading_gain * np.clip(p.heading_gain_speed / v_step, 1.0, p.max_heading_gain_factor)
+        steering = feed_forward + gain * heading_error
+        if p.edge_preview_steps > 0:
+            steering = self._edge_safe_steering(snap, speed, steering)
         return speed, steering
+
+    def _edge_safe_steering(self, snap: Snapshot, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
+        """``steering``, or where it would take a corner over an edge, the closest reachable steering that does not
+        (see ``RuleDriverParams.edge_preview_steps``); all CAVs and candidates at once."""
+        p, cav = self.p, self.cfg.cav
+        n = snap.n_cavs
+        step = np.inf if cav.steer_rate_limit is None else cav.steer_rate_limit * self.cfg.dt
+        low = np.maximum(snap.steering[:n] - step, -cav.steer_max)
+        high = np.minimum(snap.steering[:n] + step, cav.steer_max)
+        nominal = np.clip(steering, low, high)
+        candidates = np.concatenate(
+            [nominal[:, None], low[:, None] + (high - low)[:, None] * np.linspace(0.0, 1.0, _EDGE_CANDIDATES)], axis=1
+        )
+        k = candidates.shape[1]
+        state = BicycleState(
+            np.repeat(snap.xy[:n, 0], k),
+            np.repeat(snap.xy[:n, 1], k),
+            np.repeat(snap.heading[:n], k),
+            np.repeat(snap.speed[:n], k),
+            np.repeat(snap.steering[:n], k),
+        )
+        # Speeds of the preview: the command, then speeding up at the IDM's rate (more road covered, so the check
+        # errs on the safe side when the CAV accelerates out of a lane change).
+        v_cmd = np.repeat(speed, k)
+        v_top = min(p.desired_speed, cav.v_max)
+        length, width = np.repeat(snap.length[:n], k), np.repeat(snap.width[:n], k)
+        command = candidates.ravel()
+        reach = np.zeros(n * k)
+        for _ in range(p.edge_preview_steps):
+            state = self.bicycle.step(state, v_cmd, command)
+            corners = self.track.project(box_corners(state.xy, state.psi, length, width))
+            reach = np.maximum(reach, np.abs(corners.offset).max(axis=1))
+            # Then the course back along the road: the lane-keeping feed-forward plus the heading error.
+            centre = self.track.project(state.xy)
+            kappa = centre.curvature / np.maximum(1.0 - centre.curvature * centre.offset, 0.1)
+            beta = np.arcsin(np.clip(kappa * cav.lr, -1.0, 1.0))
+            ahead = np.arctan(np.tan(beta) * (cav.lf + cav.lr) / cav.lr)
+            command = ahead + p.heading_gain * wrap_angle(centre.heading - beta - state.psi)
+            v_cmd = np.minimum(v_cmd + p.idm_accel * self.cfg.dt, v_top)
+        excess = (reach - (self.track.half_width - p.edge_margin)).reshape(n, k)
+        safe = excess <= 0.0
+        distance = np.where(safe, np.abs(candidates - nominal[:, None]), np.inf)
+        best = np.where(safe.any(axis=1), np.argmin(distance, axis=1), np.argmin(excess, axis=1))
+        return np.where(safe[:, 0], steering, candidates[np.arange(n), best])
 
 
 class ShieldedRuleController(RuleController):
