@@ -15,14 +15,10 @@ from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions, ShieldReport
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
-from comocavs_sumo.control.shield import SafetyShield, ShieldParams
+from comocavs_sumo.control.shield import SafetyShield, ShieldParams, edge_safe_steering
 from comocavs_sumo.geometry.track import RingTrack
-from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle
-from comocavs_sumo.sim.collisions import box_corners
+from comocavs_sumo.sim.bicycle import KinematicBicycle
 from comocavs_sumo.sim.snapshot import Snapshot
-
-_EDGE_CANDIDATES = 9
-"""Reachable steering angles (evenly spaced) the edge check tries when a command fails it."""
 
 
 @dataclass(frozen=True)
@@ -54,11 +50,10 @@ class RuleDriverParams:
     bound the gain, and a slow lane change over-runs the lane's centre by more than the 2 cm between box and edge."""
     max_heading_gain_factor: float = 4.0
     edge_preview_steps: int = 0
-    """With > 0, each steering command is checked against the road's edges before it is given: the CAV's box is moved
-    ahead with the project's bicycle model, one step at the command and then this many minus one steps steering its
-    course back along the road; a command after which a corner would cross an edge is replaced by the reachable
-    steering closest to it that keeps every corner on the road (or, where none does, by the one that leaves it
-    least). 0 turns the check off (the ``rule`` baseline)."""
+    """With > 0, each steering command is previewed this many steps against the road's edges and replaced by the
+    closest reachable one that keeps the box on the road where it would not
+    (:func:`~comocavs_sumo.control.shield.edge_safe_steering`, speeding up at ``idm_accel`` in the preview); 0 turns
+    it off (the ``rule`` baseline)."""
     edge_margin: float = 0.003
     """Distance (m) the previewed corners keep from the edges."""
     turn_back_curvature: float | None = None
@@ -91,6 +86,21 @@ class RuleDriverParams:
             )
         if not 0.0 < self.approach_floor <= 1.0:
             raise ConfigError(f"teacher.approach_floor = {self.approach_floor} is out of range; allowed: 0 < f <= 1")
+        for name, unit in (("heading_gain_speed", "m/s"), ("turn_back_curvature", "1/m"), ("lane_speed_horizon", "s")):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ConfigError(f"teacher.{name} = {value} is out of range; allowed: > 0 {unit}, or null (off)")
+        if not self.max_heading_gain_factor >= 1.0:
+            raise ConfigError(
+                f"teacher.max_heading_gain_factor = {self.max_heading_gain_factor} is out of range; allowed: >= 1"
+            )
+        if not (isinstance(self.edge_preview_steps, int) and 0 <= self.edge_preview_steps <= 50):
+            raise ConfigError(
+                f"teacher.edge_preview_steps = {self.edge_preview_steps!r} is out of range; allowed: an integer 0 to "
+                "50 (0: off)"
+            )
+        if not self.edge_margin >= 0:
+            raise ConfigError(f"teacher.edge_margin = {self.edge_margin} is out of range; allowed: >= 0 m")
 
 
 class RuleController(Controller):
@@ -197,9 +207,9 @@ class RuleController(Controller):
             share = p.approach_floor + (1.0 - p.approach_floor) * v / p.approach_full_speed
             largest = p.max_approach_angle * np.clip(share, p.approach_floor, 1.0)
         if p.turn_back_curvature is not None:
-            # The distance left once this step's command has been held for the step, at today's course.
-            course = wrap_angle(snap.heading[:n] - snap.road_heading[:n])
-            left = np.maximum(np.abs(error) - np.sign(error) * -v * self.cfg.dt * np.sin(course), 0.0)
+            # The distance to the centre line left after this step, at today's heading to the road.
+            drift = v * self.cfg.dt * np.sin(wrap_angle(snap.heading[:n] - snap.road_heading[:n]))
+            left = np.maximum(np.sign(error) * (error + drift), 0.0)
             largest = np.minimum(largest, np.sqrt(2.0 * p.turn_back_curvature * left))
         approach = np.clip(np.arctan(p.lateral_gain * error / (v + p.soft_speed)), -largest, largest)
         # At the centre of gravity the velocity points along heading + slip angle: aim the course, not the body.
@@ -211,52 +221,18 @@ class RuleController(Controller):
             gain = p.heading_gain * np.clip(p.heading_gain_speed / v_step, 1.0, p.max_heading_gain_factor)
         steering = feed_forward + gain * heading_error
         if p.edge_preview_steps > 0:
-            steering = self._edge_safe_steering(snap, speed, steering)
+            steering = edge_safe_steering(
+                self.track,
+                self.bicycle,
+                snap,
+                speed,
+                steering,
+                p.edge_preview_steps,
+                p.edge_margin,
+                p.idm_accel,
+                min(p.desired_speed, self.cfg.cav.v_max),
+            )
         return speed, steering
-
-    def _edge_safe_steering(self, snap: Snapshot, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
-        """``steering``, or where it would take a corner over an edge, the closest reachable steering that does not
-        (see ``RuleDriverParams.edge_preview_steps``); all CAVs and candidates at once."""
-        p, cav = self.p, self.cfg.cav
-        n = snap.n_cavs
-        step = np.inf if cav.steer_rate_limit is None else cav.steer_rate_limit * self.cfg.dt
-        low = np.maximum(snap.steering[:n] - step, -cav.steer_max)
-        high = np.minimum(snap.steering[:n] + step, cav.steer_max)
-        nominal = np.clip(steering, low, high)
-        candidates = np.concatenate(
-            [nominal[:, None], low[:, None] + (high - low)[:, None] * np.linspace(0.0, 1.0, _EDGE_CANDIDATES)], axis=1
-        )
-        k = candidates.shape[1]
-        state = BicycleState(
-            np.repeat(snap.xy[:n, 0], k),
-            np.repeat(snap.xy[:n, 1], k),
-            np.repeat(snap.heading[:n], k),
-            np.repeat(snap.speed[:n], k),
-            np.repeat(snap.steering[:n], k),
-        )
-        # Speeds of the preview: the command, then speeding up at the IDM's rate (more road covered, so the check
-        # errs on the safe side when the CAV accelerates out of a lane change).
-        v_cmd = np.repeat(speed, k)
-        v_top = min(p.desired_speed, cav.v_max)
-        length, width = np.repeat(snap.length[:n], k), np.repeat(snap.width[:n], k)
-        command = candidates.ravel()
-        reach = np.zeros(n * k)
-        for _ in range(p.edge_preview_steps):
-            state = self.bicycle.step(state, v_cmd, command)
-            corners = self.track.project(box_corners(state.xy, state.psi, length, width))
-            reach = np.maximum(reach, np.abs(corners.offset).max(axis=1))
-            # Then the course back along the road: the lane-keeping feed-forward plus the heading error.
-            centre = self.track.project(state.xy)
-            kappa = centre.curvature / np.maximum(1.0 - centre.curvature * centre.offset, 0.1)
-            beta = np.arcsin(np.clip(kappa * cav.lr, -1.0, 1.0))
-            ahead = np.arctan(np.tan(beta) * (cav.lf + cav.lr) / cav.lr)
-            command = ahead + p.heading_gain * wrap_angle(centre.heading - beta - state.psi)
-            v_cmd = np.minimum(v_cmd + p.idm_accel * self.cfg.dt, v_top)
-        excess = (reach - (self.track.half_width - p.edge_margin)).reshape(n, k)
-        safe = excess <= 0.0
-        distance = np.where(safe, np.abs(candidates - nominal[:, None]), np.inf)
-        best = np.where(safe.any(axis=1), np.argmin(distance, axis=1), np.argmin(excess, axis=1))
-        return np.where(safe[:, 0], steering, candidates[np.arange(n), best])
 
 
 class ShieldedRuleController(RuleController):
@@ -289,5 +265,6 @@ class ShieldedRuleController(RuleController):
             self.hold = np.where(self.target_lane != chosen, 0, self.hold)  # vetoed: free to try again
         speed, steering = self.motion(snap, gaps)
         caps = self.shield.capped_speed(snap, shield_gaps, self.target_lane, speed, steering)
+        steering = self.shield.steering(snap, caps.speed, steering)
         report = ShieldReport(caps.by_safe_speed, caps.by_lane_change, caps.by_edge, vetoed=self.target_lane != chosen)
         return Commands(speed=caps.speed, steering=steering, target_lane=self.target_lane.copy(), shield=report)

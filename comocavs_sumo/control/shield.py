@@ -14,6 +14,10 @@ decisions away from the policies:
   The experts end lane changes still turned towards the far side (0.22 rad off the road's heading,
   median, when the lane-change cap lets go); released to full speed, some ran over the outer edge
   in bends.
+- **Steering preview** (every step, with ``steering_preview_steps``): a steering command after which the box
+  would cross a road edge (moved ahead with the bicycle model, then steered back along the road) is replaced by the
+  closest reachable one that keeps it on the road. The rule driver's fast lane changes (the imitation teacher's)
+  stay on the road with it; the experts taught by that teacher leave it where their steering is a little off.
 - **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
   when the new lane has room and the road ahead bends no more than ``max_change_curvature``;
   otherwise the CAV keeps its current target lane. The gate decides again at the next step.
@@ -43,6 +47,7 @@ import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle
@@ -50,6 +55,8 @@ from comocavs_sumo.sim.collisions import box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
 
 LANE_CHANGE_CHECKS = ("gaps", "safe_speed")
+_STEERING_CANDIDATES = 9
+"""Reachable steering angles (evenly spaced) the steering preview tries when a command fails it."""
 _EDGE_FRACTIONS = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2, 0.1, 0.05])
 """The speeds the edge guard tries, as fractions of the command, fastest first (then 0)."""
 
@@ -61,6 +68,58 @@ class SpeedCaps(NamedTuple):
     by_safe_speed: np.ndarray
     by_lane_change: np.ndarray
     by_edge: np.ndarray
+
+
+def edge_safe_steering(
+    track: RingTrack,
+    bicycle: KinematicBicycle,
+    snap: Snapshot,
+    speed: np.ndarray,
+    steering: np.ndarray,
+    steps: int,
+    margin: float,
+    accel: float,
+    top_speed: float,
+) -> np.ndarray:
+    """``steering``, or where it would take a corner over a road edge, the closest reachable steering that does not.
+
+    Each CAV's box is moved ahead with the bicycle model: one step at the command (and ``speed``), then ``steps`` - 1
+    steps steering its course back along the road while speeding up at ``accel`` to ``top_speed`` (more road covered:
+    the check errs on the safe side). A command after which a corner comes within ``margin`` of an edge is replaced by
+    the closest of a few reachable steering angles that keeps every corner inside, or, where none does, by the one
+    that leaves the road least. All CAVs and candidates at once."""
+    cav = bicycle.p
+    n = snap.n_cavs
+    step = np.inf if cav.steer_rate_limit is None else cav.steer_rate_limit * bicycle.dt
+    low = np.maximum(snap.steering[:n] - step, -cav.steer_max)
+    high = np.minimum(snap.steering[:n] + step, cav.steer_max)
+    nominal = np.clip(steering, low, high)
+    spread = np.linspace(0.0, 1.0, _STEERING_CANDIDATES)
+    candidates = np.concatenate([nominal[:, None], low[:, None] + (high - low)[:, None] * spread], axis=1)
+    k = candidates.shape[1]
+    state = BicycleState(
+        *(np.repeat(a[:n], k) for a in (snap.xy[:, 0], snap.xy[:, 1], snap.heading, snap.speed)),
+        np.repeat(snap.steering[:n], k),
+    )
+    v_cmd = np.repeat(np.asarray(speed, dtype=float), k)
+    length, width = np.repeat(snap.length[:n], k), np.repeat(snap.width[:n], k)
+    command = candidates.ravel()
+    reach = np.zeros(n * k)
+    for _ in range(steps):
+        state = bicycle.step(state, v_cmd, command)
+        corners = track.project(box_corners(state.xy, state.psi, length, width))
+        reach = np.maximum(reach, np.abs(corners.offset).max(axis=1))
+        # Then the course back along the road: the lane-keeping feed-forward plus the heading error.
+        centre = track.project(state.xy)
+        kappa = centre.curvature / np.maximum(1.0 - centre.curvature * centre.offset, 0.1)
+        beta = np.arcsin(np.clip(kappa * cav.lr, -1.0, 1.0))
+        command = np.arctan(np.tan(beta) * (cav.lf + cav.lr) / cav.lr) + wrap_angle(centre.heading - beta - state.psi)
+        v_cmd = np.minimum(v_cmd + accel * bicycle.dt, top_speed)
+    excess = (reach - (track.half_width - margin)).reshape(n, k)
+    safe = excess <= 0.0
+    distance = np.where(safe, np.abs(candidates - nominal[:, None]), np.inf)
+    best = np.where(safe.any(axis=1), np.argmin(distance, axis=1), np.argmin(excess, axis=1))
+    return np.where(safe[:, 0], steering, candidates[np.arange(n), best])
 
 
 def krauss_safe_speed(gap: np.ndarray, v_lead: np.ndarray, v: np.ndarray, headway: float, decel: float) -> np.ndarray:
@@ -103,6 +162,14 @@ class ShieldParams:
     (1/m); None turns it off. Merging outwards in the ring's tightest bends, the experts left the road."""
     curvature_preview: float = 0.6
     """Road length (m) ahead checked for bends (about what a lane change needs at ``lane_change_speed``)."""
+    steering_preview_steps: int = 0
+    """Steering preview (see :func:`edge_safe_steering`): with > 0, a steering command that would take the box over a
+    road edge within this many steps is replaced by the closest reachable one that does not; 0 turns it off (as the
+    shipped gates were trained)."""
+    steering_preview_margin: float = 0.003
+    """Distance (m) the previewed corners keep from the edges."""
+    steering_preview_accel: float = 2.5
+    """Speed-up (m/s^2) the preview assumes after its first step."""
     edge_horizon: float | None = None
     """Look-ahead (s) of the edge guard (see the module docstring); None turns it off (as the shipped gates were
     trained)."""
@@ -129,7 +196,14 @@ class ShieldParams:
                 f"shield.max_change_curvature = {self.max_change_curvature} is out of range; allowed: > 0 1/m, or null "
                 "(off)"
             )
+        if not (isinstance(self.steering_preview_steps, int) and 0 <= self.steering_preview_steps <= 50):
+            raise ConfigError(
+                f"shield.steering_preview_steps = {self.steering_preview_steps!r} is out of range; allowed: an integer "
+                "0 to 50 (0: off)"
+            )
         for name in (
+            "steering_preview_margin",
+            "steering_preview_accel",
             "min_gap",
             "min_front_gap",
             "min_rear_gap",
@@ -238,6 +312,22 @@ class SafetyShield:
             on_road = self.edge_speed(snap, capped, steering)
             by_edge, capped = on_road < capped, on_road
         return SpeedCaps(capped, by_safe_speed, by_lane_change, by_edge)
+
+    def steering(self, snap: Snapshot, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
+        """``steering`` under the steering preview (unchanged with it off); ``speed`` is the capped command."""
+        if not self.p.enabled or self.p.steering_preview_steps == 0:
+            return steering
+        return edge_safe_steering(
+            self.track,
+            self.bicycle,
+            snap,
+            speed,
+            steering,
+            self.p.steering_preview_steps,
+            self.p.steering_preview_margin,
+            self.p.steering_preview_accel,
+            self.cfg.cav.v_max,
+        )
 
     def edge_speed(self, snap: Snapshot, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
         """The edge guard: the fastest of a few fractions of ``speed`` at which, with ``steering`` held, the bicycle

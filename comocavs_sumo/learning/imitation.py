@@ -302,6 +302,7 @@ class ImitationLoop:
                     speed[rows], steering[rows] = expert.predict(expert_obs[rows])
         if gaps is not None:
             speed = self.shield.capped_speed(snap, gaps, target, speed, steering).speed
+            steering = self.shield.steering(snap, speed, steering)
         # The teacher's hold: a change that was made holds; one it wanted that was not made may be tried again.
         teacher.hold = np.where(
             target != current, teacher.p.hold_steps, np.where(taught_lane != current, 0, teacher.hold)

@@ -26,6 +26,29 @@ gate_preset: fast              # the shipped gates' observation and network
 backbone: transformer
 safety_threshold: 1.0
 presets:
+  preview_teacher:
+    # The teacher of issue 28's stop 38 (comocavs_sumo/control/rule.py): lane changes at speed (approach angle up to
+    # 0.4 rad, a turn-back bound in road length, a heading gain that grows below 0.8 m/s), every steering command
+    # previewed 6 steps with the bicycle model against the road's edges, lanes chosen by the speed they promise over
+    # 4 s, and IDM following close behind the shield's safe speed. Teacher alone behind this shield, every suite
+    # scenario: no road departure on seeds 0-11, 1.00x LC2013 on free_road and 1.06-1.51x elsewhere.
+    shield:
+      lane_change_speed: null
+      max_change_curvature: null   # lane changes in bends too: the edge preview keeps the box on the road
+      steering_preview_steps: 6    # the teacher's edge preview, for the taught experts' steering too
+    teacher:
+      idm_headway: 0.1
+      idm_accel: 2.5
+      idm_min_gap: 0.05
+      max_approach_angle: 0.4
+      turn_back_curvature: 2.0
+      heading_gain_speed: 0.8
+      edge_preview_steps: 6
+      lane_speed_horizon: 4.0
+      change_threshold: 4.0
+      min_front_gap: 0.4
+      min_rear_gap: 0.2
+      min_rear_time_gap: 0.5
   smoke:
     # A few minutes: to see the whole chain run.
     rounds: 2
