@@ -36,9 +36,14 @@ from comocavs_sumo.learning.seeds import policy_variants
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
-TARGETS = {"collisions_max": 0.5, "speed_ratio_min": 1.05}
-"""CDGMP's targets per scenario: collisions avg <= sumo-lc2013's and <= 0.5, no road departure, mean speed >= 1.05 x
-sumo-lc2013's."""
+TARGETS = {"collisions_max": 0.5, "speed_ratio_min": 1.05, "speed_ratio_min_by_scenario": {"free_road": 0.995}}
+"""CDGMP's targets per scenario (issue 28): collisions avg <= sumo-lc2013's and <= 0.5, no road departure, mean speed
+>= 1.05 x sumo-lc2013's; on ``free_road`` >= 0.995 x, since sumo-lc2013 drives at the 1.0 m/s cap there."""
+
+
+def speed_ratio_target(scenario: str) -> float:
+    """The speed ratio to sumo-lc2013 CDGMP is to reach on ``scenario``."""
+    return TARGETS["speed_ratio_min_by_scenario"].get(scenario, TARGETS["speed_ratio_min"])
 
 
 @dataclass(frozen=True)
@@ -150,7 +155,7 @@ class Suite:
         return {
             "collisions": cell["collisions_avg"] <= min(reference["collisions_avg"], TARGETS["collisions_max"]),
             "road_departures": cell["road_departures_avg"] == 0.0,
-            "speed": ratio is not None and ratio >= TARGETS["speed_ratio_min"],
+            "speed": ratio is not None and ratio >= speed_ratio_target(scenario),
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -325,7 +330,9 @@ def suite_markdown(suite: Suite, command: str = "") -> str:
         lines += [
             "",
             f"## CDGMP against its targets (collisions <= sumo-lc2013's and <= {TARGETS['collisions_max']:g}, no road "
-            f"departure, speed >= {TARGETS['speed_ratio_min']:g} x sumo-lc2013's)",
+            f"departure, speed >= {TARGETS['speed_ratio_min']:g} x sumo-lc2013's; "
+            + "; ".join(f"{k}: >= {v:g} x" for k, v in TARGETS["speed_ratio_min_by_scenario"].items())
+            + ")",
             "",
             "| scenario | " + " | ".join(e.label for e in cdgmp) + " |",
             "|---|" + "|".join(":---:" for _ in cdgmp) + "|",

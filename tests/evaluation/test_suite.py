@@ -64,7 +64,7 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
     assert res.returncode == 0, res.stderr
     data = json.loads(js.read_text())
     assert list(data["scenarios"]) == ["free_road", "fast_background"] and data["seeds"] == [3]
-    for scenario in data["scenarios"].values():
+    for name, scenario in data["scenarios"].items():
         # sumo-lc2013 is added as the reference when not asked for.
         assert list(scenario["cells"]) == ["cdgmp (transformer)", "cdgmp (mlp)", "rule", "sumo-lc2013"]
         assert scenario["scenario"] == scenario["results"]["rule"]["scenario"]
@@ -74,7 +74,8 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
             assert cell["collisions_avg"] == scenario["results"][label]["summary"]["collisions_avg"]
         targets = scenario["cdgmp_targets"]["cdgmp (transformer)"]
         cell = scenario["cells"]["cdgmp (transformer)"]
-        assert targets["speed"] == (cell["speed_ratio_to_lc2013"] >= 1.05)
+        floor = 0.995 if name == "free_road" else 1.05  # sumo-lc2013 drives at the speed cap on free road
+        assert targets["speed"] == (cell["speed_ratio_to_lc2013"] >= floor)
         assert targets["road_departures"] == (cell["road_departures_avg"] == 0)
         assert scenario["results"]["cdgmp (mlp)"]["backbone"] == "mlp"
     assert data["scenarios"]["free_road"]["scenario"]["n_slow"] == 0
