@@ -6,6 +6,7 @@ import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.lanes import NO_LANE, lane_from_offset
+from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.collisions import box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
@@ -52,3 +53,13 @@ def random_snapshot(track: RingTrack, cfg: ScenarioConfig, rng: np.random.Genera
         steering=rng.uniform(-cfg.cav.steer_max, cfg.cav.steer_max, cfg.n_cavs),
         lateral_extent=np.stack([corner_offset.min(axis=1), corner_offset.max(axis=1)], axis=1),
     )
+
+
+def rule_motions(track: RingTrack, cfg: ScenarioConfig, snap: Snapshot, target: np.ndarray, *params) -> list:
+    """(speed, steering) of the rule driver with each of ``params`` (RuleDriverParams) towards ``target`` lanes."""
+    out = []
+    for p in params:
+        driver = RuleController(track, cfg, params=p)
+        driver.target_lane = target.copy()
+        out.append(driver.motion(snap, driver.lane_gaps(snap)))
+    return out

@@ -6,11 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-from snapshots import random_snapshot
+from snapshots import random_snapshot, rule_motions
 
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ConfigError
-from comocavs_sumo.control.rule import RuleController, RuleDriverParams
+from comocavs_sumo.control.rule import RuleDriverParams
 
 
 def test_a_slower_approach_changes_only_the_steering_of_slow_cavs_far_from_their_lane(track):
@@ -21,12 +21,7 @@ def test_a_slower_approach_changes_only_the_steering_of_slow_cavs_far_from_their
     for _ in range(20):
         snap = random_snapshot(track, cfg, rng)
         target = rng.integers(0, 2, cfg.n_cavs)
-        commands = []
-        for params in (plain, slowed):
-            driver = RuleController(track, cfg, params=params)
-            driver.target_lane = target.copy()
-            commands.append(driver.motion(snap, driver.lane_gaps(snap)))
-        (speed_a, steer_a), (speed_b, steer_b) = commands
+        (speed_a, steer_a), (speed_b, steer_b) = rule_motions(track, cfg, snap, target, plain, slowed)
         assert np.array_equal(speed_a, speed_b)  # the car following is untouched
         fast = snap.speed[: cfg.n_cavs] >= 0.8
         assert np.array_equal(steer_a[fast], steer_b[fast])  # at full speed the angle is the rule driver's

@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from snapshots import random_snapshot
+from snapshots import random_snapshot, rule_motions
 
 from comocavs_sumo.base.config import ScenarioConfig, SlowTrafficParams
 from comocavs_sumo.base.errors import ConfigError
@@ -31,12 +31,7 @@ def test_the_edge_preview_changes_only_commands_that_would_leave_the_road_and_ke
     for _ in range(30):
         snap = random_snapshot(track, cfg, rng)
         target = rng.integers(0, 2, cfg.n_cavs)
-        out = []
-        for params in (plain, previewed):
-            driver = RuleController(track, cfg, params=params)
-            driver.target_lane = target.copy()
-            out.append(driver.motion(snap, driver.lane_gaps(snap)))
-        (speed, steer_plain), (speed_b, steer_previewed) = out
+        (speed, steer_plain), (speed_b, steer_previewed) = rule_motions(track, cfg, snap, target, plain, previewed)
         assert np.array_equal(speed, speed_b)  # the preview steers; it never brakes
         moved = steer_plain != steer_previewed
         changed += int(moved.sum())
