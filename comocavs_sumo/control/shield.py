@@ -16,8 +16,9 @@ decisions away from the policies:
   in bends.
 - **Steering preview** (every step, with ``steering_preview_steps``): a steering command after which the box
   would cross a road edge (moved ahead with the bicycle model, then steered back along the road) is replaced by the
-  closest reachable one that keeps it on the road. The rule driver's fast lane changes (the imitation teacher's)
-  stay on the road with it; the experts taught by that teacher leave it where their steering is a little off.
+  closest reachable one that keeps it on the road. The experts taught by the fast-changing rule driver (the
+  imitation teacher, which previews its own commands) need it: their steering is a little off the teacher's, and
+  without it they left the road (1.33 departures per 1,000 CAV steps in the last imitation round).
 - **Lane-change check** (gate decisions only): a decision to change the target lane is kept only
   when the new lane has room and the road ahead bends no more than ``max_change_curvature``;
   otherwise the CAV keeps its current target lane. The gate decides again at the next step.
