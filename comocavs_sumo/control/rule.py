@@ -15,7 +15,7 @@ from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions, ShieldReport
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
-from comocavs_sumo.control.shield import SafetyShield, ShieldParams, edge_safe_steering
+from comocavs_sumo.control.shield import SafetyShield, ShieldParams, curve_steering, edge_safe_steering
 from comocavs_sumo.geometry.track import RingTrack
 from comocavs_sumo.sim.bicycle import KinematicBicycle
 from comocavs_sumo.sim.snapshot import Snapshot
@@ -198,10 +198,8 @@ class RuleController(Controller):
         s_preview = snap.s[:n] + 0.5 * v * self.cfg.dt
         kappa_road = self.track.centre.curvature_at_s(s_preview)
         road_heading = self.track.centre.heading_at_s(s_preview)
-        kappa_lane = kappa_road / np.maximum(1.0 - kappa_road * lane_offset, 0.1)
         cav = self.cfg.cav
-        beta_ff = np.arcsin(np.clip(kappa_lane * cav.lr, -1.0, 1.0))
-        feed_forward = np.arctan(np.tan(beta_ff) * (cav.lf + cav.lr) / cav.lr)
+        beta_ff, feed_forward = curve_steering(kappa_road, lane_offset, cav)
         largest = p.max_approach_angle
         if p.approach_full_speed is not None:
             share = p.approach_floor + (1.0 - p.approach_floor) * v / p.approach_full_speed

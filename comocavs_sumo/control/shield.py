@@ -46,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.config import ScenarioConfig, VehicleParams
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
@@ -69,6 +69,14 @@ class SpeedCaps(NamedTuple):
     by_safe_speed: np.ndarray
     by_lane_change: np.ndarray
     by_edge: np.ndarray
+
+
+def curve_steering(road_curvature: np.ndarray, offset: np.ndarray, cav: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """(slip angle, steering) that keep a bicycle on the curve at ``offset`` from a line of ``road_curvature``: the
+    feed-forward of lane keeping."""
+    kappa = road_curvature / np.maximum(1.0 - road_curvature * offset, 0.1)
+    beta = np.arcsin(np.clip(kappa * cav.lr, -1.0, 1.0))
+    return beta, np.arctan(np.tan(beta) * (cav.lf + cav.lr) / cav.lr)
 
 
 def edge_safe_steering(
@@ -112,9 +120,8 @@ def edge_safe_steering(
         reach = np.maximum(reach, np.abs(corners.offset).max(axis=1))
         # Then the course back along the road: the lane-keeping feed-forward plus the heading error.
         centre = track.project(state.xy)
-        kappa = centre.curvature / np.maximum(1.0 - centre.curvature * centre.offset, 0.1)
-        beta = np.arcsin(np.clip(kappa * cav.lr, -1.0, 1.0))
-        command = np.arctan(np.tan(beta) * (cav.lf + cav.lr) / cav.lr) + wrap_angle(centre.heading - beta - state.psi)
+        beta, ahead = curve_steering(centre.curvature, centre.offset, cav)
+        command = ahead + wrap_angle(centre.heading - beta - state.psi)
         v_cmd = np.minimum(v_cmd + accel * bicycle.dt, top_speed)
     excess = (reach - (track.half_width - margin)).reshape(n, k)
     safe = excess <= 0.0
