@@ -104,8 +104,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--checkpoints",
         type=Path,
         default=None,
-        help="folder with the gates to run, gate_<backbone>_t1/, each a run folder or a folder of seed<S>/ folders "
-        "(one variant) (default: the shipped ones, training/checkpoints)",
+        help="folder with the gates to run: gate_<backbone>_t1/ (a run folder or a folder of seed<S>/ folders) or "
+        "seed<S>/gate_<backbone>_t1/ (what imitate --seeds writes); the seeds are one variant (default: the shipped "
+        "ones, training/checkpoints)",
     )
     add_cdgmp_setting_args(p)
     add_reference_arg(p)

@@ -30,9 +30,9 @@ from comocavs_sumo.evaluation.statistics import (
     iqm_interval,
     mean_interval,
 )
-from comocavs_sumo.learning.checkpoints import gate_checkpoint
+from comocavs_sumo.learning.checkpoints import gate_dir
 from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
-from comocavs_sumo.learning.seeds import policy_variants
+from comocavs_sumo.learning.seeds import policy_variants, variant_paths
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
@@ -53,8 +53,9 @@ class SuiteEntry:
 
     controller: str
     backbone: str | None = None
-    checkpoint: Path | None = None
-    """The gate's run folder (or folder of training seeds, all of them one variant); None: the shipped gate."""
+    checkpoints: tuple[Path, ...] = ()
+    """The gate's run folder, folder of training seeds or one gate folder per training seed (all of them one
+    variant); empty: the shipped gate."""
     settings: ControllerOptions = field(default_factory=ControllerOptions)
     """CDGMP settings other than its gate's training (lane check, announced lanes, experts, edge guard)."""
 
@@ -66,7 +67,7 @@ class SuiteEntry:
         """The options of each policy this column runs: one, or one per training seed (see
         :meth:`~comocavs_sumo.evaluation.runner.EvaluationBatch.add_policies`)."""
         options = dataclasses.replace(self.settings, backbone=self.backbone)
-        return policy_variants(options, None if self.checkpoint is None else [self.checkpoint])
+        return policy_variants(options, list(self.checkpoints) or None)
 
 
 def suite_entries(
@@ -90,7 +91,9 @@ def suite_entries(
                 SuiteEntry(
                     name,
                     b,
-                    None if checkpoints_dir is None else gate_checkpoint(b, DEFAULT_THRESHOLD, checkpoints_dir).parent,
+                    ()
+                    if checkpoints_dir is None
+                    else tuple(variant_paths(checkpoints_dir, gate_dir(b, DEFAULT_THRESHOLD))),
                     settings,
                 )
                 for b in backbones

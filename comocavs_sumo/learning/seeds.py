@@ -36,12 +36,7 @@ def seed_dir(out: Path, seed: int) -> Path:
 
 def seed_folders(folder: Path) -> list[Path]:
     """The ``seed<S>/`` folders of ``folder`` that hold a trained policy, by seed."""
-    found = []
-    for child in Path(folder).iterdir() if Path(folder).is_dir() else ():
-        match = _SEED_DIR_PATTERN.fullmatch(child.name)
-        if match and (child / MODEL_FILE).is_file():
-            found.append((int(match.group(1)), child))
-    return [path for _, path in sorted(found)]
+    return [child for child in _seed_children(Path(folder)) if (child / MODEL_FILE).is_file()]
 
 
 def policy_files(paths: Sequence[Path]) -> list[Path]:
@@ -64,6 +59,29 @@ def policy_files(paths: Sequence[Path]) -> list[Path]:
     if len(set(resolved)) != len(resolved):
         raise ComocavsError(f"--checkpoint names a policy twice: {' '.join(map(str, paths))}")
     return files
+
+
+def variant_paths(root: Path, name: str) -> list[Path]:
+    """The policies named ``name`` (a run folder's name, e.g. ``gate_transformer_t1``) in ``root``, as one variant:
+    ``root/name`` (a run folder or a folder of seeds, what ``train-gate --seeds`` writes), else every
+    ``root/seed<S>/name`` (what ``imitate --seeds`` writes: each seed's gate beside its own experts)."""
+    direct = Path(root) / name
+    if direct.exists():
+        return [direct]
+    seeds = [folder / name for folder in _seed_children(Path(root)) if (folder / name / MODEL_FILE).is_file()]
+    if not seeds:
+        raise ComocavsError(
+            f"no {name} in {root}: allowed: {root}/{name}/ (a run folder or a folder of seed<S>/ folders) or "
+            f"{root}/seed<S>/{name}/"
+        )
+    return seeds
+
+
+def _seed_children(folder: Path) -> list[Path]:
+    """The ``seed<S>/`` folders in ``folder``, by seed."""
+    children = folder.iterdir() if folder.is_dir() else ()
+    found = [(seed_of(child), child) for child in children if child.is_dir() and seed_of(child) is not None]
+    return [path for _, path in sorted(found)]
 
 
 def seed_of(folder: Path) -> int | None:

@@ -153,6 +153,7 @@ def test_suite_runs_cdgmp_with_the_settings_given_and_marks_them(tmp_path):
         (["--reference", "cdgmp"], "--reference cdgmp: the suite runs cdgmp once per backbone"),
         (["--seeds", "5-2"], "5-2 ends before it starts"),
         (["--checkpoints", "nowhere"], "--checkpoints nowhere is not a folder"),
+        (["--checkpoints", "."], "no gate_transformer_t1 in .: allowed:"),
     ],
 )
 def test_suite_bad_input_is_one_line_before_any_run(tmp_path, args, message):

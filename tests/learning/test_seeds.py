@@ -6,7 +6,7 @@ import pytest
 
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.control.base import ControllerOptions
-from comocavs_sumo.learning.seeds import expert_seeds, policy_files, policy_variants, seed_dir
+from comocavs_sumo.learning.seeds import expert_seeds, policy_files, policy_variants, seed_dir, variant_paths
 
 
 def test_policy_files_of_files_run_folders_and_folders_of_seeds(tmp_path):
@@ -58,3 +58,21 @@ def test_experts_of_several_seeds_are_one_variant_and_pair_with_gate_seeds(tmp_p
     (seed_dir(experts / "expert_lane1", 2) / "model.zip").unlink()  # lane 1's seed 2 did not finish
     with pytest.raises(ComocavsError, match=r"other training seeds per lane \(expert_lane0: 0 1 2, expert_lane1: 0 1"):
         expert_seeds(experts)
+
+
+def test_a_variant_is_one_folder_of_seeds_or_one_run_folder_per_seed_folder(tmp_path):
+    gate = "gate_transformer_t1"
+    _policies(tmp_path / "trained" / gate, (0, 1))  # train-gate --seeds: gate_<b>_t1/seed<S>/
+    assert variant_paths(tmp_path / "trained", gate) == [tmp_path / "trained" / gate]
+    for seed in (10, 2, 0):  # imitate --seeds: seed<S>/gate_<b>_t1/, beside that seed's experts
+        (tmp_path / "taught" / f"seed{seed}" / gate).mkdir(parents=True)
+        (tmp_path / "taught" / f"seed{seed}" / gate / "model.zip").write_bytes(b"zip")
+    (tmp_path / "taught" / "seed7" / gate).mkdir(parents=True)  # a run that did not finish: not a policy
+    assert variant_paths(tmp_path / "taught", gate) == [tmp_path / "taught" / f"seed{s}" / gate for s in (0, 2, 10)]
+    assert [f.parent.parent.name for f in policy_files(variant_paths(tmp_path / "taught", gate))] == [
+        "seed0",
+        "seed2",
+        "seed10",
+    ]
+    with pytest.raises(ComocavsError, match=r"no gate_lstm_t1 in .*taught: allowed: .*gate_lstm_t1/ \(a run folder"):
+        variant_paths(tmp_path / "taught", "gate_lstm_t1")
