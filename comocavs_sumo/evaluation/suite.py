@@ -36,9 +36,17 @@ from comocavs_sumo.learning.seeds import policy_variants, variant_paths
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
-TARGETS = {"collisions_max": 0.5, "speed_ratio_min": 1.05, "speed_ratio_min_by_scenario": {"free_road": 0.995}}
+RULE_BASELINE = "rule-shield"
+"""The hand-written driver CDGMP is to drive no slower than, wherever it collides no less."""
+TARGETS = {
+    "collisions_max": 0.5,
+    "speed_ratio_min": 1.05,
+    "speed_ratio_min_by_scenario": {"free_road": 0.995},
+    "speed_at_least": RULE_BASELINE,
+}
 """CDGMP's targets per scenario (issue 28): collisions avg <= sumo-lc2013's and <= 0.5, no road departure, mean speed
->= 1.05 x sumo-lc2013's; on ``free_road`` >= 0.995 x, since sumo-lc2013 drives at the 1.0 m/s cap there."""
+>= 1.05 x sumo-lc2013's (on ``free_road`` >= 0.995 x, since sumo-lc2013 drives at the 1.0 m/s cap there), and mean
+speed >= rule-shield's wherever rule-shield has no fewer collisions (checked when the suite runs rule-shield)."""
 
 
 def speed_ratio_target(scenario: str) -> float:
@@ -155,11 +163,17 @@ class Suite:
         """The issue's targets for one cell (meant for CDGMP)."""
         cell, reference = self.cell(scenario, label), self.cell(scenario, REFERENCE)
         ratio = cell["speed_ratio_to_lc2013"]
-        return {
+        met = {
             "collisions": cell["collisions_avg"] <= min(reference["collisions_avg"], TARGETS["collisions_max"]),
             "road_departures": cell["road_departures_avg"] == 0.0,
             "speed": ratio is not None and ratio >= speed_ratio_target(scenario),
         }
+        if RULE_BASELINE in self.results[scenario]:
+            rule = self.cell(scenario, RULE_BASELINE)
+            met["speed_vs_rule_shield"] = (
+                rule["collisions_avg"] < cell["collisions_avg"] or cell["mean_speed"] >= rule["mean_speed"]
+            )
+        return met
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -335,7 +349,7 @@ def suite_markdown(suite: Suite, command: str = "") -> str:
             f"## CDGMP against its targets (collisions <= sumo-lc2013's and <= {TARGETS['collisions_max']:g}, no road "
             f"departure, speed >= {TARGETS['speed_ratio_min']:g} x sumo-lc2013's; "
             + "; ".join(f"{k}: >= {v:g} x" for k, v in TARGETS["speed_ratio_min_by_scenario"].items())
-            + ")",
+            + f"; speed >= {RULE_BASELINE}'s where it has no fewer collisions)",
             "",
             "| scenario | " + " | ".join(e.label for e in cdgmp) + " |",
             "|---|" + "|".join(":---:" for _ in cdgmp) + "|",

@@ -41,6 +41,7 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
         "--controllers",
         "cdgmp",
         "rule",
+        "rule-shield",
         "--backbones",
         "transformer",
         "mlp",
@@ -66,7 +67,7 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
     assert list(data["scenarios"]) == ["free_road", "fast_background"] and data["seeds"] == [3]
     for name, scenario in data["scenarios"].items():
         # sumo-lc2013 is added as the reference when not asked for.
-        assert list(scenario["cells"]) == ["cdgmp (transformer)", "cdgmp (mlp)", "rule", "sumo-lc2013"]
+        assert list(scenario["cells"]) == ["cdgmp (transformer)", "cdgmp (mlp)", "rule", "rule-shield", "sumo-lc2013"]
         assert scenario["scenario"] == scenario["results"]["rule"]["scenario"]
         reference = scenario["cells"]["sumo-lc2013"]["mean_speed"]
         for label, cell in scenario["cells"].items():
@@ -77,6 +78,9 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
         floor = 0.995 if name == "free_road" else 1.05  # sumo-lc2013 drives at the speed cap on free road
         assert targets["speed"] == (cell["speed_ratio_to_lc2013"] >= floor)
         assert targets["road_departures"] == (cell["road_departures_avg"] == 0)
+        rule = scenario["cells"]["rule-shield"]  # no slower than the shielded rule driver where it collides no less
+        slower_ok = rule["collisions_avg"] < cell["collisions_avg"] or cell["mean_speed"] >= rule["mean_speed"]
+        assert targets["speed_vs_rule_shield"] == slower_ok
         assert scenario["results"]["cdgmp (mlp)"]["backbone"] == "mlp"
     assert data["scenarios"]["free_road"]["scenario"]["n_slow"] == 0
     assert data["scenarios"]["fast_background"]["scenario"]["slow"]["speed_max"] == 0.6
