@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import shlex
 import sys
@@ -18,6 +19,7 @@ from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.control.shield import LANE_CHANGE_CHECKS
 from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
 from comocavs_sumo.learning.seeds import policy_variants as variants_of
+from comocavs_sumo.learning.stacks import DEFAULT_STACK, STACKS, stack_gates
 from comocavs_sumo.sim.sumo_net import SUMO_APIS
 
 if TYPE_CHECKING:
@@ -242,7 +244,16 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
 
 
 def add_cdgmp_setting_args(p: argparse.ArgumentParser) -> None:
-    """CDGMP settings that differ from how its gate was trained (each one marked in the results)."""
+    """CDGMP's shipped stack, and settings that differ from how its gate was trained (each one marked in the
+    results)."""
+    p.add_argument(
+        "--stack",
+        choices=STACKS,
+        default=None,
+        help="for cdgmp without --checkpoint: the shipped gates and experts to run; taught: taught by the preview "
+        "teacher, training seeds 0-2 as one variant (commands that run one policy take seed 0's); v1: the PPO-trained "
+        f"gate and experts of earlier releases (default: {DEFAULT_STACK}; recorded in the JSON)",
+    )
     p.add_argument(
         "--lane-check",
         choices=LANE_CHANGE_CHECKS,
@@ -326,18 +337,27 @@ def require_cavs(cfg: ScenarioConfig) -> None:
         )
 
 
-def policy_variants(args: argparse.Namespace) -> list[ControllerOptions]:
-    """The controller options of the command line, one per policy that ``--checkpoint`` and ``--experts`` name (see
-    :func:`comocavs_sumo.learning.seeds.policy_variants`)."""
+def policy_variants(args: argparse.Namespace, controller: str) -> list[ControllerOptions]:
+    """The options ``controller`` runs with on the command line, one per policy that ``--checkpoint`` and
+    ``--experts`` name (see :func:`comocavs_sumo.learning.seeds.policy_variants`); for cdgmp without
+    ``--checkpoint``, one per gate of its ``--stack``."""
+    if args.checkpoint is not None and args.stack is not None:
+        raise ComocavsError("--stack names shipped gates and --checkpoint others; give one of them")
     options = ControllerOptions(
         backbone=args.backbone, lane=args.lane, allow_mismatch=args.allow_mismatch, **cdgmp_settings(args)
     )
-    return variants_of(options, args.checkpoint)
+    if controller != "cdgmp" or args.checkpoint is not None:
+        return variants_of(options, args.checkpoint)
+    stack = args.stack or DEFAULT_STACK
+    return variants_of(dataclasses.replace(options, stack=stack), stack_gates(stack, args.backbone))
 
 
-def options_from_args(args: argparse.Namespace) -> ControllerOptions:
-    """The controller options of a command that runs one policy (``--checkpoint`` naming one)."""
-    variants = policy_variants(args)
+def options_from_args(args: argparse.Namespace, controller: str) -> ControllerOptions:
+    """The options ``controller`` runs with in a command that runs one policy (``--checkpoint`` naming one; a
+    stack's first training seed)."""
+    variants = policy_variants(args, controller)
+    if len(variants) > 1 and args.checkpoint is None and args.experts is None:
+        return variants[0]  # the stack's gates: its first training seed's
     if len(variants) > 1:
         raise ComocavsError(
             f"--checkpoint and --experts name {len(variants)} policies; this command runs one (evaluate and compare "
@@ -349,6 +369,7 @@ def options_from_args(args: argparse.Namespace) -> ControllerOptions:
 def cdgmp_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The ControllerOptions fields of :func:`add_cdgmp_setting_args`."""
     return {
+        "stack": args.stack,
         "lane_check": args.lane_check,
         "announced_lanes": None if args.announced_lanes is None else args.announced_lanes == "on",
         "experts": args.experts,

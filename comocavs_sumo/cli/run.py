@@ -45,7 +45,7 @@ def simulate_command(args: argparse.Namespace) -> int:
         cfg,
         [seed],
         args.steps,
-        options_from_args(args),
+        options_from_args(args, args.controller),
         net_dir=args.net_dir,
         map_path=args.map,
         progress=not args.no_progress,
@@ -68,7 +68,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
     cfg = scenario_from_args(args, [args.controller])
     with ray_context(args):
         batch = EvaluationBatch(args.workers, ray=args.ray is not None, progress=not args.no_progress)
-        variants = policy_variants(args)
+        variants = policy_variants(args, args.controller)
         if len(variants) == 1:
             batch.add(
                 args.controller,
@@ -116,9 +116,10 @@ def compare_command(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_picture_path(args.plot, (".png",))
     cfg = scenario_from_args(args)
-    variants = policy_variants(args)
+    per_controller = {name: policy_variants(args, name) for name in controllers}
     per_controller = {
-        name: variants if set(variants[0].given()) <= controller_class(name).accepts else None for name in controllers
+        name: variants if set(variants[0].given()) <= controller_class(name).accepts else None
+        for name, variants in per_controller.items()
     }
     with ray_context(args):
         results = compare(

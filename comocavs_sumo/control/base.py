@@ -51,6 +51,9 @@ class ControllerOptions:
     """Gate feature extractor (learned controllers)."""
     checkpoint: Path | None = None
     """Policy file or directory (learned controllers)."""
+    stack: str | None = None
+    """CDGMP's shipped stack (``comocavs_sumo.learning.stacks``): the gates that run without ``checkpoint``, and
+    the name recorded in the results; None: the default stack."""
     lane: int | None = None
     """Target lane of a single expert."""
     allow_mismatch: bool = False
@@ -73,7 +76,16 @@ class ControllerOptions:
     def given(self) -> list[str]:
         names = [
             name
-            for name in ("backbone", "checkpoint", "lane", "lane_check", "announced_lanes", "experts", "edge_guard")
+            for name in (
+                "backbone",
+                "checkpoint",
+                "stack",
+                "lane",
+                "lane_check",
+                "announced_lanes",
+                "experts",
+                "edge_guard",
+            )
             if getattr(self, name) is not None
         ]
         return names + (["allow_mismatch"] if self.allow_mismatch else [])
@@ -91,6 +103,9 @@ class Controller(ABC):
     """Which ControllerOptions fields this controller uses; giving any other is an error."""
     sumo_lane_change_model: str | None = None
     """When set ("LC2013" or "SL2015"), SUMO itself drives the CAVs and :meth:`act` only reports."""
+    stack: str | None = None
+    """The shipped stack a learned controller runs with (CDGMP's: ``comocavs_sumo.learning.stacks``), recorded in
+    the results; None for the others."""
     scenario_defaults: ClassVar[dict[str, int]] = {}
     """Scenario values this controller is evaluated with unless the user sets them (e.g. experts: no slow vehicles)."""
 

@@ -34,6 +34,8 @@ class EvaluationResult:
     controller_overrides: list[str] = field(default_factory=list)
     """Controller settings this run changed from how the policy was trained (e.g. ``--lane-check``); written to the
     JSON only when there is any."""
+    stack: str | None = None
+    """CDGMP's shipped stack (``--stack``); written to the JSON only for a controller that has one."""
 
     @property
     def policies(self) -> list[str]:
@@ -53,6 +55,7 @@ class EvaluationResult:
             [SeedResult(**r) for r in data["per_seed"]],
             list(data.get("allowed_contract_mismatches", [])),
             list(data.get("controller_overrides", [])),
+            data.get("stack"),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -133,6 +136,8 @@ class EvaluationResult:
         marks = {"allowed_contract_mismatches": list(self.contract_mismatches)} if self.contract_mismatches else {}
         if self.controller_overrides:
             marks["controller_overrides"] = list(self.controller_overrides)
+        if self.stack is not None:
+            marks["stack"] = self.stack
         return {
             "version": __version__,
             "controller": self.controller,
@@ -218,6 +223,8 @@ class EvaluationResult:
             )
         if self.controller_overrides:
             lines.append("controller settings changed from training: " + "; ".join(self.controller_overrides))
+        if self.stack is not None:
+            lines.append(f"stack: {self.stack}")
         return "\n".join(lines)
 
 

@@ -207,6 +207,7 @@ def _prepared(
     )
     result.contract_mismatches = list(controller.contract_mismatches)
     result.controller_overrides = list(controller.overrides)
+    result.stack = controller.stack
     return result, controller, sim
 
 

@@ -30,9 +30,8 @@ from comocavs_sumo.evaluation.statistics import (
     iqm_interval,
     mean_interval,
 )
-from comocavs_sumo.learning.checkpoints import gate_dir
-from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
-from comocavs_sumo.learning.seeds import policy_variants, variant_paths
+from comocavs_sumo.learning.seeds import gate_dir, policy_variants, variant_paths
+from comocavs_sumo.learning.stacks import DEFAULT_STACK, DEFAULT_THRESHOLD, stack_gates
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
@@ -63,7 +62,7 @@ class SuiteEntry:
     backbone: str | None = None
     checkpoints: tuple[Path, ...] = ()
     """The gate's run folder, folder of training seeds or one gate folder per training seed (all of them one
-    variant); empty: the shipped gate."""
+    variant); empty: the default stack's first gate."""
     settings: ControllerOptions = field(default_factory=ControllerOptions)
     """CDGMP settings other than its gate's training (lane check, announced lanes, experts, edge guard)."""
 
@@ -86,26 +85,27 @@ def suite_entries(
     reference: str = REFERENCE,
 ) -> list[SuiteEntry]:
     """The suite's columns: ``cdgmp`` once per backbone (its gate at the default threshold, from
-    ``checkpoints_dir`` when given, run with ``cdgmp_settings``), every other controller once; sumo-lc2013 (the
-    targets' reference) and ``reference`` (the probabilities' and aggregates', a controller other than cdgmp) are
-    added when missing."""
+    ``checkpoints_dir`` when given, else its stack's, run with ``cdgmp_settings``), every other controller once;
+    sumo-lc2013 (the targets' reference) and ``reference`` (the probabilities' and aggregates', a controller other
+    than cdgmp) are added when missing."""
     if reference == "cdgmp":
         raise ComocavsError("--reference cdgmp: the suite runs cdgmp once per backbone; allowed: any other controller")
-    entries: list[SuiteEntry] = []
     settings = cdgmp_settings or ControllerOptions()
+    if checkpoints_dir is not None and settings.stack is not None:
+        raise ComocavsError("--stack names shipped gates and --checkpoints others; give one of them")
+
+    if checkpoints_dir is None:
+        settings = dataclasses.replace(settings, stack=settings.stack or DEFAULT_STACK)
+
+    def gates(backbone: str) -> tuple[Path, ...]:
+        if checkpoints_dir is None:
+            return tuple(stack_gates(settings.stack, backbone))
+        return tuple(variant_paths(checkpoints_dir, gate_dir(backbone, DEFAULT_THRESHOLD)))
+
+    entries: list[SuiteEntry] = []
     for name in controllers:
         if name == "cdgmp":
-            entries += [
-                SuiteEntry(
-                    name,
-                    b,
-                    ()
-                    if checkpoints_dir is None
-                    else tuple(variant_paths(checkpoints_dir, gate_dir(b, DEFAULT_THRESHOLD))),
-                    settings,
-                )
-                for b in backbones
-            ]
+            entries += [SuiteEntry(name, b, gates(b), settings) for b in backbones]
         else:
             entries.append(SuiteEntry(name))
     for name in dict.fromkeys((REFERENCE, reference)):

@@ -22,15 +22,9 @@ from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import EvaluationBatch
 from comocavs_sumo.evaluation.statistics import Interval, improvement_probability, improvement_statement
-from comocavs_sumo.learning.checkpoints import (
-    CHECKPOINT_DIR,
-    GATE_FAMILY,
-    PAPER_GATE_FAMILY,
-    gate_checkpoint,
-    monolithic_checkpoint,
-)
-from comocavs_sumo.learning.controllers import DEFAULT_THRESHOLD
-from comocavs_sumo.learning.seeds import policy_files, seed_folders
+from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, gate_checkpoint, monolithic_checkpoint
+from comocavs_sumo.learning.seeds import GATE_FAMILY, PAPER_GATE_FAMILY, policy_files, seed_folders
+from comocavs_sumo.learning.stacks import DEFAULT_THRESHOLD
 
 PAPER_BY_BACKBONE: dict[str, tuple[float, float, int]] = {
     "transformer": (6.67, 1.64, 2),

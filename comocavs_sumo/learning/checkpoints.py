@@ -29,7 +29,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import atomic_path, write_json_atomic, write_text_atomic
 from comocavs_sumo.base.paths import CHECKPOINT_DIR
 from comocavs_sumo.learning.inference import prepare_for_inference
-from comocavs_sumo.learning.seeds import MODEL_FILE, expert_dir, seed_dir
+from comocavs_sumo.learning.seeds import GATE_FAMILY, MODEL_FILE, expert_dir, gate_dir, seed_dir
 
 CHECKPOINT_SUFFIX = ".zip"
 LATEST_FILE = "latest.zip"
@@ -40,17 +40,6 @@ LATEST_POINTER = "LATEST"
 MONOLITHIC_DIR = "monolithic"
 EXPERT_KIND, GATE_KIND, MONOLITHIC_KIND = "expert", "gate", "monolithic"
 """The ``kind`` a checkpoint's metadata records (and the keys of :data:`comocavs_sumo.learning.kinds.POLICY_KINDS`)."""
-
-
-GATE_FAMILY, PAPER_GATE_FAMILY = "gate", "paper"
-"""Folder prefixes of the shipped gates: the project's own (``gate_``: shield, ``fast`` preset) and the paper's
-setting (``paper_``: its hyper-parameters and rewards, shield off)."""
-
-
-def gate_dir(backbone: str, safety_threshold: float, family: str = GATE_FAMILY) -> str:
-    """Folder name of a gate: its family (:data:`GATE_FAMILY` or :data:`PAPER_GATE_FAMILY`), backbone and
-    safety threshold."""
-    return f"{family}_{backbone}_t{safety_threshold:g}"
 
 
 def expert_checkpoint(lane: int, root: Path = CHECKPOINT_DIR, seed: int | None = None) -> Path:

@@ -29,17 +29,14 @@ from comocavs_sumo.learning.checkpoints import (
     MONOLITHIC_KIND,
     check_contract,
     expert_checkpoint,
-    gate_checkpoint,
     load_policy,
     monolithic_checkpoint,
     read_metadata,
 )
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.policies import ExpertDriver, ExpertPolicy
+from comocavs_sumo.learning.stacks import DEFAULT_STACK, stack_gates
 from comocavs_sumo.sim.snapshot import Snapshot
-
-DEFAULT_BACKBONE = "transformer"
-DEFAULT_THRESHOLD = 1.0
 
 
 class ExpertController(Controller):
@@ -87,8 +84,8 @@ def _word(value: object) -> str:
 
 
 class CdgmpController(Controller):
-    """``cdgmp [--backbone B] [--checkpoint PATH]``: the gate picks every CAV's target lane at every step; that
-    lane's expert drives.
+    """``cdgmp [--backbone B] [--checkpoint PATH | --stack P]``: the gate picks every CAV's target lane at every
+    step; that lane's expert drives. Without a checkpoint, the stack's gate runs (its first training seed's).
 
     The safety shield is on or off as the gate was trained (``env.shield`` in its metadata); ``--lane-check`` picks
     its lane-change rule, ``--announced-lanes`` whether it reads the CAVs' announced lanes, ``--edge-guard`` its edge
@@ -97,14 +94,22 @@ class CdgmpController(Controller):
 
     name = "cdgmp"
     accepts = frozenset(
-        {"backbone", "checkpoint", "allow_mismatch", "lane_check", "announced_lanes", "experts", "edge_guard"}
+        {
+            "backbone",
+            "checkpoint",
+            "stack",
+            "allow_mismatch",
+            "lane_check",
+            "announced_lanes",
+            "experts",
+            "edge_guard",
+        }
     )
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
-        path = Path(
-            self.options.checkpoint or gate_checkpoint(self.options.backbone or DEFAULT_BACKBONE, DEFAULT_THRESHOLD)
-        )
+        self.stack = self.options.stack or (DEFAULT_STACK if self.options.checkpoint is None else None)
+        path = Path(self.options.checkpoint or stack_gates(self.stack, self.options.backbone)[0])
         meta = read_metadata(path, GATE_KIND)
         if self.options.backbone is not None and meta.get("backbone") != self.options.backbone:
             raise ComocavsError(

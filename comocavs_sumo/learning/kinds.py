@@ -22,15 +22,9 @@ from comocavs_sumo.envs.gate_env import GateEnvConfig, MultiAgentGateEnv
 from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig, MultiAgentMonolithicEnv
 from comocavs_sumo.envs.multi_agent import MultiAgentCoSimEnv
 from comocavs_sumo.learning.backbones import backbone_class
-from comocavs_sumo.learning.checkpoints import (
-    EXPERT_KIND,
-    GATE_KIND,
-    MONOLITHIC_DIR,
-    MONOLITHIC_KIND,
-    expert_dir,
-    gate_dir,
-)
+from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MONOLITHIC_DIR, MONOLITHIC_KIND
 from comocavs_sumo.learning.policies import ExpertDriver
+from comocavs_sumo.learning.seeds import expert_dir, gate_dir
 from comocavs_sumo.learning.training import (
     ADAM_KWARGS,
     ExpertTrainingConfig,

@@ -29,6 +29,17 @@ def expert_dir(lane: int) -> str:
     return f"expert_lane{lane}"
 
 
+GATE_FAMILY, PAPER_GATE_FAMILY = "gate", "paper"
+"""Folder prefixes of the shipped gates: the project's own (``gate_``: shield, ``fast`` preset) and the paper's
+setting (``paper_``: its hyper-parameters and rewards, shield off)."""
+
+
+def gate_dir(backbone: str, safety_threshold: float, family: str = GATE_FAMILY) -> str:
+    """Folder name of a gate: its family (:data:`GATE_FAMILY` or :data:`PAPER_GATE_FAMILY`), backbone and
+    safety threshold."""
+    return f"{family}_{backbone}_t{safety_threshold:g}"
+
+
 def seed_dir(out: Path, seed: int) -> Path:
     """Where the policy of training seed ``seed`` goes in the folder of seeds ``out``."""
     return Path(out) / SEED_DIR.format(seed=seed)

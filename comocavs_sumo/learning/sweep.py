@@ -41,17 +41,9 @@ from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 from comocavs_sumo.base.paths import DATA_ROOT, TRAINING_CONFIG_DIR
 from comocavs_sumo.base.signals import StopFile, StopFlag, Stopped, deferred_stop
 from comocavs_sumo.learning.backbones import backbone_class
-from comocavs_sumo.learning.checkpoints import (
-    EXPERT_KIND,
-    GATE_FAMILY,
-    GATE_KIND,
-    MODEL_FILE,
-    PAPER_GATE_FAMILY,
-    gate_dir,
-    latest_checkpoint,
-    read_metadata,
-)
+from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, read_metadata
 from comocavs_sumo.learning.kinds import POLICY_KINDS, load_config, policy_kind, train
+from comocavs_sumo.learning.seeds import GATE_FAMILY, PAPER_GATE_FAMILY, gate_dir
 from comocavs_sumo.learning.training import deep_merge
 
 SWEEP_DIR = TRAINING_CONFIG_DIR / "sweeps"

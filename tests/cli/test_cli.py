@@ -326,6 +326,21 @@ BAD_INPUT = [
         lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "1", "--steps", "5", "--gui", "--workers", "2"],
         "--gui shows one simulation in one window; --workers 2 would run 2 at once",
     ),
+    (
+        "stack for a driver without one",
+        lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "--steps", "5", "--stack", "v1"],
+        "controller 'rule' takes no --stack",
+    ),
+    (
+        "stack and checkpoint",
+        lambda t: ["evaluate", "--controller", "cdgmp", "--stack", "taught", "--checkpoint", "g.zip", "--steps", "5"],
+        "--stack names shipped gates and --checkpoint others; give one of them",
+    ),
+    (
+        "stack without that backbone",
+        lambda t: ["compare", "--controllers", "cdgmp", "--stack", "taught", "--backbone", "lstm", "--steps", "5"],
+        "the taught stack has no gate_lstm_t1 in ",
+    ),
     ("gui on libsumo", lambda t: ["simulate", "--steps", "5", "--gui", "--sumo", "libsumo"], "driven over TraCI"),
     ("delay without gui", lambda t: ["simulate", "--steps", "5", "--delay", "50"], "--delay 50 sets sumo-gui's pace"),
     (
