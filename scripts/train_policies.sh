@@ -10,7 +10,10 @@
 # 2.0 m, the threshold at which the paper compared its backbones.
 # `traffic` fine-tunes the shipped experts with CAVs on the other lane (training/checkpoints/traffic/,
 # ~6 min each; needs the shipped experts first), for `cdgmp --experts training/checkpoints/traffic`.
-#   bash scripts/train_policies.sh [experts] [gates] [monolithic] [traffic] [paper]   (default: the first four)
+# `taught` is the taught stack (`cdgmp --stack taught`): experts and gate taught by the preview teacher (DAgger),
+# training seeds 0-2 (~10-28 min each), into $RUNS/imitation. Each gate records its experts' folder, so a stack ships
+# from where it was trained: the shipped one was made with `--out training/checkpoints/imitation` (add --overwrite).
+#   bash scripts/train_policies.sh [experts] [gates] [monolithic] [traffic] [taught] [paper]   (default: the first four)
 # The same set as one Ray Tune sweep (here, or on a cluster with --address; retries, --resume):
 #   .venv/bin/comocavs sweep --grid training/configs/sweeps/paper.yaml [--out runs/sweep]
 set -euo pipefail
@@ -38,12 +41,14 @@ for part in "${parts[@]}"; do
         $C train-expert --lane $lane --preset traffic_beside_finetune --init "training/checkpoints/expert_lane$lane/model.zip" \
           --seed 0 --out "$RUNS/traffic/expert_lane$lane"
       done ;;
+    taught)
+      $C imitate --preset preview_teacher --seeds 0-2 --out "$RUNS/imitation" ;;
     paper)
       for spec in "transformer 2" "lstm 2" "mlp 2" "transformer 1.5" "transformer 1" "transformer 0.5"; do
         set -- $spec
         $C train-gate --backbone "$1" --safety-threshold "$2" --preset paper --out "$RUNS/paper_$1_t$2"
       done ;;
     *)
-      echo "unknown part '$part'; allowed: experts, gates, monolithic, traffic, paper" >&2; exit 2 ;;
+      echo "unknown part '$part'; allowed: experts, gates, monolithic, traffic, taught, paper" >&2; exit 2 ;;
   esac
 done

@@ -349,7 +349,8 @@ def policy_variants(args: argparse.Namespace, controller: str) -> list[Controlle
     if controller != "cdgmp" or args.checkpoint is not None:
         return variants_of(options, args.checkpoint)
     stack = args.stack or DEFAULT_STACK
-    return variants_of(dataclasses.replace(options, stack=stack), stack_gates(stack, args.backbone))
+    gates = stack_gates(stack, args.backbone)  # a stack of one gate: the controller's own default, run as before
+    return variants_of(dataclasses.replace(options, stack=stack), gates if len(gates) > 1 else None)
 
 
 def options_from_args(args: argparse.Namespace, controller: str) -> ControllerOptions:

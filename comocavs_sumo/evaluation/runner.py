@@ -25,7 +25,7 @@ from tqdm import tqdm
 from comocavs_sumo.base.config import ScenarioConfig
 from comocavs_sumo.base.errors import ComocavsError, SimulationError
 from comocavs_sumo.base.io import OutputError, atomic_path, cannot_write, parts_folder, write_bytes_atomic
-from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR, portable_path
 from comocavs_sumo.base.workers import single_threaded_worker, stop_workers, worker_pool
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions
 from comocavs_sumo.evaluation.fcd import fcd_paths
@@ -323,7 +323,7 @@ class _Pending:
 
 def policy_label(options: ControllerOptions) -> str:
     """How a variant's policy is named in its runs: its gate file, and the training seed of its experts if several."""
-    gate = "the shipped gate" if options.checkpoint is None else str(options.checkpoint)
+    gate = "the shipped gate" if options.checkpoint is None else portable_path(options.checkpoint)
     return (
         gate if options.experts_seed is None else f"{gate} with experts {options.experts} seed {options.experts_seed}"
     )

@@ -99,7 +99,8 @@ def suite_entries(
 
     def gates(backbone: str) -> tuple[Path, ...]:
         if checkpoints_dir is None:
-            return tuple(stack_gates(settings.stack, backbone))
+            shipped = stack_gates(settings.stack, backbone)
+            return tuple(shipped) if len(shipped) > 1 else ()  # one gate: the controller's own default
         return tuple(variant_paths(checkpoints_dir, gate_dir(backbone, DEFAULT_THRESHOLD)))
 
     entries: list[SuiteEntry] = []
