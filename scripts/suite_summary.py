@@ -4,6 +4,10 @@ docs/suite.md copies numbers from the JSON rather than by hand. The aggregates o
 are the suite's own Markdown (`comocavs suite --markdown`, "Against ... over the whole suite").
 
     .venv/bin/python scripts/suite_summary.py training/reports/suite.json [--cdgmp "cdgmp (transformer)"]
+    .venv/bin/python scripts/suite_summary.py training/reports/suite.json --intervals mean_speed   # or collisions
+
+With --intervals, one table of that metric instead: a row per scenario, a column per controller, each cell the mean
+over the runs with its 95 % stratified bootstrap interval as the suite computed it.
 """
 
 from __future__ import annotations
@@ -36,13 +40,36 @@ def scenario_table(data: dict, cdgmp: str) -> list[str]:
     return lines
 
 
+INTERVAL_FIELDS = {
+    "mean_speed": ("mean_speed", "mean_speed_ci", 3),
+    "collisions": ("collisions_avg", "collisions_ci", 2),
+}
+"""--intervals METRIC: the summary's mean, its interval's key, and the digits shown."""
+
+
+def interval_table(data: dict, metric: str) -> list[str]:
+    name, interval, digits = INTERVAL_FIELDS[metric]
+    first = next(iter(data["scenarios"].values()))["results"]
+    lines = ["| scenario | " + " | ".join(first) + " |", "|---|" + "---:|" * len(first)]
+    for scenario, entry in data["scenarios"].items():
+        cells = []
+        for controller in first:
+            summary = entry["results"][controller]["summary"]
+            low, high = summary[interval]
+            cells.append(f"{summary[name]:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]")
+        lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("suite", type=Path, help="a `comocavs suite --json` output")
     p.add_argument("--cdgmp", default="cdgmp (transformer)", help="the CDGMP column the rows are about")
+    p.add_argument("--intervals", choices=sorted(INTERVAL_FIELDS), default=None, help="one metric with intervals")
     args = p.parse_args()
     data = json.loads(args.suite.read_text())
-    print("\n".join(scenario_table(data, args.cdgmp)))
+    lines = scenario_table(data, args.cdgmp) if args.intervals is None else interval_table(data, args.intervals)
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,4 @@
+scenario:
+  n_cavs: 8
+  n_slow: 4
+  slow: {speed_min: 0.2, speed_max: 0.4}
