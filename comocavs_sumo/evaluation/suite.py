@@ -62,7 +62,7 @@ class SuiteEntry:
     backbone: str | None = None
     checkpoints: tuple[Path, ...] = ()
     """The gate's run folder, folder of training seeds or one gate folder per training seed (all of them one
-    variant); empty: the default stack's first gate."""
+    variant); empty: the controller's own default gate (that of a stack of one gate, ``v1``)."""
     settings: ControllerOptions = field(default_factory=ControllerOptions)
     """CDGMP settings other than its gate's training (lane check, announced lanes, experts, edge guard)."""
 
@@ -93,7 +93,6 @@ def suite_entries(
     settings = cdgmp_settings or ControllerOptions()
     if checkpoints_dir is not None and settings.stack is not None:
         raise ComocavsError("--stack names shipped gates and --checkpoints others; give one of them")
-
     if checkpoints_dir is None:
         settings = dataclasses.replace(settings, stack=settings.stack or DEFAULT_STACK)
 
