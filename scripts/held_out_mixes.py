@@ -21,7 +21,7 @@ import numpy as np
 
 from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 from comocavs_sumo.cli.args import JoinSeedRanges, seed_range
-from comocavs_sumo.evaluation.suite import RULE_BASELINE, TARGETS
+from comocavs_sumo.evaluation.suite import RULE_BASELINE, TARGETS, cell_targets
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = "sumo-lc2013"
@@ -46,15 +46,8 @@ def draw_mixes(count: int, seed: int) -> list[dict]:
 
 
 def targets(cells: dict[str, dict], free_road: bool) -> dict[str, bool]:
-    mine, lc, rule = cells["cdgmp"], cells[REFERENCE], cells[RULE_BASELINE]
     floor = TARGETS["speed_ratio_min_by_scenario"]["free_road"] if free_road else TARGETS["speed_ratio_min"]
-    return {
-        "collisions": mine["collisions_avg"] <= min(lc["collisions_avg"], TARGETS["collisions_max"]),
-        "road_departures": mine["road_departures_avg"] == 0.0,
-        "speed": mine["mean_speed"] >= floor * lc["mean_speed"],
-        "speed_vs_rule_shield": rule["collisions_avg"] < mine["collisions_avg"]
-        or mine["mean_speed"] >= rule["mean_speed"],
-    }
+    return cell_targets(cells["cdgmp"], cells[REFERENCE], cells[RULE_BASELINE], floor)
 
 
 def main() -> int:

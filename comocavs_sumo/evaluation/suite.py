@@ -53,6 +53,20 @@ def speed_ratio_target(scenario: str) -> float:
     return TARGETS["speed_ratio_min_by_scenario"].get(scenario, TARGETS["speed_ratio_min"])
 
 
+def cell_targets(cell: dict[str, Any], reference: dict[str, Any], rule: dict[str, Any] | None, floor: float) -> dict:
+    """The issue's targets for one CDGMP cell (summaries with ``collisions_avg``, ``road_departures_avg`` and
+    ``mean_speed``), against sumo-lc2013's cell and, when given, rule-shield's; ``floor``: the speed ratio to reach."""
+    speed, reference_speed = cell["mean_speed"], reference["mean_speed"]
+    met = {
+        "collisions": cell["collisions_avg"] <= min(reference["collisions_avg"], TARGETS["collisions_max"]),
+        "road_departures": cell["road_departures_avg"] == 0.0,
+        "speed": reference_speed > 0 and speed / reference_speed >= floor,
+    }
+    if rule is not None:
+        met["speed_vs_rule_shield"] = rule["collisions_avg"] < cell["collisions_avg"] or speed >= rule["mean_speed"]
+    return met
+
+
 @dataclass(frozen=True)
 class SuiteEntry:
     """One column of the suite: a controller, and for CDGMP the gate backbone (and the gate's file, when not the
@@ -161,19 +175,10 @@ class Suite:
 
     def meets_targets(self, scenario: str, label: str) -> dict[str, bool]:
         """The issue's targets for one cell (meant for CDGMP)."""
-        cell, reference = self.cell(scenario, label), self.cell(scenario, REFERENCE)
-        ratio = cell["speed_ratio_to_lc2013"]
-        met = {
-            "collisions": cell["collisions_avg"] <= min(reference["collisions_avg"], TARGETS["collisions_max"]),
-            "road_departures": cell["road_departures_avg"] == 0.0,
-            "speed": ratio is not None and ratio >= speed_ratio_target(scenario),
-        }
-        if RULE_BASELINE in self.results[scenario]:
-            rule = self.cell(scenario, RULE_BASELINE)
-            met["speed_vs_rule_shield"] = (
-                rule["collisions_avg"] < cell["collisions_avg"] or cell["mean_speed"] >= rule["mean_speed"]
-            )
-        return met
+        rule = self.cell(scenario, RULE_BASELINE) if RULE_BASELINE in self.results[scenario] else None
+        return cell_targets(
+            self.cell(scenario, label), self.cell(scenario, REFERENCE), rule, speed_ratio_target(scenario)
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return {
