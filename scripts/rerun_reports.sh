@@ -14,6 +14,7 @@ shift
 mkdir -p "$OUT/paper_setting" "$OUT/seeds"
 C=.venv/bin/comocavs
 W="--workers 2 --no-progress"
+V1="--stack v1"  # the PPO-trained gates and experts of earlier releases (the default is the taught stack)
 TRAFFIC="--experts training/checkpoints/traffic --lane-check safe_speed --announced-lanes on"
 SIX_TO_ELEVEN="--seeds 6 7 8 9 10 11"
 
@@ -32,25 +33,30 @@ SELECTED=("$@")
 run baselines $C compare --controllers rule rule-shield rule-lc2013 sumo-lc2013 sumo-lc2013-tuned sumo-sl2015 \
     --seeds 0-5 --steps 2000 $W --json "$OUT/baselines.json" --markdown "$OUT/baselines.md" --plot "$OUT/baselines.png"
 run tables $C tables $W --out-dir "$OUT"
-run suite $C suite --backbones transformer lstm mlp $W --json "$OUT/suite.json" --markdown "$OUT/suite.md" \
-    --plot "$OUT/suite.png" --profile "$OUT/suite_profile.png"
-run suite_traffic $C suite --backbones transformer lstm mlp $TRAFFIC $W --json "$OUT/suite_traffic.json" \
+run suite $C suite $W --json "$OUT/suite.json" --markdown "$OUT/suite.md" --plot "$OUT/suite.png" \
+    --profile "$OUT/suite_profile.png"  # the default: the taught stack
+run suite_seeds6-11 $C suite $SIX_TO_ELEVEN $W --json "$OUT/suite_seeds6-11.json" \
+    --markdown "$OUT/suite_seeds6-11.md" --plot "$OUT/suite_seeds6-11.png"
+run suite_v1 $C suite --stack v1 --backbones transformer lstm mlp $W --json "$OUT/suite_v1.json" \
+    --markdown "$OUT/suite_v1.md" --plot "$OUT/suite_v1.png" --profile "$OUT/suite_v1_profile.png"
+run suite_traffic $C suite $V1 --backbones transformer lstm mlp $TRAFFIC $W --json "$OUT/suite_traffic.json" \
     --markdown "$OUT/suite_traffic.md" --plot "$OUT/suite_traffic.png"
-run suite_traffic_seeds6-11 $C suite --backbones transformer $SIX_TO_ELEVEN $TRAFFIC $W \
+run suite_traffic_seeds6-11 $C suite $V1 --backbones transformer $SIX_TO_ELEVEN $TRAFFIC $W \
     --json "$OUT/suite_traffic_seeds6-11.json" --markdown "$OUT/suite_traffic_seeds6-11.md"
-run suite_edge_guard $C suite --controllers cdgmp --backbones transformer lstm mlp $TRAFFIC --edge-guard 0.2 $W \
+run suite_edge_guard $C suite --controllers cdgmp $V1 --backbones transformer lstm mlp $TRAFFIC --edge-guard 0.2 $W \
     --json "$OUT/suite_edge_guard.json" --markdown "$OUT/suite_edge_guard.md" --plot "$OUT/suite_edge_guard.png"
-run suite_edge_guard_seeds6-11 $C suite --controllers cdgmp --backbones transformer $SIX_TO_ELEVEN $TRAFFIC \
+run suite_edge_guard_seeds6-11 $C suite --controllers cdgmp $V1 --backbones transformer $SIX_TO_ELEVEN $TRAFFIC \
     --edge-guard 0.2 $W --json "$OUT/suite_edge_guard_seeds6-11.json" --markdown "$OUT/suite_edge_guard_seeds6-11.md"
 for gate in paper_transformer_t2 paper_lstm_t2 paper_mlp_t2 paper_transformer_t1.5 paper_transformer_t1 \
     paper_transformer_t0.5; do
     run paper_setting $C evaluate --controller cdgmp --checkpoint "training/checkpoints/$gate/model.zip" \
         --seeds 0-11 --steps 2000 $W --json "$OUT/paper_setting/$gate.json"
 done
-run seeds $C evaluate --controller cdgmp --seeds 0-29 $W --json "$OUT/seeds/cdgmp_shipped_seeds0-29.json"
+run seeds $C evaluate --controller cdgmp --seeds 0-29 $W --json "$OUT/seeds/cdgmp_taught_seeds0-29.json"  # default
+run seeds $C evaluate --controller cdgmp $V1 --seeds 0-29 $W --json "$OUT/seeds/cdgmp_v1_seeds0-29.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/gate_transformer_t1 --seeds 0-11 $W \
     --json "$OUT/seeds/cdgmp_gate_transformer_t1_seeds0-2.json"
-run seeds $C evaluate --controller cdgmp --experts training/checkpoints/seeds/experts --seeds 0-11 $W \
+run seeds $C evaluate --controller cdgmp $V1 --experts training/checkpoints/seeds/experts --seeds 0-11 $W \
     --json "$OUT/seeds/cdgmp_expert_seeds0-2.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/gate_transformer_t1_on_expert_seeds \
     --seeds 0-11 $W --json "$OUT/seeds/cdgmp_retrained_stack_seeds0-2.json"

@@ -251,8 +251,9 @@ def add_cdgmp_setting_args(p: argparse.ArgumentParser) -> None:
         choices=STACKS,
         default=None,
         help="for cdgmp without --checkpoint: the shipped gates and experts to run; taught: taught by the preview "
-        "teacher, training seeds 0-2 as one variant (commands that run one policy take seed 0's); v1: the PPO-trained "
-        f"gate and experts of earlier releases (default: {DEFAULT_STACK}; recorded in the JSON)",
+        "teacher, training seeds 0-2 as one variant (commands that run one policy, and evaluate's --gui, --fcd and "
+        "--trace, take seed 0's); v1: the PPO-trained gate and experts of earlier releases "
+        f"(default: {DEFAULT_STACK}; recorded in the JSON)",
     )
     p.add_argument(
         "--lane-check",
@@ -357,7 +358,7 @@ def options_from_args(args: argparse.Namespace, controller: str) -> ControllerOp
     """The options ``controller`` runs with in a command that runs one policy (``--checkpoint`` naming one; a
     stack's first training seed)."""
     variants = policy_variants(args, controller)
-    if len(variants) > 1 and args.checkpoint is None and args.experts is None:
+    if len(variants) > 1 and stack_of_seeds(args):
         return variants[0]  # the stack's gates: its first training seed's
     if len(variants) > 1:
         raise ComocavsError(
@@ -365,6 +366,12 @@ def options_from_args(args: argparse.Namespace, controller: str) -> ControllerOp
             "take several)"
         )
     return variants[0]
+
+
+def stack_of_seeds(args: argparse.Namespace) -> bool:
+    """Whether the several policies of a command are its stack's training seeds (nothing named them), so that an
+    output of one policy's runs can take the first seed's."""
+    return args.checkpoint is None and args.experts is None
 
 
 def cdgmp_settings(args: argparse.Namespace) -> dict[str, Any]:

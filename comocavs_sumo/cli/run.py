@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import sys
 from pathlib import Path
 
 from comocavs_sumo.base.config import load_scenario
@@ -26,6 +28,7 @@ from comocavs_sumo.cli.args import (
     ray_context,
     scenario_file,
     scenario_from_args,
+    stack_of_seeds,
 )
 from comocavs_sumo.cli.output import report_written, write_output
 from comocavs_sumo.evaluation.fcd import fcd_paths
@@ -59,7 +62,7 @@ def simulate_command(args: argparse.Namespace) -> int:
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
-    from comocavs_sumo.evaluation.runner import EvaluationBatch  # heavy: imported when used
+    from comocavs_sumo.evaluation.runner import EvaluationBatch, policy_label  # heavy: imported when used
 
     check_seeds(args.seeds)
     check_outputs(args.json, args.trace)
@@ -69,6 +72,17 @@ def evaluate_command(args: argparse.Namespace) -> int:
     with ray_context(args):
         batch = EvaluationBatch(args.workers, ray=args.ray is not None, progress=not args.no_progress)
         variants = policy_variants(args, args.controller)
+        one_run_outputs = backend.gui or args.fcd is not None or args.trace is not None
+        if len(variants) > 1 and one_run_outputs and stack_of_seeds(args):
+            print(
+                f"comocavs: --gui, --fcd and --trace show one policy's runs: those of the {variants[0].stack} "
+                f"stack's first training seed (of {len(variants)}; evaluate without them runs every seed)",
+                file=sys.stderr,
+            )
+            variants = variants[:1]
+            first_seed = policy_label(variants[0])
+        else:
+            first_seed = None
         if len(variants) == 1:
             batch.add(
                 args.controller,
@@ -91,6 +105,8 @@ def evaluate_command(args: argparse.Namespace) -> int:
                 args.trace,
             )  # fmt: skip
         result = batch.results()[args.controller]
+    if first_seed is not None:  # each run says which of the stack's policies drove it
+        result.per_seed = [dataclasses.replace(r, policy=first_seed) for r in result.per_seed]
     print(result.table())
     write_output(args.json, result.to_dict())
     report_written(args.trace)

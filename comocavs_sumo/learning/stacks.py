@@ -16,7 +16,7 @@ from comocavs_sumo.base.paths import CHECKPOINT_DIR
 from comocavs_sumo.learning.seeds import MODEL_FILE, gate_dir, policy_files, variant_paths
 
 STACKS = ("taught", "v1")
-DEFAULT_STACK = "v1"
+DEFAULT_STACK = "taught"
 """The stack CDGMP runs with when none is named."""
 TAUGHT_DIR = "imitation"
 """Where the ``taught`` stack's seeds lie, under the checkpoints folder."""

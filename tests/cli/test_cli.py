@@ -124,7 +124,8 @@ def test_lane_check_runs_cdgmp_with_the_other_shield_rule_and_marks_the_json(tmp
 
 
 def test_experts_and_announced_lanes_run_cdgmp_with_other_settings_and_mark_the_json(tmp_path):
-    common = ["evaluate", "--controller", "cdgmp", "--scenario", "dense", "--seeds", "1", "--steps", "300"]
+    common = ["evaluate", "--controller", "cdgmp", "--stack", "v1", "--scenario", "dense", "--seeds", "1", "--steps"]
+    common.append("300")  # the v1 gate: its experts are those of training/checkpoints/expert_lane*/
     shipped = Path(__file__).resolve().parents[2] / "training" / "checkpoints"
     cases = (
         ("trained", ["--announced-lanes", "off", "--experts", str(shipped)]),  # both as the gate was trained
@@ -157,7 +158,8 @@ def test_experts_of_several_training_seeds_are_one_variant(tmp_path):
         for seed in (3, 8):
             shutil.copytree(shipped / f"expert_lane{lane}", experts / f"expert_lane{lane}" / f"seed{seed}",
                             ignore=shutil.ignore_patterns("tb"))  # fmt: skip
-    common = ["evaluate", "--controller", "cdgmp", "--scenario", "dense", "--seeds", "1", "--steps", "150"]
+    common = ["evaluate", "--controller", "cdgmp", "--stack", "v1", "--scenario", "dense", "--seeds", "1"]
+    common += ["--steps", "150"]  # the v1 gate, whose experts the copies are
     res = run(*common, "--experts", str(experts), "--json", str(tmp_path / "seeds.json"), "--no-progress")
     assert res.returncode == 0, res.stderr
     res = run(*common, "--json", str(tmp_path / "shipped.json"), "--no-progress")
@@ -176,6 +178,23 @@ def test_experts_of_several_training_seeds_are_one_variant(tmp_path):
     res = run(*common, "--experts", str(experts), "--no-progress")
     assert res.returncode == 2 and res.stderr.count("\n") == 1
     assert "other training seeds per lane (expert_lane0: 3 8, expert_lane1: 3)" in res.stderr
+
+
+def test_the_default_stack_runs_every_taught_seed_and_a_trace_shows_its_first(tmp_path):
+    """Without --checkpoint CDGMP is the taught stack, its three training seeds one variant; --trace (one policy's
+    runs) takes training seed 0's, says so on stderr and marks each run with it."""
+    common = ["evaluate", "--controller", "cdgmp", "--scenario", "dense", "--seeds", "1", "--steps", "60"]
+    res = run(*common, "--json", str(tmp_path / "all.json"), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    res = run(*common, "--trace", str(tmp_path / "t.csv"), "--json", str(tmp_path / "one.json"), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert "those of the taught stack's first training seed (of 3;" in res.stderr
+    every, first = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("all", "one"))
+    assert every["stack"] == first["stack"] == "taught"
+    gates = [f"training/checkpoints/imitation/seed{s}/gate_transformer_t1/model.zip" for s in (0, 1, 2)]
+    assert every["policies"] == gates and first["policies"] == gates[:1]
+    assert first["per_seed"][0]["mean_speed"] == every["per_seed"][0]["mean_speed"]
+    assert len(Path(tmp_path / "t.csv").read_text().splitlines()) > 60
 
 
 def test_edge_guard_runs_cdgmp_with_the_guard_and_marks_the_json(tmp_path):

@@ -139,8 +139,8 @@ def test_temp_files_that_killed_runs_left_are_removed_by_the_next_write(tmp_path
 def test_a_stop_signal_ends_an_evaluation_and_its_workers_at_once(tmp_path, signum):
     """SIGTERM (a scheduler) or SIGINT to the command alone: its worker processes and their SUMO end too, nothing is
     written, one line, 128 + the signal."""
-    args = ["evaluate", "--controller", "cdgmp", "--seeds", "0-3", "--workers", "2", "--trace", str(tmp_path / "t.csv"),
-            "--json", str(tmp_path / "r.json"), "--no-progress"]  # fmt: skip
+    args = ["evaluate", "--controller", "cdgmp", "--stack", "v1", "--seeds", "0-3", "--workers", "2",  # one gate
+            "--trace", str(tmp_path / "t.csv"), "--json", str(tmp_path / "r.json"), "--no-progress"]  # fmt: skip
     proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
     deadline = time.time() + 120

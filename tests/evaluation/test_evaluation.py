@@ -285,8 +285,8 @@ def test_regimes_split_all_cav_time_and_recompose_the_mean_speed(controller):
         assert sum(share[k] * (speed[k] or 0.0) for k in REGIMES) == pytest.approx(mean, rel=1e-9)
     s = result.summary()
     assert s["regime_share"]["free_road"] > 0.3 and s["regime_share"]["changing_lanes"] > 0.0
-    if controller == "cdgmp":  # the shipped gate runs with its shield on
-        assert s["shield_capped_by_lane_change_speed"] > 0.0 and s["shield_vetoes_avg"] > 0.0
+    if controller == "cdgmp":  # the default (taught) stack's shield caps at the safe speed, with no lane-change cap
+        assert s["shield_capped_by_safe_speed"] > 0.0 and s["shield_capped_by_lane_change_speed"] == 0.0
         assert s["regime_share"]["shield_capped"] > 0.0
     else:
         assert s["shield_capped_by_safe_speed"] == s["shield_vetoes_avg"] == s["regime_share"]["shield_capped"] == 0
