@@ -47,7 +47,7 @@ def seed_dir(out: Path, seed: int) -> Path:
 
 def seed_folders(folder: Path) -> list[Path]:
     """The ``seed<S>/`` folders of ``folder`` that hold a trained policy, by seed."""
-    return [child for child in _seed_children(Path(folder)) if (child / MODEL_FILE).is_file()]
+    return [child for child in seed_children(Path(folder)) if (child / MODEL_FILE).is_file()]
 
 
 def policy_files(paths: Sequence[Path]) -> list[Path]:
@@ -79,7 +79,7 @@ def variant_paths(root: Path, name: str) -> list[Path]:
     direct = Path(root) / name
     if direct.exists():
         return [direct]
-    seeds = [folder / name for folder in _seed_children(Path(root)) if (folder / name / MODEL_FILE).is_file()]
+    seeds = [folder / name for folder in seed_children(Path(root)) if (folder / name / MODEL_FILE).is_file()]
     if not seeds:
         raise ComocavsError(
             f"no {name} in {root}: allowed: {root}/{name}/ (a run folder or a folder of seed<S>/ folders) or "
@@ -88,8 +88,8 @@ def variant_paths(root: Path, name: str) -> list[Path]:
     return seeds
 
 
-def _seed_children(folder: Path) -> list[Path]:
-    """The ``seed<S>/`` folders in ``folder``, by seed."""
+def seed_children(folder: Path) -> list[Path]:
+    """The ``seed<S>/`` folders in ``folder``, by seed (seed2 before seed10)."""
     children = folder.iterdir() if folder.is_dir() else ()
     found = [(seed_of(child), child) for child in children if child.is_dir() and seed_of(child) is not None]
     return [path for _, path in sorted(found)]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import CHECKPOINT_DIR
-from comocavs_sumo.learning.seeds import MODEL_FILE, gate_dir, policy_files, variant_paths
+from comocavs_sumo.learning.seeds import MODEL_FILE, gate_dir, policy_files, seed_children, variant_paths
 
 STACKS = ("taught", "v1")
 DEFAULT_STACK = "taught"
@@ -51,5 +51,5 @@ def stack_gates(
 
 def taught_gates(root: Path = CHECKPOINT_DIR) -> list[str]:
     """The gate folders the ``taught`` stack ships (those of its first training seed)."""
-    seeds = sorted((Path(root) / TAUGHT_DIR).glob("seed*/"))
+    seeds = seed_children(Path(root) / TAUGHT_DIR)
     return sorted(p.name for p in seeds[0].glob("gate_*") if (p / MODEL_FILE).is_file()) if seeds else []

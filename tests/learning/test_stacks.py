@@ -12,14 +12,16 @@ from comocavs_sumo.learning.stacks import DEFAULT_STACK, STACKS, TAUGHT_DIR, che
 
 def test_v1_is_the_gate_of_each_backbone_and_taught_one_per_training_seed(tmp_path):
     assert stack_gates("v1", "lstm", root=tmp_path) == [tmp_path / "gate_lstm_t1" / "model.zip"]
-    assert stack_gates(None, None, 0.5, root=tmp_path) == stack_gates(DEFAULT_STACK, "transformer", 0.5, root=tmp_path)
-    for seed in (2, 0, 1):
+    for seed in (10, 2, 0, 1):
         gate = tmp_path / TAUGHT_DIR / f"seed{seed}" / "gate_transformer_t1"
         gate.mkdir(parents=True)
         (gate / "model.zip").write_bytes(b"zip")
     assert stack_gates("taught", "transformer", root=tmp_path) == [
-        tmp_path / TAUGHT_DIR / f"seed{s}" / "gate_transformer_t1" / "model.zip" for s in (0, 1, 2)
-    ]
+        tmp_path / TAUGHT_DIR / f"seed{s}" / "gate_transformer_t1" / "model.zip" for s in (0, 1, 2, 10)
+    ]  # by seed, not by name
+    assert DEFAULT_STACK == "taught" and stack_gates(None, None, root=tmp_path) == stack_gates(
+        "taught", None, root=tmp_path
+    )
     with pytest.raises(
         ComocavsError, match=r"taught stack has no gate_mlp_t1 .* \(gate_transformer_t1\), or --stack v1"
     ):
