@@ -19,7 +19,7 @@ from comocavs_sumo.cli.args import (
     positive_int,
     seed_range,
 )
-from comocavs_sumo.learning.seeds import expert_seeds, seed_dir
+from comocavs_sumo.learning.seeds import expert_seeds, seed_children, seed_dir
 
 
 def _training_out(args: argparse.Namespace, out: Path, resume: bool) -> Path:
@@ -267,6 +267,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "one run per training seed (numbers or ranges A-B), each into <out>/seed<S>/ (evaluate --checkpoint "
         "<out>/seed*/gate_<backbone>_t<threshold>/model.zip runs their gates, each with its experts, as one variant)",
     )
+    p.add_argument(
+        "--experts",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="keep these lane experts (expert_lane0/, expert_lane1/; a folder of seed<S>/ folders: each training "
+        "seed's own) and teach only the gate, into <out>/gate_<backbone>_t<threshold>/ with its data and log "
+        "(default: teach the experts too)",
+    )
     p.add_argument("--workers", type=positive_int, default=None, help="episode processes (default: the config's)")
     p.add_argument(
         "--out", type=Path, default=None, help=f"output directory (default: {TRAINED_OUT_DIR / 'imitation'})"
@@ -278,6 +287,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=imitate_command, outputs_as_they_come=True)
 
 
+def _seed_experts(experts: Path | None, seed: int) -> str | None:
+    """The experts folder a training seed's gate-only run keeps: ``experts`` itself, or its ``seed<S>/`` when it is
+    a folder of seeds (what imitate --seeds writes)."""
+    if experts is None:
+        return None
+    if seed_children(experts):
+        folder = seed_dir(experts, seed)
+        if not folder.is_dir():
+            have = " ".join(p.name for p in seed_children(experts))
+            raise ComocavsError(f"--experts {experts} has no {folder.name}/ for training seed {seed}; it has: {have}")
+        experts = folder
+    return portable_path(experts)
+
+
 def imitate_command(args: argparse.Namespace) -> int:
     from comocavs_sumo.learning.imitation import load_imitation_config, run_imitation  # heavy: imported when used
 
@@ -286,7 +309,12 @@ def imitate_command(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else TRAINED_OUT_DIR / "imitation"
     seeds = args.seeds if args.seeds is not None else [args.seed]
     overrides = {"backbone": args.backbone, "safety_threshold": args.safety_threshold, "n_workers": args.workers}
-    configs = {seed: load_imitation_config(args.config, args.preset, seed=seed, **overrides) for seed in seeds}
+    configs = {
+        seed: load_imitation_config(
+            args.config, args.preset, seed=seed, experts_dir=_seed_experts(args.experts, seed), **overrides
+        )
+        for seed in seeds
+    }
     for seed, cfg in configs.items():  # every seed's config is checked before the first runs
         run_out = out if args.seeds is None else seed_dir(out, seed)
         report = run_imitation(

@@ -15,6 +15,10 @@ The result is a CDGMP variant in the layout the evaluation reads: ``<out>/expert
 with (``evaluate --controller cdgmp --checkpoint <out>/gate_.../model.zip``). Each policy can start a PPO run
 (``train-gate --init``, ``train-expert --init``). Every round's data is kept (``<out>/data/round<r>.npz``), so a
 stopped run continues with ``resume``.
+
+With ``experts_dir`` the experts stay as they are (those of an earlier run, say) and only the gate is taught, driving
+them; such a run keeps its data, log and summary in the gate's folder, so that gates of several backbones can be
+taught beside one run's experts, as the PPO gates all drive the same experts.
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ from comocavs_sumo.geometry.track import RingTrack, load_track
 from comocavs_sumo.learning.checkpoints import (
     EXPERT_KIND,
     GATE_KIND,
+    check_metadata,
     expert_checkpoint,
     gate_checkpoint,
     load_policy,
@@ -151,6 +156,10 @@ class ImitationConfig:
     backbone: str = "transformer"
     safety_threshold: float = 1.0
     """Recorded in the gate (its folder name, and the gate env's risky-lane reward should PPO go on from it)."""
+    experts_dir: str | None = None
+    """Lane experts to keep as they are (a folder with ``expert_lane0/`` and ``expert_lane1/``, relative paths from
+    the repository root): only the gate is taught, driving them, and the run lives in the gate's own folder, so
+    that several gates can be taught beside one run's experts; None: the experts are taught too."""
 
     def __post_init__(self) -> None:
         for name in ("rounds", "episodes_per_round", "episode_steps", "n_workers"):
@@ -189,6 +198,23 @@ def expert_training_config(cfg: ImitationConfig, lane: int) -> ExpertTrainingCon
     """The lane-``lane`` expert's training config (what its metadata records and a PPO run from it would use)."""
     base = load_training_config(ExpertTrainingConfig, _data_path(cfg.expert_config), cfg.expert_preset)
     return dataclasses.replace(base, env=base.env.replace(lane=lane), seed=cfg.seed)
+
+
+def fixed_experts(cfg: ImitationConfig) -> tuple[Path, ...] | None:
+    """The checkpoints of the experts a gate-only run keeps (None: the run teaches its own); a folder without both
+    lanes' experts is a ComocavsError."""
+    if cfg.experts_dir is None:
+        return None
+    paths = tuple(expert_checkpoint(lane, _data_path(cfg.experts_dir)) for lane in range(N_LANES))
+    size = expert_training_config(cfg, 0).env.observation.schema().size
+    for lane, path in enumerate(paths):  # a missing, foreign or other-observation file: one line
+        if not path.is_file():
+            raise ComocavsError(
+                f"experts {cfg.experts_dir} have no {path.parent.name}/{path.name}; allowed: a folder with "
+                "expert_lane0/ and expert_lane1/ (what imitate or train-expert writes)"
+            )
+        check_metadata(path, read_metadata(path, EXPERT_KIND), EXPERT_KIND, size, lane)
+    return paths
 
 
 def gate_training_config(cfg: ImitationConfig, experts_dir: Path) -> GateTrainingConfig:
@@ -484,33 +510,39 @@ def run_imitation(
     for scenario in {s.n_cavs + s.n_slow: s for plan in plans for s in plan}.values():
         check_capacity(track, scenario)
     experts_cfg = [expert_training_config(cfg, lane) for lane in range(N_LANES)]
-    gate_cfg = gate_training_config(cfg, out)
+    kept = fixed_experts(cfg)
+    gate_cfg = gate_training_config(cfg, out if cfg.experts_dir is None else _data_path(cfg.experts_dir))
     if experts_cfg[0].env.observation != experts_cfg[1].env.observation:
         raise ConfigError("the two experts' observation settings differ")
     expert_size = experts_cfg[0].env.observation.schema().size
     gate_size = gate_cfg.env.observation.schema().size
-    expert_paths = tuple(expert_checkpoint(lane, out) for lane in range(N_LANES))
+    expert_paths = kept or tuple(expert_checkpoint(lane, out) for lane in range(N_LANES))
     gate_path = gate_checkpoint(cfg.backbone, cfg.safety_threshold, out)
-    collected = _done_rounds(out)
+    home = out if kept is None else gate_path.parent  # the run's data, log and summary
+    collected = _done_rounds(home)
     if resume and collected == 0:
-        raise ComocavsError(f"--resume: no round to continue from in {out / DATA_DIR}")
+        raise ComocavsError(f"--resume: no round to continue from in {home / DATA_DIR}")
     if not resume and collected and not overwrite:
         raise ComocavsError(
-            f"{out} holds an imitation run; pass --resume to continue it, --overwrite to start a new one, or --out DIR"
+            f"{home} holds an imitation run; pass --resume to continue it, --overwrite to start a new one, or --out DIR"
         )
     fitted, rows = _fitted(gate_path, cfg) if resume else (-1, [])
     if not resume:
         for r in range(collected):
-            _round_file(out, r).unlink()
+            _round_file(home, r).unlink()
         collected = 0
     for path in (*expert_paths, gate_path):
         path.parent.mkdir(parents=True, exist_ok=True)
+    taught_lanes = range(N_LANES) if kept is None else range(0)
     models = {
-        **{lane: new_policy_model(EXPERT_KIND, experts_cfg[lane], expert_size, cfg.seed + lane) for lane in range(2)},
+        **{
+            lane: new_policy_model(EXPERT_KIND, experts_cfg[lane], expert_size, cfg.seed + lane)
+            for lane in taught_lanes
+        },
         GATE_KIND: new_policy_model(GATE_KIND, gate_cfg, gate_size, cfg.seed),
     }
     if fitted >= 0:
-        for lane in range(N_LANES):
+        for lane in taught_lanes:
             models[lane].policy.load_state_dict(PPO.load(expert_paths[lane], device="cpu").policy.state_dict())
         models[GATE_KIND].policy.load_state_dict(PPO.load(gate_path, device="cpu").policy.state_dict())
         say(f"imitation: continuing {out} after round {fitted} of {cfg.rounds}")
@@ -518,7 +550,7 @@ def run_imitation(
     data: dict[str, np.ndarray] | None = None
     for r in range(cfg.rounds):
         if r < collected:
-            new, row = _load_round(_round_file(out, r))
+            new, row = _load_round(_round_file(home, r))
         else:
             specs = [
                 EpisodeSpec(
@@ -540,23 +572,23 @@ def run_imitation(
             episodes = _run_episodes(specs, cfg.n_workers, progress, f"imitation round {r + 1}/{cfg.rounds}")
             new = {name: np.concatenate([getattr(e, name) for e in episodes]) for name in _ROW_FIELDS}
             row = _round_row(r, cfg.teacher_share(r), episodes)
-            _save_round(_round_file(out, r), new, row)
+            _save_round(_round_file(home, r), new, row)
         data = new if data is None else {name: np.concatenate([data[name], new[name]]) for name in _ROW_FIELDS}
         if r <= fitted:
             continue
         row = {**row, **_fit_all(models, data, cfg)}
         rows.append(row)
-        for lane in range(N_LANES):
+        for lane in taught_lanes:
             meta = _metadata(EXPERT_KIND, experts_cfg[lane], expert_size, cfg, command, rows, {"lane": lane})
             save_checkpoint(models[lane], expert_paths[lane], meta)
         gate_meta = {"backbone": cfg.backbone, "safety_threshold": cfg.safety_threshold}
         save_checkpoint(
             models[GATE_KIND], gate_path, _metadata(GATE_KIND, gate_cfg, gate_size, cfg, command, rows, gate_meta)
         )  # the gate last: its round says which fit the run holds
-        _write_log(out / LOG_FILE, rows)
+        _write_log(home / LOG_FILE, rows)
         say(_row_line(row))
     wall = time.perf_counter() - t0
-    write_text_atomic(out / SUMMARY_FILE, imitation_summary(cfg, rows, command, gate_path, wall))
+    write_text_atomic(home / SUMMARY_FILE, imitation_summary(cfg, rows, command, gate_path, wall))
     return ImitationReport(out, gate_path, expert_paths, rows, wall)
 
 
@@ -607,7 +639,7 @@ def _fit_all(models: dict[Any, PPO], data: dict[str, np.ndarray], cfg: Imitation
     """Fit both experts and the gate to all data so far; the fits' losses and the gate's agreement with the
     teacher."""
     row: dict[str, float] = {"samples": len(data["gate_label"])}
-    for lane in range(N_LANES):
+    for lane in (lane for lane in range(N_LANES) if lane in models):  # none when the experts are kept as they are
         rows = data["expert_lane"] == lane
         row[f"expert{lane}_samples"] = int(rows.sum())
         row[f"expert{lane}_mse"] = fit_policy(
@@ -655,16 +687,20 @@ LOG_FIELDS = (
 
 def _write_log(path: Path, rows: list[dict[str, float]]) -> None:
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=LOG_FIELDS)
+        writer = csv.DictWriter(fh, fieldnames=LOG_FIELDS)  # a gate-only run's expert columns stay empty
         writer.writeheader()
         writer.writerows(rows)
+
+
+def _expert_fit(row: dict[str, float]) -> str:
+    return f"{row['expert0_mse']:.4f} / {row['expert1_mse']:.4f}" if "expert0_mse" in row else "kept"
 
 
 def _row_line(row: dict[str, float]) -> str:
     return (
         f"round {int(row['round'])}: teacher share {row['teacher_share']:.2f}, {row['collisions_per_1k']:.2f} "
         f"collisions and {row['departures_per_1k']:.2f} departures per 1k CAV steps at {row['mean_speed']:.3f} m/s; "
-        f"fitted on {int(row['samples'])} samples: expert MSE {row['expert0_mse']:.4f} / {row['expert1_mse']:.4f}, "
+        f"fitted on {int(row['samples'])} samples: expert MSE {_expert_fit(row)}, "
         f"gate agrees {row['gate_agreement']:.3f} (changes {row['gate_changes_recalled']:.2f})"
     )
 
@@ -680,6 +716,11 @@ def imitation_summary(cfg: ImitationConfig, rows: list[dict], command: str, gate
         f"{list(cfg.traffic.slow_speed)} m/s",
         f"- wall time (this run): {wall_s:.0f} s; gate: `{gate.parent.name}/`; config: each `model.json` (key "
         "`imitation`); per-round log: `imitation_log.csv`",
+        *(
+            []
+            if cfg.experts_dir is None
+            else [f"- experts: kept as they are, `{cfg.experts_dir}` (only the gate taught)"]
+        ),
         "",
         "| round | teacher share | collisions /1k CAV steps | departures /1k | mean speed (m/s) | samples | "
         "expert MSE (lane 0 / 1) | gate agreement | changes recalled |",
@@ -689,7 +730,7 @@ def imitation_summary(cfg: ImitationConfig, rows: list[dict], command: str, gate
         lines.append(
             f"| {int(r['round'])} | {r['teacher_share']:.2f} | {r['collisions_per_1k']:.2f} | "
             f"{r['departures_per_1k']:.2f} | {r['mean_speed']:.3f} | {int(r['samples'])} | "
-            f"{r['expert0_mse']:.4f} / {r['expert1_mse']:.4f} | {r['gate_agreement']:.3f} | "
+            f"{_expert_fit(r)} | {r['gate_agreement']:.3f} | "
             f"{r['gate_changes_recalled']:.2f} |"
         )
     lines += ["", "Each round's driving is the mixture of that round (the teacher's share above); the fit follows it."]

@@ -154,6 +154,35 @@ def test_an_imitation_folder_is_not_reused_by_accident(run, tmp_path):
         run_imitation(other, whole, resume=True, progress=False)
 
 
+@pytest.mark.sumo
+def test_a_gate_is_taught_beside_kept_experts_in_its_own_folder(run, tmp_path):
+    """experts_dir: the experts stay byte for byte, only the gate is taught (driving them), and its run lives in the
+    gate's folder beside the earlier run's; its teacher-only round 0 sees what the whole run's round 0 saw."""
+    cfg, whole = run
+    beside = tmp_path / "beside"
+    shutil.copytree(whole, beside, ignore=shutil.ignore_patterns("gate_*"))
+    before = {p: p.read_bytes() for p in beside.rglob("*") if p.is_file()}
+    gate_only = cfg.__class__(**{**cfg.__dict__, "experts_dir": str(beside), "backbone": "mlp"})
+    report = run_imitation(gate_only, beside, progress=False, command="test", say=lambda _: None)
+    home = beside / "gate_mlp_t1"
+    assert report.gate == home / "model.zip" and report.experts == tuple(
+        beside / f"expert_lane{lane}" / "model.zip" for lane in (0, 1)
+    )
+    assert {p: p.read_bytes() for p in before} == before  # the experts, the earlier run's data and log
+    assert sorted(p.name for p in beside.iterdir() if p.name.startswith("gate_")) == ["gate_mlp_t1"]
+    assert _same_data(home, whole, 0)
+    gate = read_metadata(report.gate, "gate")
+    assert Path(gate["config"]["env"]["experts_dir"]) == beside.resolve() and gate["backbone"] == "mlp"
+    log = (home / LOG_FILE).read_text().splitlines()
+    assert len(log) == 1 + cfg.rounds and ",,,," in log[1]  # no expert fit: its four columns stay empty
+    assert "experts: kept as they are" in (home / SUMMARY_FILE).read_text()
+    result = evaluate("cdgmp", ScenarioConfig(n_cavs=4, n_slow=2), [0], 40, ControllerOptions(checkpoint=report.gate),
+                      map_path=MAP_PATH, progress=False)  # fmt: skip
+    assert result.per_seed[0].steps == 40 and result.controller_overrides == []
+    with pytest.raises(ComocavsError, match=r"have no expert_lane0/model.zip; allowed: a folder with expert_lane0/"):
+        run_imitation(cfg.__class__(**{**gate_only.__dict__, "experts_dir": str(tmp_path)}), tmp_path / "x")
+
+
 def test_the_imitate_command_says_bad_input_in_one_line(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("rounds: -1\n")
@@ -165,4 +194,29 @@ def test_the_imitate_command_says_bad_input_in_one_line(tmp_path):
     )
     assert res.returncode != 0 and "Traceback" not in res.stderr
     assert res.stderr.strip().splitlines() == ["comocavs: error: rounds = -1 is out of range; allowed: an integer >= 1"]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("experts", "message"),
+    [
+        ("seeds", "--experts {d} has no seed4/ for training seed 4; it has: seed0 seed2"),
+        (
+            "empty",
+            "experts {d} have no expert_lane0/model.zip; allowed: a folder with expert_lane0/ and expert_lane1/ "
+            "(what imitate or train-expert writes)",
+        ),
+    ],
+)
+def test_imitate_with_experts_names_the_folder_it_lacks(tmp_path, experts, message):
+    folder = tmp_path / experts
+    for seed in (2, 0) if experts == "seeds" else ():
+        (folder / f"seed{seed}" / "expert_lane0").mkdir(parents=True)
+    folder.mkdir(exist_ok=True)
+    res = subprocess.run(
+        [sys.executable, "-m", "comocavs_sumo.cli", "imitate", "--preset", "smoke", "--experts", str(folder),
+         "--seeds", "0", "4", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 2 and res.stderr.strip().splitlines() == [f"comocavs: error: {message.format(d=folder)}"]
     assert not (tmp_path / "o").exists()
