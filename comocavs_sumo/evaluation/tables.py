@@ -3,9 +3,9 @@
 Every row runs the paper's protocol (``evaluate``: the same seeds, 2,000 steps each, the default
 scenario). Each table also gets the baselines (the rule driver, SUMO's LC2013 and SL2015, the
 monolithic policy), columns for speed and lane-change rate, and the paper's own numbers beside
-ours. Two families of gates have rows: the paper's setting (as the paper trained them, beside its numbers) and this
-project's (the gates the controllers use). Each distinct controller runs once; a family's Transformer gate at its
-backbone threshold appears in both tables.
+ours. Three families of gates have rows: the paper's setting (as the paper trained them, beside its numbers), this
+project's (the taught stack CDGMP runs by default) and v1 (the PPO gates of earlier releases, ``--stack v1``). Each
+distinct controller runs once; a family's Transformer gate at its backbone threshold appears in both tables.
 """
 
 from __future__ import annotations
@@ -22,9 +22,17 @@ from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.runner import EvaluationBatch
 from comocavs_sumo.evaluation.statistics import Interval, improvement_probability, improvement_statement
-from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, gate_checkpoint, monolithic_checkpoint
-from comocavs_sumo.learning.seeds import GATE_FAMILY, PAPER_GATE_FAMILY, policy_files, seed_folders
-from comocavs_sumo.learning.stacks import DEFAULT_THRESHOLD
+from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, monolithic_checkpoint
+from comocavs_sumo.learning.seeds import (
+    GATE_FAMILY,
+    MODEL_FILE,
+    PAPER_GATE_FAMILY,
+    gate_dir,
+    policy_files,
+    seed_children,
+    seed_folders,
+)
+from comocavs_sumo.learning.stacks import DEFAULT_THRESHOLD, TAUGHT_DIR
 
 PAPER_BY_BACKBONE: dict[str, tuple[float, float, int]] = {
     "transformer": (6.67, 1.64, 2),
@@ -52,7 +60,7 @@ class GateSetting:
     family: str
     """Checkpoint folder prefix (``<family>_<backbone>_t<threshold>/``)."""
     preset: str
-    """The ``train-gate --preset`` that makes them."""
+    """The ``train-gate --preset`` (or ``imitate --preset``) that makes them."""
     backbone_threshold: float
     """The safety threshold at which this family's backbones are compared."""
     key: str
@@ -62,18 +70,56 @@ class GateSetting:
     required: bool
     """Whether ``tables`` refuses to run without every gate of the family; an optional family's missing gates
     are rows that name the command that trains them (the paper setting's take about 30 min each)."""
+    thresholds: tuple[float, ...] = tuple(PAPER_BY_THRESHOLD)
+    """The rows of the threshold table (the Transformer gate at each)."""
+    seeds_dir: str | None = None
+    """For a taught family: the folder whose ``seed<S>/`` folders hold its gates, each beside its experts (what
+    ``imitate --seeds`` writes); None: ``<family>_<backbone>_t<threshold>/`` itself (a run or a folder of seeds)."""
+
+    def folder(self, root: Path, backbone: str, threshold: float) -> Path:
+        """Where the gate's files are (named in the errors)."""
+        name = gate_dir(backbone, threshold, self.family)
+        return Path(root) / (name if self.seeds_dir is None else f"{self.seeds_dir}/seed<S>/{name}")
+
+    def gate_files(self, root: Path, backbone: str, threshold: float) -> list[Path]:
+        """The gate's policy files, one per training seed; empty when it is not trained."""
+        name = gate_dir(backbone, threshold, self.family)
+        if self.seeds_dir is not None:
+            seeds = seed_children(Path(root) / self.seeds_dir)
+            return [seed / name / MODEL_FILE for seed in seeds if (seed / name / MODEL_FILE).is_file()]
+        folder = Path(root) / name
+        return policy_files([folder]) if (folder / MODEL_FILE).is_file() or seed_folders(folder) else []
 
     def train_command(self, backbone: str, threshold: float) -> str:
-        return f"comocavs train-gate --backbone {backbone} --safety-threshold {threshold:g} --preset {self.preset}"
+        if self.seeds_dir is None:
+            return f"comocavs train-gate --backbone {backbone} --safety-threshold {threshold:g} --preset {self.preset}"
+        out = f"training/checkpoints/{self.seeds_dir}"
+        if backbone == "transformer":  # the run that teaches the experts too
+            return f"comocavs imitate --preset {self.preset} --seeds 0-2 --out {out}"
+        return f"comocavs imitate --preset {self.preset} --backbone {backbone} --experts {out} --seeds 0-2 --out {out}"
 
 
 PAPER_SETTING = GateSetting(
     "paper setting", PAPER_GATE_FAMILY, "paper", PAPER_BACKBONE_THRESHOLD, "cdgmp-paper", True, required=False
 )
 """The paper's hyper-parameters and reward table, shield off, backbones at 2.0 m (as the paper ran them)."""
-THIS_PROJECT = GateSetting("this project", GATE_FAMILY, "fast", DEFAULT_THRESHOLD, "cdgmp", False, required=True)
-"""The gates the controllers use: shield on, the ``fast`` preset, backbones at the project's default threshold."""
-SETTINGS = (PAPER_SETTING, THIS_PROJECT)
+THIS_PROJECT = GateSetting(
+    "this project",
+    GATE_FAMILY,
+    "preview_teacher",
+    DEFAULT_THRESHOLD,
+    "cdgmp",
+    False,
+    required=True,
+    thresholds=(DEFAULT_THRESHOLD,),
+    seeds_dir=TAUGHT_DIR,
+)
+"""The gates CDGMP runs by default (the taught stack), three training seeds each beside that seed's experts, shield
+on. A taught gate imitates the teacher's lanes: the safety threshold is a term of the PPO reward only, so the family
+has one threshold."""
+V1 = GateSetting("v1", GATE_FAMILY, "fast", DEFAULT_THRESHOLD, "cdgmp-v1", False, required=True)
+"""The PPO-trained gates of earlier releases (``--stack v1``): shield on, the ``fast`` preset."""
+SETTINGS = (PAPER_SETTING, THIS_PROJECT, V1)
 
 
 @dataclass(frozen=True)
@@ -133,31 +179,42 @@ def gate_key(setting: GateSetting, backbone: str, threshold: float) -> str:
     return f"{setting.key}/{backbone}/t{threshold:g}"
 
 
-def _table_gates(setting: GateSetting) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
+def _rows_of(setting: GateSetting) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
     """(backbone, threshold) of a setting's rows in the backbone table and in the threshold table."""
     return [(b, setting.backbone_threshold) for b in PAPER_BY_BACKBONE], [
-        ("transformer", t) for t in PAPER_BY_THRESHOLD
+        ("transformer", t) for t in setting.thresholds
     ]
 
 
-def _gate_checkpoints(checkpoints_dir: Path | None) -> dict[str, tuple[Path, GateSetting, str, float]]:
-    """Every gate the two tables need, each once: key -> (checkpoint, setting, backbone, threshold)."""
+@dataclass(frozen=True)
+class TableGate:
+    """One gate of the tables: its family, backbone and threshold, and its policy files (none: not trained)."""
+
+    setting: GateSetting
+    backbone: str
+    threshold: float
+    files: list[Path]
+
+
+def table_gates(checkpoints_dir: Path | None) -> dict[str, TableGate]:
+    """Every gate the two tables need, each once, by key."""
     out = {}
     for setting in SETTINGS:
-        by_backbone, by_threshold = _table_gates(setting)
+        by_backbone, by_threshold = _rows_of(setting)
         for backbone, threshold in by_backbone + by_threshold:
-            path = gate_checkpoint(backbone, threshold, _root(checkpoints_dir), setting.family)
-            out[gate_key(setting, backbone, threshold)] = (path, setting, backbone, threshold)
+            files = setting.gate_files(_root(checkpoints_dir), backbone, threshold)
+            out[gate_key(setting, backbone, threshold)] = TableGate(setting, backbone, threshold, files)
     return out
 
 
 def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Path]]:
-    """The trained gates' folders (with their TensorBoard logs), grouped as in the tables, a group per setting."""
-    gates = _gate_checkpoints(checkpoints_dir)
+    """The PPO-trained gates' folders (with their TensorBoard logs), grouped as in the tables, a group per setting
+    (a taught gate has no reward curve)."""
+    gates = table_gates(checkpoints_dir)
     groups = {}
-    for setting in SETTINGS:
-        by_backbone, by_threshold = _table_gates(setting)
-        trained = {key: path.parent for key, (path, *_) in gates.items() if path.is_file()}
+    for setting in (s for s in SETTINGS if s.seeds_dir is None):
+        by_backbone, by_threshold = _rows_of(setting)
+        trained = {key: g.files[0].parent for key, g in gates.items() if len(g.files) == 1}
         groups[f"{setting.name}: by gate backbone ({setting.backbone_threshold:g} m)"] = {
             b: trained[gate_key(setting, b, t)] for b, t in by_backbone if gate_key(setting, b, t) in trained
         }
@@ -167,17 +224,13 @@ def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Pa
     return groups
 
 
-def _trained(path: Path) -> bool:
-    """Whether a gate's ``model.zip`` is there, or its folder is a folder of training seeds (``train-gate --seeds``)."""
-    return path.is_file() or bool(seed_folders(path.parent))
-
-
 def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
     """Fail before any run when a gate or the monolithic policy is missing, naming the commands that make them."""
     missing = [
-        f"{path} ({setting.train_command(b, t)})"
-        for path, setting, b, t in _gate_checkpoints(checkpoints_dir).values()
-        if setting.required and not _trained(path)
+        f"{g.setting.folder(_root(checkpoints_dir), g.backbone, g.threshold)} "
+        f"({g.setting.train_command(g.backbone, g.threshold)})"
+        for g in table_gates(checkpoints_dir).values()
+        if g.setting.required and not g.files
     ]
     mono = monolithic_checkpoint(_root(checkpoints_dir))
     if not mono.is_file():
@@ -191,22 +244,21 @@ def _root(checkpoints_dir: Path | None) -> Path:
     return CHECKPOINT_DIR if checkpoints_dir is None else Path(checkpoints_dir)
 
 
-def _table_rows(by_threshold: bool, gates: dict[str, tuple[Path, GateSetting, str, float]]) -> list[TableRow]:
+def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRow]:
     """One table's rows: each setting's gates (the paper's numbers beside the paper setting's), then the baselines."""
     rows = []
     for setting in SETTINGS:
-        for backbone, threshold in _table_gates(setting)[by_threshold]:
+        for backbone, threshold in _rows_of(setting)[by_threshold]:
             paper = PAPER_BY_THRESHOLD[threshold] if by_threshold else PAPER_BY_BACKBONE[backbone]
             label = f"CDGMP, threshold {threshold:g} m" if by_threshold else f"CDGMP, {backbone} gate, {threshold:g} m"
             key = gate_key(setting, backbone, threshold)
-            trained = _trained(gates[key][0])
             rows.append(
                 TableRow(
                     label,
                     key,
                     setting.name,
                     paper if setting.with_paper_numbers else None,
-                    None if trained else setting.train_command(backbone, threshold),
+                    None if gates[key].files else setting.train_command(backbone, threshold),
                 )
             )
     return rows + [TableRow(name, name, "baseline") for name in BASELINES]
@@ -227,11 +279,11 @@ def make_tables(
     """Evaluate every gate of the two tables and the baselines on the same seeds (all at once with ``ray``, see
     :class:`~comocavs_sumo.evaluation.runner.EvaluationBatch`)."""
     check_table_checkpoints(checkpoints_dir)
-    gates = _gate_checkpoints(checkpoints_dir)
+    gates = table_gates(checkpoints_dir)
     runs: dict[str, tuple[str, list[ControllerOptions]]] = {
-        key: ("cdgmp", [ControllerOptions(checkpoint=file) for file in policy_files([path.parent])])
-        for key, (path, _, _, _) in gates.items()
-        if _trained(path)
+        key: ("cdgmp", [ControllerOptions(checkpoint=file) for file in gate.files])
+        for key, gate in gates.items()
+        if gate.files
     }  # a gate trained with several seeds is one variant: a run per (training seed, seed)
     for name in BASELINES:
         options = (
@@ -362,12 +414,16 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
         "its own "
         "result (same protocol, its simulator). decide = wall time of the controller's decision for all CAVs per step.",
         "",
-        f"Two families of gates. *{PAPER_SETTING.name}*: trained as the paper ran them (`--preset "
+        f"Three families of gates. *{PAPER_SETTING.name}*: trained as the paper ran them (`train-gate --preset "
         f"{PAPER_SETTING.preset}`: its hyper-parameters and reward table, safety shield off), backbones compared at "
         f"{PAPER_SETTING.backbone_threshold:g} m as the paper's backbone table was (its Transformer row repeats the "
         f"{PAPER_BACKBONE_THRESHOLD:g} m row of its threshold table); the paper's numbers stand beside these rows. "
-        f"*{THIS_PROJECT.name}*: the gates the `cdgmp` controller uses (`--preset {THIS_PROJECT.preset}`, shield on), "
-        f"backbones at the project's default threshold, {THIS_PROJECT.backbone_threshold:g} m.",
+        f"*{THIS_PROJECT.name}*: the gates the `cdgmp` controller runs by default, the taught stack (`imitate "
+        f"--preset {THIS_PROJECT.preset}`, shield on, three training seeds each beside that seed's experts), "
+        f"backbones at {THIS_PROJECT.backbone_threshold:g} m; a taught gate imitates the teacher's lanes and the "
+        "safety threshold is a term of the PPO reward only, so this family has one threshold row. "
+        f"*{V1.name}*: the PPO-trained gates of earlier releases (`train-gate --preset {V1.preset}`, shield on, "
+        f"`--stack v1`), backbones at {V1.backbone_threshold:g} m.",
         "",
     ]
     if command:

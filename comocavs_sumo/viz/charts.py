@@ -11,7 +11,7 @@ import numpy as np
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.statistics import performance_profiles
 from comocavs_sumo.evaluation.suite import Suite
-from comocavs_sumo.evaluation.tables import PAPER_SETTING, THIS_PROJECT, Tables
+from comocavs_sumo.evaluation.tables import PAPER_SETTING, THIS_PROJECT, V1, Tables
 from comocavs_sumo.viz.figures import png_figure
 
 
@@ -48,7 +48,12 @@ def save_comparison_plot(results: Sequence[EvaluationResult], out: Path) -> None
         fig.tight_layout()
 
 
-SETTING_COLOURS = {PAPER_SETTING.name: "tab:blue", THIS_PROJECT.name: "tab:green", "baseline": "tab:gray"}
+SETTING_COLOURS = {
+    PAPER_SETTING.name: "tab:blue",
+    THIS_PROJECT.name: "tab:green",
+    V1.name: "tab:olive",
+    "baseline": "tab:gray",
+}
 
 
 def save_tables_plot(tables: Tables, out: Path) -> None:

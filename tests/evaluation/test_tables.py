@@ -1,5 +1,6 @@
-"""`comocavs tables` end to end on tiny real checkpoints: both tables with both families of gates (the paper's
-setting, this project's), the baselines, the paper's numbers beside the paper setting's rows, atomic outputs."""
+"""`comocavs tables` end to end on tiny real checkpoints: both tables with the three families of gates (the paper's
+setting, this project's taught gates, v1's), the baselines, the paper's numbers beside the paper setting's rows,
+atomic outputs."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from comocavs_sumo.evaluation.tables import (
     PAPER_BY_THRESHOLD,
     PAPER_SETTING,
     THIS_PROJECT,
+    V1,
 )
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
@@ -40,8 +42,8 @@ def cli(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory) -> Path:
-    """Every gate of the two tables (one tiny trained gate per backbone, copied to the other thresholds and to the
-    paper setting's folders) and a tiny monolithic policy."""
+    """Every gate of the two tables (one tiny trained gate per backbone, copied to the other thresholds, to the
+    paper setting's folders and to two training seeds of the taught family's) and a tiny monolithic policy."""
     root = tmp_path_factory.mktemp("tables")
     (root / "gate.yaml").write_text(TINY_GATE)
     (root / "mono.yaml").write_text(TINY_MONOLITHIC)
@@ -58,7 +60,7 @@ def checkpoints(tmp_path_factory) -> Path:
             "--no-progress",
         )
         assert res.returncode == 0, res.stderr
-    for setting in (PAPER_SETTING, THIS_PROJECT):
+    for setting in (PAPER_SETTING, V1):
         wanted = [(b, setting.backbone_threshold) for b in PAPER_BY_BACKBONE] + [
             ("transformer", t) for t in PAPER_BY_THRESHOLD
         ]
@@ -66,6 +68,11 @@ def checkpoints(tmp_path_factory) -> Path:
             folder = ckpt / f"{setting.family}_{backbone}_t{threshold:g}"
             if not folder.exists():
                 shutil.copytree(ckpt / f"gate_{backbone}_t1", folder)
+    for seed in (0, 1):
+        for backbone in PAPER_BY_BACKBONE:
+            shutil.copytree(
+                ckpt / f"gate_{backbone}_t1", ckpt / THIS_PROJECT.seeds_dir / f"seed{seed}" / f"gate_{backbone}_t1"
+            )
     res = cli(
         "train-monolithic", "--config", str(root / "mono.yaml"), "--out", str(ckpt / "monolithic"), "--no-progress"
     )
@@ -97,22 +104,29 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
         ("CDGMP, transformer gate, 2 m", "paper setting"),
         ("CDGMP, lstm gate, 2 m", "paper setting"),
         ("CDGMP, mlp gate, 2 m", "paper setting"),
-        ("CDGMP, transformer gate, 1 m", "this project"),
-        ("CDGMP, lstm gate, 1 m", "this project"),
-        ("CDGMP, mlp gate, 1 m", "this project"),
+        ("CDGMP, transformer gate, 1 m (2 training seeds)", "this project"),
+        ("CDGMP, lstm gate, 1 m (2 training seeds)", "this project"),
+        ("CDGMP, mlp gate, 1 m (2 training seeds)", "this project"),
+        ("CDGMP, transformer gate, 1 m", "v1"),
+        ("CDGMP, lstm gate, 1 m", "v1"),
+        ("CDGMP, mlp gate, 1 m", "v1"),
     ):
         assert md.count(f"| {label} | {setting} |") == 1
     for threshold in ("0.5", "1", "1.5", "2"):
-        for setting in ("paper setting", "this project"):
+        for setting in ("paper setting", "v1"):
             assert md.count(f"| CDGMP, threshold {threshold} m | {setting} |") == 1
+    # A taught gate has no threshold of its own: the taught family's one threshold row is its Transformer's.
+    assert md.count("| CDGMP, threshold 1 m (2 training seeds) | this project |") == 1
+    assert "| this project |" not in md.replace("1 m (2 training seeds) | this project |", "")
     for baseline in BASELINES:
         assert md.count(f"| {baseline} | baseline |") == 2, baseline
     # The paper's numbers stand beside the paper setting's rows only: its backbone table is its 2.0 m row.
     assert md.count("| 6.67 / 1.64 / 2 |") == 2 and md.count("| 2.67 / 3.20 / 0 |") == 1
     data = json.loads((out / "tables.json").read_text())
     assert data["seeds"] == [0, 1] and data["steps"] == 30
-    # 12 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 7 baselines.
-    assert len(BASELINES) == 7 and len(data["results"]) == 12 + 7
+    # 6 + 3 + 6 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 7
+    # baselines.
+    assert len(BASELINES) == 7 and len(data["results"]) == 6 + 3 + 6 + 7
     paper_rows = [r for r in data["by_backbone"] + data["by_threshold"] if r["setting"] == "paper setting"]
     assert all(r["paper"] for r in paper_rows) and len(paper_rows) == 3 + 4
     assert not any(r["paper"] for r in data["by_backbone"] + data["by_threshold"] if r["setting"] != "paper setting")
@@ -122,14 +136,21 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
         by_threshold["CDGMP, threshold 2 m", "paper setting"]
         == by_backbone["CDGMP, transformer gate, 2 m", "paper setting"]
     )
+    assert by_threshold["CDGMP, threshold 1 m", "v1"] == by_backbone["CDGMP, transformer gate, 1 m", "v1"]
     assert (
         by_threshold["CDGMP, threshold 1 m", "this project"]
         == by_backbone["CDGMP, transformer gate, 1 m", "this project"]
+        == "cdgmp/transformer/t1"
     )
     for r in data["by_backbone"] + data["by_threshold"]:
         result = data["results"][r["key"]]
-        assert r["summary"] == result["summary"] and len(result["per_seed"]) == 2
-    assert data["results"]["cdgmp/lstm/t1"]["backbone"] == "lstm"
+        taught = r["setting"] == "this project"
+        assert r["summary"] == result["summary"] and len(result["per_seed"]) == (4 if taught else 2)
+    taught_mlp = data["results"]["cdgmp/mlp/t1"]
+    assert taught_mlp["policies"] == [
+        str(checkpoints / "imitation" / f"seed{s}" / "gate_mlp_t1" / "model.zip") for s in (0, 1)
+    ]
+    assert data["results"]["cdgmp-v1/lstm/t1"]["backbone"] == "lstm"
     assert data["results"]["cdgmp-paper/mlp/t2"]["backbone"] == "mlp"
     assert (out / "tables.png").stat().st_size > 10_000 and (out / "gate_training_rewards.png").stat().st_size > 10_000
     assert not list(out.glob("*.tmp*"))
@@ -141,8 +162,16 @@ def test_tables_refuse_missing_checkpoints_before_running(checkpoints, tmp_path)
     shutil.rmtree(partial / "gate_mlp_t1")
     res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
-    assert "gate_mlp_t1/model.zip (comocavs train-gate --backbone mlp --safety-threshold 1 --preset fast)" in res.stderr
+    assert "gate_mlp_t1 (comocavs train-gate --backbone mlp --safety-threshold 1 --preset fast)" in res.stderr
     assert not (tmp_path / "r" / "tables.md").exists()
+    for seed in (0, 1):  # the taught family's LSTM gate, which sits beside each training seed's experts
+        shutil.rmtree(partial / "imitation" / f"seed{seed}" / "gate_lstm_t1")
+    res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+    assert (
+        "imitation/seed<S>/gate_lstm_t1 (comocavs imitate --preset preview_teacher --backbone lstm --experts "
+        "training/checkpoints/imitation --seeds 0-2 --out training/checkpoints/imitation)"
+    ) in res.stderr
 
 
 def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_train_them(checkpoints, tmp_path):
@@ -157,7 +186,7 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
     assert "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper`" in md
     assert "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper`" in md
     data = json.loads((out / "tables.json").read_text())
-    assert len(data["results"]) == 12 - 2 + len(BASELINES)  # the gates that are there and the baselines
+    assert len(data["results"]) == 15 - 2 + len(BASELINES)  # the gates that are there and the baselines
     missing = [r for r in data["by_backbone"] + data["by_threshold"] if r.get("missing")]
     assert [(r["label"], r["summary"]) for r in missing] == [
         ("CDGMP, mlp gate, 2 m", None),
@@ -179,7 +208,7 @@ def test_a_gate_trained_with_several_seeds_is_one_row_of_all_its_runs(checkpoint
     res = cli("tables", "--seeds", "0-1", "--steps", "10", "--workers", "1", "--checkpoints", str(variant),
               "--out-dir", str(out), "--no-progress")  # fmt: skip
     assert res.returncode == 0, res.stderr
-    result = json.loads((out / "tables.json").read_text())["results"]["cdgmp/mlp/t1"]
+    result = json.loads((out / "tables.json").read_text())["results"]["cdgmp-v1/mlp/t1"]
     assert result["policies"] == [str(gate / f"seed{s}" / "model.zip") for s in (4, 7)]
     assert result["summary"]["runs"] == 4
-    assert "| CDGMP, mlp gate, 1 m (2 training seeds) | this project |" in (out / "tables.md").read_text()
+    assert "| CDGMP, mlp gate, 1 m (2 training seeds) | v1 |" in (out / "tables.md").read_text()
