@@ -2,7 +2,8 @@
 
     .venv/bin/python scripts/interval_widths.py RESULT.json [6 12 30]
 
-RESULT.json is `comocavs evaluate --json` output; prints a Markdown table of collisions and mean speed per N.
+RESULT.json is `comocavs evaluate --json` output (one policy, or a variant of several: every policy's runs on the
+first N seeds); prints a Markdown table of collisions and mean speed per N.
 """
 
 from __future__ import annotations
@@ -16,16 +17,19 @@ from comocavs_sumo.evaluation.statistics import mean_interval
 
 def main(path: str, counts: list[int]) -> None:
     runs = json.loads(Path(path).read_text())["per_seed"]
-    print("| seeds | collisions avg [95 % CI] | width | mean speed (m/s) [95 % CI] | width |")
-    print("|---:|---:|---:|---:|---:|")
+    seeds = sorted({r["seed"] for r in runs})
+    print("| seeds | runs | collisions avg [95 % CI] | width | mean speed (m/s) [95 % CI] | width |")
+    print("|---:|---:|---:|---:|---:|---:|")
     for n in counts:
-        if n > len(runs):
-            raise SystemExit(f"{path} has {len(runs)} runs; {n} asked for")
-        collisions = mean_interval([r["collisions"] for r in runs[:n]])
-        speed = mean_interval([r["mean_speed"] for r in runs[:n]])
+        if n > len(seeds):
+            raise SystemExit(f"{path} has {len(seeds)} seeds; {n} asked for")
+        first = set(seeds[:n])  # a variant of several policies: every policy's runs on these seeds
+        chosen = [r for r in runs if r["seed"] in first]
+        collisions = mean_interval([r["collisions"] for r in chosen])
+        speed = mean_interval([r["mean_speed"] for r in chosen])
         print(
-            f"| {n} | {collisions.text(2)} | {collisions.high - collisions.low:.2f} | {speed.text(3)} | "
-            f"{speed.high - speed.low:.3f} |"
+            f"| {n} | {len(chosen)} | {collisions.text(2)} | {collisions.high - collisions.low:.2f} | "
+            f"{speed.text(3)} | {speed.high - speed.low:.3f} |"
         )
 
 

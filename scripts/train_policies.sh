@@ -10,10 +10,13 @@
 # 2.0 m, the threshold at which the paper compared its backbones.
 # `traffic` fine-tunes the shipped experts with CAVs on the other lane (training/checkpoints/traffic/,
 # ~6 min each; needs the shipped experts first), for `cdgmp --experts training/checkpoints/traffic`.
-# `taught` is the taught stack (`cdgmp --stack taught`): experts and gate taught by the preview teacher (DAgger),
-# training seeds 0-2 (~10-28 min each), into $RUNS/imitation. Each gate records its experts' folder, so a stack ships
-# from where it was trained: the shipped one was made with `--out training/checkpoints/imitation` (add --overwrite).
-#   bash scripts/train_policies.sh [experts] [gates] [monolithic] [traffic] [taught] [paper]   (default: the first four)
+# `taught` is the taught stack, what `cdgmp` runs by default: experts and Transformer gate taught by the preview
+# teacher (DAgger), training seeds 0-2 (~7-13 min each), into $RUNS/imitation; `taught_gates` the taught LSTM and MLP
+# gates beside each seed's experts (imitate --experts; the tables' family; needs `taught` first). Each gate records
+# its experts' folder, so a stack ships from where it was trained: the shipped one was made with
+# `--out training/checkpoints/imitation` (add --overwrite). `experts`, `gates` and `traffic` are the v1 stack's.
+#   bash scripts/train_policies.sh [taught] [taught_gates] [monolithic] [experts] [gates] [traffic] [paper]
+#   (default: the first three: this project's family)
 # The same set as one Ray Tune sweep (here, or on a cluster with --address; retries, --resume):
 #   .venv/bin/comocavs sweep --grid training/configs/sweeps/paper.yaml [--out runs/sweep]
 set -euo pipefail
@@ -21,7 +24,7 @@ cd "$(dirname "$0")/.."
 C=${COMOCAVS:-.venv/bin/comocavs}
 RUNS=${RUNS:-runs}
 parts=("$@")
-[ ${#parts[@]} -eq 0 ] && parts=(experts gates monolithic traffic)
+[ ${#parts[@]} -eq 0 ] && parts=(taught taught_gates monolithic)
 for part in "${parts[@]}"; do
   case $part in
     experts)
@@ -43,12 +46,17 @@ for part in "${parts[@]}"; do
       done ;;
     taught)
       $C imitate --preset preview_teacher --seeds 0-2 --out "$RUNS/imitation" ;;
+    taught_gates)
+      for backbone in lstm mlp; do
+        $C imitate --preset preview_teacher --backbone $backbone --experts "$RUNS/imitation" --seeds 0-2 \
+          --out "$RUNS/imitation"
+      done ;;
     paper)
       for spec in "transformer 2" "lstm 2" "mlp 2" "transformer 1.5" "transformer 1" "transformer 0.5"; do
         set -- $spec
         $C train-gate --backbone "$1" --safety-threshold "$2" --preset paper --out "$RUNS/paper_$1_t$2"
       done ;;
     *)
-      echo "unknown part '$part'; allowed: experts, gates, monolithic, traffic, taught, paper" >&2; exit 2 ;;
+      echo "unknown part '$part'; allowed: taught, taught_gates, monolithic, experts, gates, traffic, paper" >&2; exit 2 ;;
   esac
 done
