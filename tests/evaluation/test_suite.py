@@ -42,6 +42,8 @@ def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tm
         "cdgmp",
         "rule",
         "rule-shield",
+        "--stack",
+        "v1",  # one policy per backbone (the default, taught stack runs in the settings test below)
         "--backbones",
         "transformer",
         "mlp",
