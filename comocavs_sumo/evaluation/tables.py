@@ -110,7 +110,7 @@ THIS_PROJECT = GateSetting(
     DEFAULT_THRESHOLD,
     "cdgmp",
     False,
-    required=False,  # its LSTM and MLP gates are taught beside its experts in a later step: rows until then
+    required=True,
     thresholds=(DEFAULT_THRESHOLD,),
     seeds_dir=TAUGHT_DIR,
 )

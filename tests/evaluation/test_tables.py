@@ -160,20 +160,24 @@ def test_tables_refuse_missing_checkpoints_before_running(checkpoints, tmp_path)
     partial = tmp_path / "ckpt"
     shutil.copytree(checkpoints, partial)
     shutil.rmtree(partial / "gate_mlp_t1")
-    r = tmp_path / "r"
-    res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(r))
+    res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert "gate_mlp_t1 (comocavs train-gate --backbone mlp --safety-threshold 1 --preset fast)" in res.stderr
-    assert not (r / "tables.md").exists()
+    assert not (tmp_path / "r" / "tables.md").exists()
+    for seed in (0, 1):  # the taught family's LSTM gate, which sits beside each training seed's experts
+        shutil.rmtree(partial / "imitation" / f"seed{seed}" / "gate_lstm_t1")
+    res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+    assert (
+        "imitation/seed<S>/gate_lstm_t1 (comocavs imitate --preset preview_teacher --backbone lstm --experts "
+        "training/checkpoints/imitation --seeds 0-2 --out training/checkpoints/imitation)"
+    ) in res.stderr
 
 
 def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_train_them(checkpoints, tmp_path):
-    """The paper setting's gates (about 30 min of training each) are optional, and the taught family's until its LSTM
-    and MLP gates ship: missing ones are rows without results."""
+    """The paper setting's gates (about 30 min of training each) are optional: missing ones are rows without results."""
     partial = tmp_path / "ckpt"
     shutil.copytree(checkpoints, partial, ignore=shutil.ignore_patterns("paper_mlp_t2", "paper_transformer_t0.5"))
-    for seed in (0, 1):  # the taught family's LSTM gate, which sits beside each training seed's experts
-        shutil.rmtree(partial / "imitation" / f"seed{seed}" / "gate_lstm_t1")
     out = tmp_path / "reports"
     args = ["--seeds", "0", "--steps", "10", "--workers", "1", "--checkpoints", str(partial), "--out-dir", str(out)]
     res = cli("tables", *args, "--no-progress")
@@ -181,17 +185,12 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
     md = (out / "tables.md").read_text()
     assert "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper`" in md
     assert "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper`" in md
-    assert (
-        "not trained yet: `comocavs imitate --preset preview_teacher --backbone lstm --experts "
-        "training/checkpoints/imitation --seeds 0-2 --out training/checkpoints/imitation`"
-    ) in md
     data = json.loads((out / "tables.json").read_text())
-    assert len(data["results"]) == 15 - 3 + len(BASELINES)  # the gates that are there and the baselines
-    missing = [(r["label"], r["setting"], r["summary"]) for r in data["by_backbone"] + data["by_threshold"]]
-    assert [m for m in missing if m[2] is None] == [
-        ("CDGMP, mlp gate, 2 m", "paper setting", None),
-        ("CDGMP, lstm gate, 1 m", "this project", None),
-        ("CDGMP, threshold 0.5 m", "paper setting", None),
+    assert len(data["results"]) == 15 - 2 + len(BASELINES)  # the gates that are there and the baselines
+    missing = [r for r in data["by_backbone"] + data["by_threshold"] if r.get("missing")]
+    assert [(r["label"], r["summary"]) for r in missing] == [
+        ("CDGMP, mlp gate, 2 m", None),
+        ("CDGMP, threshold 0.5 m", None),
     ]
 
 

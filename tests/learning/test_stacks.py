@@ -32,10 +32,12 @@ def test_v1_is_the_gate_of_each_backbone_and_taught_one_per_training_seed(tmp_pa
 
 
 @pytest.mark.parametrize("stack", STACKS)
-def test_each_shipped_gate_drives_with_experts_that_ship(stack):
-    """A stack's gates ship with the experts their metadata names (the taught ones: their own seed's)."""
-    gates = stack_gates(stack, "transformer")
-    assert gates and all(g.is_file() for g in gates)
+@pytest.mark.parametrize("backbone", ["transformer", "lstm", "mlp"])
+def test_each_shipped_gate_drives_with_experts_that_ship(stack, backbone):
+    """A stack's gates, every backbone, ship with the experts their metadata names (the taught ones: their own
+    seed's, one set of experts per seed for the three backbones)."""
+    gates = stack_gates(stack, backbone)
+    assert len(gates) == (3 if stack == "taught" else 1) and all(g.is_file() for g in gates)
     for gate in gates:
         env = read_metadata(gate, GATE_KIND)["config"]["env"]
         experts = DATA_ROOT / env["experts_dir"]
