@@ -251,8 +251,8 @@ def add_cdgmp_setting_args(p: argparse.ArgumentParser) -> None:
         choices=STACKS,
         default=None,
         help="for cdgmp without --checkpoint: the shipped gates and experts to run; taught: taught by the preview "
-        "teacher (every backbone), training seeds 0-2 as one variant (commands that run one policy, and evaluate's --gui, --fcd and "
-        "--trace, take seed 0's); v1: the PPO-trained gate and experts of earlier releases "
+        "teacher (every backbone), training seeds 0-2 as one variant (commands that run one policy, and evaluate's "
+        "--gui, --fcd and --trace, take seed 0's); v1: the PPO-trained gate and experts of earlier releases "
         f"(default: {DEFAULT_STACK}; recorded in the JSON)",
     )
     p.add_argument(
