@@ -79,8 +79,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--checkpoints",
         type=Path,
         default=None,
-        help="folder with gate_<backbone>_t<threshold>/, paper_<backbone>_t<threshold>/ and monolithic/ "
-        "(default: training/checkpoints)",
+        help="folder with imitation/seed<S>/gate_<backbone>_t1/ (the taught gates), gate_<backbone>_t<threshold>/ "
+        "(v1), paper_<backbone>_t<threshold>/ and monolithic/ (default: training/checkpoints)",
     )
     p.add_argument(
         "--out-dir",
