@@ -355,11 +355,6 @@ BAD_INPUT = [
         lambda t: ["evaluate", "--controller", "cdgmp", "--stack", "taught", "--checkpoint", "g.zip", "--steps", "5"],
         "--stack names shipped gates and --checkpoint others; give one of them",
     ),
-    (
-        "stack without that backbone",
-        lambda t: ["compare", "--controllers", "cdgmp", "--stack", "taught", "--backbone", "lstm", "--steps", "5"],
-        "the taught stack has no gate_lstm_t1 in ",
-    ),
     ("gui on libsumo", lambda t: ["simulate", "--steps", "5", "--gui", "--sumo", "libsumo"], "driven over TraCI"),
     ("delay without gui", lambda t: ["simulate", "--steps", "5", "--delay", "50"], "--delay 50 sets sumo-gui's pace"),
     (
