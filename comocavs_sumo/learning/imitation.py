@@ -511,7 +511,7 @@ def run_imitation(
         check_capacity(track, scenario)
     experts_cfg = [expert_training_config(cfg, lane) for lane in range(N_LANES)]
     kept = fixed_experts(cfg)
-    gate_cfg = gate_training_config(cfg, out if cfg.experts_dir is None else _data_path(cfg.experts_dir))
+    gate_cfg = gate_training_config(cfg, out if kept is None else kept[0].parent.parent)
     if experts_cfg[0].env.observation != experts_cfg[1].env.observation:
         raise ConfigError("the two experts' observation settings differ")
     expert_size = experts_cfg[0].env.observation.schema().size
