@@ -545,7 +545,7 @@ def run_imitation(
         for lane in taught_lanes:
             models[lane].policy.load_state_dict(PPO.load(expert_paths[lane], device="cpu").policy.state_dict())
         models[GATE_KIND].policy.load_state_dict(PPO.load(gate_path, device="cpu").policy.state_dict())
-        say(f"imitation: continuing {out} after round {fitted} of {cfg.rounds}")
+        say(f"imitation: continuing {home} after round {fitted} of {cfg.rounds}")
     t0 = time.perf_counter()
     data: dict[str, np.ndarray] | None = None
     for r in range(cfg.rounds):
