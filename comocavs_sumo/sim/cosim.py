@@ -34,7 +34,9 @@ from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend, SumoSimulation, con
 JUNCTION_NUDGE = 0.01
 """Lab metres a slow vehicle's start moves forward while its front would be on a junction (0.03 m long)."""
 RESPAWN_CLEARANCE = 0.5
-"""A re-spawned CAV starts at least this far (m, centre to centre) from every other vehicle."""
+"""A re-spawned CAV starts at least this far (m, centre to centre) from every other vehicle, where the ring has room."""
+RESPAWN_MIN_GAP = 0.1
+"""On a ring too crowded for that, the freest place is taken if it is a CAV length plus this (m) from everyone."""
 
 
 _REAL_ROWS = (
@@ -314,7 +316,14 @@ class CoSimulation:
             return self.snapshot
         keep = np.ones(len(self.ids), dtype=bool)
         keep[cav_indices] = False
-        lanes, lane_s = free_places(self.track, self.snapshot.xy[keep], len(cav_indices), RESPAWN_CLEARANCE, self.rng)
+        lanes, lane_s = free_places(
+            self.track,
+            self.snapshot.xy[keep],
+            len(cav_indices),
+            RESPAWN_CLEARANCE,
+            self.rng,
+            min_clearance=self.cfg.cav.length + RESPAWN_MIN_GAP,
+        )
         sp, k = self.cfg.spawn, len(lanes)
         # Random numbers are drawn only when errors are enabled, so runs without them keep their exact sequence.
         offset = (

@@ -103,13 +103,21 @@ def place_vehicles(track: RingTrack, cfg: ScenarioConfig, rng: np.random.Generat
 
 
 def free_places(
-    track: RingTrack, occupied_xy: np.ndarray, count: int, clearance: float, rng: np.random.Generator
+    track: RingTrack,
+    occupied_xy: np.ndarray,
+    count: int,
+    clearance: float,
+    rng: np.random.Generator,
+    min_clearance: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``count`` (lane, lane_s) places on lane centres, each farthest among random candidates from every vehicle.
 
-    Places are chosen one after another, so two re-spawned CAVs keep clear of each other too.
-    Raises SimulationError when no candidate is ``clearance`` away from all vehicles.
+    Places are chosen one after another, so two re-spawned CAVs keep clear of each other too. A place should be
+    ``clearance`` away from all vehicles; on a crowded ring, where none is, the farthest place is taken if it is at
+    least ``min_clearance`` away (24 vehicles spread evenly over both lanes leave none 0.5 m from all of them).
+    Raises SimulationError when not even that is free.
     """
+    floor = clearance if min_clearance is None else min(min_clearance, clearance)
     lanes = np.empty(count, dtype=int)
     lane_s = np.empty(count)
     occupied = np.asarray(occupied_xy, dtype=float).reshape(-1, 2)
@@ -118,9 +126,9 @@ def free_places(
         cand_lane = rng.integers(0, N_LANES, RESPAWN_CANDIDATES)
         cand_s = rng.uniform(0.0, 1.0, RESPAWN_CANDIDATES) * track.lane_lengths[cand_lane]
         best, clear, best_xy = _farthest_candidate(cand_lane, cand_s, lines, occupied)
-        if clear < clearance:
+        if clear < floor:
             raise SimulationError(
-                f"no free place on the ring with {clearance} m clearance for a re-spawn; the ring is too full"
+                f"no free place on the ring with {floor} m clearance for a re-spawn; the ring is too full"
             )
         lanes[k], lane_s[k] = cand_lane[best], cand_s[best]
         occupied = np.vstack([occupied, best_xy[None]])

@@ -40,3 +40,27 @@ def test_a_full_ring_is_a_clear_error(track):
     crowded = np.concatenate([line.at(np.linspace(0, line.length, 200, endpoint=False)) for line in track.lane_lines])
     with pytest.raises(SimulationError, match="no free place"):
         free_places(track, crowded, 1, 0.5, np.random.default_rng(0))
+
+
+def test_a_crowded_ring_takes_the_freest_place_above_the_floor(track):
+    # 12 vehicles per lane, spread evenly, the lanes half a spacing apart: no place on a lane centre is 0.5 m from
+    # all of them, some are 0.3 m.
+    left, right = track.lane_lines
+    spread = np.concatenate(
+        [
+            left.at(np.linspace(0, left.length, 12, endpoint=False)),
+            right.at(np.linspace(0, right.length, 12, endpoint=False) + right.length / 24),
+        ]
+    )
+    with pytest.raises(SimulationError, match="0.5 m clearance"):
+        free_places(track, spread, 1, 0.5, np.random.default_rng(0))
+    lanes, lane_s = free_places(track, spread, 1, 0.5, np.random.default_rng(0), min_clearance=0.3)
+    place = track.lane_lines[int(lanes[0])].at(lane_s[:1])
+    clear = np.hypot(*(spread - place).T).min()
+    assert 0.3 <= clear < 0.5
+    # The same place as the search without a floor would take, were it allowed: the floor draws no other numbers.
+    expected = reference(track, spread, 1, 0.0, np.random.default_rng(0))
+    np.testing.assert_array_equal(lanes, expected[0])
+    np.testing.assert_array_equal(lane_s, expected[1])
+    with pytest.raises(SimulationError, match="0.35 m clearance"):
+        free_places(track, spread, 1, 0.5, np.random.default_rng(0), min_clearance=0.35)
