@@ -52,7 +52,7 @@ def test_a_crowded_ring_takes_the_freest_place_above_the_floor(track):
             right.at(np.linspace(0, right.length, 12, endpoint=False) + right.length / 24),
         ]
     )
-    with pytest.raises(SimulationError, match="0.5 m clearance"):
+    with pytest.raises(SimulationError, match=r"0\.5 m clearance"):
         free_places(track, spread, 1, 0.5, np.random.default_rng(0))
     lanes, lane_s = free_places(track, spread, 1, 0.5, np.random.default_rng(0), min_clearance=0.3)
     place = track.lane_lines[int(lanes[0])].at(lane_s[:1])
@@ -62,5 +62,5 @@ def test_a_crowded_ring_takes_the_freest_place_above_the_floor(track):
     expected = reference(track, spread, 1, 0.0, np.random.default_rng(0))
     np.testing.assert_array_equal(lanes, expected[0])
     np.testing.assert_array_equal(lane_s, expected[1])
-    with pytest.raises(SimulationError, match="0.35 m clearance"):
+    with pytest.raises(SimulationError, match=r"0\.35 m clearance"):
         free_places(track, spread, 1, 0.5, np.random.default_rng(0), min_clearance=0.35)
