@@ -19,7 +19,7 @@ from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.control.shield import LANE_CHANGE_CHECKS
 from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
 from comocavs_sumo.learning.seeds import policy_variants as variants_of
-from comocavs_sumo.learning.stacks import DEFAULT_STACK, STACKS, stack_gates
+from comocavs_sumo.learning.stacks import DEFAULT_STACK, STACKS, named_stack, stack_gates
 from comocavs_sumo.sim.sumo_net import SUMO_APIS
 
 if TYPE_CHECKING:
@@ -349,7 +349,7 @@ def policy_variants(args: argparse.Namespace, controller: str) -> list[Controlle
     )
     if controller != "cdgmp" or args.checkpoint is not None:
         return variants_of(options, args.checkpoint)
-    stack = args.stack or DEFAULT_STACK
+    stack = named_stack(args.stack)
     gates = stack_gates(stack, args.backbone)  # a stack of one gate: the controller's own default, run as before
     return variants_of(dataclasses.replace(options, stack=stack), gates if len(gates) > 1 else None)
 

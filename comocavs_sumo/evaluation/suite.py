@@ -31,7 +31,7 @@ from comocavs_sumo.evaluation.statistics import (
     mean_interval,
 )
 from comocavs_sumo.learning.seeds import gate_dir, policy_variants, variant_paths
-from comocavs_sumo.learning.stacks import DEFAULT_STACK, DEFAULT_THRESHOLD, stack_gates
+from comocavs_sumo.learning.stacks import DEFAULT_THRESHOLD, named_stack, stack_gates
 
 REFERENCE = "sumo-lc2013"
 """The controller every cell's speed is compared with."""
@@ -108,7 +108,7 @@ def suite_entries(
     if checkpoints_dir is not None and settings.stack is not None:
         raise ComocavsError("--stack names shipped gates and --checkpoints others; give one of them")
     if checkpoints_dir is None:
-        settings = dataclasses.replace(settings, stack=settings.stack or DEFAULT_STACK)
+        settings = dataclasses.replace(settings, stack=named_stack(settings.stack))
 
     def gates(backbone: str) -> tuple[Path, ...]:
         if checkpoints_dir is None:

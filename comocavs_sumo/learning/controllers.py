@@ -35,7 +35,7 @@ from comocavs_sumo.learning.checkpoints import (
 )
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.policies import ExpertDriver, ExpertPolicy
-from comocavs_sumo.learning.stacks import DEFAULT_STACK, stack_gates
+from comocavs_sumo.learning.stacks import named_stack, stack_gates
 from comocavs_sumo.sim.snapshot import Snapshot
 
 
@@ -108,7 +108,7 @@ class CdgmpController(Controller):
 
     def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
         super().__init__(track, cfg, options)
-        self.stack = self.options.stack or (DEFAULT_STACK if self.options.checkpoint is None else None)
+        self.stack = named_stack(self.options.stack) if self.options.checkpoint is None else self.options.stack
         path = Path(self.options.checkpoint or stack_gates(self.stack, self.options.backbone)[0])
         meta = read_metadata(path, GATE_KIND)
         if self.options.backbone is not None and meta.get("backbone") != self.options.backbone:

@@ -30,12 +30,17 @@ def check_stack(stack: str) -> str:
     return stack
 
 
+def named_stack(stack: str | None) -> str:
+    """``stack``, checked, or the default one for None (no stack named)."""
+    return check_stack(stack or DEFAULT_STACK)
+
+
 def stack_gates(
     stack: str | None, backbone: str | None, threshold: float = DEFAULT_THRESHOLD, root: Path = CHECKPOINT_DIR
 ) -> list[Path]:
     """The gate files ``stack`` (None: the default one) runs at ``backbone`` and ``threshold``: one (``v1``), or one
     per training seed (``taught``)."""
-    stack = check_stack(stack or DEFAULT_STACK)
+    stack = named_stack(stack)
     name = gate_dir(backbone or DEFAULT_BACKBONE, threshold)
     if stack == "v1":
         return [Path(root) / name / MODEL_FILE]
