@@ -32,7 +32,7 @@ from comocavs_sumo.learning.seeds import (
     seed_children,
     seed_folders,
 )
-from comocavs_sumo.learning.stacks import DEFAULT_THRESHOLD, TAUGHT_DIR
+from comocavs_sumo.learning.stacks import DEFAULT_THRESHOLD, TAUGHT_DIR, TAUGHT_NO_SHIELD_DIR
 
 PAPER_BY_BACKBONE: dict[str, tuple[float, float, int]] = {
     "transformer": (6.67, 1.64, 2),
@@ -66,7 +66,8 @@ class GateSetting:
     key: str
     """Prefix of its keys in :attr:`Tables.results`."""
     with_paper_numbers: bool
-    """Whether the paper's own numbers stand beside its rows (they belong to the paper's setting only)."""
+    """Whether the paper's own numbers stand beside its rows where the threshold is the paper's (they belong to the
+    shield-off families only: the paper ran without a shield)."""
     required: bool
     """Whether ``tables`` refuses to run without every gate of the family; an optional family's missing gates
     are rows that name the command that trains them (the paper setting's take about 30 min each)."""
@@ -117,9 +118,22 @@ THIS_PROJECT = GateSetting(
 """The gates CDGMP runs by default (the taught stack), three training seeds each beside that seed's experts, shield
 on. A taught gate imitates the teacher's lanes: the safety threshold is a term of the PPO reward only, so the family
 has one threshold."""
+THIS_PROJECT_NO_SHIELD = GateSetting(
+    "this project, shield off",
+    GATE_FAMILY,
+    "no_shield",
+    DEFAULT_THRESHOLD,
+    "cdgmp-no-shield",
+    True,
+    required=False,
+    thresholds=(DEFAULT_THRESHOLD,),
+    seeds_dir=TAUGHT_NO_SHIELD_DIR,
+)
+"""The taught stack made to drive without its shield, as the paper's CDGMP does (``imitate --preset no_shield``):
+the paper's number stands beside its threshold row, which is at one of the paper's thresholds."""
 V1 = GateSetting("v1", GATE_FAMILY, "fast", DEFAULT_THRESHOLD, "cdgmp-v1", False, required=True)
 """The PPO-trained gates of earlier releases (``--stack v1``): shield on, the ``fast`` preset."""
-SETTINGS = (PAPER_SETTING, THIS_PROJECT, V1)
+SETTINGS = (PAPER_SETTING, THIS_PROJECT, THIS_PROJECT_NO_SHIELD, V1)
 
 
 @dataclass(frozen=True)
@@ -171,6 +185,7 @@ class Tables:
             "by_backbone": rows(self.by_backbone),
             "by_threshold": rows(self.by_threshold),
             "paper_backbone_ranking": ranking,
+            "against_paper": against_paper(self),
             "results": {k: r.to_dict() for k, r in self.results.items()},
         }
 
@@ -244,12 +259,19 @@ def _root(checkpoints_dir: Path | None) -> Path:
     return CHECKPOINT_DIR if checkpoints_dir is None else Path(checkpoints_dir)
 
 
+def _paper_numbers(by_threshold: bool, backbone: str, threshold: float) -> tuple[float, float, int] | None:
+    """The paper's row for a gate at this backbone and threshold, if the paper has one: its backbone table is at 2 m."""
+    if by_threshold:
+        return PAPER_BY_THRESHOLD.get(threshold)
+    return PAPER_BY_BACKBONE[backbone] if threshold == PAPER_BACKBONE_THRESHOLD else None
+
+
 def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRow]:
     """One table's rows: each setting's gates (the paper's numbers beside the paper setting's), then the baselines."""
     rows = []
     for setting in SETTINGS:
         for backbone, threshold in _rows_of(setting)[by_threshold]:
-            paper = PAPER_BY_THRESHOLD[threshold] if by_threshold else PAPER_BY_BACKBONE[backbone]
+            paper = _paper_numbers(by_threshold, backbone, threshold)
             label = f"CDGMP, threshold {threshold:g} m" if by_threshold else f"CDGMP, {backbone} gate, {threshold:g} m"
             key = gate_key(setting, backbone, threshold)
             rows.append(
@@ -399,6 +421,40 @@ def _ranking_lines(tables: Tables) -> list[str]:
     return lines
 
 
+def against_paper(tables: Tables) -> list[dict[str, Any]]:
+    """Each trained gate that has a paper row beside it (shield off, the paper's threshold), once: its collisions per
+    run against the paper's average, ``fewer`` or ``more`` where the 95 % interval lies wholly below or above it,
+    else ``not distinguishable``."""
+    out, seen = [], set()
+    for row in tables.by_backbone + tables.by_threshold:
+        if row.paper is None or row.missing or row.key in seen:
+            continue
+        seen.add(row.key)
+        interval, paper = tables.results[row.key].collisions_interval(), row.paper[0]
+        verdict = "fewer" if interval.high < paper else "more" if interval.low > paper else "not distinguishable"
+        out.append(
+            {"key": row.key, "setting": row.setting, "label": row.label, "paper_avg": paper,
+             "collisions": interval.to_dict(), "verdict": verdict}
+        )  # fmt: skip
+    return out
+
+
+def _against_paper_lines(tables: Tables) -> list[str]:
+    lines = [
+        "The shield-off gates against the paper's own rows (its simulator, the same protocol), computed from the 95 % "
+        "interval of collisions per run (fewer or more where it lies wholly below or above the paper's average):",
+        "",
+    ]
+    for c in against_paper(tables):
+        interval = Interval(**c["collisions"])
+        relation = {"fewer": "fewer than", "more": "more than"}.get(c["verdict"], "not distinguishable from")
+        lines.append(
+            f"- {c['setting']}, {c['label']}: {interval.text(2)} collisions per run over {interval.n_runs} runs, "
+            f"{relation} the paper's {c['paper_avg']:.2f}"
+        )
+    return lines
+
+
 def tables_markdown(tables: Tables, command: str = "") -> str:
     """Both tables as Markdown, with the protocol and the command that made them."""
     any_result = next(iter(tables.results.values()))
@@ -414,7 +470,7 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
         "its own "
         "result (same protocol, its simulator). decide = wall time of the controller's decision for all CAVs per step.",
         "",
-        f"Three families of gates. *{PAPER_SETTING.name}*: trained as the paper ran them (`train-gate --preset "
+        f"Four families of gates. *{PAPER_SETTING.name}*: trained as the paper ran them (`train-gate --preset "
         f"{PAPER_SETTING.preset}`: its hyper-parameters and reward table, safety shield off), backbones compared at "
         f"{PAPER_SETTING.backbone_threshold:g} m as the paper's backbone table was (its Transformer row repeats the "
         f"{PAPER_BACKBONE_THRESHOLD:g} m row of its threshold table); the paper's numbers stand beside these rows. "
@@ -422,6 +478,9 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
         f"--preset {THIS_PROJECT.preset}`, shield on, three training seeds each beside that seed's experts), "
         f"backbones at {THIS_PROJECT.backbone_threshold:g} m; a taught gate imitates the teacher's lanes and the "
         "safety threshold is a term of the PPO reward only, so this family has one threshold row. "
+        f"*{THIS_PROJECT_NO_SHIELD.name}*: the taught stack made to drive without its shield, as the paper's CDGMP "
+        f"does (`imitate --preset {THIS_PROJECT_NO_SHIELD.preset}`, three training seeds each), one threshold row "
+        "like the taught family's, with the paper's number beside it. "
         f"*{V1.name}*: the PPO-trained gates of earlier releases (`train-gate --preset {V1.preset}`, shield on, "
         f"`--stack v1`), backbones at {V1.backbone_threshold:g} m.",
         "",
@@ -438,6 +497,8 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
         "## Collisions by safety threshold (Transformer gate)",
         "",
         *_markdown_table(tables, tables.by_threshold),
+        "",
+        *_against_paper_lines(tables),
         "",
     ]
     return "\n".join(head + body)

@@ -20,6 +20,9 @@ DEFAULT_STACK = "taught"
 """The stack CDGMP runs with when none is named."""
 TAUGHT_DIR = "imitation"
 """Where the ``taught`` stack's seeds lie, under the checkpoints folder."""
+TAUGHT_NO_SHIELD_DIR = "imitation_no_shield"
+"""Where the seeds of the stack taught to drive without the shield lie (``imitate --preset no_shield``; the tables'
+shield-off family of this project, not a stack ``cdgmp`` runs by default)."""
 DEFAULT_BACKBONE = "transformer"
 DEFAULT_THRESHOLD = 1.0
 

@@ -1,6 +1,6 @@
-"""`comocavs tables` end to end on tiny real checkpoints: both tables with the three families of gates (the paper's
-setting, this project's taught gates, v1's), the baselines, the paper's numbers beside the paper setting's rows,
-atomic outputs."""
+"""`comocavs tables` end to end on tiny real checkpoints: both tables with the four families of gates (the paper's
+setting, this project's taught gates with and without the shield, v1's), the baselines, the paper's numbers beside the
+shield-off families' rows at the paper's thresholds, the statements against them, atomic outputs."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from comocavs_sumo.evaluation.tables import (
     PAPER_BY_THRESHOLD,
     PAPER_SETTING,
     THIS_PROJECT,
+    THIS_PROJECT_NO_SHIELD,
     V1,
 )
 
@@ -70,9 +71,10 @@ def checkpoints(tmp_path_factory) -> Path:
                 shutil.copytree(ckpt / f"gate_{backbone}_t1", folder)
     for seed in (0, 1):
         for backbone in PAPER_BY_BACKBONE:
-            shutil.copytree(
-                ckpt / f"gate_{backbone}_t1", ckpt / THIS_PROJECT.seeds_dir / f"seed{seed}" / f"gate_{backbone}_t1"
-            )
+            for taught in (THIS_PROJECT, THIS_PROJECT_NO_SHIELD):
+                shutil.copytree(
+                    ckpt / f"gate_{backbone}_t1", ckpt / taught.seeds_dir / f"seed{seed}" / f"gate_{backbone}_t1"
+                )
     res = cli(
         "train-monolithic", "--config", str(root / "mono.yaml"), "--out", str(ckpt / "monolithic"), "--no-progress"
     )
@@ -107,6 +109,9 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
         ("CDGMP, transformer gate, 1 m (2 training seeds)", "this project"),
         ("CDGMP, lstm gate, 1 m (2 training seeds)", "this project"),
         ("CDGMP, mlp gate, 1 m (2 training seeds)", "this project"),
+        ("CDGMP, transformer gate, 1 m (2 training seeds)", "this project, shield off"),
+        ("CDGMP, lstm gate, 1 m (2 training seeds)", "this project, shield off"),
+        ("CDGMP, mlp gate, 1 m (2 training seeds)", "this project, shield off"),
         ("CDGMP, transformer gate, 1 m", "v1"),
         ("CDGMP, lstm gate, 1 m", "v1"),
         ("CDGMP, mlp gate, 1 m", "v1"),
@@ -117,19 +122,32 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
             assert md.count(f"| CDGMP, threshold {threshold} m | {setting} |") == 1
     # A taught gate has no threshold of its own: the taught family's one threshold row is its Transformer's.
     assert md.count("| CDGMP, threshold 1 m (2 training seeds) | this project |") == 1
+    assert md.count("| CDGMP, threshold 1 m (2 training seeds) | this project, shield off |") == 1
     assert "| this project |" not in md.replace("1 m (2 training seeds) | this project |", "")
     for baseline in BASELINES:
         assert md.count(f"| {baseline} | baseline |") == 2, baseline
-    # The paper's numbers stand beside the paper setting's rows only: its backbone table is its 2.0 m row.
-    assert md.count("| 6.67 / 1.64 / 2 |") == 2 and md.count("| 2.67 / 3.20 / 0 |") == 1
+    # The paper's numbers stand beside the shield-off families' rows at the paper's thresholds only: its backbone table
+    # is at 2.0 m (the paper setting's), its threshold table has a 1 m row (the taught shield-off family's too).
+    assert md.count("| 6.67 / 1.64 / 2 |") == 2 and md.count("| 2.67 / 3.20 / 0 |") == 2
     data = json.loads((out / "tables.json").read_text())
     assert data["seeds"] == [0, 1] and data["steps"] == 30
-    # 6 + 3 + 6 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 7
+    # 6 + 3 + 3 + 6 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 7
     # baselines.
-    assert len(BASELINES) == 7 and len(data["results"]) == 6 + 3 + 6 + 7
+    assert len(BASELINES) == 7 and len(data["results"]) == 6 + 3 + 3 + 6 + 7
     paper_rows = [r for r in data["by_backbone"] + data["by_threshold"] if r["setting"] == "paper setting"]
     assert all(r["paper"] for r in paper_rows) and len(paper_rows) == 3 + 4
-    assert not any(r["paper"] for r in data["by_backbone"] + data["by_threshold"] if r["setting"] != "paper setting")
+    with_paper = [(r["setting"], r["label"]) for r in data["by_backbone"] + data["by_threshold"] if r["paper"]]
+    assert [x for x in with_paper if x[0] != "paper setting"] == [("this project, shield off", "CDGMP, threshold 1 m")]
+    # One statement per gate with a paper row (the paper setting's Transformer at 2 m once), computed from its interval.
+    against = data["against_paper"]
+    statements = [line for line in md.split("the paper's own rows")[1].splitlines() if line.startswith("- ")]
+    assert len(against) == len(statements) == 6 + 1
+    for c in against:
+        interval, paper = c["collisions"], c["paper_avg"]
+        expected = "fewer" if interval["high"] < paper else "more" if interval["low"] > paper else "not distinguishable"
+        assert c["verdict"] == expected and interval["n_runs"] == (4 if "shield off" in c["setting"] else 2)
+    shield_off_row = next(c for c in against if c["setting"] == "this project, shield off")
+    assert shield_off_row["key"] == "cdgmp-no-shield/transformer/t1" and shield_off_row["paper_avg"] == 2.67
     by_threshold = {(r["label"], r["setting"]): r["key"] for r in data["by_threshold"]}
     by_backbone = {(r["label"], r["setting"]): r["key"] for r in data["by_backbone"]}
     assert (
@@ -144,7 +162,7 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     )
     for r in data["by_backbone"] + data["by_threshold"]:
         result = data["results"][r["key"]]
-        taught = r["setting"] == "this project"
+        taught = r["setting"].startswith("this project")
         assert r["summary"] == result["summary"] and len(result["per_seed"]) == (4 if taught else 2)
     taught_mlp = data["results"]["cdgmp/mlp/t1"]
     assert taught_mlp["policies"] == [
@@ -175,9 +193,11 @@ def test_tables_refuse_missing_checkpoints_before_running(checkpoints, tmp_path)
 
 
 def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_train_them(checkpoints, tmp_path):
-    """The paper setting's gates (about 30 min of training each) are optional: missing ones are rows without results."""
+    """The paper setting's gates (about 30 min of training each) and the taught shield-off ones are optional: missing
+    ones are rows without results."""
     partial = tmp_path / "ckpt"
     shutil.copytree(checkpoints, partial, ignore=shutil.ignore_patterns("paper_mlp_t2", "paper_transformer_t0.5"))
+    shutil.rmtree(partial / THIS_PROJECT_NO_SHIELD.seeds_dir)
     out = tmp_path / "reports"
     args = ["--seeds", "0", "--steps", "10", "--workers", "1", "--checkpoints", str(partial), "--out-dir", str(out)]
     res = cli("tables", *args, "--no-progress")
@@ -185,13 +205,25 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
     md = (out / "tables.md").read_text()
     assert "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper`" in md
     assert "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper`" in md
+    assert (
+        "not trained yet: `comocavs imitate --preset no_shield --backbone lstm --experts "
+        "training/checkpoints/imitation_no_shield --seeds 0-2 --out training/checkpoints/imitation_no_shield`"
+    ) in md
     data = json.loads((out / "tables.json").read_text())
-    assert len(data["results"]) == 15 - 2 + len(BASELINES)  # the gates that are there and the baselines
-    missing = [r for r in data["by_backbone"] + data["by_threshold"] if r.get("missing")]
-    assert [(r["label"], r["summary"]) for r in missing] == [
-        ("CDGMP, mlp gate, 2 m", None),
-        ("CDGMP, threshold 0.5 m", None),
+    assert len(data["results"]) == 18 - 2 - 3 + len(BASELINES)  # the gates that are there and the baselines
+    missing = [
+        (r["label"], r["setting"], r["summary"]) for r in data["by_backbone"] + data["by_threshold"] if r.get("missing")
     ]
+    shield_off = "this project, shield off"
+    assert missing == [
+        ("CDGMP, mlp gate, 2 m", "paper setting", None),
+        ("CDGMP, transformer gate, 1 m", shield_off, None),
+        ("CDGMP, lstm gate, 1 m", shield_off, None),
+        ("CDGMP, mlp gate, 1 m", shield_off, None),
+        ("CDGMP, threshold 0.5 m", "paper setting", None),
+        ("CDGMP, threshold 1 m", shield_off, None),
+    ]
+    assert len(data["against_paper"]) == 6 - 2  # trained gates only
 
 
 def test_a_gate_trained_with_several_seeds_is_one_row_of_all_its_runs(checkpoints, tmp_path):

@@ -49,6 +49,30 @@ presets:
       min_front_gap: 0.4
       min_rear_gap: 0.2
       min_rear_time_gap: 0.5
+  no_shield:
+    # CDGMP without its shield, the paper's setting (issue 28's stop 41): nothing caps the experts' speed or checks
+    # the gate's lane changes, so the experts must drive safely on their own. The teacher keeps margins that the
+    # students' small errors can use: 1.2 cm between its previewed corners and the edges (0.3 cm above; the box at
+    # a lane's centre has 2 cm), IDM with 0.3 s headway and 0.1 m gap, and gentler lane changes (approach angle up
+    # to 0.3 rad, half the turn-back curvature). Taught with the preview teacher's settings, the experts left the
+    # road 87 times per run without the shield (tables protocol); with 1.2 cm margins but 0.4 rad lane changes, 11.
+    # Teacher alone, no shield, the drawn traffic: no collision, 0.913 m/s.
+    shield:
+      enabled: false
+    teacher:
+      idm_headway: 0.3
+      idm_accel: 2.5
+      idm_min_gap: 0.1
+      max_approach_angle: 0.3
+      turn_back_curvature: 1.0
+      heading_gain_speed: 0.8
+      edge_preview_steps: 6
+      edge_margin: 0.012
+      lane_speed_horizon: 4.0
+      change_threshold: 4.0
+      min_front_gap: 0.4
+      min_rear_gap: 0.2
+      min_rear_time_gap: 0.5
   smoke:
     # A few minutes: to see the whole chain run.
     rounds: 2
