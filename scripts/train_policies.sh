@@ -14,8 +14,11 @@
 # teacher (DAgger), training seeds 0-2 (~7-13 min each), into $RUNS/imitation; `taught_gates` the taught LSTM and MLP
 # gates beside each seed's experts (imitate --experts; the tables' family; needs `taught` first). Each gate records
 # its experts' folder, so a stack ships from where it was trained: the shipped one was made with
-# `--out training/checkpoints/imitation` (add --overwrite). `experts`, `gates` and `traffic` are the v1 stack's.
-#   bash scripts/train_policies.sh [taught] [taught_gates] [monolithic] [experts] [gates] [traffic] [paper]
+# `--out training/checkpoints/imitation` (add --overwrite). `no_shield` is the taught stack made to drive without
+# the shield, the paper's setting (the tables' shield-off family; ~13-16 min per training seed), into
+# $RUNS/imitation_no_shield (shipped from `--out training/checkpoints/imitation_no_shield`). `experts`, `gates` and
+# `traffic` are the v1 stack's.
+#   bash scripts/train_policies.sh [taught] [taught_gates] [monolithic] [no_shield] [experts] [gates] [traffic] [paper]
 #   (default: the first three: this project's family)
 # The same set as one Ray Tune sweep (here, or on a cluster with --address; retries, --resume):
 #   .venv/bin/comocavs sweep --grid training/configs/sweeps/paper.yaml [--out runs/sweep]
@@ -51,12 +54,15 @@ for part in "${parts[@]}"; do
         $C imitate --preset preview_teacher --backbone $backbone --experts "$RUNS/imitation" --seeds 0-2 \
           --out "$RUNS/imitation"
       done ;;
+    no_shield)
+      $C imitate --preset no_shield --seeds 0-2 --out "$RUNS/imitation_no_shield" ;;
     paper)
       for spec in "transformer 2" "lstm 2" "mlp 2" "transformer 1.5" "transformer 1" "transformer 0.5"; do
         set -- $spec
         $C train-gate --backbone "$1" --safety-threshold "$2" --preset paper --out "$RUNS/paper_$1_t$2"
       done ;;
     *)
-      echo "unknown part '$part'; allowed: taught, taught_gates, monolithic, experts, gates, traffic, paper" >&2; exit 2 ;;
+      echo "unknown part '$part'; allowed: taught, taught_gates, monolithic, no_shield, experts, gates, traffic, paper" >&2
+      exit 2 ;;
   esac
 done
