@@ -267,7 +267,8 @@ def _paper_numbers(by_threshold: bool, backbone: str, threshold: float) -> tuple
 
 
 def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRow]:
-    """One table's rows: each setting's gates (the paper's numbers beside the paper setting's), then the baselines."""
+    """One table's rows: each setting's gates (the paper's numbers beside the shield-off families' rows at its
+    thresholds), then the baselines."""
     rows = []
     for setting in SETTINGS:
         for backbone, threshold in _rows_of(setting)[by_threshold]:
