@@ -15,7 +15,8 @@
 # gates beside each seed's experts (imitate --experts; the tables' family; needs `taught` first). Each gate records
 # its experts' folder, so a stack ships from where it was trained: the shipped one was made with
 # `--out training/checkpoints/imitation` (add --overwrite). `no_shield` is the taught stack made to drive without
-# the shield, the paper's setting (the tables' shield-off family; ~13-16 min per training seed), into
+# the shield, the paper's setting (the tables' shield-off family; ~13-16 min per training seed, then its LSTM and
+# MLP gates beside each seed's experts), into
 # $RUNS/imitation_no_shield (shipped from `--out training/checkpoints/imitation_no_shield`). `experts`, `gates` and
 # `traffic` are the v1 stack's.
 #   bash scripts/train_policies.sh [taught] [taught_gates] [monolithic] [no_shield] [experts] [gates] [traffic] [paper]
@@ -55,7 +56,11 @@ for part in "${parts[@]}"; do
           --out "$RUNS/imitation"
       done ;;
     no_shield)
-      $C imitate --preset no_shield --seeds 0-2 --out "$RUNS/imitation_no_shield" ;;
+      $C imitate --preset no_shield --seeds 0-2 --out "$RUNS/imitation_no_shield"
+      for backbone in lstm mlp; do
+        $C imitate --preset no_shield --backbone $backbone --experts "$RUNS/imitation_no_shield" --seeds 0-2 \
+          --out "$RUNS/imitation_no_shield"
+      done ;;
     paper)
       for spec in "transformer 2" "lstm 2" "mlp 2" "transformer 1.5" "transformer 1" "transformer 0.5"; do
         set -- $spec

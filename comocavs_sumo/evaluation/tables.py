@@ -66,8 +66,9 @@ class GateSetting:
     key: str
     """Prefix of its keys in :attr:`Tables.results`."""
     with_paper_numbers: bool
-    """Whether the paper's own numbers stand beside its rows where the threshold is the paper's (they belong to the
-    shield-off families only: the paper ran without a shield)."""
+    """Whether the paper's own numbers stand beside its rows where the paper has a row of that backbone and
+    threshold (any threshold for a taught family's backbone rows); they belong to the shield-off families only: the
+    paper ran without a shield."""
     required: bool
     """Whether ``tables`` refuses to run without every gate of the family; an optional family's missing gates
     are rows that name the command that trains them (the paper setting's take about 30 min each)."""
@@ -76,6 +77,12 @@ class GateSetting:
     seeds_dir: str | None = None
     """For a taught family: the folder whose ``seed<S>/`` folders hold its gates, each beside its experts (what
     ``imitate --seeds`` writes); None: ``<family>_<backbone>_t<threshold>/`` itself (a run or a folder of seeds)."""
+
+    @property
+    def taught(self) -> bool:
+        """A taught gate imitates the teacher's lanes: the safety threshold, a term of the PPO reward only, does not
+        shape it, so the paper's row of its backbone at any threshold is a fair neighbour for its backbone rows."""
+        return self.seeds_dir is not None
 
     def folder(self, root: Path, backbone: str, threshold: float) -> Path:
         """Where the gate's files are (named in the errors)."""
@@ -145,6 +152,8 @@ class TableRow:
     setting: str
     """The :class:`GateSetting` name of a gate's row, "baseline" otherwise."""
     paper: tuple[float, float, int] | None = None
+    paper_row: str | None = None
+    """Which of the paper's rows :attr:`paper` is (its backbone and threshold)."""
     missing: str | None = None
     """For a gate not trained yet (of an optional family): the command that trains it; the row has no results."""
 
@@ -165,6 +174,7 @@ class Tables:
                     "key": r.key,
                     "setting": r.setting,
                     "paper": list(r.paper) if r.paper else None,
+                    "paper_row": r.paper_row,
                     "summary": None if r.missing else self.results[r.key].summary(),
                     **({"missing": r.missing} if r.missing else {}),
                 }
@@ -259,11 +269,14 @@ def _root(checkpoints_dir: Path | None) -> Path:
     return CHECKPOINT_DIR if checkpoints_dir is None else Path(checkpoints_dir)
 
 
-def _paper_numbers(by_threshold: bool, backbone: str, threshold: float) -> tuple[float, float, int] | None:
-    """The paper's row for a gate at this backbone and threshold, if the paper has one: its backbone table is at 2 m."""
+def _paper_numbers(
+    setting: GateSetting, by_threshold: bool, backbone: str, threshold: float
+) -> tuple[float, float, int] | None:
+    """The paper's row for a gate at this backbone and threshold, if the paper has one: its backbone table is at 2 m,
+    which stands beside a taught gate's backbone row at any threshold (it has no threshold term)."""
     if by_threshold:
         return PAPER_BY_THRESHOLD.get(threshold)
-    return PAPER_BY_BACKBONE[backbone] if threshold == PAPER_BACKBONE_THRESHOLD else None
+    return PAPER_BY_BACKBONE[backbone] if threshold == PAPER_BACKBONE_THRESHOLD or setting.taught else None
 
 
 def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRow]:
@@ -272,7 +285,8 @@ def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRo
     rows = []
     for setting in SETTINGS:
         for backbone, threshold in _rows_of(setting)[by_threshold]:
-            paper = _paper_numbers(by_threshold, backbone, threshold)
+            paper = _paper_numbers(setting, by_threshold, backbone, threshold) if setting.with_paper_numbers else None
+            paper_threshold = threshold if by_threshold else PAPER_BACKBONE_THRESHOLD
             label = f"CDGMP, threshold {threshold:g} m" if by_threshold else f"CDGMP, {backbone} gate, {threshold:g} m"
             key = gate_key(setting, backbone, threshold)
             rows.append(
@@ -280,7 +294,8 @@ def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRo
                     label,
                     key,
                     setting.name,
-                    paper if setting.with_paper_numbers else None,
+                    paper,
+                    f"{backbone}, {paper_threshold:g} m" if paper else None,
                     None if gates[key].files else setting.train_command(backbone, threshold),
                 )
             )
@@ -423,19 +438,19 @@ def _ranking_lines(tables: Tables) -> list[str]:
 
 
 def against_paper(tables: Tables) -> list[dict[str, Any]]:
-    """Each trained gate that has a paper row beside it (shield off, the paper's threshold), once: its collisions per
-    run against the paper's average, ``fewer`` or ``more`` where the 95 % interval lies wholly below or above it,
-    else ``not distinguishable``."""
+    """Each (trained gate, paper row beside it) pair, once (shield off; a taught Transformer gate stands beside two:
+    its backbone's and its threshold's): its collisions per run against the paper's average, ``fewer`` or ``more``
+    where the 95 % interval lies wholly below or above it, else ``not distinguishable``."""
     out, seen = [], set()
     for row in tables.by_backbone + tables.by_threshold:
-        if row.paper is None or row.missing or row.key in seen:
+        if row.paper is None or row.missing or (row.key, row.paper) in seen:
             continue
-        seen.add(row.key)
+        seen.add((row.key, row.paper))
         interval, paper = tables.results[row.key].collisions_interval(), row.paper[0]
         verdict = "fewer" if interval.high < paper else "more" if interval.low > paper else "not distinguishable"
         out.append(
-            {"key": row.key, "setting": row.setting, "label": row.label, "paper_avg": paper,
-             "collisions": interval.to_dict(), "verdict": verdict}
+            {"key": row.key, "setting": row.setting, "label": row.label, "paper_row": row.paper_row,
+             "paper_avg": paper, "collisions": interval.to_dict(), "verdict": verdict}
         )  # fmt: skip
     return out
 
@@ -451,7 +466,7 @@ def _against_paper_lines(tables: Tables) -> list[str]:
         relation = {"fewer": "fewer than", "more": "more than"}.get(c["verdict"], "not distinguishable from")
         lines.append(
             f"- {c['setting']}, {c['label']}: {interval.text(2)} collisions per run over {interval.n_runs} runs, "
-            f"{relation} the paper's {c['paper_avg']:.2f}"
+            f"{relation} the paper's {c['paper_avg']:.2f} ({c['paper_row']})"
         )
     return lines
 
@@ -481,7 +496,8 @@ def tables_markdown(tables: Tables, command: str = "") -> str:
         "safety threshold is a term of the PPO reward only, so this family has one threshold row. "
         f"*{THIS_PROJECT_NO_SHIELD.name}*: the taught stack made to drive without its shield, as the paper's CDGMP "
         f"does (`imitate --preset {THIS_PROJECT_NO_SHIELD.preset}`, three training seeds each), one threshold row "
-        "like the taught family's, with the paper's number beside it. "
+        "like the taught family's; the paper's numbers stand beside its rows too, its backbone table's (2 m) beside "
+        "the backbone rows, as a taught gate has no threshold term. "
         f"*{V1.name}*: the PPO-trained gates of earlier releases (`train-gate --preset {V1.preset}`, shield on, "
         f"`--stack v1`), backbones at {V1.backbone_threshold:g} m.",
         "",

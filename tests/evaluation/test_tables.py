@@ -126,9 +126,11 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     assert "| this project |" not in md.replace("1 m (2 training seeds) | this project |", "")
     for baseline in BASELINES:
         assert md.count(f"| {baseline} | baseline |") == 2, baseline
-    # The paper's numbers stand beside the shield-off families' rows at the paper's thresholds only: its backbone table
-    # is at 2.0 m (the paper setting's), its threshold table has a 1 m row (the taught shield-off family's too).
-    assert md.count("| 6.67 / 1.64 / 2 |") == 2 and md.count("| 2.67 / 3.20 / 0 |") == 2
+    # The paper's numbers stand beside the shield-off families' rows where the paper has one: its backbone table is at
+    # 2.0 m (the paper setting's, and the taught shield-off family's backbone rows, which have no threshold term), its
+    # threshold table has a 1 m row (the taught shield-off family's too).
+    assert md.count("| 6.67 / 1.64 / 2 |") == 3 and md.count("| 2.67 / 3.20 / 0 |") == 2
+    assert md.count("| 7.17 / 2.32 / 5 |") == 2 and md.count("| 8.17 / 2.32 / 6 |") == 2
     data = json.loads((out / "tables.json").read_text())
     assert data["seeds"] == [0, 1] and data["steps"] == 30
     # 6 + 3 + 3 + 6 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 7
@@ -137,17 +139,27 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     paper_rows = [r for r in data["by_backbone"] + data["by_threshold"] if r["setting"] == "paper setting"]
     assert all(r["paper"] for r in paper_rows) and len(paper_rows) == 3 + 4
     with_paper = [(r["setting"], r["label"]) for r in data["by_backbone"] + data["by_threshold"] if r["paper"]]
-    assert [x for x in with_paper if x[0] != "paper setting"] == [("this project, shield off", "CDGMP, threshold 1 m")]
-    # One statement per gate with a paper row (the paper setting's Transformer at 2 m once), computed from its interval.
+    shield_off = "this project, shield off"
+    assert [x for x in with_paper if x[0] != "paper setting"] == [
+        (shield_off, f"CDGMP, {b} gate, 1 m") for b in ("transformer", "lstm", "mlp")
+    ] + [(shield_off, "CDGMP, threshold 1 m")]
+    # One statement per (gate, paper row) pair (the paper setting's Transformer at 2 m once; the taught shield-off
+    # Transformer beside its backbone's row and its threshold's), computed from its interval.
     against = data["against_paper"]
     statements = [line for line in md.split("the paper's own rows")[1].splitlines() if line.startswith("- ")]
-    assert len(against) == len(statements) == 6 + 1
+    assert len(against) == len(statements) == 6 + 4
     for c in against:
         interval, paper = c["collisions"], c["paper_avg"]
         expected = "fewer" if interval["high"] < paper else "more" if interval["low"] > paper else "not distinguishable"
         assert c["verdict"] == expected and interval["n_runs"] == (4 if "shield off" in c["setting"] else 2)
-    shield_off_row = next(c for c in against if c["setting"] == "this project, shield off")
-    assert shield_off_row["key"] == "cdgmp-no-shield/transformer/t1" and shield_off_row["paper_avg"] == 2.67
+    shield_off_rows = [(c["key"], c["paper_row"], c["paper_avg"]) for c in against if c["setting"] == shield_off]
+    assert shield_off_rows == [
+        ("cdgmp-no-shield/transformer/t1", "transformer, 2 m", 6.67),
+        ("cdgmp-no-shield/lstm/t1", "lstm, 2 m", 7.17),
+        ("cdgmp-no-shield/mlp/t1", "mlp, 2 m", 8.17),
+        ("cdgmp-no-shield/transformer/t1", "transformer, 1 m", 2.67),
+    ]
+    assert "collisions per run over 4 runs, " in md and "the paper's 7.17 (lstm, 2 m)" in md
     by_threshold = {(r["label"], r["setting"]): r["key"] for r in data["by_threshold"]}
     by_backbone = {(r["label"], r["setting"]): r["key"] for r in data["by_backbone"]}
     assert (
