@@ -62,3 +62,9 @@ run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds
     --seeds 0-11 $W --json "$OUT/seeds/cdgmp_retrained_stack_seeds0-2.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/paper_mlp_t2 --seeds 0-11 \
     --steps 2000 $W --json "$OUT/seeds/paper_mlp_t2_seeds0-2.json"
+for backbone in transformer lstm mlp; do  # the taught stack without its shield, each gate beside its seed's experts
+    name=$([ $backbone = transformer ] && echo cdgmp_no_shield || echo cdgmp_no_shield_$backbone)
+    run no_shield $C evaluate --controller cdgmp \
+        --checkpoint training/checkpoints/imitation_no_shield/seed*/gate_${backbone}_t1/model.zip --seeds 0-11 \
+        --steps 2000 $W --json "$OUT/seeds/${name}_seeds0-11.json"
+done
