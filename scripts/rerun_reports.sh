@@ -60,8 +60,11 @@ run seeds $C evaluate --controller cdgmp $V1 --experts training/checkpoints/seed
     --json "$OUT/seeds/cdgmp_expert_seeds0-2.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/gate_transformer_t1_on_expert_seeds \
     --seeds 0-11 $W --json "$OUT/seeds/cdgmp_retrained_stack_seeds0-2.json"
-run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/paper_mlp_t2 --seeds 0-11 \
-    --steps 2000 $W --json "$OUT/seeds/paper_mlp_t2_seeds0-2.json"
+for backbone in transformer lstm mlp; do  # the paper's backbone table over training seeds, then its ranking
+    run paper_backbones $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/paper_${backbone}_t2 \
+        --seeds 0-11 --steps 2000 $W --json "$OUT/seeds/paper_${backbone}_t2_seeds0-2.json"
+done
+run paper_backbones .venv/bin/python scripts/paper_ranking.py "$OUT/seeds" --markdown "$OUT/seeds/paper_ranking.md"
 for backbone in transformer lstm mlp; do  # the taught stack without its shield, each gate beside its seed's experts
     name=$([ $backbone = transformer ] && echo cdgmp_no_shield || echo cdgmp_no_shield_$backbone)
     run no_shield $C evaluate --controller cdgmp \

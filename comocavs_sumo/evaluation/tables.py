@@ -10,6 +10,7 @@ distinct controller runs once; a family's Transformer gate at its backbone thres
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +78,10 @@ class GateSetting:
     seeds_dir: str | None = None
     """For a taught family: the folder whose ``seed<S>/`` folders hold its gates, each beside its experts (what
     ``imitate --seeds`` writes); None: ``<family>_<backbone>_t<threshold>/`` itself (a run or a folder of seeds)."""
+    backbone_seeds_dir: str | None = None
+    """For a PPO family whose backbone rows are trained with several seeds: the folder that holds those gates'
+    folders of seeds, ``<backbone_seeds_dir>/<family>_<backbone>_t<backbone_threshold>/seed<S>/`` (what ``train-gate
+    --seeds`` writes); its other threshold rows stay ``<family>_transformer_t<threshold>/``."""
 
     @property
     def taught(self) -> bool:
@@ -85,9 +90,16 @@ class GateSetting:
         return self.seeds_dir is not None
 
     def folder(self, root: Path, backbone: str, threshold: float) -> Path:
-        """Where the gate's files are (named in the errors)."""
+        """Where the gate's files are (named in the errors and in the command that trains it)."""
         name = gate_dir(backbone, threshold, self.family)
-        return Path(root) / (name if self.seeds_dir is None else f"{self.seeds_dir}/seed<S>/{name}")
+        if self.seeds_dir is not None:
+            return Path(root) / self.seeds_dir / "seed<S>" / name
+        under = self.backbone_seeds_dir if self.seeded(threshold) else None
+        return Path(root) / under / name if under else Path(root) / name
+
+    def seeded(self, threshold: float) -> bool:
+        """Whether a PPO gate at this threshold is a folder of training seeds under :attr:`backbone_seeds_dir`."""
+        return self.backbone_seeds_dir is not None and threshold == self.backbone_threshold
 
     def gate_files(self, root: Path, backbone: str, threshold: float) -> list[Path]:
         """The gate's policy files, one per training seed; empty when it is not trained."""
@@ -95,22 +107,38 @@ class GateSetting:
         if self.seeds_dir is not None:
             seeds = seed_children(Path(root) / self.seeds_dir)
             return [seed / name / MODEL_FILE for seed in seeds if (seed / name / MODEL_FILE).is_file()]
-        folder = Path(root) / name
+        folder = self.folder(root, backbone, threshold)
         return policy_files([folder]) if (folder / MODEL_FILE).is_file() or seed_folders(folder) else []
 
-    def train_command(self, backbone: str, threshold: float) -> str:
+    def train_command(self, root: Path, backbone: str, threshold: float) -> str:
+        """The command that trains the gate into ``root``, the checkpoints folder the tables read (shown as
+        ``training/checkpoints``, as typed in the project's folder, when it is the default)."""
+        shown = Path("training/checkpoints") if Path(root) == CHECKPOINT_DIR else Path(root)
+        out = self.folder(shown, backbone, threshold)
         if self.seeds_dir is None:
-            return f"comocavs train-gate --backbone {backbone} --safety-threshold {threshold:g} --preset {self.preset}"
-        out = f"training/checkpoints/{self.seeds_dir}"
+            seeds = " --seeds 0-2" if self.seeded(threshold) else ""
+            return (
+                f"comocavs train-gate --backbone {backbone} --safety-threshold {threshold:g} --preset {self.preset}"
+                f"{seeds} --out {out}"
+            )
+        out = shown / self.seeds_dir
         if backbone == "transformer":  # the run that teaches the experts too
             return f"comocavs imitate --preset {self.preset} --seeds 0-2 --out {out}"
         return f"comocavs imitate --preset {self.preset} --backbone {backbone} --experts {out} --seeds 0-2 --out {out}"
 
 
 PAPER_SETTING = GateSetting(
-    "paper setting", PAPER_GATE_FAMILY, "paper", PAPER_BACKBONE_THRESHOLD, "cdgmp-paper", True, required=False
+    "paper setting",
+    PAPER_GATE_FAMILY,
+    "paper",
+    PAPER_BACKBONE_THRESHOLD,
+    "cdgmp-paper",
+    True,
+    required=False,
+    backbone_seeds_dir="seeds",
 )
-"""The paper's hyper-parameters and reward table, shield off, backbones at 2.0 m (as the paper ran them)."""
+"""The paper's hyper-parameters and reward table, shield off, backbones at 2.0 m (as the paper ran them), three
+training seeds each (``seeds/paper_<backbone>_t2/``); the other thresholds one seed each."""
 THIS_PROJECT = GateSetting(
     "this project",
     GATE_FAMILY,
@@ -195,7 +223,7 @@ class Tables:
             "by_backbone": rows(self.by_backbone),
             "by_threshold": rows(self.by_threshold),
             "paper_backbone_ranking": ranking,
-            "against_paper": against_paper(self),
+            "against_paper": [c.to_dict() for c in against_paper(self)],
             "results": {k: r.to_dict() for k, r in self.results.items()},
         }
 
@@ -234,17 +262,23 @@ def table_gates(checkpoints_dir: Path | None) -> dict[str, TableGate]:
 
 def training_runs(checkpoints_dir: Path | None = None) -> dict[str, dict[str, Path]]:
     """The PPO-trained gates' folders (with their TensorBoard logs), grouped as in the tables, a group per setting
-    (a taught gate has no reward curve)."""
+    (a taught gate has no reward curve), a line per training seed of a gate trained with several."""
     gates = table_gates(checkpoints_dir)
+
+    def runs(label: str, key: str) -> dict[str, Path]:
+        files = gates[key].files
+        if len(files) == 1:
+            return {label: files[0].parent}
+        return {f"{label}, {file.parent.name}": file.parent for file in files}
+
     groups = {}
     for setting in (s for s in SETTINGS if s.seeds_dir is None):
         by_backbone, by_threshold = _rows_of(setting)
-        trained = {key: g.files[0].parent for key, g in gates.items() if len(g.files) == 1}
         groups[f"{setting.name}: by gate backbone ({setting.backbone_threshold:g} m)"] = {
-            b: trained[gate_key(setting, b, t)] for b, t in by_backbone if gate_key(setting, b, t) in trained
+            name: folder for b, t in by_backbone for name, folder in runs(b, gate_key(setting, b, t)).items()
         }
         groups[f"{setting.name}: by safety threshold (Transformer gate)"] = {
-            f"{t:g} m": trained[gate_key(setting, b, t)] for b, t in by_threshold if gate_key(setting, b, t) in trained
+            name: folder for b, t in by_threshold for name, folder in runs(f"{t:g} m", gate_key(setting, b, t)).items()
         }
     return groups
 
@@ -253,7 +287,7 @@ def check_table_checkpoints(checkpoints_dir: Path | None = None) -> None:
     """Fail before any run when a gate or the monolithic policy is missing, naming the commands that make them."""
     missing = [
         f"{g.setting.folder(_root(checkpoints_dir), g.backbone, g.threshold)} "
-        f"({g.setting.train_command(g.backbone, g.threshold)})"
+        f"({g.setting.train_command(_root(checkpoints_dir), g.backbone, g.threshold)})"
         for g in table_gates(checkpoints_dir).values()
         if g.setting.required and not g.files
     ]
@@ -269,24 +303,29 @@ def _root(checkpoints_dir: Path | None) -> Path:
     return CHECKPOINT_DIR if checkpoints_dir is None else Path(checkpoints_dir)
 
 
-def _paper_numbers(
+def _paper_row(
     setting: GateSetting, by_threshold: bool, backbone: str, threshold: float
-) -> tuple[float, float, int] | None:
-    """The paper's row for a gate at this backbone and threshold, if the paper has one: its backbone table is at 2 m,
-    which stands beside a taught gate's backbone row at any threshold (it has no threshold term)."""
+) -> tuple[tuple[float, float, int], str] | None:
+    """The paper's row beside a gate's row, and which row it is ("backbone, T m"), if the setting shows the paper's
+    numbers and the paper has one: its backbone table is at 2 m, which stands beside a taught gate's backbone row at
+    any threshold (it has no threshold term)."""
+    if not setting.with_paper_numbers:
+        return None
     if by_threshold:
-        return PAPER_BY_THRESHOLD.get(threshold)
-    return PAPER_BY_BACKBONE[backbone] if threshold == PAPER_BACKBONE_THRESHOLD or setting.taught else None
+        numbers = PAPER_BY_THRESHOLD.get(threshold)
+        return (numbers, f"{backbone}, {threshold:g} m") if numbers else None
+    if threshold == PAPER_BACKBONE_THRESHOLD or setting.taught:
+        return PAPER_BY_BACKBONE[backbone], f"{backbone}, {PAPER_BACKBONE_THRESHOLD:g} m"
+    return None
 
 
-def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRow]:
+def _table_rows(by_threshold: bool, gates: dict[str, TableGate], root: Path) -> list[TableRow]:
     """One table's rows: each setting's gates (the paper's numbers beside the shield-off families' rows at its
     thresholds), then the baselines."""
     rows = []
     for setting in SETTINGS:
         for backbone, threshold in _rows_of(setting)[by_threshold]:
-            paper = _paper_numbers(setting, by_threshold, backbone, threshold) if setting.with_paper_numbers else None
-            paper_threshold = threshold if by_threshold else PAPER_BACKBONE_THRESHOLD
+            paper = _paper_row(setting, by_threshold, backbone, threshold)
             label = f"CDGMP, threshold {threshold:g} m" if by_threshold else f"CDGMP, {backbone} gate, {threshold:g} m"
             key = gate_key(setting, backbone, threshold)
             rows.append(
@@ -294,9 +333,9 @@ def _table_rows(by_threshold: bool, gates: dict[str, TableGate]) -> list[TableRo
                     label,
                     key,
                     setting.name,
-                    paper,
-                    f"{backbone}, {paper_threshold:g} m" if paper else None,
-                    None if gates[key].files else setting.train_command(backbone, threshold),
+                    paper[0] if paper else None,
+                    paper[1] if paper else None,
+                    None if gates[key].files else setting.train_command(root, backbone, threshold),
                 )
             )
     return rows + [TableRow(name, name, "baseline") for name in BASELINES]
@@ -336,7 +375,10 @@ def make_tables(
             announce(key)
         batch.add_policies(key, name, cfg, seeds, steps, variants, net_dir, map_path)
     results = batch.results()
-    return Tables([int(s) for s in seeds], steps, results, _table_rows(False, gates), _table_rows(True, gates))
+    root = _root(checkpoints_dir)
+    return Tables(
+        [int(s) for s in seeds], steps, results, _table_rows(False, gates, root), _table_rows(True, gates, root)
+    )
 
 
 TABLE_COLUMNS = (
@@ -398,60 +440,88 @@ PAPER_BACKBONE_RANKING = ("transformer", "lstm", "mlp")
 """The paper's backbones from the fewest collisions to the most."""
 
 
-def backbone_ranking(tables: Tables, setting: GateSetting) -> list[tuple[str, str, Interval]] | None:
+def ranking_probabilities(results: Sequence[EvaluationResult]) -> list[tuple[str, str, Interval]]:
     """For each neighbouring pair (X, Y) of the paper's ranking, P(a run of X's gate has more collisions than a run
-    of Y's); None where a gate of the setting is not trained."""
+    of Y's), from the results of the Transformer, LSTM and MLP gates (in that order)."""
+    collisions = dict(
+        zip(PAPER_BACKBONE_RANKING, ([r.collisions for r in result.per_seed] for result in results), strict=True)
+    )
+    return [
+        (x, y, improvement_probability(collisions[x], collisions[y]))
+        for x, y in itertools.pairwise(PAPER_BACKBONE_RANKING)
+    ]
+
+
+def ranking_statement(pairs: list[tuple[str, str, Interval]]) -> str:
+    """Whether the pairs support the paper's ranking (every interval below 0.5), and each pair's statement."""
+    verdict = "supported" if all(p.high < 0.5 for _, _, p in pairs) else "not supported"
+    return f"{verdict}. " + "; ".join(improvement_statement(x, y, "collisions", p) for x, y, p in pairs) + "."
+
+
+RANKING_INTRO = (
+    f"The paper's ranking by collisions ({' < '.join(PAPER_BACKBONE_RANKING)}), tested on these runs (P(X > Y): "
+    "the chance that a run of X has more collisions than a run of Y, with its 95 % interval; it supports "
+    "X < Y where the interval lies below 0.5):"
+)
+
+
+def backbone_ranking(tables: Tables, setting: GateSetting) -> list[tuple[str, str, Interval]] | None:
+    """:func:`ranking_probabilities` of a setting's backbone rows; None where a gate of the setting is not trained."""
     keys = [gate_key(setting, b, setting.backbone_threshold) for b in PAPER_BACKBONE_RANKING]
     if any(key not in tables.results for key in keys):
         return None
-    collisions = [[r.collisions for r in tables.results[key].per_seed] for key in keys]
-    return [
-        (
-            PAPER_BACKBONE_RANKING[i],
-            PAPER_BACKBONE_RANKING[i + 1],
-            improvement_probability(collisions[i], collisions[i + 1]),
-        )
-        for i in range(len(keys) - 1)
-    ]
+    return ranking_probabilities([tables.results[key] for key in keys])
 
 
 def _ranking_lines(tables: Tables) -> list[str]:
-    """Whether each setting's runs support the paper's ranking of the backbones by collisions, computed from the
-    probability that one gate's run collides more than the next one's (its interval must lie below 0.5)."""
-    lines = [
-        f"The paper's ranking by collisions ({' < '.join(PAPER_BACKBONE_RANKING)}), tested on these runs (P(X > Y): "
-        "the chance that a run of X has more collisions than a run of Y, with its 95 % interval; it supports "
-        "X < Y where the interval lies below 0.5):",
-        "",
-    ]
+    """Whether each setting's runs support the paper's ranking of the backbones by collisions."""
+    lines = [RANKING_INTRO, ""]
     for setting in SETTINGS:
         pairs = backbone_ranking(tables, setting)
         where = f"{setting.name}, {setting.backbone_threshold:g} m"
-        if pairs is None:
-            lines.append(f"- {where}: not every backbone's gate is trained")
-            continue
-        supported = all(p.high < 0.5 for _, _, p in pairs)
-        verdict = "supported" if supported else "not supported"
-        parts = "; ".join(improvement_statement(x, y, "collisions", p) for x, y, p in pairs)
-        lines.append(f"- {where}: {verdict}. {parts}.")
+        lines.append(
+            f"- {where}: " + ("not every backbone's gate is trained" if pairs is None else ranking_statement(pairs))
+        )
     return lines
 
 
-def against_paper(tables: Tables) -> list[dict[str, Any]]:
+@dataclass(frozen=True)
+class PaperComparison:
+    """A trained shield-off gate against the paper's row beside it: ``fewer`` or ``more`` collisions per run where
+    the 95 % interval lies wholly below or above the paper's average, else ``not distinguishable``."""
+
+    row: TableRow
+    paper_avg: float
+    collisions: Interval
+
+    @property
+    def verdict(self) -> str:
+        if self.collisions.high < self.paper_avg:
+            return "fewer"
+        return "more" if self.collisions.low > self.paper_avg else "not distinguishable"
+
+    def to_dict(self) -> dict[str, Any]:
+        r = self.row
+        return {
+            "key": r.key,
+            "setting": r.setting,
+            "label": r.label,
+            "paper_row": r.paper_row,
+            "paper_avg": self.paper_avg,
+            "collisions": self.collisions.to_dict(),
+            "verdict": self.verdict,
+        }
+
+
+def against_paper(tables: Tables) -> list[PaperComparison]:
     """Each (trained gate, paper row beside it) pair, once (shield off; a taught Transformer gate stands beside two:
-    its backbone's and its threshold's): its collisions per run against the paper's average, ``fewer`` or ``more``
-    where the 95 % interval lies wholly below or above it, else ``not distinguishable``."""
+    its backbone's and its threshold's)."""
     out, seen = [], set()
     for row in tables.by_backbone + tables.by_threshold:
         if row.paper is None or row.missing or (row.key, row.paper) in seen:
             continue
         seen.add((row.key, row.paper))
-        interval, paper = tables.results[row.key].collisions_interval(), row.paper[0]
-        verdict = "fewer" if interval.high < paper else "more" if interval.low > paper else "not distinguishable"
-        out.append(
-            {"key": row.key, "setting": row.setting, "label": row.label, "paper_row": row.paper_row,
-             "paper_avg": paper, "collisions": interval.to_dict(), "verdict": verdict}
-        )  # fmt: skip
+        out.append(PaperComparison(row, row.paper[0], tables.results[row.key].collisions_interval()))
     return out
 
 
@@ -462,11 +532,10 @@ def _against_paper_lines(tables: Tables) -> list[str]:
         "",
     ]
     for c in against_paper(tables):
-        interval = Interval(**c["collisions"])
-        relation = {"fewer": "fewer than", "more": "more than"}.get(c["verdict"], "not distinguishable from")
+        relation = {"fewer": "fewer than", "more": "more than"}.get(c.verdict, "not distinguishable from")
         lines.append(
-            f"- {c['setting']}, {c['label']}: {interval.text(2)} collisions per run over {interval.n_runs} runs, "
-            f"{relation} the paper's {c['paper_avg']:.2f} ({c['paper_row']})"
+            f"- {c.row.setting}, {c.row.label}: {c.collisions.text(2)} collisions per run over "
+            f"{c.collisions.n_runs} runs, {relation} the paper's {c.paper_avg:.2f} ({c.row.paper_row})"
         )
     return lines
 

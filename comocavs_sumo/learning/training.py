@@ -247,9 +247,14 @@ class _IterationBoundary(BaseCallback):
     began: its step count and RNG states (the rollout's partial data is dropped; the rollout seeds are a function of
     the iteration, so the resumed run samples that iteration anew)."""
 
-    def __init__(self, out_dir: Path, every: int, metadata: dict[str, Any], stop: StopFlag) -> None:
+    def __init__(
+        self, out_dir: Path, every: int, metadata: dict[str, Any], stop: StopFlag, earlier_wall_s: float | None = None
+    ) -> None:
         super().__init__()
         self.out_dir, self.every, self.metadata, self.stop = out_dir, every, metadata, stop
+        self.earlier_wall_s = earlier_wall_s
+        """The wall time of the parts before this one (None: a checkpoint that did not record it)."""
+        self.t0 = time.perf_counter()
         self.iterations = 0
         self.boundary: tuple[int, dict[str, Any]] | None = None
         """(steps, RNG states) where the current iteration began."""
@@ -270,9 +275,13 @@ class _IterationBoundary(BaseCallback):
         self.iterations += 1
 
     def save(self) -> Path:
-        return save_latest_checkpoint(
-            self.model, self.out_dir, {**self.metadata, "num_timesteps": int(self.model.num_timesteps)}
-        )
+        return save_latest_checkpoint(self.model, self.out_dir, self._metadata())
+
+    def _metadata(self) -> dict[str, Any]:
+        """The run's metadata at this boundary: its step count and the wall time of every part so far (a resumed
+        run's summary reports it)."""
+        wall = None if self.earlier_wall_s is None else self.earlier_wall_s + time.perf_counter() - self.t0
+        return {**self.metadata, "num_timesteps": int(self.model.num_timesteps), "wall_s_so_far": wall}
 
     def save_boundary(self) -> Path:
         """Put the model back at the boundary where the current iteration began and checkpoint it there."""
@@ -295,8 +304,13 @@ class TrainingReport:
     wall_s: float
     env_steps_per_s: float
     curve: list[dict[str, float]]
+    """One row per iteration, a resumed run's earlier ones too."""
     title: str
     """What was trained, in words (for the summary and the curve's picture)."""
+    resumed_at: int = 0
+    """The transitions of the checkpoint this run resumed from (0: it started afresh)."""
+    earlier_wall_s: float | None = 0.0
+    """The wall time of the parts before this one (None: their checkpoint did not record it)."""
 
     @property
     def curve_path(self) -> Path:
@@ -406,11 +420,12 @@ def run_training(
         **({"init": str(init)} if init is not None else {}),
     }
     curve_path = out_dir / CURVE_FILE
+    earlier_wall_s: float | None = 0.0
     try:
         if resume:
-            check_metadata(
-                latest, read_metadata(latest), job.kind, obs_size, job.metadata.get("lane"), schema=job.schema
-            )
+            resumed = read_metadata(latest)
+            check_metadata(latest, resumed, job.kind, obs_size, job.metadata.get("lane"), schema=job.schema)
+            earlier_wall_s = resumed.get("wall_s_so_far")  # None: written before checkpoints recorded it
             model = load_model(latest, env=venv, algorithm=CoSimPPO, tensorboard_log=str(out_dir / "tb"))
             restore_rng_state(latest)
             trim_curve(curve_path, model.num_timesteps)
@@ -434,7 +449,7 @@ def run_training(
         start_steps = model.num_timesteps
         model.set_logger(configure(str(out_dir / "tb" / "ppo"), ["tensorboard"]))
         with deferred_stop() if stop is None else nullcontext(stop) as stop:
-            boundaries = _IterationBoundary(out_dir, cfg.ppo.checkpoint_every, metadata, stop)
+            boundaries = _IterationBoundary(out_dir, cfg.ppo.checkpoint_every, metadata, stop, earlier_wall_s)
             callbacks = CallbackList([_Progress(total, f"train {job.title}", progress), stats, boundaries])
             try:
                 if remaining:
@@ -449,16 +464,33 @@ def run_training(
                 ) from None
         wall = time.perf_counter() - t0
         metadata = {**metadata, "num_timesteps": int(model.num_timesteps), "wall_s": wall}
+        if start_steps:  # a resumed run: where it took over, and the time of the parts before
+            metadata |= {"resumed_at": int(start_steps), "earlier_wall_s": earlier_wall_s}
         save_latest_checkpoint(model, out_dir, metadata)
         save_checkpoint(model, out_dir / MODEL_FILE, metadata)
     finally:
         venv.close()
     steps_per_s = (model.num_timesteps - start_steps) / wall if wall > 0 else float("nan")
+    curve = read_curve(curve_path) if start_steps else stats.rows  # a resumed run's curve holds the earlier parts'
     report = TrainingReport(
-        out_dir, out_dir / MODEL_FILE, int(model.num_timesteps), wall, steps_per_s, stats.rows, job.title
+        out_dir,
+        out_dir / MODEL_FILE,
+        int(model.num_timesteps),
+        wall,
+        steps_per_s,
+        curve,
+        job.title,
+        resumed_at=int(start_steps),
+        earlier_wall_s=earlier_wall_s if start_steps else 0.0,
     )
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
     return report
+
+
+def read_curve(path: Path) -> list[dict[str, float]]:
+    """The rows of a training curve CSV (one per iteration), as numbers."""
+    with open(path, newline="") as fh:
+        return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(fh)]
 
 
 def trim_curve(path: Path, steps: int) -> None:
@@ -544,6 +576,16 @@ def training_rate(job: TrainingJob, cfg: Any, iterations: int, warmup_iterations
     return TrainingRate(iterations * frames / wall, clock.rollout_s / wall, iterations)
 
 
+def _earlier_parts(report: TrainingReport) -> str:
+    if not report.resumed_at:
+        return ""
+    earlier = "not recorded" if report.earlier_wall_s is None else f"{report.earlier_wall_s:.0f} s"
+    return (
+        f"; resumed at {report.resumed_at} transitions (with `--resume`): this run made the rest, the parts before "
+        f"took {earlier}; the table below covers every part"
+    )
+
+
 def training_summary(cfg: Any, report: TrainingReport, command: str, title: str) -> str:
     """The record that ships beside a trained policy: command, seed, config, time, learning curve."""
     rows = report.curve
@@ -554,7 +596,8 @@ def training_summary(cfg: Any, report: TrainingReport, command: str, title: str)
         f"- command: `{command}`",
         f"- seed: {cfg.seed}",
         f"- transitions: {report.num_timesteps}",
-        f"- wall time (this run): {report.wall_s:.0f} s, {report.env_steps_per_s:.0f} transitions/s incl. PPO updates",
+        f"- wall time (this run): {report.wall_s:.0f} s, {report.env_steps_per_s:.0f} transitions/s incl. PPO updates"
+        + _earlier_parts(report),
         f"- workers: {cfg.ppo.n_workers}, CAVs per simulation: {cfg.env.scenario.n_cavs}, slow vehicles: "
         f"{cfg.env.scenario.n_slow}",
         "- config: `model.json` (key `config`); TensorBoard logs: `tb/`; per-iteration curve: `training_curve.csv` and "
@@ -575,7 +618,7 @@ def training_summary(cfg: Any, report: TrainingReport, command: str, title: str)
     for k in picks:
         r = rows[k]
         lines.append(
-            f"| {r['timesteps']} | {r['ep_rew_mean']:.1f} | {r['rates/collisions_per_1k_steps']:.2f} | "
+            f"| {int(r['timesteps'])} | {r['ep_rew_mean']:.1f} | {r['rates/collisions_per_1k_steps']:.2f} | "
             f"{r['rates/departures_per_1k_steps']:.2f} | {r['time/env_steps_per_s']:.0f} |"
         )
     return "\n".join(lines) + "\n"

@@ -44,7 +44,8 @@ def cli(*args: str) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory) -> Path:
     """Every gate of the two tables (one tiny trained gate per backbone, copied to the other thresholds, to the
-    paper setting's folders and to two training seeds of the taught family's) and a tiny monolithic policy."""
+    paper setting's folders (two training seeds of its backbone rows) and to two training seeds of the taught
+    families') and a tiny monolithic policy."""
     root = tmp_path_factory.mktemp("tables")
     (root / "gate.yaml").write_text(TINY_GATE)
     (root / "mono.yaml").write_text(TINY_MONOLITHIC)
@@ -66,9 +67,11 @@ def checkpoints(tmp_path_factory) -> Path:
             ("transformer", t) for t in PAPER_BY_THRESHOLD
         ]
         for backbone, threshold in wanted:
-            folder = ckpt / f"{setting.family}_{backbone}_t{threshold:g}"
-            if not folder.exists():
-                shutil.copytree(ckpt / f"gate_{backbone}_t1", folder)
+            folder = setting.folder(ckpt, backbone, threshold)
+            if folder.exists():
+                continue
+            for seed in (0, 1) if setting.seeded(threshold) else (None,):  # the paper's backbone rows: 2 seeds
+                shutil.copytree(ckpt / f"gate_{backbone}_t1", folder if seed is None else folder / f"seed{seed}")
     for seed in (0, 1):
         for backbone in PAPER_BY_BACKBONE:
             for taught in (THIS_PROJECT, THIS_PROJECT_NO_SHIELD):
@@ -103,9 +106,9 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     md = (out / "tables.md").read_text()
     assert "## Collisions by gate backbone" in md and "## Collisions by safety threshold" in md
     for label, setting in (
-        ("CDGMP, transformer gate, 2 m", "paper setting"),
-        ("CDGMP, lstm gate, 2 m", "paper setting"),
-        ("CDGMP, mlp gate, 2 m", "paper setting"),
+        ("CDGMP, transformer gate, 2 m (2 training seeds)", "paper setting"),
+        ("CDGMP, lstm gate, 2 m (2 training seeds)", "paper setting"),
+        ("CDGMP, mlp gate, 2 m (2 training seeds)", "paper setting"),
         ("CDGMP, transformer gate, 1 m (2 training seeds)", "this project"),
         ("CDGMP, lstm gate, 1 m (2 training seeds)", "this project"),
         ("CDGMP, mlp gate, 1 m (2 training seeds)", "this project"),
@@ -119,7 +122,8 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
         assert md.count(f"| {label} | {setting} |") == 1
     for threshold in ("0.5", "1", "1.5", "2"):
         for setting in ("paper setting", "v1"):
-            assert md.count(f"| CDGMP, threshold {threshold} m | {setting} |") == 1
+            seeds = " (2 training seeds)" if (threshold, setting) == ("2", "paper setting") else ""
+            assert md.count(f"| CDGMP, threshold {threshold} m{seeds} | {setting} |") == 1
     # A taught gate has no threshold of its own: the taught family's one threshold row is its Transformer's.
     assert md.count("| CDGMP, threshold 1 m (2 training seeds) | this project |") == 1
     assert md.count("| CDGMP, threshold 1 m (2 training seeds) | this project, shield off |") == 1
@@ -151,7 +155,8 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     for c in against:
         interval, paper = c["collisions"], c["paper_avg"]
         expected = "fewer" if interval["high"] < paper else "more" if interval["low"] > paper else "not distinguishable"
-        assert c["verdict"] == expected and interval["n_runs"] == (4 if "shield off" in c["setting"] else 2)
+        two_seeds = "shield off" in c["setting"] or c["key"].endswith("/t2")
+        assert c["verdict"] == expected and interval["n_runs"] == (4 if two_seeds else 2)
     shield_off_rows = [(c["key"], c["paper_row"], c["paper_avg"]) for c in against if c["setting"] == shield_off]
     assert shield_off_rows == [
         ("cdgmp-no-shield/transformer/t1", "transformer, 2 m", 6.67),
@@ -174,14 +179,21 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     )
     for r in data["by_backbone"] + data["by_threshold"]:
         result = data["results"][r["key"]]
-        taught = r["setting"].startswith("this project")
-        assert r["summary"] == result["summary"] and len(result["per_seed"]) == (4 if taught else 2)
+        paper_backbone_row = r["key"].startswith("cdgmp-paper/") and r["key"].endswith("/t2")
+        two_seeds = r["setting"].startswith("this project") or paper_backbone_row
+        assert r["summary"] == result["summary"] and len(result["per_seed"]) == (4 if two_seeds else 2)
     taught_mlp = data["results"]["cdgmp/mlp/t1"]
     assert taught_mlp["policies"] == [
         str(checkpoints / "imitation" / f"seed{s}" / "gate_mlp_t1" / "model.zip") for s in (0, 1)
     ]
     assert data["results"]["cdgmp-v1/lstm/t1"]["backbone"] == "lstm"
-    assert data["results"]["cdgmp-paper/mlp/t2"]["backbone"] == "mlp"
+    paper_mlp = data["results"]["cdgmp-paper/mlp/t2"]
+    assert paper_mlp["backbone"] == "mlp" and paper_mlp["policies"] == [
+        str(checkpoints / "seeds" / "paper_mlp_t2" / f"seed{s}" / "model.zip") for s in (0, 1)
+    ]
+    ranking = data["paper_backbone_ranking"]["paper setting"]
+    assert [(p["x"], p["y"]) for p in ranking] == [("transformer", "lstm"), ("lstm", "mlp")]
+    assert "- paper setting, 2 m: " in md and "- v1, 1 m: " in md
     assert (out / "tables.png").stat().st_size > 10_000 and (out / "gate_training_rewards.png").stat().st_size > 10_000
     assert not list(out.glob("*.tmp*"))
 
@@ -192,15 +204,18 @@ def test_tables_refuse_missing_checkpoints_before_running(checkpoints, tmp_path)
     shutil.rmtree(partial / "gate_mlp_t1")
     res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
-    assert "gate_mlp_t1 (comocavs train-gate --backbone mlp --safety-threshold 1 --preset fast)" in res.stderr
+    assert (
+        "gate_mlp_t1 (comocavs train-gate --backbone mlp --safety-threshold 1 --preset fast "
+        f"--out {partial}/gate_mlp_t1)"
+    ) in res.stderr
     assert not (tmp_path / "r" / "tables.md").exists()
     for seed in (0, 1):  # the taught family's LSTM gate, which sits beside each training seed's experts
         shutil.rmtree(partial / "imitation" / f"seed{seed}" / "gate_lstm_t1")
     res = cli("tables", "--checkpoints", str(partial), "--out-dir", str(tmp_path / "r"))
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
     assert (
-        "imitation/seed<S>/gate_lstm_t1 (comocavs imitate --preset preview_teacher --backbone lstm --experts "
-        "training/checkpoints/imitation --seeds 0-2 --out training/checkpoints/imitation)"
+        f"imitation/seed<S>/gate_lstm_t1 (comocavs imitate --preset preview_teacher --backbone lstm --experts "
+        f"{partial}/imitation --seeds 0-2 --out {partial}/imitation)"
     ) in res.stderr
 
 
@@ -215,12 +230,19 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
     res = cli("tables", *args, "--no-progress")
     assert res.returncode == 0, res.stderr
     md = (out / "tables.md").read_text()
-    assert "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper`" in md
-    assert "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper`" in md
+    assert (
+        "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper --seeds 0-2 "
+        f"--out {partial}/seeds/paper_mlp_t2`"
+    ) in md
+    assert (
+        "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper "
+        f"--out {partial}/paper_transformer_t0.5`"
+    ) in md
     assert (
         "not trained yet: `comocavs imitate --preset no_shield --backbone lstm --experts "
-        "training/checkpoints/imitation_no_shield --seeds 0-2 --out training/checkpoints/imitation_no_shield`"
+        f"{partial}/imitation_no_shield --seeds 0-2 --out {partial}/imitation_no_shield`"
     ) in md
+    assert "- paper setting, 2 m: not every backbone's gate is trained" in md
     data = json.loads((out / "tables.json").read_text())
     assert len(data["results"]) == 18 - 2 - 3 + len(BASELINES)  # the gates that are there and the baselines
     missing = [

@@ -329,10 +329,17 @@ def test_a_stop_signal_saves_a_checkpoint_that_resume_continues(tmp_path, signum
     assert [int(r["timesteps"]) for r in _curve_without_timings(curve)] == list(range(64, saved + 1, 64))
     time.sleep(1.0)
     assert running_in_group(proc.pid) == []  # no worker, forkserver or SUMO left
+    earlier = read_metadata(latest_checkpoint(out))["wall_s_so_far"]
     res = cli(*command, "--resume")
     assert res.returncode == 0, res.stderr
-    assert read_metadata(out / "model.zip")["num_timesteps"] == 40 * 64
+    meta = read_metadata(out / "model.zip")
+    assert meta["num_timesteps"] == 40 * 64 and meta["resumed_at"] == saved and meta["earlier_wall_s"] == earlier > 0
     assert [int(r["timesteps"]) for r in _curve_without_timings(curve)] == list(range(64, 40 * 64 + 1, 64))
+    # The summary says where the run was resumed and how long the part before took; its table covers both parts.
+    summary = (out / "TRAINING.md").read_text()
+    assert f"; resumed at {saved} transitions (with `--resume`): " in summary and f"took {earlier:.0f} s;" in summary
+    table = [line.split(" | ")[0] for line in summary.splitlines() if line.startswith("| ") and "---" not in line]
+    assert table[1] == "| 64" and table[-1] == f"| {40 * 64}"
 
 
 TINY_GATE = """
