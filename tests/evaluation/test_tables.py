@@ -36,8 +36,9 @@ TINY_MONOLITHIC = TINY_GATE.replace("net_arch: [16]", "net_arch: [16, 16]")
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
+    """One command (the first tables run takes about 4 min alone, twice that on a loaded 2-core machine)."""
     return subprocess.run(
-        [sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=600
+        [sys.executable, "-m", "comocavs_sumo.cli", *args], capture_output=True, text=True, timeout=1800
     )
 
 
