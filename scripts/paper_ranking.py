@@ -1,11 +1,12 @@
 """The paper's backbone ranking (Transformer < LSTM < MLP by collisions) tested over training seeds: the three
 paper-setting gates at 2.0 m, each a folder of training seeds evaluated as one variant, with the generated statement.
 
-    .venv/bin/python scripts/paper_ranking.py training/reports/seeds --markdown training/reports/seeds/paper_ranking.md
+    .venv/bin/python scripts/paper_ranking.py training/reports/paper_setting \
+        --markdown training/reports/paper_setting/paper_ranking.md
 
-reads ``paper_<backbone>_t2_seeds0-2.json`` (``comocavs evaluate --controller cdgmp --checkpoint
-training/checkpoints/seeds/paper_<backbone>_t2 --seeds 0-11 --json ...``, as ``scripts/rerun_reports.sh OUT
-paper_backbones`` makes them) from the folder, and prints (and writes, with --markdown) a table and the statement,
+reads ``paper_<backbone>_t2.json`` (``comocavs evaluate --controller cdgmp --checkpoint
+training/checkpoints/paper_<backbone>_t2 --seeds 0-11 --json ...``, as ``scripts/rerun_reports.sh OUT
+paper_setting`` makes them) from the folder, and prints (and writes, with --markdown) a table and the statement,
 computed as ``comocavs tables`` computes its own (:func:`~comocavs_sumo.evaluation.tables.ranking_statement`).
 """
 
@@ -31,7 +32,7 @@ from comocavs_sumo.evaluation.tables import (
 
 
 def report_name(backbone: str) -> str:
-    return f"paper_{backbone}_t2_seeds0-2.json"
+    return f"paper_{backbone}_t2.json"
 
 
 def load(folder: Path) -> list[EvaluationResult]:
@@ -39,7 +40,7 @@ def load(folder: Path) -> list[EvaluationResult]:
     for backbone in PAPER_BACKBONE_RANKING:
         path = folder / report_name(backbone)
         if not path.is_file():
-            raise ComocavsError(f"no {path}: make it with scripts/rerun_reports.sh {folder.parent} paper_backbones")
+            raise ComocavsError(f"no {path}: make it with scripts/rerun_reports.sh {folder.parent} paper_setting")
         result = EvaluationResult.from_dict(json.loads(path.read_text()))
         if result.backbone != backbone:
             raise ComocavsError(f"{path} holds a {result.backbone} gate; allowed: a {backbone} gate")
@@ -78,7 +79,7 @@ def markdown(results: list[EvaluationResult], folder: Path) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("folder", type=Path, help="the folder with the three reports (training/reports/seeds)")
+    parser.add_argument("folder", type=Path, help="the folder with the three reports (training/reports/paper_setting)")
     parser.add_argument("--markdown", type=Path, default=None, help="write the Markdown here too (atomically)")
     args = parser.parse_args()
     try:

@@ -49,9 +49,11 @@ run suite_edge_guard_seeds6-11 $C suite --controllers cdgmp $V1 --backbones tran
     --edge-guard 0.2 $W --json "$OUT/suite_edge_guard_seeds6-11.json" --markdown "$OUT/suite_edge_guard_seeds6-11.md"
 for gate in paper_transformer_t2 paper_lstm_t2 paper_mlp_t2 paper_transformer_t1.5 paper_transformer_t1 \
     paper_transformer_t0.5; do
-    run paper_setting $C evaluate --controller cdgmp --checkpoint "training/checkpoints/$gate/model.zip" \
-        --seeds 0-11 --steps 2000 $W --json "$OUT/paper_setting/$gate.json"
+    run paper_setting $C evaluate --controller cdgmp --checkpoint "training/checkpoints/$gate" \
+        --seeds 0-11 --steps 2000 $W --json "$OUT/paper_setting/$gate.json"  # at 2 m: three training seeds each
 done
+run paper_setting .venv/bin/python scripts/paper_ranking.py "$OUT/paper_setting" \
+    --markdown "$OUT/paper_setting/paper_ranking.md"
 run seeds $C evaluate --controller cdgmp --seeds 0-29 $W --json "$OUT/seeds/cdgmp_taught_seeds0-29.json"  # default
 run seeds $C evaluate --controller cdgmp $V1 --seeds 0-29 $W --json "$OUT/seeds/cdgmp_v1_seeds0-29.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/gate_transformer_t1 --seeds 0-11 $W \
@@ -60,11 +62,6 @@ run seeds $C evaluate --controller cdgmp $V1 --experts training/checkpoints/seed
     --json "$OUT/seeds/cdgmp_expert_seeds0-2.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/gate_transformer_t1_on_expert_seeds \
     --seeds 0-11 $W --json "$OUT/seeds/cdgmp_retrained_stack_seeds0-2.json"
-for backbone in transformer lstm mlp; do  # the paper's backbone table over training seeds, then its ranking
-    run paper_backbones $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/paper_${backbone}_t2 \
-        --seeds 0-11 --steps 2000 $W --json "$OUT/seeds/paper_${backbone}_t2_seeds0-2.json"
-done
-run paper_backbones .venv/bin/python scripts/paper_ranking.py "$OUT/seeds" --markdown "$OUT/seeds/paper_ranking.md"
 for backbone in transformer lstm mlp; do  # the taught stack without its shield, each gate beside its seed's experts
     name=$([ $backbone = transformer ] && echo cdgmp_no_shield || echo cdgmp_no_shield_$backbone)
     run no_shield $C evaluate --controller cdgmp \

@@ -5,9 +5,9 @@
 # Wall times on the 2-core development machine, each run alone (rollouts in the SUMO workers,
 # issue 16): experts ~5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less),
 # the monolithic policy ~13 min. Runs in parallel share the cores.
-# `paper` trains the paper's own setting (top level of gate.yaml, shield off): the Transformer
-# gate at the four thresholds (~34 min each) and the LSTM (~35 min) and MLP (~7 min) gates at
-# 2.0 m, the threshold at which the paper compared its backbones.
+# `paper` trains the paper's own setting (top level of gate.yaml, shield off): the Transformer, LSTM and MLP gates
+# at 2.0 m, the threshold at which the paper compared its backbones, with training seeds 0-2 each (~34, ~35 and
+# ~7-24 min per seed), and the Transformer gate at 1.5, 1.0 and 0.5 m (one seed each).
 # `traffic` fine-tunes the shipped experts with CAVs on the other lane (training/checkpoints/traffic/,
 # ~6 min each; needs the shipped experts first), for `cdgmp --experts training/checkpoints/traffic`.
 # `taught` is the taught stack, what `cdgmp` runs by default: experts and Transformer gate taught by the preview
@@ -62,9 +62,12 @@ for part in "${parts[@]}"; do
           --out "$RUNS/imitation_no_shield"
       done ;;
     paper)
-      for spec in "transformer 2" "lstm 2" "mlp 2" "transformer 1.5" "transformer 1" "transformer 0.5"; do
-        set -- $spec
-        $C train-gate --backbone "$1" --safety-threshold "$2" --preset paper --out "$RUNS/paper_$1_t$2"
+      for backbone in transformer lstm mlp; do  # the backbone table at 2.0 m: three training seeds each
+        $C train-gate --backbone $backbone --safety-threshold 2 --preset paper --seeds 0-2 --out "$RUNS/paper_${backbone}_t2"
+      done
+      for threshold in 1.5 1 0.5; do
+        $C train-gate --backbone transformer --safety-threshold $threshold --preset paper \
+          --out "$RUNS/paper_transformer_t$threshold"
       done ;;
     *)
       echo "unknown part '$part'; allowed: taught, taught_gates, monolithic, no_shield, experts, gates, traffic, paper" >&2

@@ -78,10 +78,9 @@ class GateSetting:
     seeds_dir: str | None = None
     """For a taught family: the folder whose ``seed<S>/`` folders hold its gates, each beside its experts (what
     ``imitate --seeds`` writes); None: ``<family>_<backbone>_t<threshold>/`` itself (a run or a folder of seeds)."""
-    backbone_seeds_dir: str | None = None
-    """For a PPO family whose backbone rows are trained with several seeds: the folder that holds those gates'
-    folders of seeds, ``<backbone_seeds_dir>/<family>_<backbone>_t<backbone_threshold>/seed<S>/`` (what ``train-gate
-    --seeds`` writes); its other threshold rows stay ``<family>_transformer_t<threshold>/``."""
+    backbone_seeds: str | None = None
+    """For a PPO family whose backbone rows are trained with several seeds: their ``train-gate --seeds`` (each such
+    gate a folder of ``seed<S>/`` folders); None: one run each."""
 
     @property
     def taught(self) -> bool:
@@ -92,14 +91,7 @@ class GateSetting:
     def folder(self, root: Path, backbone: str, threshold: float) -> Path:
         """Where the gate's files are (named in the errors and in the command that trains it)."""
         name = gate_dir(backbone, threshold, self.family)
-        if self.seeds_dir is not None:
-            return Path(root) / self.seeds_dir / "seed<S>" / name
-        under = self.backbone_seeds_dir if self.seeded(threshold) else None
-        return Path(root) / under / name if under else Path(root) / name
-
-    def seeded(self, threshold: float) -> bool:
-        """Whether a PPO gate at this threshold is a folder of training seeds under :attr:`backbone_seeds_dir`."""
-        return self.backbone_seeds_dir is not None and threshold == self.backbone_threshold
+        return Path(root) / (name if self.seeds_dir is None else f"{self.seeds_dir}/seed<S>/{name}")
 
     def gate_files(self, root: Path, backbone: str, threshold: float) -> list[Path]:
         """The gate's policy files, one per training seed; empty when it is not trained."""
@@ -116,7 +108,8 @@ class GateSetting:
         shown = Path("training/checkpoints") if Path(root) == CHECKPOINT_DIR else Path(root)
         out = self.folder(shown, backbone, threshold)
         if self.seeds_dir is None:
-            seeds = " --seeds 0-2" if self.seeded(threshold) else ""
+            several = self.backbone_seeds is not None and threshold == self.backbone_threshold
+            seeds = f" --seeds {self.backbone_seeds}" if several else ""
             return (
                 f"comocavs train-gate --backbone {backbone} --safety-threshold {threshold:g} --preset {self.preset}"
                 f"{seeds} --out {out}"
@@ -135,10 +128,10 @@ PAPER_SETTING = GateSetting(
     "cdgmp-paper",
     True,
     required=False,
-    backbone_seeds_dir="seeds",
+    backbone_seeds="0-2",
 )
 """The paper's hyper-parameters and reward table, shield off, backbones at 2.0 m (as the paper ran them), three
-training seeds each (``seeds/paper_<backbone>_t2/``); the other thresholds one seed each."""
+training seeds each (``paper_<backbone>_t2/seed<S>/``); the other thresholds one seed each."""
 THIS_PROJECT = GateSetting(
     "this project",
     GATE_FAMILY,

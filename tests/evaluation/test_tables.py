@@ -71,7 +71,8 @@ def checkpoints(tmp_path_factory) -> Path:
             folder = setting.folder(ckpt, backbone, threshold)
             if folder.exists():
                 continue
-            for seed in (0, 1) if setting.seeded(threshold) else (None,):  # the paper's backbone rows: 2 seeds
+            several = setting.backbone_seeds is not None and threshold == setting.backbone_threshold
+            for seed in (0, 1) if several else (None,):  # the paper's backbone rows: two training seeds each
                 shutil.copytree(ckpt / f"gate_{backbone}_t1", folder if seed is None else folder / f"seed{seed}")
     for seed in (0, 1):
         for backbone in PAPER_BY_BACKBONE:
@@ -190,7 +191,7 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     assert data["results"]["cdgmp-v1/lstm/t1"]["backbone"] == "lstm"
     paper_mlp = data["results"]["cdgmp-paper/mlp/t2"]
     assert paper_mlp["backbone"] == "mlp" and paper_mlp["policies"] == [
-        str(checkpoints / "seeds" / "paper_mlp_t2" / f"seed{s}" / "model.zip") for s in (0, 1)
+        str(checkpoints / "paper_mlp_t2" / f"seed{s}" / "model.zip") for s in (0, 1)
     ]
     ranking = data["paper_backbone_ranking"]["paper setting"]
     assert [(p["x"], p["y"]) for p in ranking] == [("transformer", "lstm"), ("lstm", "mlp")]
@@ -233,7 +234,7 @@ def test_tables_run_without_the_paper_settings_gates_and_name_the_commands_that_
     md = (out / "tables.md").read_text()
     assert (
         "not trained yet: `comocavs train-gate --backbone mlp --safety-threshold 2 --preset paper --seeds 0-2 "
-        f"--out {partial}/seeds/paper_mlp_t2`"
+        f"--out {partial}/paper_mlp_t2`"
     ) in md
     assert (
         "not trained yet: `comocavs train-gate --backbone transformer --safety-threshold 0.5 --preset paper "
