@@ -20,8 +20,9 @@ pytestmark = pytest.mark.sumo
 CLEAN_ENV = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COMOCAVS_SUMO_NET_DIR")}
 """What a user's shell has: nothing that points at this tree."""
 
-MAX_WHEEL_MB = 20.0
-"""The shipped policies and the net are about 12 MB; TensorBoard logs, curves and training-seed variants stay out."""
+MAX_WHEEL_MB = 25.0
+"""The shipped policies (with the three training seeds of the taught stacks and of the paper setting's backbone gates)
+and the net are about 19 MB; TensorBoard logs, curves and the training-seed variants of ``seeds/`` stay out."""
 
 ENVS = """
 import gymnasium as gym
