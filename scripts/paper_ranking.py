@@ -25,6 +25,7 @@ from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.tables import (
     PAPER_BACKBONE_RANKING,
     PAPER_BY_BACKBONE,
+    PAPER_SETTING,
     RANKING_INTRO,
     ranking_probabilities,
     ranking_statement,
@@ -73,7 +74,8 @@ def markdown(results: list[EvaluationResult], folder: Path) -> str:
             f"| {' / '.join(f'{v:.2f}' for v in per_policy)} | {result.speed_interval().text(3)} "
             f"| {PAPER_BY_BACKBONE[backbone][0]:.2f} |"
         )
-    lines += ["", RANKING_INTRO, "", f"- paper setting, 2 m: {ranking_statement(ranking_probabilities(results))}", ""]
+    where = f"{PAPER_SETTING.name}, {PAPER_SETTING.backbone_threshold:g} m"  # as the tables name it
+    lines += ["", RANKING_INTRO, "", f"- {where}: {ranking_statement(ranking_probabilities(results))}", ""]
     return "\n".join(lines)
 
 

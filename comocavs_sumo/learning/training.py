@@ -481,7 +481,7 @@ def run_training(
         curve,
         job.title,
         resumed_at=int(start_steps),
-        earlier_wall_s=earlier_wall_s if start_steps else 0.0,
+        earlier_wall_s=earlier_wall_s,
     )
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
     return report
