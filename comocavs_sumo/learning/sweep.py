@@ -2,9 +2,10 @@
 
 A grid file (``training/configs/sweeps/*.yaml``) lists groups of trials; each trial is one
 training command (an expert, a gate with a backbone, threshold and seed, the monolithic
-policy) and lands where that command would put it: ``<out>/<kind's folder>`` (plus ``_s<seed>``
-when a group trains several seeds). Experts and the monolithic policy run first; the gates
-run after them, on the experts the sweep trained (when it trains any).
+policy) and lands where that command would put it: ``<out>/<kind's folder>``, or
+``<out>/<kind's folder>/seed<S>`` when a group trains several seeds (as ``--seeds`` writes them; the trial is
+named ``<folder>_s<seed>``). Experts and the monolithic policy run first; the gates run after them, on the
+experts the sweep trained (when it trains any).
 
 Each trial reserves the CPUs of its SUMO workers (``max(1, ppo.n_workers)``). A trial that
 fails (its process killed, a node lost) is retried up to ``max_failures`` times and resumes
@@ -43,7 +44,7 @@ from comocavs_sumo.base.signals import StopFile, StopFlag, Stopped, deferred_sto
 from comocavs_sumo.learning.backbones import backbone_class
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, read_metadata
 from comocavs_sumo.learning.kinds import POLICY_KINDS, load_config, policy_kind, train
-from comocavs_sumo.learning.seeds import GATE_FAMILY, PAPER_GATE_FAMILY, gate_dir
+from comocavs_sumo.learning.seeds import GATE_FAMILY, PAPER_GATE_FAMILY, gate_dir, seed_dir
 from comocavs_sumo.learning.training import deep_merge
 
 SWEEP_DIR = TRAINING_CONFIG_DIR / "sweeps"
@@ -157,8 +158,11 @@ def _group_trials(group: Any, index: int, out: Path, trains_experts: bool) -> li
         for seed in seeds:
             data = deep_merge(base, {**variant, "seed": seed})
             cfg = _config_from_dict(kind, data)  # validates every key and value
-            folder = _folder(kind, cfg, group) + (f"_s{seed}" if len(seeds) > 1 else "")
-            trials.append(Trial(folder, kind, cfg.to_dict(), str(out / folder), total_steps, max(1, cfg.ppo.n_workers)))
+            folder = _folder(kind, cfg, group)
+            name, out_dir = folder, out / folder
+            if len(seeds) > 1:  # a folder of seeds, as `--seeds` writes it and the evaluation reads it as one variant
+                name, out_dir = f"{folder}_s{seed}", seed_dir(out / folder, seed)
+            trials.append(Trial(name, kind, cfg.to_dict(), str(out_dir), total_steps, max(1, cfg.ppo.n_workers)))
     return trials
 
 

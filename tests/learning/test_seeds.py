@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from comocavs_sumo.base.errors import ComocavsError
@@ -76,3 +78,19 @@ def test_a_variant_is_one_folder_of_seeds_or_one_run_folder_per_seed_folder(tmp_
     ]
     with pytest.raises(ComocavsError, match=r"no gate_lstm_t1 in .*taught: allowed: .*gate_lstm_t1/ \(a run folder"):
         variant_paths(tmp_path / "taught", "gate_lstm_t1")
+
+
+def test_a_sweep_group_of_several_seeds_writes_the_folder_of_seeds_the_evaluation_reads(tmp_path):
+    from comocavs_sumo.learning.sweep import load_grid  # no Ray started: the grid is only read
+
+    grid = tmp_path / "g.yaml"
+    group = "{kind: gate, backbones: [mlp], safety_thresholds: [2], preset: paper, seeds: [2, 0]}"
+    grid.write_text(f"trials:\n  - {group}\n")
+    trials = load_grid(grid, tmp_path / "out").trials
+    assert [t.name for t in trials] == ["paper_mlp_t2_s2", "paper_mlp_t2_s0"]
+    assert [t.out_dir for t in trials] == [str(seed_dir(tmp_path / "out" / "paper_mlp_t2", s)) for s in (2, 0)]
+    for trial in trials:
+        Path(trial.out_dir).mkdir(parents=True)
+        (Path(trial.out_dir) / "model.zip").write_bytes(b"")
+    folder = tmp_path / "out" / "paper_mlp_t2"
+    assert policy_files([folder]) == [seed_dir(folder, s) / "model.zip" for s in (0, 2)]  # one variant, by seed
