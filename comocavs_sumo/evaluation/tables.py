@@ -50,6 +50,8 @@ PAPER_BY_THRESHOLD: dict[float, tuple[float, float, int]] = {
 """The paper's Table "Collisions over safety thresholds" (Transformer gate)."""
 PAPER_BACKBONE_THRESHOLD = 2.0
 """The paper's backbone table repeats the Transformer numbers of its 2.0 m row: it compared the backbones at 2.0 m."""
+TRAINING_SEEDS = "0-2"
+"""The training seeds (as ``--seeds`` takes them) of every gate the tables read as a folder of seeds."""
 BASELINES = ("rule", "rule-shield", "rule-lc2013", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "monolithic")
 
 
@@ -116,8 +118,11 @@ class GateSetting:
             )
         out = shown / self.seeds_dir
         if backbone == "transformer":  # the run that teaches the experts too
-            return f"comocavs imitate --preset {self.preset} --seeds 0-2 --out {out}"
-        return f"comocavs imitate --preset {self.preset} --backbone {backbone} --experts {out} --seeds 0-2 --out {out}"
+            return f"comocavs imitate --preset {self.preset} --seeds {TRAINING_SEEDS} --out {out}"
+        return (
+            f"comocavs imitate --preset {self.preset} --backbone {backbone} --experts {out} --seeds {TRAINING_SEEDS} "
+            f"--out {out}"
+        )
 
 
 PAPER_SETTING = GateSetting(
@@ -128,7 +133,7 @@ PAPER_SETTING = GateSetting(
     "cdgmp-paper",
     True,
     required=False,
-    backbone_seeds="0-2",
+    backbone_seeds=TRAINING_SEEDS,
 )
 """The paper's hyper-parameters and reward table, shield off, backbones at 2.0 m (as the paper ran them), three
 training seeds each (``paper_<backbone>_t2/seed<S>/``); the other thresholds one seed each."""
