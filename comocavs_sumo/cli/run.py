@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -80,7 +79,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             variants = variants[:1]
-            first_seed = policy_label(variants[0])
+            first_seed = policy_label(variants[0])  # each run says which of the stack's policies drove it
         else:
             first_seed = None
         if len(variants) == 1:
@@ -96,6 +95,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
                 args.trace,
                 backend,
                 args.fcd,
+                first_seed,
             )
         else:
             if backend.gui or args.fcd is not None:
@@ -105,8 +105,6 @@ def evaluate_command(args: argparse.Namespace) -> int:
                 args.trace,
             )  # fmt: skip
         result = batch.results()[args.controller]
-    if first_seed is not None:  # each run says which of the stack's policies drove it
-        result.per_seed = [dataclasses.replace(r, policy=first_seed) for r in result.per_seed]
     print(result.table())
     write_output(args.json, result.to_dict())
     report_written(args.trace)

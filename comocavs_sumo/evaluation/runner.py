@@ -352,6 +352,8 @@ class EvaluationBatch:
         """Variant key -> its policies' evaluation keys and policy files (see :meth:`add_policies`)."""
         self._variant_of: dict[str, str] = {}
         """A policy's evaluation key -> its variant's key."""
+        self._labels: dict[str, str] = {}
+        """An evaluation's key -> the policy its runs name (see :meth:`add`)."""
         self._task: Any = None
 
     def add(
@@ -367,9 +369,14 @@ class EvaluationBatch:
         trace_path: Path | None = None,
         backend: SumoBackend = LIBSUMO,
         fcd_path: Path | None = None,
+        policy: str | None = None,
     ) -> None:
+        """One evaluation; ``policy`` names the policy in each of its runs (one policy of a variant of several, run
+        alone; the runs of a variant of :meth:`add_policies` name theirs anyway)."""
         if key in self._done or key in self._pending:
             raise ComocavsError(f"evaluation {key!r} added twice")
+        if policy is not None:
+            self._labels[key] = policy
         if not self.ray:
             self._done[key] = evaluate(
                 controller_name, cfg, seeds, steps, options, net_dir, map_path, trace_path,
@@ -425,6 +432,9 @@ class EvaluationBatch:
         done: dict[str, EvaluationResult] = {}
         for key, result in self._done.items():
             variant = self._variant_of.get(key)
+            if key in self._labels:
+                runs = [dataclasses.replace(r, policy=self._labels[key]) for r in result.per_seed]
+                result = dataclasses.replace(result, per_seed=runs)
             if variant is None:
                 done[key] = result
             elif variant not in done:  # its first policy: the variant takes its place, with every policy's runs

@@ -194,6 +194,7 @@ def test_the_default_stack_runs_every_taught_seed_and_a_trace_shows_its_first(tm
     gates = [f"training/checkpoints/imitation/seed{s}/gate_transformer_t1/model.zip" for s in (0, 1, 2)]
     assert every["policies"] == gates and first["policies"] == gates[:1]
     assert first["per_seed"][0]["mean_speed"] == every["per_seed"][0]["mean_speed"]
+    assert first["per_seed"][0]["policy"] == every["per_seed"][0]["policy"] == gates[0]  # the run names its policy
     assert len(Path(tmp_path / "t.csv").read_text().splitlines()) > 60
 
 
