@@ -21,7 +21,8 @@
 # `traffic` are the v1 stack's.
 #   bash scripts/train_policies.sh [taught] [taught_gates] [monolithic] [no_shield] [experts] [gates] [traffic] [paper]
 #   (default: the first three: this project's family)
-# The same set as one Ray Tune sweep (here, or on a cluster with --address; retries, --resume):
+# The PPO-trained parts (experts, monolithic, gates, paper) as one Ray Tune sweep (here, or on a cluster with
+# --address; retries, --resume; the taught stacks are `imitate`'s, not a sweep kind):
 #   .venv/bin/comocavs sweep --grid training/configs/sweeps/paper.yaml [--out runs/sweep]
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,4 +1,5 @@
-# `comocavs sweep` (the default grid): the shipped set of scripts/train_policies.sh as one Ray Tune sweep.
+# `comocavs sweep` (the default grid): the PPO-trained part of scripts/train_policies.sh (experts, monolithic, gates,
+# paper; the taught stacks are `comocavs imitate`'s, not a sweep kind) as one Ray Tune sweep.
 # Stage 1: both experts and the monolithic policy; stage 2: the gates of the paper's two tables (this project's
 # `fast` preset, shield on) and the paper setting's gates (`paper` preset, shield off; its backbones at 2.0 m with
 # training seeds 0-2), all on the experts this sweep trains. Each trial lands in <out>/<folder> as the training
