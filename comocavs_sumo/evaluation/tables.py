@@ -225,6 +225,31 @@ class Tables:
             "results": {k: r.to_dict() for k, r in self.results.items()},
         }
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Tables:
+        """Rebuild the tables from their JSON (to re-draw or re-write them without re-running)."""
+
+        def rows(table: list[dict[str, Any]]) -> list[TableRow]:
+            return [
+                TableRow(
+                    r["label"],
+                    r["key"],
+                    r["setting"],
+                    tuple(r["paper"]) if r["paper"] else None,  # type: ignore[arg-type]
+                    r["paper_row"],
+                    r.get("missing"),
+                )
+                for r in table
+            ]
+
+        return cls(
+            list(data["seeds"]),
+            data["steps"],
+            {k: EvaluationResult.from_dict(r) for k, r in data["results"].items()},
+            rows(data["by_backbone"]),
+            rows(data["by_threshold"]),
+        )
+
 
 def gate_key(setting: GateSetting, backbone: str, threshold: float) -> str:
     return f"{setting.key}/{backbone}/t{threshold:g}"

@@ -11,7 +11,7 @@ import numpy as np
 from comocavs_sumo.evaluation.results import EvaluationResult
 from comocavs_sumo.evaluation.statistics import performance_profiles
 from comocavs_sumo.evaluation.suite import Suite
-from comocavs_sumo.evaluation.tables import PAPER_SETTING, THIS_PROJECT, V1, Tables
+from comocavs_sumo.evaluation.tables import PAPER_SETTING, THIS_PROJECT, THIS_PROJECT_NO_SHIELD, V1, Tables
 from comocavs_sumo.viz.figures import png_figure
 
 
@@ -51,15 +51,24 @@ def save_comparison_plot(results: Sequence[EvaluationResult], out: Path) -> None
 SETTING_COLOURS = {
     PAPER_SETTING.name: "tab:blue",
     THIS_PROJECT.name: "tab:green",
+    THIS_PROJECT_NO_SHIELD.name: "tab:purple",
     V1.name: "tab:olive",
     "baseline": "tab:gray",
 }
+"""A colour per gate family of the tables (every one of :data:`~comocavs_sumo.evaluation.tables.SETTINGS`) and the
+baselines."""
+
+
+def _row_tick(label: str) -> str:
+    """A table row's label, short enough for a tick ("transformer, 2 m (3 training seeds)" -> "transformer 2 m")."""
+    short = label.replace("CDGMP, threshold ", "").replace("CDGMP, ", "").replace(" gate, ", " ")
+    return short.replace(" (3 training seeds)", "").replace(" training seeds)", ")")
 
 
 def save_tables_plot(tables: Tables, out: Path) -> None:
-    """Both result tables as bars (collisions avg +- std per row, coloured by setting), the paper's averages as
-    black marks (PNG)."""
-    with png_figure(out, nrows=1, ncols=2, figsize=(16, 4.8), dpi=110) as (fig, axes):
+    """Both result tables as bars (collisions per run with their 95 % interval, coloured by family), the paper's
+    averages as black marks (PNG)."""
+    with png_figure(out, nrows=1, ncols=2, figsize=(17, 5.6), dpi=110) as (fig, axes):
         for ax, (title, rows) in zip(
             axes,
             (("by gate backbone", tables.by_backbone), ("by safety threshold (Transformer gate)", tables.by_threshold)),
@@ -69,10 +78,12 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
             summaries = [tables.results[r.key].summary() for r in rows]
             x = np.arange(len(rows))
             avg = np.array([s["collisions_avg"] for s in summaries])
-            std = np.array([s["collisions_std"] for s in summaries])
+            low, high = (np.array([s["collisions_ci"][i] for s in summaries]) for i in (0, 1))
             for setting, colour in SETTING_COLOURS.items():
                 at = [i for i, r in enumerate(rows) if r.setting == setting]
-                ax.bar(x[at], avg[at], yerr=std[at], color=colour, capsize=4, label=setting)
+                if at:
+                    err = [avg[at] - low[at], high[at] - avg[at]]
+                    ax.bar(x[at], avg[at], yerr=err, color=colour, capsize=4, label=setting)
             paper = [(xi, r.paper[0]) for xi, r in zip(x, rows, strict=True) if r.paper]
             if paper:
                 ax.scatter(
@@ -85,18 +96,13 @@ def save_tables_plot(tables: Tables, out: Path) -> None:
                     zorder=3,
                 )
             for xi, v in zip(x, avg, strict=True):
-                ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
-            ax.set_xticks(
-                x,
-                [
-                    r.label.replace("CDGMP, threshold ", "").replace("CDGMP, ", "").replace(" gate, ", "\n")
-                    for r in rows
-                ],
-                fontsize=7,
-            )
-            ax.set_ylabel(f"collisions per {tables.steps} steps")
+                ax.text(xi, v, f"{v:.2f}", ha="center", va="bottom", fontsize=7)
+            ax.set_xticks(x, [_row_tick(r.label) for r in rows], fontsize=8, rotation=45, ha="right")
+            for tick, row in zip(ax.get_xticklabels(), rows, strict=True):  # a 0-collision row has no bar to show it
+                tick.set_color(SETTING_COLOURS[row.setting])
+            ax.set_ylabel(f"collisions per {tables.steps} steps [95 % interval]")
             ax.set_title(title)
-            ax.set_ylim(0.0, max(1.15 * float(np.max(avg + std)), 9.0))
+            ax.set_ylim(0.0, max(1.1 * float(np.max(high)), 9.0))
             ax.grid(axis="y", alpha=0.3)
             ax.legend(fontsize=8, loc="upper right")
         fig.suptitle(f"seeds {', '.join(map(str, tables.seeds))}, {tables.steps} steps each")
