@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -62,7 +63,7 @@ baselines."""
 def _row_tick(label: str) -> str:
     """A table row's label, short enough for a tick ("transformer, 2 m (3 training seeds)" -> "transformer 2 m")."""
     short = label.replace("CDGMP, threshold ", "").replace("CDGMP, ", "").replace(" gate, ", " ")
-    return short.replace(" (3 training seeds)", "").replace(" training seeds)", ")")
+    return re.sub(r" \(\d+ training seeds\)$", "", short)
 
 
 def save_tables_plot(tables: Tables, out: Path) -> None:
