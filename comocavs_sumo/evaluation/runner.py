@@ -348,8 +348,8 @@ class EvaluationBatch:
         self.progress = progress
         self._done: dict[str, EvaluationResult] = {}
         self._pending: dict[str, _Pending] = {}
-        self._groups: dict[str, list[tuple[str, str]]] = {}
-        """Variant key -> its policies' evaluation keys and policy files (see :meth:`add_policies`)."""
+        self._groups: dict[str, list[str]] = {}
+        """Variant key -> its policies' evaluation keys (see :meth:`add_policies`)."""
         self._variant_of: dict[str, str] = {}
         """A policy's evaluation key -> its variant's key."""
         self._labels: dict[str, str] = {}
@@ -372,7 +372,7 @@ class EvaluationBatch:
         policy: str | None = None,
     ) -> None:
         """One evaluation; ``policy`` names the policy in each of its runs (one policy of a variant of several, run
-        alone; the runs of a variant of :meth:`add_policies` name theirs anyway)."""
+        alone or as part of :meth:`add_policies`)."""
         if key in self._done or key in self._pending:
             raise ComocavsError(f"evaluation {key!r} added twice")
         if policy is not None:
@@ -420,33 +420,38 @@ class EvaluationBatch:
             return
         if trace_path is not None:
             raise ComocavsError(f"a trace is of one policy's runs: {len(variants)} policies given; allowed: one")
-        for i, options in enumerate(variants):
-            self.add(f"{key}\0policy{i}", controller_name, cfg, seeds, steps, options, net_dir, map_path)
-        self._groups[key] = [(f"{key}\0policy{i}", policy_label(options)) for i, options in enumerate(variants)]
-        self._variant_of.update((part, key) for part, _ in self._groups[key])
+        self._groups[key] = [f"{key}\0policy{i}" for i in range(len(variants))]
+        for part, options in zip(self._groups[key], variants, strict=True):
+            self.add(part, controller_name, cfg, seeds, steps, options, net_dir, map_path, policy=policy_label(options))
+            self._variant_of[part] = key
 
     def results(self) -> dict[str, EvaluationResult]:
         """Every evaluation's result, by key, in the order they were added (waits for the Ray tasks)."""
         if self._pending:
             self._collect()
+        labelled = {key: self._labelled(key, result) for key, result in self._done.items()}
         done: dict[str, EvaluationResult] = {}
-        for key, result in self._done.items():
+        for key, result in labelled.items():
             variant = self._variant_of.get(key)
-            if key in self._labels:
-                runs = [dataclasses.replace(r, policy=self._labels[key]) for r in result.per_seed]
-                result = dataclasses.replace(result, per_seed=runs)
             if variant is None:
                 done[key] = result
             elif variant not in done:  # its first policy: the variant takes its place, with every policy's runs
-                parts = [(self._done[part], policy) for part, policy in self._groups[variant]]
-                runs = [dataclasses.replace(r, policy=policy) for part, policy in parts for r in part.per_seed]
+                parts = [labelled[part] for part in self._groups[variant]]
                 done[variant] = dataclasses.replace(
                     result,
-                    per_seed=runs,
-                    controller_overrides=list(dict.fromkeys(o for part, _ in parts for o in part.controller_overrides)),
-                    contract_mismatches=list(dict.fromkeys(o for part, _ in parts for o in part.contract_mismatches)),
+                    per_seed=[r for part in parts for r in part.per_seed],
+                    controller_overrides=list(dict.fromkeys(o for part in parts for o in part.controller_overrides)),
+                    contract_mismatches=list(dict.fromkeys(o for part in parts for o in part.contract_mismatches)),
                 )
         return done
+
+    def _labelled(self, key: str, result: EvaluationResult) -> EvaluationResult:
+        """An evaluation's result, each run naming the policy :meth:`add` was given (if it was)."""
+        if key not in self._labels:
+            return result
+        return dataclasses.replace(
+            result, per_seed=[dataclasses.replace(r, policy=self._labels[key]) for r in result.per_seed]
+        )
 
     def _collect(self) -> None:
         import ray
