@@ -28,8 +28,9 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable
-from concurrent.futures import as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -548,45 +549,49 @@ def run_imitation(
         say(f"imitation: continuing {home} after round {fitted} of {cfg.rounds}")
     t0 = time.perf_counter()
     data: dict[str, np.ndarray] | None = None
-    for r in range(cfg.rounds):
-        if r < collected:
-            new, row = _load_round(_round_file(home, r))
-        else:
-            specs = [
-                EpisodeSpec(
-                    scenario=scenario,
-                    seed=cfg.scenario_seed(r, k),
-                    steps=cfg.episode_steps,
-                    teacher_share=cfg.teacher_share(r),
-                    shield=cfg.shield,
-                    teacher=cfg.teacher,
-                    expert_observation=experts_cfg[0].env.observation,
-                    gate_observation=gate_cfg.env.observation,
-                    experts=expert_paths if r > 0 else None,
-                    gate=gate_path if r > 0 else None,
-                    net_dir=Path(net_dir),
-                    map_path=Path(map_path),
-                )
-                for k, scenario in enumerate(plans[r])
-            ]
-            episodes = _run_episodes(specs, cfg.n_workers, progress, f"imitation round {r + 1}/{cfg.rounds}")
-            new = {name: np.concatenate([getattr(e, name) for e in episodes]) for name in _ROW_FIELDS}
-            row = _round_row(r, cfg.teacher_share(r), episodes)
-            _save_round(_round_file(home, r), new, row)
-        data = new if data is None else {name: np.concatenate([data[name], new[name]]) for name in _ROW_FIELDS}
-        if r <= fitted:
-            continue
-        row = {**row, **_fit_all(models, data, cfg)}
-        rows.append(row)
-        for lane in taught_lanes:
-            meta = _metadata(EXPERT_KIND, experts_cfg[lane], expert_size, cfg, command, rows, {"lane": lane})
-            save_checkpoint(models[lane], expert_paths[lane], meta)
-        gate_meta = {"backbone": cfg.backbone, "safety_threshold": cfg.safety_threshold}
-        save_checkpoint(
-            models[GATE_KIND], gate_path, _metadata(GATE_KIND, gate_cfg, gate_size, cfg, command, rows, gate_meta)
-        )  # the gate last: its round says which fit the run holds
-        _write_log(home / LOG_FILE, rows)
-        say(_row_line(row))
+    with ExitStack() as stack:  # the episodes' processes: started at the first round run, kept for the others
+        pool: ProcessPoolExecutor | None = None
+        for r in range(cfg.rounds):
+            if r < collected:
+                new, row = _load_round(_round_file(home, r))
+            else:
+                specs = [
+                    EpisodeSpec(
+                        scenario=scenario,
+                        seed=cfg.scenario_seed(r, k),
+                        steps=cfg.episode_steps,
+                        teacher_share=cfg.teacher_share(r),
+                        shield=cfg.shield,
+                        teacher=cfg.teacher,
+                        expert_observation=experts_cfg[0].env.observation,
+                        gate_observation=gate_cfg.env.observation,
+                        experts=expert_paths if r > 0 else None,
+                        gate=gate_path if r > 0 else None,
+                        net_dir=Path(net_dir),
+                        map_path=Path(map_path),
+                    )
+                    for k, scenario in enumerate(plans[r])
+                ]
+                if pool is None:
+                    pool = stack.enter_context(worker_pool(min(cfg.n_workers, cfg.episodes_per_round)))
+                episodes = _run_episodes(pool, specs, progress, f"imitation round {r + 1}/{cfg.rounds}")
+                new = {name: np.concatenate([getattr(e, name) for e in episodes]) for name in _ROW_FIELDS}
+                row = _round_row(r, cfg.teacher_share(r), episodes)
+                _save_round(_round_file(home, r), new, row)
+            data = new if data is None else {name: np.concatenate([data[name], new[name]]) for name in _ROW_FIELDS}
+            if r <= fitted:
+                continue
+            row = {**row, **_fit_all(models, data, cfg)}
+            rows.append(row)
+            for lane in taught_lanes:
+                meta = _metadata(EXPERT_KIND, experts_cfg[lane], expert_size, cfg, command, rows, {"lane": lane})
+                save_checkpoint(models[lane], expert_paths[lane], meta)
+            gate_meta = {"backbone": cfg.backbone, "safety_threshold": cfg.safety_threshold}
+            save_checkpoint(
+                models[GATE_KIND], gate_path, _metadata(GATE_KIND, gate_cfg, gate_size, cfg, command, rows, gate_meta)
+            )  # the gate last: its round says which fit the run holds
+            _write_log(home / LOG_FILE, rows)
+            say(_row_line(row))
     wall = time.perf_counter() - t0
     write_text_atomic(home / SUMMARY_FILE, imitation_summary(cfg, rows, command, gate_path, wall))
     return ImitationReport(out, gate_path, expert_paths, rows, wall)
@@ -601,24 +606,24 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _run_episodes(specs: list[EpisodeSpec], workers: int, progress: bool, desc: str) -> list[EpisodeData]:
-    """The episodes in ``workers`` processes, in order; a stop signal or an error ends them all."""
+def _run_episodes(pool: ProcessPoolExecutor, specs: list[EpisodeSpec], progress: bool, desc: str) -> list[EpisodeData]:
+    """The episodes in ``pool``'s processes (a round's episodes start from their specs alone: which process ran the
+    last round's does not matter), in order; a stop signal or an error ends them all."""
     results: dict[int, EpisodeData] = {}
-    with worker_pool(min(workers, len(specs))) as pool:
-        futures = {pool.submit(run_imitation_episode, spec): k for k, spec in enumerate(specs)}
-        with tqdm(total=len(specs), desc=desc, unit="episode", disable=not progress, leave=False) as bar:
-            try:
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    bar.update(1)
-            except BrokenProcessPool:
-                raise SimulationError(
-                    "an imitation episode's process died (SUMO crashed or the process was killed); --resume "
-                    "continues from the last whole round"
-                ) from None
-            except BaseException:
-                stop_workers(pool)
-                raise
+    futures = {pool.submit(run_imitation_episode, spec): k for k, spec in enumerate(specs)}
+    with tqdm(total=len(specs), desc=desc, unit="episode", disable=not progress, leave=False) as bar:
+        try:
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                bar.update(1)
+        except BrokenProcessPool:
+            raise SimulationError(
+                "an imitation episode's process died (SUMO crashed or the process was killed); --resume "
+                "continues from the last whole round"
+            ) from None
+        except BaseException:
+            stop_workers(pool)
+            raise
     return [results[k] for k in range(len(specs))]
 
 
