@@ -2,16 +2,20 @@
 # Re-train every policy that ships in training/checkpoints/, with the commands that made them.
 # Each run writes to $RUNS/<name>/ (default runs/); copy model.zip/.json, TRAINING.md,
 # training_curve.* and tb/ into training/checkpoints/<name>/ to ship a new one.
-# Wall times on the 2-core development machine, each run alone (rollouts in the SUMO workers,
-# issue 16): experts ~5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less),
-# the monolithic policy ~13 min. Runs in parallel share the cores.
+# The default, this project's family, measured alone on the 2-core development machine (2026-12-24; RUNS=DIR bash
+# scripts/train_policies.sh [part]): taught 1,271 s (418 / 429 / 419 s a training seed), taught_gates 1,010 s (LSTM
+# 218 / 208 / 229 s, MLP 116 / 111 / 117 s), monolithic 1,004 s: 3,285 s (55 min) in all. With one set of episode
+# processes per imitation round (the code before 81ca9af, the same policies tensor for tensor) it took 3,672 s
+# (taught 1,442 s, taught_gates 1,226 s).
+# The v1 parts, each run alone: experts ~5 min each, the Transformer gates ~3.5 min each (LSTM and MLP less).
+# Runs in parallel share the cores.
 # `paper` trains the paper's own setting (top level of gate.yaml, shield off): the Transformer, LSTM and MLP gates
 # at 2.0 m, the threshold at which the paper compared its backbones, with training seeds 0-2 each (~34, ~35 and
 # ~7-24 min per seed), and the Transformer gate at 1.5, 1.0 and 0.5 m (one seed each).
 # `traffic` fine-tunes the shipped experts with CAVs on the other lane (training/checkpoints/traffic/,
 # ~6 min each; needs the shipped experts first), for `cdgmp --experts training/checkpoints/traffic`.
 # `taught` is the taught stack, what `cdgmp` runs by default: experts and Transformer gate taught by the preview
-# teacher (DAgger), training seeds 0-2 (~7-13 min each), into $RUNS/imitation; `taught_gates` the taught LSTM and MLP
+# teacher (DAgger), training seeds 0-2, into $RUNS/imitation; `taught_gates` the taught LSTM and MLP
 # gates beside each seed's experts (imitate --experts; the tables' family; needs `taught` first). Each gate records
 # its experts' folder, so a stack ships from where it was trained: the shipped one was made with
 # `--out training/checkpoints/imitation` (add --overwrite). `no_shield` is the taught stack made to drive without
