@@ -13,7 +13,6 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import torch
 from tqdm import tqdm
 
 PARENT_CHECK_S = 0.5
@@ -22,7 +21,10 @@ PARENT_CHECK_S = 0.5
 
 def single_threaded_worker() -> None:
     """One torch thread per worker process: with several processes on few cores, torch's own threads
-    spin against each other and made a policy's decision 10-20 times slower (measured)."""
+    spin against each other and made a policy's decision 10-20 times slower (measured). (torch is imported here, not
+    with the module, so that a command that runs no policy in its own process never imports it.)"""
+    import torch
+
     torch.set_num_threads(1)
 
 

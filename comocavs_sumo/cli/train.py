@@ -19,6 +19,7 @@ from comocavs_sumo.cli.args import (
     positive_int,
     seed_range,
 )
+from comocavs_sumo.learning.backbone_names import BACKBONE_NAMES
 from comocavs_sumo.learning.seeds import expert_seeds, seed_children, seed_dir
 
 
@@ -203,9 +204,6 @@ def _add_training_args(p: argparse.ArgumentParser, config: Path, out_default: st
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    # The --backbone choices (this imports torch, as the command will).
-    from comocavs_sumo.learning.backbones import BACKBONES
-
     p = sub.add_parser("train-expert", help="train the low-level expert of one lane with SB3 PPO")
     p.add_argument("--lane", type=int, choices=(0, 1), required=True, help="the expert's target lane")
     _add_training_args(p, TRAINING_CONFIG_DIR / "expert.yaml", "training/checkpoints/expert_lane<L>")
@@ -216,7 +214,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--backbone",
-        choices=sorted(BACKBONES),
+        choices=BACKBONE_NAMES,
         default=None,
         help="feature extractor (default: the config's, transformer)",
     )
@@ -260,7 +258,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="imitation YAML (default: %(default)s)",
     )
     p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
-    p.add_argument("--backbone", choices=sorted(BACKBONES), default=None, help="the gate's feature extractor")
+    p.add_argument("--backbone", choices=BACKBONE_NAMES, default=None, help="the gate's feature extractor")
     p.add_argument("--safety-threshold", type=positive_float, default=None, help="the gate's risky-lane distance in m")
     _add_seed_args(
         p,

@@ -225,11 +225,11 @@ def _shipped_expert_actions(env_cfg: Any, steps: int, seed: int = 0) -> np.ndarr
         return None
     env = PolicyEnvFactory(EXPERT_KIND, env_cfg)(seed)
     try:
-        model = load_policy(path, EXPERT_KIND, env.observation_space.shape[0], lane=0)
+        policy = load_policy(path, EXPERT_KIND, env.observation_space.shape[0], lane=0)
         obs = env.reset()
         actions = []
         for _ in range(steps):
-            actions.append(deterministic_actions(model, obs))
+            actions.append(deterministic_actions(policy, obs))
             obs = env.step(actions[-1]).observations
         return np.stack(actions)
     finally:

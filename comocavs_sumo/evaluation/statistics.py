@@ -1,11 +1,17 @@
-"""Interval estimates over runs, as Agarwal et al. (NeurIPS 2021) recommend, computed by their library ``rliable``.
+"""Interval estimates over runs, as Agarwal et al. (NeurIPS 2021) recommend: the stratified percentile bootstrap of
+their library ``rliable``, computed here in numpy.
 
 A *run* is one evaluation seed of one policy (of one training seed, where several were trained), and a *task* one
 scenario. Scores are arrays of shape (runs, tasks); the bootstrap resamples runs within each task (stratified).
-Every estimate here draws its bootstrap from a generator seeded alike, so the same per-run values give the same
-interval whatever was computed before (the project's outputs are deterministic). rliable 1.2 draws its resamples from
-numpy's global generator whatever ``random_state`` it is given (``StratifiedBootstrap.update_indices`` calls
-``np.random.choice``), so that one is seeded for each estimate and given back its state afterwards.
+
+The definitions are rliable 1.2's (``library.get_interval_estimates`` with its defaults, method "percentile", over
+``arch``'s bootstrap classes), and so are the numbers, to the last bit (``tests/evaluation/test_statistics.py``
+compares them with rliable itself, which stays the tests' reference): the same resamples, drawn as rliable draws them
+(``np.random.choice`` of run indices, one array per resample and input, from a legacy ``RandomState``), the same
+statistic on each, the same percentiles. Importing rliable costs 2-3 s (arch, statsmodels, scipy.stats), which every
+command that prints an interval paid before the first number. Every estimate draws from a generator seeded alike, so
+the same per-run values give the same interval whatever was computed before (the project's outputs are
+deterministic); numpy's global generator is not touched.
 """
 
 from __future__ import annotations
@@ -13,19 +19,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
-from types import ModuleType
 
 import numpy as np
-
-
-@lru_cache(maxsize=1)
-def _rliable() -> tuple[ModuleType, ModuleType]:
-    """rliable's ``library`` and ``metrics``, imported on first use: importing them takes 2-3 s (arch, statsmodels,
-    scipy.stats), which every worker process and CLI command that computes no interval would pay otherwise."""
-    from rliable import library, metrics
-
-    return library, metrics
-
 
 CONFIDENCE = 0.95
 """Coverage of every interval."""
@@ -65,19 +60,36 @@ def _runs_by_task(scores: np.ndarray | list[float]) -> np.ndarray:
     return values
 
 
-def _estimate(scores: tuple[np.ndarray, ...], func: Callable[..., np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """rliable's point estimate and interval of ``func`` over one method's scores (one array) or a pair (two)."""
-    data = scores[0] if len(scores) == 1 else list(scores)
-    rly, _ = _rliable()
-    state = np.random.get_state()
-    np.random.seed(BOOTSTRAP_SEED)  # what rliable's resampling draws from (see the module docstring)
-    try:
-        point, interval = rly.get_interval_estimates(
-            {"x": data}, func, reps=BOOTSTRAP_REPS, confidence_interval_size=CONFIDENCE
-        )
-    finally:
-        np.random.set_state(state)
-    return np.atleast_1d(point["x"]), np.asarray(interval["x"]).reshape(2, -1)
+def _percentile_interval(
+    scores: tuple[np.ndarray, ...], func: Callable[..., np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The point estimate of ``func`` (values of shape (k,)) over one method's scores (one array) or a pair of
+    independently resampled ones (two), and its (2, k) percentile interval: rliable's ``get_interval_estimates``."""
+    rng = np.random.RandomState(BOOTSTRAP_SEED)
+    columns = [np.arange(s.shape[1])[None, :] for s in scores]  # each run resampled within its own task
+    point = np.atleast_1d(func(*scores))
+    results = np.zeros((BOOTSTRAP_REPS, point.shape[0]))
+    for rep in range(BOOTSTRAP_REPS):
+        resampled = [s[rng.choice(s.shape[0], s.shape, replace=True), c] for s, c in zip(scores, columns, strict=True)]
+        results[rep] = func(*resampled)
+    alpha = (1.0 - CONFIDENCE) / 2  # arch's percentiles, computed as it computes them
+    percentiles = [100 * alpha, 100 * (1.0 - alpha)]
+    interval = np.array([np.percentile(results[:, i], percentiles) for i in range(point.shape[0])]).T
+    return point, interval
+
+
+def aggregate_mean(scores: np.ndarray) -> float:
+    """The mean of the per-task means (rliable's ``metrics.aggregate_mean``)."""
+    return np.mean(np.mean(scores, axis=0), axis=0)
+
+
+def aggregate_iqm(scores: np.ndarray) -> float:
+    """The interquartile mean of all runs and tasks: the mean of the middle 50 % (rliable's ``metrics.aggregate_iqm``,
+    scipy's ``trim_mean(scores, 0.25, axis=None)``, computed as scipy computes it)."""
+    values = np.ravel(scores)
+    cut = int(0.25 * values.shape[0])
+    kept = np.partition(values, (cut, values.shape[0] - cut - 1))[cut : values.shape[0] - cut]
+    return np.mean(kept)
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
@@ -96,14 +108,13 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
 @lru_cache(maxsize=4096)
 def _cached(kind: str, shape: tuple[int, ...], values: tuple[float, ...], other: tuple[float, ...]) -> Interval:
     scores = np.array(values).reshape(shape)
-    _, metrics = _rliable()
     if kind == "mean":
-        point, ci = _estimate((scores,), lambda s: np.array([metrics.aggregate_mean(s)]))
+        point, ci = _percentile_interval((scores,), lambda s: np.array([aggregate_mean(s)]))
     elif kind == "iqm":
-        point, ci = _estimate((scores,), lambda s: np.array([metrics.aggregate_iqm(s)]))
+        point, ci = _percentile_interval((scores,), lambda s: np.array([aggregate_iqm(s)]))
     else:  # "improvement"
         y = np.array(other).reshape(-1, shape[1])
-        point, ci = _estimate((scores, y), lambda a, b: np.array([probability_of_improvement(a, b)]))
+        point, ci = _percentile_interval((scores, y), lambda a, b: np.array([probability_of_improvement(a, b)]))
     return Interval(float(point[0]), float(ci[0, 0]), float(ci[1, 0]), shape[0] * shape[1])
 
 
@@ -133,11 +144,10 @@ def performance_profiles(
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Per method, the share of its runs (over all tasks) that score above each of ``taus``, and the (2, len(taus))
     interval of each share."""
-    rly, _ = _rliable()
     profiles, intervals = {}, {}
     for name, values in scores.items():
         runs = _runs_by_task(values)
-        point, ci = _estimate((runs,), lambda s: np.array([rly.run_score_deviation(s, tau) for tau in taus]))
+        point, ci = _percentile_interval((runs,), lambda s: np.array([np.mean(s > tau) for tau in taus]))
         profiles[name], intervals[name] = point, ci
     return profiles, intervals
 

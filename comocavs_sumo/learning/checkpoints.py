@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.save_util import load_from_zip_file
 
 from comocavs_sumo import __version__
 from comocavs_sumo.base.config import ScenarioConfig
@@ -286,18 +288,40 @@ def load_model(path: Path, env: Any = None, algorithm: type[PPO] = PPO, **kwargs
     return algorithm.load(path, env=env, device="cpu", custom_objects=moved_objects(path), **kwargs)
 
 
-def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None) -> PPO:
-    """Load a checked SB3 PPO model for inference on the CPU (in eval mode, for
-    :func:`~comocavs_sumo.learning.inference.deterministic_actions`)."""
+def _no_optimizer(*_args: Any, **_kwargs: Any) -> None:
+    """What an inference policy gets for an optimizer: none (building torch's Adam imports torch._dynamo, 2-3 s)."""
+    return None
+
+
+def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None) -> ActorCriticPolicy:
+    """A checked SB3 policy (its class and its weights) for inference on the CPU, in eval mode, for
+    :func:`~comocavs_sumo.learning.inference.deterministic_actions`.
+
+    Only the policy is built, as SB3's ``PPO.load`` builds it (the saved class, spaces and ``policy_kwargs``), not the
+    algorithm around it (optimizer, rollout buffer, learning-rate schedule): loading a gate took 0.3 s that way, most
+    of it for objects nobody used. Unlike ``PPO.load``, loading draws nothing from and seeds none of the global
+    random generators (the weights' initialisation runs on a forked torch generator; every weight is then replaced).
+    """
     data = read_metadata(path)
     check_metadata(path, data, kind, observation_size, lane)
     try:
-        model = load_model(path)
-    except Exception as exc:  # SB3 raises many types for a damaged zip
+        saved, params, _ = load_from_zip_file(path, device="cpu", custom_objects=moved_objects(path))
+        policy_kwargs = {k: v for k, v in saved["policy_kwargs"].items() if k != "device"}
+        policy_kwargs["optimizer_class"] = _no_optimizer
+        with torch.random.fork_rng(devices=[]):
+            policy = saved["policy_class"](
+                saved["observation_space"],
+                saved["action_space"],
+                lambda _progress: 0.0,
+                use_sde=saved.get("use_sde", False),
+                **policy_kwargs,
+            )
+        policy.load_state_dict(params["policy"])
+    except Exception as exc:  # a damaged zip raises many types
         raise ComocavsError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from None
-    if model.observation_space.shape != (observation_size,):
+    if policy.observation_space.shape != (observation_size,):
         raise ComocavsError(
-            f"checkpoint {path} has observation shape {model.observation_space.shape}; expected ({observation_size},)"
+            f"checkpoint {path} has observation shape {policy.observation_space.shape}; expected ({observation_size},)"
         )
-    prepare_for_inference(model)
-    return model
+    prepare_for_inference(policy)
+    return policy

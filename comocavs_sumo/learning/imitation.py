@@ -652,7 +652,7 @@ def _fit_all(models: dict[Any, PPO], data: dict[str, np.ndarray], cfg: Imitation
         )
     gate = models[GATE_KIND]
     row["gate_cross_entropy"] = fit_policy(gate, data["gate_obs"], data["gate_label"], cfg.fit, cfg.seed)
-    predicted = np.asarray(deterministic_actions(gate, data["gate_obs"])).reshape(-1)
+    predicted = np.asarray(deterministic_actions(gate.policy, data["gate_obs"])).reshape(-1)
     label, current = data["gate_label"], data["gate_current"]
     changes = label != current
     row["gate_agreement"] = float(np.mean(predicted == label))

@@ -15,6 +15,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import preprocess_obs
 
 SMALL_BATCH = 32
@@ -26,14 +27,14 @@ took 6.97 ms instead of 1.43 ms. Larger batches keep torch's thread count (two t
 4,096-row batch)."""
 
 
-def prepare_for_inference(model) -> None:
-    """Put a loaded model's policy in eval mode once (dropout off), as ``predict`` does on every call."""
-    model.policy.set_training_mode(False)
+def prepare_for_inference(policy: BasePolicy) -> None:
+    """Put a loaded policy in eval mode once (dropout off), as ``predict`` does on every call."""
+    policy.set_training_mode(False)
 
 
-def deterministic_actions(model, observations: np.ndarray) -> np.ndarray:
-    """Actions of ``model`` (an SB3 PPO model prepared by :func:`prepare_for_inference`) for a batch of observations."""
-    policy = model.policy
+def deterministic_actions(policy: BasePolicy, observations: np.ndarray) -> np.ndarray:
+    """Actions of ``policy`` (an SB3 actor-critic policy prepared by :func:`prepare_for_inference`, or a PPO model's
+    ``.policy`` in eval mode) for a batch of observations."""
     batch = np.asarray(observations, dtype=np.float32).reshape(-1, *policy.observation_space.shape)
     threads = torch.get_num_threads()
     single = threads > 1 and len(batch) <= SMALL_BATCH  # (setting the count costs 0.1 us)

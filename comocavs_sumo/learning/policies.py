@@ -43,7 +43,7 @@ class ExpertPolicy:
         self.lane = lane
         self.cfg = cfg
         self.builder = ExpertObservationBuilder(track, cfg, obs_params)
-        self.model = load_policy(path, EXPERT_KIND, self.builder.size, lane)
+        self.policy = load_policy(path, EXPERT_KIND, self.builder.size, lane)
 
     def observations(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
         """Low-level observations of every CAV, whose reference paths follow ``target_lane``."""
@@ -51,7 +51,7 @@ class ExpertPolicy:
 
     def predict(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Speed and steering for a batch of low-level observations (one network call, no gradients)."""
-        return action_to_commands(deterministic_actions(self.model, observations), self.cfg.cav)
+        return action_to_commands(deterministic_actions(self.policy, observations), self.cfg.cav)
 
     def commands(
         self, snap: Snapshot, target_lane: np.ndarray, rows: np.ndarray | None = None

@@ -1,4 +1,6 @@
-"""Intervals and probabilities of improvement: the numbers rliable itself gives on the same per-run values."""
+"""Intervals and probabilities of improvement: the numbers rliable itself gives on the same per-run values.
+
+The project computes them in numpy (rliable's import costs seconds); rliable is the reference here, to the last bit."""
 
 from __future__ import annotations
 
@@ -40,6 +42,30 @@ def test_intervals_are_rliables_on_the_same_runs():
     expected = rliable_directly([y[:, :1], x[:, :1]], lambda a, b: np.array([metrics.probability_of_improvement(a, b)]))
     assert (p.value, p.low, p.high) == expected
     assert mean.n_runs == 18 and p.n_runs == 6
+
+
+def test_the_numpy_bootstrap_is_rliables_on_random_cases():
+    """Random shapes and values, ties and a single run included: every point and bound equal to rliable's."""
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        runs, tasks = int(rng.integers(1, 10)), int(rng.integers(1, 5))
+        x = rng.integers(0, 5, (runs, tasks)) / 4.0 if trial % 3 == 0 else rng.normal(0.7, 0.2, (runs, tasks))
+        y = rng.normal(0.6, 0.2, (int(rng.integers(1, 10)), tasks))
+        for ours, func in (
+            (st.mean_interval(x), metrics.aggregate_mean),
+            (st.iqm_interval(x), metrics.aggregate_iqm),
+        ):
+            assert (ours.value, ours.low, ours.high) == rliable_directly(x, lambda s, f=func: np.array([f(s)]))
+        p = st.improvement_probability(x, y)
+        reference = rliable_directly([x, y], lambda a, b: np.array([st.probability_of_improvement(a, b)]))
+        assert (p.value, p.low, p.high) == reference
+    taus = np.linspace(0.0, 1.2, 7)
+    scores = {"a": rng.random((6, 3)), "b": rng.random((12, 3))}
+    profiles, intervals = st.performance_profiles(scores, taus)
+    for name, values in scores.items():  # each method's bootstrap drawn from the seed (not one stream for all)
+        np.random.seed(st.BOOTSTRAP_SEED)
+        expected, expected_ci = rly.create_performance_profile({name: values}, taus, reps=st.BOOTSTRAP_REPS)
+        assert np.array_equal(profiles[name], expected[name]) and np.array_equal(intervals[name], expected_ci[name])
 
 
 def test_a_controller_against_itself_is_not_distinguishable():
@@ -85,3 +111,22 @@ def test_scores_must_have_runs_and_tasks():
         st.mean_interval([])
     with pytest.raises(ValueError, match="same tasks"):
         st.improvement_probability(np.zeros((3, 2)), np.zeros((3, 1)))
+
+
+def test_the_committed_suites_intervals_are_re_derived_from_its_runs():
+    """Every interval and probability of the default suite's report (its aggregates, every cell, every scenario's
+    P(faster)) computed again from the report's runs: the same JSON, timings aside."""
+    from types import SimpleNamespace
+
+    from comocavs_sumo.evaluation.suite import Suite
+    from timings import without_timings
+
+    data = json.loads((SOURCE_ROOT / "training" / "reports" / "suite.json").read_text())
+    scenarios, labels = list(data["scenarios"]), list(data["aggregate"])
+    results = {
+        s: {label: EvaluationResult.from_dict(data["scenarios"][s]["results"][label]) for label in labels}
+        for s in scenarios
+    }
+    entries = [SimpleNamespace(label=label, controller=results[scenarios[0]][label].controller) for label in labels]
+    again = Suite(data["seeds"], data["steps"], scenarios, entries, results, data["reference"]).to_dict()
+    assert json.dumps(without_timings(again), sort_keys=True) == json.dumps(without_timings(data), sort_keys=True)

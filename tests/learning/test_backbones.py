@@ -72,6 +72,12 @@ def test_transformer_training_path_computes_what_the_encoder_computes():
         assert torch.allclose(a, b, rtol=1e-4, atol=1e-4)
 
 
+def test_the_command_lines_backbone_names_are_the_backbones():
+    from comocavs_sumo.learning.backbone_names import BACKBONE_NAMES
+
+    assert sorted(BACKBONES) == list(BACKBONE_NAMES)
+
+
 def test_unknown_backbone_is_a_clear_error():
     with pytest.raises(ComocavsError, match="unknown backbone 'cnn'; allowed: mlp, lstm, transformer"):
         backbone_class("cnn")

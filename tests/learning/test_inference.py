@@ -14,18 +14,18 @@ from comocavs_sumo.learning.inference import SMALL_BATCH, deterministic_actions,
 @pytest.mark.parametrize("name", ["expert_lane0", "gate_transformer_t1", "gate_lstm_t1", "monolithic"])
 def test_same_actions_as_sb3_predict(name):
     model = load_model(CHECKPOINT_DIR / name / MODEL_FILE)
-    prepare_for_inference(model)
+    prepare_for_inference(model.policy)
     size = model.observation_space.shape[0]
     rng = np.random.default_rng(0)
     for batch in (1, 3, 8):
         obs = (3.0 * rng.normal(size=(batch, size))).astype(np.float32)
         expected, _ = model.policy.predict(obs, deterministic=True)
-        got = deterministic_actions(model, obs)
+        got = deterministic_actions(model.policy, obs)
         assert got.shape == expected.shape and got.dtype == expected.dtype
         np.testing.assert_array_equal(got, expected)
     # Eval mode stays on (the Transformer's dropout would otherwise make repeated calls differ).
     assert not model.policy.training
-    np.testing.assert_array_equal(deterministic_actions(model, obs), deterministic_actions(model, obs))
+    np.testing.assert_array_equal(deterministic_actions(model.policy, obs), deterministic_actions(model.policy, obs))
 
 
 def test_checkpoints_written_before_the_layered_package_load_with_their_classes_moved():
@@ -46,14 +46,14 @@ def test_small_batches_run_on_one_thread_and_the_count_is_restored(rows, threads
     """One decision for every CAV runs on one torch thread (torch's threads spin against other processes); large
     batches keep the process's count, and the count is the same after the call."""
     model = load_model(CHECKPOINT_DIR / "expert_lane0" / MODEL_FILE)
-    prepare_for_inference(model)
+    prepare_for_inference(model.policy)
     seen = []
     hook = model.policy.action_net.register_forward_hook(lambda *_: seen.append(torch.get_num_threads()))
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
         obs = np.zeros((rows, model.observation_space.shape[0]), dtype=np.float32)
-        got = deterministic_actions(model, obs)
+        got = deterministic_actions(model.policy, obs)
         assert seen == [threads_inside] and torch.get_num_threads() == 2
         # The same code on the same number of threads gives the same bits; on another count a matrix product may
         # sum in another order (on some CPUs 1.5e-8 apart, 1 vs 2 threads), so only within float32 rounding.

@@ -13,7 +13,13 @@ import pytest
 from processes import running_in_group
 
 from comocavs_sumo.base.errors import ComocavsError
-from comocavs_sumo.learning.checkpoints import CHECKPOINT_DIR, latest_checkpoint, load_policy, read_metadata
+from comocavs_sumo.learning.checkpoints import (
+    CHECKPOINT_DIR,
+    latest_checkpoint,
+    load_model,
+    load_policy,
+    read_metadata,
+)
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -80,7 +86,7 @@ def test_resume_continues_the_step_counter(trained, tmp_path):
     )
     assert res.returncode == 0, res.stderr
     assert read_metadata(out / "model.zip")["num_timesteps"] == 192
-    assert load_policy(out / "model.zip", "expert", 57, lane=1).num_timesteps == 192
+    assert load_model(out / "model.zip").num_timesteps == 192
 
 
 def test_init_starts_from_a_trained_policy_and_checks_it(trained, tmp_path):
@@ -95,8 +101,8 @@ def test_init_starts_from_a_trained_policy_and_checks_it(trained, tmp_path):
         res = cli("train-expert", "--lane", "1", "--config", str(still), "--out", str(tmp_path / name), "--seed", "4",
                   "--no-progress", *init)  # fmt: skip
         assert res.returncode == 0, res.stderr
-        runs[name] = load_policy(tmp_path / name / "model.zip", "expert", 57, lane=1).policy.state_dict()
-    source = load_policy(out / "model.zip", "expert", 57, lane=1).policy.state_dict()
+        runs[name] = load_policy(tmp_path / name / "model.zip", "expert", 57, lane=1).state_dict()
+    source = load_policy(out / "model.zip", "expert", 57, lane=1).state_dict()
     assert all(torch.allclose(runs["init"][k], source[k], atol=1e-6) for k in source)
     assert not all(torch.allclose(runs["fresh"][k], source[k], atol=1e-3) for k in source)
     assert read_metadata(tmp_path / "init" / "model.zip")["init"] == str(out / "model.zip")
@@ -253,7 +259,7 @@ def test_training_with_a_fixed_seed_is_reproducible(trained, tmp_path):
     assert _curve_without_timings(outs[0] / "training_curve.csv") == _curve_without_timings(
         outs[1] / "training_curve.csv"
     )
-    a, b = (load_policy(o / "model.zip", "expert", 57, lane=0).policy.state_dict() for o in outs)
+    a, b = (load_policy(o / "model.zip", "expert", 57, lane=0).state_dict() for o in outs)
     assert all(torch.equal(a[name], b[name]) for name in a)
 
 
@@ -299,7 +305,7 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     rows = _curve_without_timings(out / "training_curve.csv")
     resumed = [int(r["timesteps"]) for r in rows]
     assert saved + 64 in resumed and resumed[-1] == 60 * 64  # the counter continues from the checkpoint
-    assert load_policy(out / "model.zip", "expert", 57, lane=0).num_timesteps == 60 * 64
+    assert load_model(out / "model.zip").num_timesteps == 60 * 64
 
 
 @pytest.mark.parametrize("signum", ("SIGTERM", "SIGINT"))
@@ -373,8 +379,8 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
     meta = read_metadata(out / "model.zip")
     assert meta["kind"] == "gate" and meta["backbone"] == "transformer" and meta["safety_threshold"] == 1.5
     assert meta["observation_size"] == 33 and meta["num_timesteps"] == 64
-    model = load_policy(out / "model.zip", "gate", 33)
-    assert type(model.policy.features_extractor).__name__ == "TransformerBackbone"
+    policy = load_policy(out / "model.zip", "gate", 33)
+    assert type(policy.features_extractor).__name__ == "TransformerBackbone"
     with pytest.raises(ComocavsError, match="holds a 'gate' policy; expected a 'expert' policy"):
         load_policy(out / "model.zip", "expert", 57)
     assert (out / "training_curve.png").is_file() and "Gate (transformer" in (out / "TRAINING.md").read_text()
