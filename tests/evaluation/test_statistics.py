@@ -118,8 +118,9 @@ def test_the_committed_suites_intervals_are_re_derived_from_its_runs():
     P(faster)) computed again from the report's runs: the same JSON, timings aside."""
     from types import SimpleNamespace
 
-    from comocavs_sumo.evaluation.suite import Suite
     from timings import without_timings
+
+    from comocavs_sumo.evaluation.suite import Suite
 
     data = json.loads((SOURCE_ROOT / "training" / "reports" / "suite.json").read_text())
     scenarios, labels = list(data["scenarios"]), list(data["aggregate"])
