@@ -44,20 +44,24 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import math
+
 import numpy as np
+from numba import njit
 
 from comocavs_sumo.base.config import ScenarioConfig, VehicleParams
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
-from comocavs_sumo.geometry.track import RingTrack
-from comocavs_sumo.sim.bicycle import BicycleState, KinematicBicycle
-from comocavs_sumo.sim.collisions import box_corners
+from comocavs_sumo.geometry.track import GridTable, LineTable, RingTrack, project_point
+from comocavs_sumo.sim.bicycle import BicycleState, BicycleTable, KinematicBicycle, arc_step_one
+from comocavs_sumo.sim.collisions import CORNER_SIGNS, box_corners
 from comocavs_sumo.sim.snapshot import Snapshot
 
 LANE_CHANGE_CHECKS = ("gaps", "safe_speed")
 _STEERING_CANDIDATES = 9
 """Reachable steering angles (evenly spaced) the steering preview tries when a command fails it."""
+_SPREAD = np.linspace(0.0, 1.0, _STEERING_CANDIDATES)
 _EDGE_FRACTIONS = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2, 0.1, 0.05])
 """The speeds the edge guard tries, as fractions of the command, fastest first (then 0)."""
 
@@ -96,38 +100,113 @@ def edge_safe_steering(
     steps steering its course back along the road while speeding up at ``accel`` to ``top_speed`` (more road covered:
     the check errs on the safe side). A command after which a corner comes within ``margin`` of an edge is replaced by
     the closest of a few reachable steering angles that keeps every corner inside, or, where none does, by the one
-    that leaves the road least. All CAVs and candidates at once."""
+    that leaves the road least (the command itself, clipped to what is reachable, is the first of them). One compiled
+    kernel for all CAVs (:func:`_previewed_steering`); the other candidates are tried only where the command fails."""
     cav = bicycle.p
     n = snap.n_cavs
     step = np.inf if cav.steer_rate_limit is None else cav.steer_rate_limit * bicycle.dt
     low = np.maximum(snap.steering[:n] - step, -cav.steer_max)
     high = np.minimum(snap.steering[:n] + step, cav.steer_max)
     nominal = np.clip(steering, low, high)
-    spread = np.linspace(0.0, 1.0, _STEERING_CANDIDATES)
-    candidates = np.concatenate([nominal[:, None], low[:, None] + (high - low)[:, None] * spread], axis=1)
-    k = candidates.shape[1]
-    state = BicycleState(
-        *(np.repeat(a[:n], k) for a in (snap.xy[:, 0], snap.xy[:, 1], snap.heading, snap.speed)),
-        np.repeat(snap.steering[:n], k),
+    candidates = np.concatenate([nominal[:, None], low[:, None] + (high - low)[:, None] * _SPREAD], axis=1)
+    out = np.ascontiguousarray(steering, dtype=float).copy()
+    _previewed_steering(
+        np.ascontiguousarray(snap.xy[:n], dtype=float),
+        *(np.ascontiguousarray(a[:n], dtype=float) for a in (snap.heading, snap.speed, snap.steering)),
+        *(np.ascontiguousarray(a[:n], dtype=float) for a in (snap.length, snap.width)),
+        np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), (n,))),
+        candidates,
+        (int(steps), float(accel), float(top_speed), float(cav.lf), float(cav.lr), float(track.half_width - margin)),
+        bicycle.table_args,
+        track.line_tables(),
+        out,
     )
-    v_cmd = np.repeat(np.asarray(speed, dtype=float), k)
-    length, width = np.repeat(snap.length[:n], k), np.repeat(snap.width[:n], k)
-    command = candidates.ravel()
-    reach = np.zeros(n * k)
+    return out
+
+
+@njit(cache=True)
+def _preview_reach(
+    x: float,
+    y: float,
+    psi: float,
+    v: float,
+    delta: float,
+    half_length: float,
+    half_width: float,
+    v_next: float,
+    command: float,
+    preview: tuple,
+    table: BicycleTable,
+    centre: LineTable,
+    grid: GridTable,
+) -> float:
+    """The farthest any corner of one box gets from the dashed line over the preview of :func:`edge_safe_steering`,
+    from the state (x, y, psi, v, delta) under the first step's commands (v_next, command)."""
+    steps, accel, top_speed, lf, lr, _ = preview
+    n_vertices = centre.points.shape[0]
+    farthest = 0.0
     for _ in range(steps):
-        state = bicycle.step(state, v_cmd, command)
-        corners = track.project(box_corners(state.xy, state.psi, length, width))
-        reach = np.maximum(reach, np.abs(corners.offset).max(axis=1))
+        x, y, psi, v, delta = arc_step_one(x, y, psi, v, delta, v_next, command, table)
+        c, s = math.cos(psi), math.sin(psi)
+        for k in range(4):
+            lon, lat = CORNER_SIGNS[k, 0] * half_length, CORNER_SIGNS[k, 1] * half_width
+            _, _, offset = project_point(x + lon * c - lat * s, y + lon * s + lat * c, centre, grid)
+            farthest = max(farthest, abs(offset))
         # Then the course back along the road: the lane-keeping feed-forward plus the heading error.
-        centre = track.project(state.xy)
-        beta, ahead = curve_steering(centre.curvature, centre.offset, cav)
-        command = ahead + wrap_angle(centre.heading - beta - state.psi)
-        v_cmd = np.minimum(v_cmd + accel * bicycle.dt, top_speed)
-    excess = (reach - (track.half_width - margin)).reshape(n, k)
-    safe = excess <= 0.0
-    distance = np.where(safe, np.abs(candidates - nominal[:, None]), np.inf)
-    best = np.where(safe.any(axis=1), np.argmin(distance, axis=1), np.argmin(excess, axis=1))
-    return np.where(safe[:, 0], steering, candidates[np.arange(n), best])
+        seg, f, offset = project_point(x, y, centre, grid)
+        nxt = (seg + 1) % n_vertices
+        h0, k0 = centre.vertex_heading[seg], centre.vertex_curvature[seg]
+        road_heading = wrap_angle(h0 + f * wrap_angle(centre.vertex_heading[nxt] - h0))
+        road_curvature = k0 + f * (centre.vertex_curvature[nxt] - k0)
+        kappa = road_curvature / max(1.0 - road_curvature * offset, 0.1)
+        beta = np.arcsin(min(max(kappa * lr, -1.0), 1.0))
+        command = np.arctan(np.tan(beta) * (lf + lr) / lr) + wrap_angle(road_heading - beta - psi)
+        v_next = min(v_next + accel * table.dt, top_speed)
+    return farthest
+
+
+@njit(cache=True)
+def _previewed_steering(
+    xy: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    steering: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+    v_cmd: np.ndarray,
+    candidates: np.ndarray,
+    preview: tuple,
+    bicycle: tuple,
+    line: tuple,
+    out: np.ndarray,
+) -> None:
+    """:func:`edge_safe_steering`'s choice per CAV, into ``out`` (which holds the commands): ``preview`` = steps,
+    accel, top speed, lf, lr and the farthest a corner may get from the dashed line."""
+    limit = preview[5]
+    table, centre = BicycleTable(*bicycle), LineTable(*line)
+    grid = GridTable(*centre.grid)
+    excess = np.empty(candidates.shape[1])
+    for i in range(candidates.shape[0]):
+        hl, hw = 0.5 * length[i], 0.5 * width[i]
+        x, y, psi, v, delta = xy[i, 0], xy[i, 1], heading[i], speed[i], steering[i]
+        for j in range(candidates.shape[1]):
+            reach = _preview_reach(x, y, psi, v, delta, hl, hw, v_cmd[i], candidates[i, j], preview, table, centre, grid)
+            excess[j] = reach - limit
+            if j == 0 and excess[0] <= 0.0:
+                break  # the command keeps the box on the road: it stands
+        if excess[0] <= 0.0:
+            continue
+        best, best_distance = -1, np.inf  # the safe candidate closest to the (clipped) command, the first of equals
+        for j in range(1, candidates.shape[1]):
+            distance = abs(candidates[i, j] - candidates[i, 0])
+            if excess[j] <= 0.0 and distance < best_distance:
+                best, best_distance = j, distance
+        if best < 0:  # none is safe: the one that leaves the road least, the first of equals
+            best = 0
+            for j in range(1, candidates.shape[1]):
+                if excess[j] < excess[best]:
+                    best = j
+        out[i] = candidates[i, best]
 
 
 def krauss_safe_speed(gap: np.ndarray, v_lead: np.ndarray, v: np.ndarray, headway: float, decel: float) -> np.ndarray:

@@ -140,27 +140,35 @@ def _nearest_vertex(px: float, py: float, a: np.ndarray, grid: GridTable) -> int
     return nearest
 
 
+@njit(cache=True, inline="always")  # once per projected point
+def project_point(px: float, py: float, line: LineTable, grid: GridTable) -> tuple[int, float, float]:
+    """(segment, fraction, signed offset) of the point (px, py) on the closed polyline ``line`` (compiled code only; see
+    :func:`project_onto_loop`)."""
+    a, v, inv_len2 = line.points, line.seg_vec, line.inv_len2
+    n = a.shape[0]
+    nearest = _nearest_vertex(px, py, a, grid)
+    best = np.inf
+    segment, fraction, offset = 0, 0.0, 0.0
+    for step in (-1, 0):
+        k = (nearest + step) % n
+        qx, qy = px - a[k, 0], py - a[k, 1]
+        t = min(max((qx * v[k, 0] + qy * v[k, 1]) * inv_len2[k], 0.0), 1.0)
+        ex, ey = qx - t * v[k, 0], qy - t * v[k, 1]
+        e2 = ex * ex + ey * ey
+        if e2 < best:
+            best = e2
+            segment, fraction = k, t
+            offset = math.copysign(math.hypot(ex, ey), v[k, 0] * ey - v[k, 1] * ex)
+    return segment, fraction, offset
+
+
 @njit(cache=True)
 def _project(
     p: np.ndarray, line: LineTable, grid: GridTable, segment: np.ndarray, fraction: np.ndarray, offset: np.ndarray
 ) -> None:
     """:func:`project_onto_loop` on the named tables."""
-    a, v, inv_len2 = line.points, line.seg_vec, line.inv_len2
-    n = a.shape[0]
     for i in range(p.shape[0]):
-        px, py = p[i, 0], p[i, 1]
-        nearest = _nearest_vertex(px, py, a, grid)
-        best = np.inf
-        for step in (-1, 0):
-            k = (nearest + step) % n
-            qx, qy = px - a[k, 0], py - a[k, 1]
-            t = min(max((qx * v[k, 0] + qy * v[k, 1]) * inv_len2[k], 0.0), 1.0)
-            ex, ey = qx - t * v[k, 0], qy - t * v[k, 1]
-            e2 = ex * ex + ey * ey
-            if e2 < best:
-                best = e2
-                segment[i], fraction[i] = k, t
-                offset[i] = math.copysign(math.hypot(ex, ey), v[k, 0] * ey - v[k, 1] * ex)
+        segment[i], fraction[i], offset[i] = project_point(p[i, 0], p[i, 1], line, grid)
 
 
 @njit(cache=True)
@@ -395,6 +403,11 @@ class RingTrack:
         self._line_args = RoadFrameTables(*plain.frame).line
         self.lane_point_tables = plain.lane_points
         """Each paper lane's centre line as compiled kernels take it (see :func:`lane_point_tables`)."""
+
+    def line_tables(self) -> tuple:
+        """The dashed centre line as compiled kernels take it (the fields of :class:`LineTable`, for
+        :func:`project_point`)."""
+        return self._line_args
 
     def frame_tables(self) -> tuple:
         """:attr:`tables`' road frame as :func:`road_frame_into` takes it (the snapshot kernel needs no more)."""

@@ -67,8 +67,9 @@ class TransformerBackbone(BaseFeaturesExtractor):
 
     In training mode the same layers (``self.encoder``'s parameters) run through
     :func:`readout_encoding`, about twice as fast as ``nn.TransformerEncoder``'s training path on
-    these short sequences; in eval mode (rollouts, controllers) ``nn.TransformerEncoder`` runs its
-    fused inference path as before. Both compute the same function (to about 1e-6).
+    these short sequences; in eval mode (rollouts, controllers) ``nn.TransformerEncoder``'s fused
+    inference kernel runs, called directly where its conditions hold (:func:`fused_encoding`). Both
+    compute the same function (to about 1e-6).
     """
 
     def __init__(
@@ -91,7 +92,44 @@ class TransformerBackbone(BaseFeaturesExtractor):
         )
         if self.training:
             return readout_encoding(self.encoder, seq)
+        if not torch.is_grad_enabled() and torch.backends.mha.get_fastpath_enabled() and not torch.is_autocast_enabled():
+            return fused_encoding(self.encoder, seq)[:, 0]
         return self.encoder(seq)[:, 0]
+
+
+def fused_encoding(encoder: nn.TransformerEncoder, seq: torch.Tensor) -> torch.Tensor:
+    """``encoder(seq)`` in eval mode without gradients, by the fused kernel that ``nn.TransformerEncoderLayer`` itself
+    calls then (``torch._transformer_encoder_layer_fwd``; the same numbers, bit for bit, tested), without the
+    per-call checks around it: they took 0.2 ms of a 0.5 ms forward for one decision of six CAVs. The checks are
+    settled by how :class:`TransformerBackbone` builds its layers (batch first, biases, ReLU, equal norm epsilons, an
+    even head count, no masks, no norm after the last layer); the caller checks the rest (eval mode, no gradients,
+    the fast path enabled, no autocast). Forward hooks on the layers do not run here."""
+    x = seq
+    for layer in encoder.layers:
+        attention = layer.self_attn
+        x = torch._transformer_encoder_layer_fwd(
+            x,
+            attention.embed_dim,
+            attention.num_heads,
+            attention.in_proj_weight,
+            attention.in_proj_bias,
+            attention.out_proj.weight,
+            attention.out_proj.bias,
+            layer.activation_relu_or_gelu == 2,
+            layer.norm_first,
+            layer.norm1.eps,
+            layer.norm1.weight,
+            layer.norm1.bias,
+            layer.norm2.weight,
+            layer.norm2.bias,
+            layer.linear1.weight,
+            layer.linear1.bias,
+            layer.linear2.weight,
+            layer.linear2.bias,
+            None,
+            None,
+        )
+    return x
 
 
 def readout_encoding(encoder: nn.TransformerEncoder, seq: torch.Tensor) -> torch.Tensor:

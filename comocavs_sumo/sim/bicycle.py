@@ -48,6 +48,31 @@ class BicycleTable(NamedTuple):
     dt: float
 
 
+@njit(cache=True, inline="always")  # in the inner loops of the step and the shield's preview
+def arc_step_one(
+    x: float, y: float, psi: float, v0: float, delta0: float, v_cmd: float, delta_cmd: float, table: BicycleTable
+) -> tuple[float, float, float, float, float]:
+    """One vehicle's step (compiled code only): (x, y, psi, v, delta) after ``dt`` with the commands clipped to the
+    ranges and rate limits of ``table`` and held."""
+    v = min(max(v_cmd, table.v_min), table.v_max)
+    delta = min(max(delta_cmd, -table.steer_max), table.steer_max)
+    if table.max_speed_change != _NO_LIMIT:
+        v = min(max(v, v0 - table.max_speed_change), v0 + table.max_speed_change)
+    if table.max_steering_change != _NO_LIMIT:
+        delta = min(max(delta, delta0 - table.max_steering_change), delta0 + table.max_steering_change)
+    beta = slip_angle(table.lr_ratio, delta)
+    omega = v * math.sin(beta) / table.lr
+    course = psi + beta
+    turn = omega * table.dt
+    if abs(omega) < _STRAIGHT_EPS:
+        dx, dy = v * table.dt * math.cos(course), v * table.dt * math.sin(course)
+    else:
+        # Exact arc: displacement = (v/omega) * [sin(c + w dt) - sin c, cos c - cos(c + w dt)].
+        dx = v / omega * (math.sin(course + turn) - math.sin(course))
+        dy = v / omega * (math.cos(course) - math.cos(course + turn))
+    return x + dx, y + dy, wrap_angle(psi + turn), v, delta
+
+
 @njit(cache=True)
 def _arc_step(
     x: np.ndarray,
@@ -63,35 +88,10 @@ def _arc_step(
     """Compiled step of every vehicle into ``out`` (5, n) = x, y, psi, v, delta; ``table`` has the fields of
     :class:`BicycleTable`."""
     table = BicycleTable(*table)
-    v_min, v_max, steer_max, dv, dd = (
-        table.v_min,
-        table.v_max,
-        table.steer_max,
-        table.max_speed_change,
-        table.max_steering_change,
-    )
-    lr, lr_ratio, dt = table.lr, table.lr_ratio, table.dt
     for i in range(len(x)):
-        v = min(max(v_cmd[i], v_min), v_max)
-        delta = min(max(delta_cmd[i], -steer_max), steer_max)
-        if dv != _NO_LIMIT:
-            v = min(max(v, v0[i] - dv), v0[i] + dv)
-        if dd != _NO_LIMIT:
-            delta = min(max(delta, delta0[i] - dd), delta0[i] + dd)
-        beta = slip_angle(lr_ratio, delta)
-        omega = v * math.sin(beta) / lr
-        course = psi[i] + beta
-        turn = omega * dt
-        if abs(omega) < _STRAIGHT_EPS:
-            dx, dy = v * dt * math.cos(course), v * dt * math.sin(course)
-        else:
-            # Exact arc: displacement = (v/omega) * [sin(c + w dt) - sin c, cos c - cos(c + w dt)].
-            dx = v / omega * (math.sin(course + turn) - math.sin(course))
-            dy = v / omega * (math.cos(course) - math.cos(course + turn))
-        heading = psi[i] + turn
-        out[0, i], out[1, i] = x[i] + dx, y[i] + dy
-        out[2, i] = wrap_angle(heading)
-        out[3, i], out[4, i] = v, delta
+        out[0, i], out[1, i], out[2, i], out[3, i], out[4, i] = arc_step_one(
+            x[i], y[i], psi[i], v0[i], delta0[i], v_cmd[i], delta_cmd[i], table
+        )
 
 
 @dataclass
@@ -172,6 +172,11 @@ class KinematicBicycle:
             dt=float(dt),
         )
         self._table_args = kernel_args(self.table)
+
+    @property
+    def table_args(self) -> tuple:
+        """:attr:`table` as compiled kernels take it (for :func:`arc_step_one`)."""
+        return self._table_args
 
     def clip_commands(
         self, state: BicycleState, v_cmd: np.ndarray, delta_cmd: np.ndarray

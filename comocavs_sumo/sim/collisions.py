@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-_CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
+CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
 """(longitudinal, lateral) signs of the four corners, in order around the box."""
 
 
@@ -24,7 +24,7 @@ def corners_into(out: np.ndarray, xy: np.ndarray, heading: np.ndarray, length: n
         c, s = math.cos(heading[i]), math.sin(heading[i])
         hl, hw = 0.5 * length[i], 0.5 * width[i]
         for k in range(4):
-            lon, lat = _CORNER_SIGNS[k, 0] * hl, _CORNER_SIGNS[k, 1] * hw
+            lon, lat = CORNER_SIGNS[k, 0] * hl, CORNER_SIGNS[k, 1] * hw
             out[i, k, 0] = xy[i, 0] + lon * c - lat * s
             out[i, k, 1] = xy[i, 1] + lon * s + lat * c
 

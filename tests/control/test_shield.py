@@ -285,3 +285,63 @@ def test_edge_guard_slows_only_cavs_that_would_leave_the_road_and_keeps_them_on_
         assert np.all(speed[on_road & hopeless] == 0.0)
         lowered_on_road += int(lowered[on_road].sum())
     assert lowered_on_road >= 20  # the draws do put CAVs at the edge
+
+
+def numpy_steering_preview(snap, speed, steering, bicycle, steps, margin, accel, top_speed):
+    """The steering preview as it was written in numpy before its compiled kernel (the reference): every CAV and
+    candidate moved ahead at once, step by step."""
+    from comocavs_sumo.base.units import wrap_angle
+    from comocavs_sumo.control.shield import curve_steering
+
+    cav, n = bicycle.p, snap.n_cavs
+    step = np.inf if cav.steer_rate_limit is None else cav.steer_rate_limit * bicycle.dt
+    low = np.maximum(snap.steering[:n] - step, -cav.steer_max)
+    high = np.minimum(snap.steering[:n] + step, cav.steer_max)
+    nominal = np.clip(steering, low, high)
+    spread = np.linspace(0.0, 1.0, 9)
+    candidates = np.concatenate([nominal[:, None], low[:, None] + (high - low)[:, None] * spread], axis=1)
+    k = candidates.shape[1]
+    state = BicycleState(
+        *(np.repeat(a[:n], k) for a in (snap.xy[:, 0], snap.xy[:, 1], snap.heading, snap.speed)),
+        np.repeat(snap.steering[:n], k),
+    )
+    v_cmd, command = np.repeat(np.asarray(speed, dtype=float), k), candidates.ravel()
+    length, width = np.repeat(snap.length[:n], k), np.repeat(snap.width[:n], k)
+    reach = np.zeros(n * k)
+    for _ in range(steps):
+        state = bicycle.step(state, v_cmd, command)
+        corners = TRACK.project(box_corners(state.xy, state.psi, length, width))
+        reach = np.maximum(reach, np.abs(corners.offset).max(axis=1))
+        centre = TRACK.project(state.xy)
+        beta, ahead = curve_steering(centre.curvature, centre.offset, cav)
+        command = ahead + wrap_angle(centre.heading - beta - state.psi)
+        v_cmd = np.minimum(v_cmd + accel * bicycle.dt, top_speed)
+    excess = (reach - (TRACK.half_width - margin)).reshape(n, k)
+    safe = excess <= 0.0
+    distance = np.where(safe, np.abs(candidates - nominal[:, None]), np.inf)
+    best = np.where(safe.any(axis=1), np.argmin(distance, axis=1), np.argmin(excess, axis=1))
+    return np.where(safe[:, 0], steering, candidates[np.arange(n), best])
+
+
+@pytest.mark.parametrize("steer_rate_limit", [None, 4.0])
+def test_the_compiled_steering_preview_chooses_what_the_numpy_one_chose(steer_rate_limit):
+    """On random poses (bends, off the lane centres, turned, some at the edge) and random commands: the compiled
+    kernel returns the numpy reference's steering bit for bit, replacements of both kinds included (a safe candidate
+    found, or none and the least bad)."""
+    cfg = ScenarioConfig(n_cavs=16, n_slow=0)
+    cfg = dataclasses.replace(cfg, cav=dataclasses.replace(cfg.cav, steer_rate_limit=steer_rate_limit))
+    shield = SafetyShield(TRACK, cfg, ShieldParams(steering_preview_steps=6))
+    replaced = 0
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        snap = random_snapshot(TRACK, cfg, rng, spread=TRACK.length)
+        speed = rng.uniform(0.0, cfg.cav.v_max, snap.n_cavs)
+        steering = rng.uniform(-cfg.cav.steer_max, cfg.cav.steer_max, snap.n_cavs)
+        got = shield.steering(snap, speed, steering)
+        p = shield.p
+        expected = numpy_steering_preview(
+            snap, speed, steering, shield.bicycle, 6, p.steering_preview_margin, p.steering_preview_accel, cfg.cav.v_max
+        )
+        np.testing.assert_array_equal(got, expected)
+        replaced += int(np.sum(got != steering))
+    assert replaced >= 30  # the draws do put commands over the edge

@@ -72,6 +72,26 @@ def test_transformer_training_path_computes_what_the_encoder_computes():
         assert torch.allclose(a, b, rtol=1e-4, atol=1e-4)
 
 
+def test_the_transformers_inference_path_is_the_encoders_eval_path_bit_for_bit():
+    """Eval mode without gradients calls the fused kernel directly: the same bits as ``nn.TransformerEncoder`` in
+    eval mode, on the shipped gates and on random weights, for the batch sizes an evaluation uses."""
+    from comocavs_sumo.learning.checkpoints import load_policy
+    from comocavs_sumo.learning.stacks import named_stack, stack_gates
+
+    torch.manual_seed(0)
+    random_net = backbone_class("transformer")(SPACE).eval()
+    shipped = [load_policy(p, "gate", 33).pi_features_extractor for p in stack_gates(named_stack(None), "transformer")]
+    for net in [random_net, *shipped]:
+        for rows in (1, 6, 16, 64):
+            obs = 3.0 * torch.randn(rows, 33)
+            ego, tokens = split_tokens(obs)
+            seq = torch.cat(
+                [net.readout.expand(rows, -1, -1), net.ego_embed(ego).unsqueeze(1), net.token_embed(tokens)], dim=1
+            )
+            with torch.no_grad():
+                assert torch.equal(net(obs), net.encoder(seq)[:, 0])
+
+
 def test_the_command_lines_backbone_names_are_the_backbones():
     from comocavs_sumo.learning.backbone_names import BACKBONE_NAMES
 
