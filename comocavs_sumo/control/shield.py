@@ -41,10 +41,9 @@ Everything is vectorised over CAVs; ``enabled: false`` turns all of it off (the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
-
-import math
 
 import numpy as np
 from numba import njit
@@ -188,9 +187,9 @@ def _previewed_steering(
     excess = np.empty(candidates.shape[1])
     for i in range(candidates.shape[0]):
         hl, hw = 0.5 * length[i], 0.5 * width[i]
-        x, y, psi, v, delta = xy[i, 0], xy[i, 1], heading[i], speed[i], steering[i]
+        x, y, psi, v, delta, v_first = xy[i, 0], xy[i, 1], heading[i], speed[i], steering[i], v_cmd[i]
         for j in range(candidates.shape[1]):
-            reach = _preview_reach(x, y, psi, v, delta, hl, hw, v_cmd[i], candidates[i, j], preview, table, centre, grid)
+            reach = _preview_reach(x, y, psi, v, delta, hl, hw, v_first, candidates[i, j], preview, table, centre, grid)
             excess[j] = reach - limit
             if j == 0 and excess[0] <= 0.0:
                 break  # the command keeps the box on the road: it stands

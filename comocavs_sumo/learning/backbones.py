@@ -92,7 +92,8 @@ class TransformerBackbone(BaseFeaturesExtractor):
         )
         if self.training:
             return readout_encoding(self.encoder, seq)
-        if not torch.is_grad_enabled() and torch.backends.mha.get_fastpath_enabled() and not torch.is_autocast_enabled():
+        fused = torch.backends.mha.get_fastpath_enabled() and not torch.is_autocast_enabled()
+        if fused and not torch.is_grad_enabled():
             return fused_encoding(self.encoder, seq)[:, 0]
         return self.encoder(seq)[:, 0]
 
