@@ -1,11 +1,11 @@
-# Two commands on a fresh machine with Python 3.11: `make demo` and `make test`.
+# Two commands on a fresh machine with Python 3.11: `make demo` and `make test` (`make test-all` adds the long tier).
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 NET := sumo_net/cpm_ring.net.xml
 
-.PHONY: demo test setup net lint docs docs-serve clean-venv
+.PHONY: demo test test-all setup net lint docs docs-serve clean-venv
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run make PYTHON=/path/to/python3.11"; exit 1; }
@@ -31,7 +31,12 @@ demo: setup $(NET)
 	$(BIN)/comocavs compare --controllers cdgmp sumo-lc2013 --seeds 0 1 2 3 4 5 --steps 2000 --workers 2 --markdown results/demo.md --plot results/demo.png
 	$(BIN)/comocavs render --controller cdgmp --seed 1 --steps 300 --every 3 --out results/demo_cdgmp.gif
 
+# The fast tier: every layer's logic, short real-SUMO runs, one short PPO update, the CLI's errors.
 test: setup $(NET)
+	$(BIN)/python -m pytest -m "not long"
+
+# Both tiers: the fast one plus the long tests (trainings, sweeps, Ray clusters, the wheel, ...); CI runs this.
+test-all: setup $(NET)
 	$(BIN)/python -m pytest
 
 docs: setup

@@ -97,6 +97,7 @@ def _run(installed, *args: str, timeout: float = 600) -> str:
     return done.stdout
 
 
+@pytest.mark.long
 def test_the_commands_run_from_an_empty_folder(installed):
     _, venv, work = installed
     assert "cdgmp" in _run(installed, "evaluate", "--controller", "cdgmp", "--seeds", "0", "--steps", "100",

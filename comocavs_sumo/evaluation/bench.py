@@ -22,14 +22,19 @@ compared with the same config's environment alone (``ratio_train_*``).
 from __future__ import annotations
 
 import dataclasses
+import json
 import multiprocessing as mp
 import os
 import platform
 import resource
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -41,6 +46,7 @@ from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.evaluation.registry import make_controller
+from comocavs_sumo.evaluation.runner import evaluate
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, expert_checkpoint, load_policy
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.kinds import PolicyEnvFactory, load_config, policy_kind, training_job
@@ -75,6 +81,8 @@ TRAINING_PRESETS = {"expert": "tuned_starts", "gate": "fast"}
 SUMO_DEFAULT_MATCH_RADIUS = 10.0
 """Lab metres: SUMO's own moveToXY search radius (100 SUMO m), for the bare loop as SUMO ships it."""
 SCALING_CAVS = (2, 4, 8, 16)
+STARTUP_STEPS = 200
+"""Steps of the ``evaluate`` run whose start-up the bench times."""
 SCALING_SLOW = (0, 3, 8)
 
 
@@ -302,6 +310,46 @@ def _decide_ms(repeats: int = 200) -> dict[str, float | None]:
     return out
 
 
+EVALUATED_CONTROLLERS = ("rule", "expert", "cdgmp", "monolithic", "sumo-lc2013")
+"""Controllers whose whole evaluation (decisions, SUMO, metrics) the bench times against the bare loop."""
+BUSY_TRAFFIC = {"n_cavs": 16, "n_slow": 8}
+"""The busiest traffic of the bench's evaluations (the most CAVs and slow vehicles of the scaling runs)."""
+
+
+def _evaluation_rates(cfg: ScenarioConfig, steps: int, names: tuple[str, ...]) -> dict[str, float | None]:
+    """Simulation steps/s of one seed's evaluation per controller (``evaluate``'s episode: decisions, SUMO, metrics;
+    its start-up and reset aside), in this process; None where a controller's checkpoint is not shipped."""
+    out: dict[str, float | None] = {}
+    for name in names:
+        options = ControllerOptions(lane=0) if name == "expert" else None
+        try:
+            result = evaluate(name, cfg, [0], steps, options, progress=False)
+        except ComocavsError:  # checkpoint not shipped (yet)
+            out[name] = None
+            continue
+        out[name] = float(result.per_seed[0].steps_per_s)
+    return out
+
+
+def _evaluate_startup(steps: int) -> dict[str, float]:
+    """``comocavs evaluate --controller cdgmp --seeds 0 --steps STEPS`` as a user runs it (a new process, its three
+    training seeds' runs): its wall time, and that time less its runs' episodes and resets (the start-up: imports,
+    loading the policies, starting SUMO, computing the intervals, writing)."""
+    with tempfile.TemporaryDirectory(prefix="comocavs-bench-") as tmp:
+        out = Path(tmp) / "cdgmp.json"
+        command = [sys.executable, "-m", "comocavs_sumo.cli", "evaluate", "--controller", "cdgmp", "--seeds", "0"]
+        t0 = time.perf_counter()
+        subprocess.run(
+            [*command, "--steps", str(steps), "--no-progress", "--json", str(out)],
+            check=True,
+            capture_output=True,
+        )
+        wall = time.perf_counter() - t0
+        runs = json.loads(out.read_text())["per_seed"]
+    simulated = sum(r["wall_s"] + r["reset_ms"] / 1e3 for r in runs)
+    return {"steps": steps, "runs": len(runs), "wall_s": wall, "beyond_simulation_s": wall - simulated}
+
+
 def _training_figures(kind: str, preset: str, plan: BenchPlan, say: Callable[[str], None]) -> dict[str, Any]:
     """PPO training throughput with the shipped preset, beside the throughput of its environment alone (the same
     config, random actions) in this process and through the VecEnv; their ratio says what training adds."""
@@ -404,11 +452,6 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     for kind in ("expert", "gate"):
         # What the ratio would be if the project added nothing to SUMO's own calls in that environment.
         out[f"ratio_{kind}_env_sumo_only"] = 1e3 / out["bare_steps_per_s"] / out[f"{kind}_env_ms_per_step"]["sumo"]
-    say("decision latency")
-    out["decide_ms"] = _decide_ms()
-    say("decision latency beside one CPU-bound process")
-    with _competing_load():
-        out["decide_ms_under_load"] = _decide_ms()
     say("scaling")
     scaling = []
     for n_slow in SCALING_SLOW:
@@ -431,6 +474,31 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     vehicles = np.array([r["n_cavs"] + r["n_slow"] for r in scaling], dtype=float)
     cost = np.array([r["core_ms_per_step"] for r in scaling])
     out["scaling"] = {"runs": scaling, "growth": _growth(vehicles, cost)}
+    say("evaluations, one per controller, default traffic and the busiest")
+    busy_bare = next(
+        r for r in scaling if r["n_cavs"] == BUSY_TRAFFIC["n_cavs"] and r["n_slow"] == BUSY_TRAFFIC["n_slow"]
+    )
+    evaluations = {}
+    for traffic, tcfg, bare in (
+        ("default", cfg, out["bare_steps_per_s"]),
+        ("busy", ScenarioConfig(**BUSY_TRAFFIC), busy_bare["bare_steps_per_s"]),
+    ):
+        rates = _evaluation_rates(tcfg, plan.steps, EVALUATED_CONTROLLERS)
+        evaluations[traffic] = {
+            "n_cavs": tcfg.n_cavs,
+            "n_slow": tcfg.n_slow,
+            "bare_steps_per_s": bare,
+            "steps_per_s": rates,
+            "ratio_to_bare": {name: None if rate is None else rate / bare for name, rate in rates.items()},
+        }
+    out["evaluation"] = evaluations
+    say("evaluate's start-up")
+    out["evaluate_startup"] = _evaluate_startup(STARTUP_STEPS)
+    say("decision latency")
+    out["decide_ms"] = _decide_ms()
+    say("decision latency beside one CPU-bound process")
+    with _competing_load():
+        out["decide_ms_under_load"] = _decide_ms()
     out["peak_rss_kib"] = {
         "this_process": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
         "worker": max(rss.values()),
@@ -527,8 +595,24 @@ def bench_table(result: dict[str, Any]) -> str:
             f"({result['scaling']['growth']['verdict']})",
         ),
     ]
+    startup = result["evaluate_startup"]
+    rows.append(
+        (
+            "evaluate's start-up",
+            f"{startup['beyond_simulation_s']:.1f} s beyond its simulation, {startup['wall_s']:.1f} s in all "
+            f"(cdgmp, {startup['runs']} runs x {startup['steps']} steps)",
+        )
+    )
     width = max(len(k) for k, _ in rows)
     lines = [f"{k:<{width}}  {v}" for k, v in rows]
+    lines.append("")
+    lines.append("evaluations (steps/s, ratio to the bare SUMO loop of the same traffic)")
+    for traffic, e in result["evaluation"].items():
+        cells = "   ".join(
+            f"{name} -" if rate is None else f"{name} {rate:.0f} ({e['ratio_to_bare'][name]:.2f}x)"
+            for name, rate in e["steps_per_s"].items()
+        )
+        lines.append(f"  {traffic} ({e['n_cavs']} CAVs, {e['n_slow']} slow; bare {e['bare_steps_per_s']:.0f}): {cells}")
     lines.append("")
     lines.append("scaling (core ms/step; bare ms/step in brackets)")
     runs = result["scaling"]["runs"]

@@ -31,6 +31,7 @@ def test_build_net_prints_lane_lengths(tmp_path):
     assert (tmp_path / "cpm_ring.net.xml").is_file()
 
 
+@pytest.mark.long
 def test_simulate_rule_runs_and_writes_json(tmp_path):
     out = tmp_path / "run.json"
     res = run("simulate", "--controller", "rule", "--steps", "300", "--seed", "1", "--json", str(out), "--no-progress")
@@ -65,6 +66,7 @@ def test_evaluate_writes_json_and_trace(tmp_path):
     assert len(trace.read_text().splitlines()) == 1 + 2 * 60 * 9
 
 
+@pytest.mark.long
 def test_allow_mismatch_runs_a_policy_outside_its_contract_and_marks_the_json(tmp_path):
     """Traffic is not part of a policy's contract (no mark); its time step is, and --allow-mismatch runs it marked."""
     (tmp_path / "dt.yaml").write_text("dt: 0.2\nn_slow: 5\n")
@@ -110,6 +112,7 @@ def test_allow_mismatch_runs_a_policy_outside_its_contract_and_marks_the_json(tm
     assert "allowed_contract_mismatches" not in json.loads(out.read_text())
 
 
+@pytest.mark.long
 def test_lane_check_runs_cdgmp_with_the_other_shield_rule_and_marks_the_json(tmp_path):
     common = ["evaluate", "--controller", "cdgmp", "--scenario", "dense", "--seeds", "1", "--steps", "300"]
     for name, extra in (("trained", []), ("gaps", ["--lane-check", "gaps"]), ("safe", ["--lane-check", "safe_speed"])):
@@ -123,6 +126,7 @@ def test_lane_check_runs_cdgmp_with_the_other_shield_rule_and_marks_the_json(tmp
     assert safe["per_seed"][0]["shield_vetoes"] != trained["per_seed"][0]["shield_vetoes"]
 
 
+@pytest.mark.long
 def test_experts_and_announced_lanes_run_cdgmp_with_other_settings_and_mark_the_json(tmp_path):
     common = ["evaluate", "--controller", "cdgmp", "--stack", "v1", "--scenario", "dense", "--seeds", "1", "--steps"]
     common.append("300")  # the v1 gate: its experts are those of training/checkpoints/expert_lane*/
@@ -149,6 +153,7 @@ def test_experts_and_announced_lanes_run_cdgmp_with_other_settings_and_mark_the_
     assert res.returncode == 2 and "controller 'rule' takes no --announced-lanes" in res.stderr
 
 
+@pytest.mark.long
 def test_experts_of_several_training_seeds_are_one_variant(tmp_path):
     """An experts folder of seeds (``train-expert --seeds``) is one variant: a run per (experts seed, seed), each
     marked with its experts; two seeds that are copies of the shipped experts drive as the shipped experts do."""
@@ -198,6 +203,7 @@ def test_the_default_stack_runs_every_taught_seed_and_a_trace_shows_its_first(tm
     assert len(Path(tmp_path / "t.csv").read_text().splitlines()) > 60
 
 
+@pytest.mark.long
 def test_edge_guard_runs_cdgmp_with_the_guard_and_marks_the_json(tmp_path):
     common = ["evaluate", "--controller", "cdgmp", "--scenario", "crawling_blockers", "--seeds", "2", "--steps", "300"]
     for name, extra in (("off", ["--edge-guard", "off"]), ("on", ["--edge-guard", "0.2"])):

@@ -80,6 +80,7 @@ def test_bad_keyword_arguments_are_one_clear_error():
         gym.make("comocavs/Expert-v0", lanes=1)
 
 
+@pytest.mark.long
 def test_rl_zoo3_trains_an_expert_view(tmp_path):
     cmd = [
         sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "comocavs/Expert-v0",

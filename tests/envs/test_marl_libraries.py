@@ -63,6 +63,7 @@ def _train_on_two_copies(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
         env.close()
 
 
+@pytest.mark.long
 def test_supersuit_sb3_two_copies_in_one_process_train_reproducibly():
     before = descendants()
     first, trained, untrained = _train_on_two_copies(seed=5)
@@ -82,6 +83,7 @@ def test_supersuit_sb3_two_copies_in_one_process_train_reproducibly():
     assert _left_behind(before) == []
 
 
+@pytest.mark.long
 def test_supersuit_sb3_four_copies_on_two_cpus():
     """Two copies per SuperSuit worker process (each forked from this one): the copies still run (each where a libsumo
     slot is free) and draw distinct scenarios when the wrapper does not seed them."""
@@ -127,6 +129,7 @@ def test_torchrl_puts_every_cav_in_one_group_and_reads_the_infos():
         env.close()
 
 
+@pytest.mark.long
 def test_tianshou_collects_an_episode():
     from tianshou.algorithm.multiagent.marl import MultiAgentPolicy
     from tianshou.algorithm.random import MARLRandomDiscreteMaskedOffPolicyAlgorithm

@@ -182,6 +182,7 @@ def test_reset_infos_have_the_keys_of_the_step_infos(kind):
         env.close()
 
 
+@pytest.mark.long
 def test_a_copy_is_a_fresh_env_with_a_scenario_stream_of_its_own():
     """SuperSuit copies an env by pickling it: each copy runs where the libsumo slot is free (else in a worker), draws
     scenarios of its own when unseeded, the same scenario for the same seed, and copies are reproducible."""

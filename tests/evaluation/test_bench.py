@@ -12,6 +12,7 @@ import pytest
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
 
+@pytest.mark.long
 def test_quick_bench_writes_well_formed_json(tmp_path):
     out = tmp_path / "bench.json"
     res = subprocess.run(
@@ -65,6 +66,18 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
     assert all(v is None or v > 0 for v in data["decide_ms"].values())
     assert set(data["decide_ms_under_load"]) == set(data["decide_ms"])
     assert all(v is None or v > 0 for v in data["decide_ms_under_load"].values())
+    # Every controller's whole evaluation, against the bare loop of the same traffic measured in the same run.
+    assert set(data["evaluation"]) == {"default", "busy"}
+    busy = next(r for r in data["scaling"]["runs"] if (r["n_cavs"], r["n_slow"]) == (16, 8))
+    assert data["evaluation"]["busy"]["bare_steps_per_s"] == busy["bare_steps_per_s"]
+    assert data["evaluation"]["default"]["bare_steps_per_s"] == data["bare_steps_per_s"]
+    for e in data["evaluation"].values():
+        assert set(e["steps_per_s"]) == {"rule", "expert", "cdgmp", "monolithic", "sumo-lc2013"}
+        for name, rate in e["steps_per_s"].items():
+            assert rate > 0 and math.isclose(e["ratio_to_bare"][name], rate / e["bare_steps_per_s"]), name
+    startup = data["evaluate_startup"]
+    assert startup["runs"] == 3 and 0 < startup["beyond_simulation_s"] < startup["wall_s"]
+    assert "evaluate's start-up" in res.stdout and "sumo-lc2013" in res.stdout
     runs = data["scaling"]["runs"]
     assert {(r["n_cavs"], r["n_slow"]) for r in runs} == {(c, s) for c in (2, 4, 8, 16) for s in (0, 3, 8)}
     assert data["scaling"]["growth"]["verdict"] in ("linear or better", "worse than linear")

@@ -33,6 +33,7 @@ def test_a_turn_no_steering_makes_is_infinite_and_standstill_tells_nothing():
     assert np.isinf(got[0]) and np.isnan(got[1])
 
 
+@pytest.mark.long
 @pytest.mark.sumo
 def test_moved_cavs_stay_within_the_limits_and_sumo_lane_changes_do_not():
     cfg = ScenarioConfig()

@@ -138,6 +138,7 @@ def _controller_args(name: str) -> list[str]:
     return ["--lane", "0"] if name == "expert" else []
 
 
+@pytest.mark.long
 @given_examples(data=scenario_yaml())
 @example(data={})  # the default scenario
 @example(data={"dt": 0.0})  # invalid: refused by the config check

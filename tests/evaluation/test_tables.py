@@ -87,6 +87,7 @@ def checkpoints(tmp_path_factory) -> Path:
     return ckpt
 
 
+@pytest.mark.long
 def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints, tmp_path):
     out = tmp_path / "reports"
     res = cli(

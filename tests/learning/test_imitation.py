@@ -121,6 +121,7 @@ def test_an_imitation_run_writes_a_cdgmp_variant_the_evaluation_runs(run):
     assert result.per_seed[0].steps == 60 and result.controller_overrides == []  # its own experts and shield
 
 
+@pytest.mark.long
 @pytest.mark.sumo
 def test_a_stopped_imitation_run_resumes_to_the_same_policies(run, tmp_path):
     cfg, whole = run

@@ -21,7 +21,7 @@ from comocavs_sumo.base.paths import SOURCE_ROOT
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, load_policy
 from comocavs_sumo.learning.sweep import load_grid
 
-pytestmark = pytest.mark.sumo
+pytestmark = [pytest.mark.sumo, pytest.mark.long]  # Ray clusters, sweeps: the long tier
 
 BIN = Path(sys.executable).parent
 TINY_PPO = {"frames_per_batch": 128, "minibatch_size": 64, "num_epochs": 1, "checkpoint_every": 1}

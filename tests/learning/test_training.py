@@ -69,6 +69,7 @@ def test_training_writes_model_metadata_logs_and_summary(trained):
     assert not [p for p in out.rglob("*") if ".tmp" in p.name]
 
 
+@pytest.mark.long
 def test_resume_continues_the_step_counter(trained, tmp_path):
     config, out = trained
     res = cli(
@@ -89,6 +90,7 @@ def test_resume_continues_the_step_counter(trained, tmp_path):
     assert load_model(out / "model.zip").num_timesteps == 192
 
 
+@pytest.mark.long
 def test_init_starts_from_a_trained_policy_and_checks_it(trained, tmp_path):
     import torch
 
@@ -192,6 +194,7 @@ def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
     assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.long
 def test_resume_refuses_a_different_number_of_workers(trained):
     config, out = trained
     res = cli(
@@ -211,6 +214,7 @@ def test_resume_refuses_a_different_number_of_workers(trained):
     assert res.returncode == 2 and "resume with the same --workers" in res.stderr, res.stderr
 
 
+@pytest.mark.long
 def test_train_refuses_to_overwrite_or_resume_nothing(trained, tmp_path):
     config, out = trained
     res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out))
@@ -244,6 +248,7 @@ def _curve_without_timings(path: Path) -> list[dict]:
         return [{k: v for k, v in row.items() if not k.startswith("time/")} for row in csv.DictReader(fh)]
 
 
+@pytest.mark.long
 def test_training_with_a_fixed_seed_is_reproducible(trained, tmp_path):
     import torch
 
@@ -263,6 +268,7 @@ def test_training_with_a_fixed_seed_is_reproducible(trained, tmp_path):
     assert all(torch.equal(a[name], b[name]) for name in a)
 
 
+@pytest.mark.long
 def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     import os
     import signal
@@ -308,6 +314,7 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     assert load_model(out / "model.zip").num_timesteps == 60 * 64
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("signum", ("SIGTERM", "SIGINT"))
 def test_a_stop_signal_saves_a_checkpoint_that_resume_continues(tmp_path, signum):
     """A scheduler's SIGTERM or a Ctrl-C: the run stops at the iteration boundary, saves a checkpoint there, names it
@@ -359,6 +366,7 @@ env:
 """
 
 
+@pytest.mark.long
 def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
     config = tmp_path / "gate.yaml"
     config.write_text(TINY_GATE)
@@ -410,6 +418,7 @@ def test_train_gate_writes_a_checked_gate_checkpoint(tmp_path):
     assert res.returncode == 2 and f"no policy at {tmp_path / 'lane_expert.zip'}" in res.stderr
 
 
+@pytest.mark.long
 def test_a_gate_trained_with_several_seeds_is_evaluated_as_one_variant(tmp_path):
     """``--seeds`` writes one seed<S>/ folder per training seed; ``--checkpoint`` of that folder makes every
     (policy, evaluation seed) pair a run of one result."""
@@ -438,6 +447,7 @@ def test_a_gate_trained_with_several_seeds_is_evaluated_as_one_variant(tmp_path)
     assert res.returncode == 2 and "allowed: a number > 0" in res.stderr
 
 
+@pytest.mark.long
 def test_gate_seed_s_trains_on_experts_seed_s(tmp_path):
     """``train-gate --experts E --seeds`` with an experts folder of seeds: each gate drives (in training, and by default
     in evaluation) the experts of its own seed, recorded in its metadata."""
@@ -477,6 +487,7 @@ env:
 """
 
 
+@pytest.mark.long
 def test_train_monolithic_writes_a_checked_checkpoint_the_controller_drives_with(tmp_path):
     config = tmp_path / "monolithic.yaml"
     config.write_text(TINY_MONOLITHIC)
