@@ -24,15 +24,14 @@ from comocavs_sumo.cli.args import (
 )
 from comocavs_sumo.cli.output import report_written, write_output
 from comocavs_sumo.control.base import ControllerOptions
+from comocavs_sumo.learning.backbone_names import check_backbone_name
 
 DEFAULT_CONTROLLERS = ("cdgmp", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "rule", "rule-shield", "rule-lc2013")
 
 
 def suite_command(args: argparse.Namespace) -> int:
-    # Heavy (torch, matplotlib): imported when used.
+    # Heavy (torch, matplotlib): imported when used, the charts' (torch) once the arguments are checked.
     from comocavs_sumo.evaluation.suite import run_suite, suite_entries, suite_markdown, suite_text
-    from comocavs_sumo.learning.backbones import backbone_class
-    from comocavs_sumo.viz.charts import save_performance_profile, save_suite_plot
     from comocavs_sumo.viz.figures import check_picture_path
 
     check_seeds(args.seeds)
@@ -45,11 +44,13 @@ def suite_command(args: argparse.Namespace) -> int:
     if len(set(args.backbones)) != len(args.backbones):
         raise ComocavsError(f"--backbones {' '.join(args.backbones)} names a backbone twice")
     for backbone in args.backbones:
-        backbone_class(backbone)  # unknown names fail before any run
+        check_backbone_name(backbone)  # unknown names fail before any run
     for name in args.scenarios:
         named_scenario_path(name)
     if args.checkpoints is not None and not args.checkpoints.is_dir():
         raise ComocavsError(f"--checkpoints {args.checkpoints} is not a folder")
+    from comocavs_sumo.viz.charts import save_performance_profile, save_suite_plot
+
     announce = None if args.no_progress else lambda what: print(f"suite: {what} ...", file=sys.stderr)
     with ray_context(args):
         suite = run_suite(

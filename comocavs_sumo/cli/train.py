@@ -214,7 +214,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--backbone",
-        choices=BACKBONE_NAMES,
+        choices=sorted(BACKBONE_NAMES),
         default=None,
         help="feature extractor (default: the config's, transformer)",
     )
@@ -258,7 +258,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="imitation YAML (default: %(default)s)",
     )
     p.add_argument("--preset", default=None, help="a named preset under `presets:` in the YAML")
-    p.add_argument("--backbone", choices=BACKBONE_NAMES, default=None, help="the gate's feature extractor")
+    p.add_argument("--backbone", choices=sorted(BACKBONE_NAMES), default=None, help="the gate's feature extractor")
     p.add_argument("--safety-threshold", type=positive_float, default=None, help="the gate's risky-lane distance in m")
     _add_seed_args(
         p,

@@ -17,6 +17,7 @@ from torch.nn import functional as F
 
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.envs.observations import GATE_NEIGHBOUR_FIELDS, GateObservationParams
+from comocavs_sumo.learning.backbone_names import check_backbone_name
 
 EGO_SIZE = GateObservationParams().schema().to_dict()["ego_ring_phase"] + 3
 """Ego fields of the gate observation: ring phase 2, heading error 1, speed 1, lane 1."""
@@ -183,10 +184,7 @@ BACKBONES: dict[str, type[BaseFeaturesExtractor]] = {
 
 def backbone_class(name: str) -> type[BaseFeaturesExtractor]:
     """The extractor called ``name``; an unknown name is a ComocavsError listing the known ones."""
-    try:
-        return BACKBONES[name]
-    except KeyError:
-        raise ComocavsError(f"unknown backbone {name!r}; allowed: {', '.join(BACKBONES)}") from None
+    return BACKBONES[check_backbone_name(name)]
 
 
 def parameter_count(module: nn.Module) -> int:

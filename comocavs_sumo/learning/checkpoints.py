@@ -299,8 +299,9 @@ def load_policy(path: Path, kind: str, observation_size: int, lane: int | None =
 
     Only the policy is built, as SB3's ``PPO.load`` builds it (the saved class, spaces and ``policy_kwargs``), not the
     algorithm around it (optimizer, rollout buffer, learning-rate schedule): loading a gate took 0.3 s that way, most
-    of it for objects nobody used. Unlike ``PPO.load``, loading draws nothing from and seeds none of the global
-    random generators (the weights' initialisation runs on a forked torch generator; every weight is then replaced).
+    of it for objects nobody used, or an orthogonal initialisation of weights that are then replaced. Unlike
+    ``PPO.load``, loading draws nothing from and seeds none of the global random generators (the weights'
+    initialisation runs on a forked torch generator).
     """
     data = read_metadata(path)
     check_metadata(path, data, kind, observation_size, lane)
@@ -308,6 +309,7 @@ def load_policy(path: Path, kind: str, observation_size: int, lane: int | None =
         saved, params, _ = load_from_zip_file(path, device="cpu", custom_objects=moved_objects(path))
         policy_kwargs = {k: v for k, v in saved["policy_kwargs"].items() if k != "device"}
         policy_kwargs["optimizer_class"] = _no_optimizer
+        policy_kwargs["ortho_init"] = False  # torch's quick default initialisation: every weight is replaced below
         with torch.random.fork_rng(devices=[]):
             policy = saved["policy_class"](
                 saved["observation_space"],

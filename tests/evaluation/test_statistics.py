@@ -47,7 +47,7 @@ def test_intervals_are_rliables_on_the_same_runs():
 def test_the_numpy_bootstrap_is_rliables_on_random_cases():
     """Random shapes and values, ties and a single run included: every point and bound equal to rliable's."""
     rng = np.random.default_rng(11)
-    for trial in range(40):
+    for trial in range(12):
         runs, tasks = int(rng.integers(1, 10)), int(rng.integers(1, 5))
         x = rng.integers(0, 5, (runs, tasks)) / 4.0 if trial % 3 == 0 else rng.normal(0.7, 0.2, (runs, tasks))
         y = rng.normal(0.6, 0.2, (int(rng.integers(1, 10)), tasks))

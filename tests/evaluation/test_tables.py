@@ -22,7 +22,7 @@ from comocavs_sumo.evaluation.tables import (
     V1,
 )
 
-pytestmark = pytest.mark.sumo  # every test here runs SUMO
+pytestmark = [pytest.mark.sumo, pytest.mark.long]  # every test here runs SUMO, on gates it trains first (long)
 
 TINY_GATE = """
 seed: 1
@@ -87,7 +87,6 @@ def checkpoints(tmp_path_factory) -> Path:
     return ckpt
 
 
-@pytest.mark.long
 def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints, tmp_path):
     out = tmp_path / "reports"
     res = cli(

@@ -95,7 +95,7 @@ def test_the_transformers_inference_path_is_the_encoders_eval_path_bit_for_bit()
 def test_the_command_lines_backbone_names_are_the_backbones():
     from comocavs_sumo.learning.backbone_names import BACKBONE_NAMES
 
-    assert sorted(BACKBONES) == list(BACKBONE_NAMES)
+    assert list(BACKBONES) == list(BACKBONE_NAMES)
 
 
 def test_unknown_backbone_is_a_clear_error():

@@ -63,3 +63,36 @@ def test_small_batches_run_on_one_thread_and_the_count_is_restored(rows, threads
     finally:
         hook.remove()
         torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "expert_lane0",
+        "gate_transformer_t1",
+        "gate_lstm_t1",
+        "monolithic",
+        "imitation/seed0/gate_transformer_t1",
+        "imitation/seed1/expert_lane1",
+    ],
+)
+def test_load_policy_builds_the_policy_ppo_load_builds_and_touches_no_global_generator(name):
+    """The policy alone (no PPO algorithm, no optimizer): PPO.load's weights and actions, and the global torch and
+    numpy generators as they were (PPO.load seeds both with the checkpoint's training seed)."""
+    from comocavs_sumo.learning.checkpoints import load_policy, read_metadata
+
+    path = CHECKPOINT_DIR / name / MODEL_FILE
+    meta = read_metadata(path)
+    torch.manual_seed(123)
+    np.random.seed(123)
+    torch_state, numpy_state = torch.get_rng_state(), np.random.get_state()[1].copy()
+    policy = load_policy(path, meta["kind"], meta["observation_size"], meta.get("lane"))
+    assert torch.equal(torch.get_rng_state(), torch_state) and np.array_equal(np.random.get_state()[1], numpy_state)
+    assert policy.optimizer is None and not policy.training
+    model = load_model(path)
+    prepare_for_inference(model.policy)
+    assert type(policy) is type(model.policy)
+    mine, theirs = policy.state_dict(), model.policy.state_dict()
+    assert mine.keys() == theirs.keys() and all(torch.equal(mine[k], theirs[k]) for k in mine)
+    obs = (3.0 * np.random.default_rng(0).normal(size=(7, meta["observation_size"]))).astype(np.float32)
+    np.testing.assert_array_equal(deterministic_actions(policy, obs), deterministic_actions(model.policy, obs))
