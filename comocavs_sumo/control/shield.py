@@ -53,8 +53,8 @@ from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
 from comocavs_sumo.geometry.track import GridTable, LineTable, RingTrack, project_point
-from comocavs_sumo.sim.bicycle import BicycleState, BicycleTable, KinematicBicycle, arc_step_one
-from comocavs_sumo.sim.collisions import CORNER_SIGNS, box_corners
+from comocavs_sumo.sim.bicycle import BicycleTable, KinematicBicycle, arc_step_one
+from comocavs_sumo.sim.collisions import CORNER_SIGNS
 from comocavs_sumo.sim.snapshot import Snapshot
 
 LANE_CHANGE_CHECKS = ("gaps", "safe_speed")
@@ -417,29 +417,63 @@ class SafetyShield:
 
     def edge_speed(self, snap: Snapshot, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
         """The edge guard: the fastest of a few fractions of ``speed`` at which, with ``steering`` held, the bicycle
-        model keeps every corner of the box on the road for ``edge_horizon``; where none does, the slowest."""
-        asked = np.asarray(speed, dtype=float)
-        steering = np.asarray(steering, dtype=float)
-        out = np.zeros_like(asked)  # where no fraction keeps the box on the road: brake as hard as the bicycle may
-        rows = np.arange(snap.n_cavs)
-        for fraction in _EDGE_FRACTIONS:  # most CAVs keep the first
-            stays = self._stays_on_road(snap, rows, asked[rows] * fraction, steering[rows])
-            out[rows[stays]] = asked[rows[stays]] * fraction
-            rows = rows[~stays]
-            if not len(rows):
-                break
+        model keeps every corner of the box on the road (as the snapshot's departure check sees it) for
+        ``edge_horizon``; where none does, 0 (the hardest braking the bicycle allows). One compiled kernel for all
+        CAVs (:func:`_edge_safe_speed`); most keep the first fraction."""
+        n = snap.n_cavs
+        out = np.zeros(n)
+        _edge_safe_speed(
+            np.ascontiguousarray(snap.xy[:n], dtype=float),
+            *(np.ascontiguousarray(a[:n], dtype=float) for a in (snap.heading, snap.speed, snap.steering)),
+            *(np.ascontiguousarray(a[:n], dtype=float) for a in (snap.length, snap.width)),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), (n,))),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(steering, dtype=float), (n,))),
+            _EDGE_FRACTIONS,
+            (int(self._edge_steps), float(self.track.half_width)),
+            self.bicycle.table_args,
+            self.track.line_tables(),
+            out,
+        )
         return out
 
-    def _stays_on_road(self, snap: Snapshot, rows: np.ndarray, speed: np.ndarray, steering: np.ndarray) -> np.ndarray:
-        """Whether each CAV of ``rows`` keeps its box's corners within the road edges (as the snapshot's departure
-        check sees them) for ``edge_horizon`` under these commands."""
-        state = BicycleState(
-            snap.xy[rows, 0], snap.xy[rows, 1], snap.heading[rows], snap.speed[rows], snap.steering[rows]
-        )
-        length, width = snap.length[rows], snap.width[rows]
-        stays = np.ones(len(rows), dtype=bool)
-        for _ in range(self._edge_steps):
-            state = self.bicycle.step(state, speed, steering)
-            corners = box_corners(state.xy, state.psi, length, width)
-            stays &= np.abs(self.track.project(corners).offset).max(axis=1) <= self.track.half_width
-        return stays
+
+@njit(cache=True)
+def _edge_safe_speed(
+    xy: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    steering: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+    v_cmd: np.ndarray,
+    delta_cmd: np.ndarray,
+    fractions: np.ndarray,
+    guard: tuple,
+    bicycle: tuple,
+    line: tuple,
+    out: np.ndarray,
+) -> None:
+    """:meth:`SafetyShield.edge_speed` per CAV, into ``out`` (zeros): ``guard`` = the steps of the look-ahead and the
+    farthest a corner may get from the dashed line."""
+    steps, half_road = guard
+    table, centre = BicycleTable(*bicycle), LineTable(*line)
+    grid = GridTable(*centre.grid)
+    for i in range(xy.shape[0]):
+        hl, hw = 0.5 * length[i], 0.5 * width[i]
+        for fraction in fractions:
+            v_try = v_cmd[i] * fraction
+            x, y, psi, v, delta = xy[i, 0], xy[i, 1], heading[i], speed[i], steering[i]
+            stays = True
+            for _ in range(steps):
+                x, y, psi, v, delta = arc_step_one(x, y, psi, v, delta, v_try, delta_cmd[i], table)
+                c, s = math.cos(psi), math.sin(psi)
+                for k in range(4):
+                    lon, lat = CORNER_SIGNS[k, 0] * hl, CORNER_SIGNS[k, 1] * hw
+                    _, _, offset = project_point(x + lon * c - lat * s, y + lon * s + lat * c, centre, grid)
+                    if abs(offset) > half_road:
+                        stays = False
+                if not stays:
+                    break
+            if stays:
+                out[i] = v_try
+                break

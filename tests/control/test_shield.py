@@ -345,3 +345,41 @@ def test_the_compiled_steering_preview_chooses_what_the_numpy_one_chose(steer_ra
         np.testing.assert_array_equal(got, expected)
         replaced += int(np.sum(got != steering))
     assert replaced >= 30  # the draws do put commands over the edge
+
+
+def numpy_edge_speed(shield, snap, speed, steering):
+    """The edge guard as it was written in numpy before its compiled kernel (the reference)."""
+    fractions = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2, 0.1, 0.05])
+    asked, steering = np.asarray(speed, dtype=float), np.asarray(steering, dtype=float)
+    out, rows = np.zeros_like(asked), np.arange(snap.n_cavs)
+    for fraction in fractions:
+        state = BicycleState(
+            snap.xy[rows, 0], snap.xy[rows, 1], snap.heading[rows], snap.speed[rows], snap.steering[rows]
+        )
+        stays = np.ones(len(rows), dtype=bool)
+        for _ in range(shield._edge_steps):
+            state = shield.bicycle.step(state, asked[rows] * fraction, steering[rows])
+            corners = box_corners(state.xy, state.psi, snap.length[rows], snap.width[rows])
+            stays &= np.abs(TRACK.project(corners).offset).max(axis=1) <= TRACK.half_width
+        out[rows[stays]] = asked[rows[stays]] * fraction
+        rows = rows[~stays]
+        if not len(rows):
+            break
+    return out
+
+
+def test_the_compiled_edge_guard_gives_the_numpy_guards_speeds():
+    """On random poses and commands (some at the edge, some hopeless): the compiled kernel's speeds are the numpy
+    reference's, bit for bit."""
+    cfg = ScenarioConfig(n_cavs=16, n_slow=0)
+    shield = SafetyShield(TRACK, cfg, ShieldParams(edge_horizon=0.2))
+    lowered = 0
+    for seed in range(30):
+        rng = np.random.default_rng(100 + seed)
+        snap = random_snapshot(TRACK, cfg, rng, spread=TRACK.length)
+        asked = rng.uniform(0.0, cfg.cav.v_max, snap.n_cavs)
+        steering = rng.uniform(-cfg.cav.steer_max, cfg.cav.steer_max, snap.n_cavs)
+        got = shield.edge_speed(snap, asked, steering)
+        np.testing.assert_array_equal(got, numpy_edge_speed(shield, snap, asked, steering))
+        lowered += int(np.sum(got < asked))
+    assert lowered >= 30
