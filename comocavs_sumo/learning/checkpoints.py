@@ -1,14 +1,15 @@
 """Policy checkpoints: an SB3 ``.zip`` plus a ``.json`` beside it that says what the policy is.
 
 The JSON records the project version, the kind of policy ("expert", ...), its lane, the
-observation schema and the configs; loading checks them, so a checkpoint of the wrong kind or
-observation size is a clear error instead of a silent mismatch. Both files are written
-atomically, the zip first, so a JSON always describes a complete zip.
+observation schema, the configs and the zip's SHA-256; loading checks them, so a checkpoint of the wrong kind or
+observation size, or a zip altered or replaced after it was saved, is a clear error instead of a policy that silently
+runs. Both files are written atomically, the zip first, so a JSON always describes a complete zip.
 """
 
 from __future__ import annotations
 
 import base64
+import hashlib
 import io
 import json
 import math
@@ -42,6 +43,10 @@ LATEST_POINTER = "LATEST"
 MONOLITHIC_DIR = "monolithic"
 EXPERT_KIND, GATE_KIND, MONOLITHIC_KIND = "expert", "gate", "monolithic"
 """The ``kind`` a checkpoint's metadata records (and the keys of :data:`comocavs_sumo.learning.kinds.POLICY_KINDS`)."""
+
+HASH_KEY = "sha256"
+"""The metadata key of the zip's SHA-256 (hex): recorded at save, checked at every load. Checkpoints written before it
+was recorded have none and load unchecked."""
 
 
 def expert_checkpoint(lane: int, root: Path = CHECKPOINT_DIR, seed: int | None = None) -> Path:
@@ -111,7 +116,16 @@ def save_checkpoint(model: Any, path: Path, metadata: dict[str, Any]) -> None:
         model.save(tmp)
     with atomic_path(rng_path(path)) as tmp:
         torch.save(rng_states(), tmp)
-    write_json_atomic(metadata_path(path), {"version": __version__, **metadata})
+    write_json_atomic(metadata_path(path), {"version": __version__, **metadata, HASH_KEY: file_sha256(path)})
+
+
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def rng_states() -> dict[str, Any]:
@@ -160,6 +174,12 @@ def read_metadata(path: Path, kind: str | None = None) -> dict[str, Any]:
         raise ComocavsError(f"checkpoint metadata {meta} cannot be read: {exc}") from None
     if not isinstance(data, dict) or "kind" not in data:
         raise ComocavsError(f"checkpoint metadata {meta} is not comocavs metadata (no 'kind')")
+    recorded = data.get(HASH_KEY)
+    if recorded is not None and recorded != file_sha256(path):
+        raise ComocavsError(
+            f"checkpoint {path} does not match its metadata {meta.name}: the zip's SHA-256 differs from the one "
+            "recorded when it was saved (the zip was altered or replaced since)"
+        )
     if kind is not None:
         _check_kind(path, data, kind)
     return data
@@ -293,9 +313,12 @@ def _no_optimizer(*_args: Any, **_kwargs: Any) -> None:
     return None
 
 
-def load_policy(path: Path, kind: str, observation_size: int, lane: int | None = None) -> ActorCriticPolicy:
+def load_policy(
+    path: Path, kind: str, observation_size: int, lane: int | None = None, schema: dict[str, int] | None = None
+) -> ActorCriticPolicy:
     """A checked SB3 policy (its class and its weights) for inference on the CPU, in eval mode, for
-    :func:`~comocavs_sumo.learning.inference.deterministic_actions`.
+    :func:`~comocavs_sumo.learning.inference.deterministic_actions`; the metadata checked as :func:`read_metadata` and
+    :func:`check_metadata` do (the zip's hash; kind, observation size, lane and fields).
 
     Only the policy is built, as SB3's ``PPO.load`` builds it (the saved class, spaces and ``policy_kwargs``), not the
     algorithm around it (optimizer, rollout buffer, learning-rate schedule): loading a gate took 0.3 s that way, most
@@ -304,7 +327,7 @@ def load_policy(path: Path, kind: str, observation_size: int, lane: int | None =
     initialisation runs on a forked torch generator).
     """
     data = read_metadata(path)
-    check_metadata(path, data, kind, observation_size, lane)
+    check_metadata(path, data, kind, observation_size, lane, schema)
     try:
         saved, params, _ = load_from_zip_file(path, device="cpu", custom_objects=moved_objects(path))
         policy_kwargs = {k: v for k, v in saved["policy_kwargs"].items() if k != "device"}

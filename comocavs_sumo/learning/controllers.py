@@ -120,7 +120,7 @@ class CdgmpController(Controller):
         env_cfg = self._with_overrides(_env_settings(path, meta, GateEnvConfig, "gate"))
         self.gate_backbone = meta.get("backbone")
         self.observer = GateObservationBuilder(track, cfg, env_cfg.observation)
-        self.gate = load_policy(path, GATE_KIND, self.observer.size)
+        self.gate = load_policy(path, GATE_KIND, self.observer.size, schema=env_cfg.observation.schema().to_dict())
         self.driver = ExpertDriver.for_gate(env_cfg, track, cfg, allow)
         self.contract_mismatches = [f"gate {m}" for m in gate_mismatches] + [
             f"expert_lane{e.lane} {m}" for e in self.driver.experts for m in e.contract_mismatches
@@ -195,7 +195,7 @@ class MonolithicController(Controller):
         ]
         env_cfg = _env_settings(path, meta, MonolithicEnvConfig, "monolithic")
         self.observer = MonolithicObservationBuilder(track, cfg, env_cfg.expert_observation, env_cfg.gate_observation)
-        self.policy = load_policy(path, MONOLITHIC_KIND, self.observer.size)
+        self.policy = load_policy(path, MONOLITHIC_KIND, self.observer.size, schema=env_cfg.schema().to_dict())
         self.shield = SafetyShield(track, cfg, env_cfg.shield)
 
     def reset(self, snapshot: Snapshot) -> None:

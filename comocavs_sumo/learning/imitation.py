@@ -283,7 +283,13 @@ class ImitationLoop:
         self.shield = SafetyShield(track, cfg, spec.shield)
         self.gate_observer = GateObservationBuilder(track, cfg, spec.gate_observation)
         self.expert_observer = ExpertObservationBuilder(track, cfg, spec.expert_observation)
-        self.gate = None if spec.gate is None else load_policy(spec.gate, GATE_KIND, self.gate_observer.size)
+        self.gate = (
+            None
+            if spec.gate is None
+            else load_policy(
+                spec.gate, GATE_KIND, self.gate_observer.size, schema=spec.gate_observation.schema().to_dict()
+            )
+        )
         self.experts = (
             None
             if spec.experts is None

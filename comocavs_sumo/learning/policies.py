@@ -43,7 +43,7 @@ class ExpertPolicy:
         self.lane = lane
         self.cfg = cfg
         self.builder = ExpertObservationBuilder(track, cfg, obs_params)
-        self.policy = load_policy(path, EXPERT_KIND, self.builder.size, lane)
+        self.policy = load_policy(path, EXPERT_KIND, self.builder.size, lane, obs_params.schema().to_dict())
 
     def observations(self, snap: Snapshot, target_lane: np.ndarray) -> np.ndarray:
         """Low-level observations of every CAV, whose reference paths follow ``target_lane``."""

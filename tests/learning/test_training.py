@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from processes import running_in_group
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.learning.checkpoints import (
     CHECKPOINT_DIR,
+    file_sha256,
     latest_checkpoint,
     load_model,
     load_policy,
@@ -57,6 +59,7 @@ def test_training_writes_model_metadata_logs_and_summary(trained):
     assert meta["num_timesteps"] == 128 and meta["seed"] == 3
     assert meta["config"]["ppo"]["frames_per_batch"] == 64 and "train-expert" in meta["command"]
     assert sum(meta["observation_schema"].values()) == 57
+    assert meta["sha256"] == file_sha256(out / "model.zip")  # checked at every load
     assert latest_checkpoint(out).is_file() and latest_checkpoint(out).name == "step128.zip"
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == [
         "LATEST", "step128.json", "step128.rng.pt", "step128.zip"
@@ -145,8 +148,31 @@ def test_expert_controller_evaluates_the_checkpoint(trained, tmp_path):
     assert {"lateral_rms", "lane_reach_s", "reach_rate"} <= set(data["per_seed"][0])
 
 
+def _altered_zip(model: Path, path: Path) -> None:
+    """``model`` rewritten to ``path`` with a few bytes of its policy weights flipped: a valid zip (its CRCs match the
+    new bytes) whose weights are not the trained ones."""
+    with zipfile.ZipFile(model) as source, zipfile.ZipFile(path, "w") as target:
+        for item in source.infolist():
+            data = bytearray(source.read(item))
+            if item.filename == "policy.pth":
+                for i in range(len(data) - 64, len(data) - 56):
+                    data[i] ^= 0x5A
+            target.writestr(item, bytes(data))
+
+
 @pytest.mark.parametrize(
-    "case", ["wrong lane", "missing", "corrupt", "no metadata", "wrong kind", "wrong size", "newer version"]
+    "case",
+    [
+        "wrong lane",
+        "missing",
+        "corrupt",
+        "altered",
+        "no metadata",
+        "wrong kind",
+        "wrong size",
+        "wrong schema",
+        "newer version",
+    ],
 )
 def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
     _, out = trained
@@ -161,14 +187,22 @@ def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
         if case == "corrupt":
             path.write_bytes(model.read_bytes()[:200])
             message = "not a valid SB3 .zip"
+        elif case == "altered":
+            _altered_zip(model, path)
+            path.with_suffix(".json").write_text(json.dumps(meta))
+            message = "does not match its metadata bad.json: the zip's SHA-256 differs"
         else:
             path.write_bytes(model.read_bytes())
             message = {
                 "no metadata": "no metadata file",
                 "wrong kind": "holds a 'gate' policy",
                 "wrong size": "expects observations of size 33",
+                "wrong schema": "has observation fields",
                 "newer version": "newer than this comocavs",
             }[case]
+        if case == "wrong schema":  # the same size, other fields (another version's observation)
+            meta["observation_schema"] = {"ego": 21, "neighbours": 36}
+            path.with_suffix(".json").write_text(json.dumps(meta))
         if case == "newer version":
             meta["version"] = "99.0.0"
             path.with_suffix(".json").write_text(json.dumps(meta))
@@ -176,8 +210,9 @@ def test_bad_checkpoints_are_clear_errors(trained, tmp_path, case):
             meta["kind"] = "gate" if case == "wrong kind" else meta["kind"]
             meta["observation_size"] = 33 if case == "wrong size" else meta["observation_size"]
             path.with_suffix(".json").write_text(json.dumps(meta))
+    schema = json.loads(model.with_suffix(".json").read_text())["observation_schema"]
     with pytest.raises(ComocavsError, match=message.replace("(", r"\(")):
-        load_policy(path, "expert", 57, lane=lane)
+        load_policy(path, "expert", 57, lane=lane, schema=schema)
     res = cli(
         "evaluate",
         "--controller",
