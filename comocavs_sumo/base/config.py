@@ -167,6 +167,20 @@ def _require(ok: bool, name: str, value: Any, allowed: str) -> None:
         raise ConfigError(f"{name} = {value!r} is out of range; allowed: {allowed}")
 
 
+MAX_SEED = 2**32 - 1
+"""The largest training seed: numpy's and SB3's seeding take 0 to 2**32 - 1."""
+
+
+def check_count(name: str, value: int, low: int, high: int | None = None, why: str = "") -> None:
+    """Raise unless ``low <= value`` (``<= high``): a count of a config, named as the YAML writes it. Counts have an
+    upper bound where a larger one cannot run (it would not fit in memory or would spawn a process per unit); ``why``
+    says which."""
+    if low <= value and (high is None or value <= high):
+        return
+    allowed = f"an integer >= {low}" if high is None else f"an integer from {low} to {high:,}"
+    raise ConfigError(f"{name} = {value} is out of range; allowed: {allowed}{f' ({why})' if why else ''}")
+
+
 def validate_scenario(cfg: ScenarioConfig) -> None:
     """Range checks that do not need the track; capacity is checked against the ring at placement."""
     _require(cfg.n_cavs >= 0, "n_cavs", cfg.n_cavs, "an integer >= 0")
@@ -233,6 +247,18 @@ def validate_scenario(cfg: ScenarioConfig) -> None:
     _require(c is None or 0.0 <= c <= 1.0, "sumo_driver.lc_cooperative", c, "0 to 1, or null (SUMO's default)")
 
 
+def _coerce_tuple(value: Any, args: tuple[Any, ...], name: str) -> tuple[Any, ...]:
+    """A YAML list as ``tuple[A, B]`` (that many values, e.g. a range) or ``tuple[X, ...]`` (any number of X, e.g. layer
+    widths)."""
+    if Ellipsis in args:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{name} = {value!r} is not a list")
+        return tuple(_coerce(v, args[0], f"{name}[{i}]") for i, v in enumerate(value))
+    if not isinstance(value, (list, tuple)) or len(value) != len(args):
+        raise ConfigError(f"{name} = {value!r} is not a list of {len(args)} values")
+    return tuple(_coerce(v, a, f"{name}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+
+
 def _coerce(value: Any, annotation: Any, name: str) -> Any:
     """Convert a YAML value to the annotated type, or raise ConfigError naming the key."""
     origin = typing.get_origin(annotation)
@@ -244,11 +270,8 @@ def _coerce(value: Any, annotation: Any, name: str) -> Any:
         return _coerce(value, inner, name)
     if dataclasses.is_dataclass(annotation):
         return from_dict(annotation, value, prefix=f"{name}.")
-    if origin is tuple and Ellipsis not in typing.get_args(annotation):  # fixed-length tuples (e.g. ranges)
-        args = typing.get_args(annotation)
-        if not isinstance(value, (list, tuple)) or len(value) != len(args):
-            raise ConfigError(f"{name} = {value!r} is not a list of {len(args)} values")
-        return tuple(_coerce(v, a, f"{name}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin is tuple:
+        return _coerce_tuple(value, typing.get_args(annotation), name)
     if annotation is bool:
         if isinstance(value, bool):
             return value
@@ -287,17 +310,69 @@ def from_dict(cls: type, data: Any, prefix: str = "") -> Any:
     return cls(**kwargs)
 
 
+class _DuplicateKey(yaml.YAMLError):
+    pass
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping (PyYAML keeps the last silently: a user who
+    wrote ``dt`` twice meant one of them)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, typing.Hashable):
+                continue  # PyYAML's own construction refuses it, in its words
+            if key in seen:
+                raise _DuplicateKey(f"key {key!r} is given twice (line {key_node.start_mark.line + 1})")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+MAX_NESTING = 64
+"""The deepest a config's mappings and lists may nest (the project's need 4; Python's recursion limit is ~1,000)."""
+
+
+def _depth(node: yaml.Node) -> int:
+    """The nesting depth of a composed YAML node, iteratively (a recursive walk is what a deep file would break)."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        current, depth = stack.pop()
+        deepest = max(deepest, depth)
+        if isinstance(current, yaml.SequenceNode):
+            stack.extend((child, depth + 1) for child in current.value)
+        elif isinstance(current, yaml.MappingNode):
+            stack.extend((child, depth + 1) for pair in current.value for child in pair)
+    return deepest
+
+
+def _too_deep(path: Path) -> ConfigError:
+    return ConfigError(f"config file {path} nests deeper than {MAX_NESTING} levels; allowed: a config's keys")
+
+
 def load_yaml(path: Path) -> dict[str, Any]:
-    """Read a YAML mapping; missing, unreadable or malformed files are ConfigErrors."""
+    """Read a YAML mapping; missing, unreadable, malformed or too deeply nested files and keys given twice are
+    ConfigErrors."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_text()
+        loader = _StrictLoader(text)
+        try:
+            node = loader.get_single_node()
+            if node is not None and _depth(node) > MAX_NESTING:
+                raise _too_deep(path)
+            data = None if node is None else loader.construct_document(node)
+        finally:
+            loader.dispose()
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {path} cannot be read: {exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"config file {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:  # the composer itself recurses over nesting
+        raise _too_deep(path) from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -323,6 +398,9 @@ def load_scenario(path: Path | None = None, **overrides: Any) -> ScenarioConfig:
     data: dict[str, Any] = {}
     if path is not None:
         raw = load_yaml(path)
-        data = dict(raw.get("scenario", raw))
+        section = raw.get("scenario", raw)
+        if not isinstance(section, dict):
+            raise ConfigError(f"scenario in {path} must be a mapping of keys to values, got {type(section).__name__}")
+        data = dict(section)
     data.update({k: v for k, v in overrides.items() if v is not None})
     return from_dict(ScenarioConfig, data)

@@ -15,6 +15,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+MAX_WORKERS = 256
+"""The most worker processes a config may ask for (one SUMO each): more than any machine of the project's kind has
+cores, and few enough that a typo (``n_workers: 20000``) is refused instead of forking a machine to a halt."""
 PARENT_CHECK_S = 0.5
 """How often a worker process checks that the process that started it is still there."""
 

@@ -89,7 +89,10 @@ def load_expert_env_config(path: Path | None, **overrides: Any) -> ExpertEnvConf
     """The ``env`` section of a YAML file (or the defaults), then overrides such as ``lane``."""
     data: dict[str, Any] = {}
     if path is not None:
-        data = dict(load_yaml(path).get("env") or {})
+        section = load_yaml(path).get("env") or {}
+        if not isinstance(section, dict):
+            raise ConfigError(f"env in {path} must be a mapping of keys to values, got {type(section).__name__}")
+        data = dict(section)
     data.update({k: v for k, v in overrides.items() if v is not None})
     return from_dict(ExpertEnvConfig, data, prefix="env.")
 

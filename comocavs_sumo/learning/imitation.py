@@ -41,12 +41,12 @@ import torch
 from stable_baselines3 import PPO
 from tqdm import tqdm
 
-from comocavs_sumo.base.config import ScenarioConfig, from_dict
+from comocavs_sumo.base.config import ScenarioConfig, check_count, from_dict
 from comocavs_sumo.base.errors import ComocavsError, ConfigError, SimulationError
 from comocavs_sumo.base.io import atomic_path, write_text_atomic
 from comocavs_sumo.base.lanes import N_LANES, current_lanes
 from comocavs_sumo.base.paths import DATA_ROOT, MAP_PATH, SUMO_NET_DIR, portable_path
-from comocavs_sumo.base.workers import stop_workers, worker_pool
+from comocavs_sumo.base.workers import MAX_WORKERS, stop_workers, worker_pool
 from comocavs_sumo.control.rule import RuleController, RuleDriverParams
 from comocavs_sumo.control.shield import SafetyShield, ShieldParams
 from comocavs_sumo.envs.actions import commands_to_action
@@ -71,7 +71,14 @@ from comocavs_sumo.learning.checkpoints import (
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.kinds import policy_kind
 from comocavs_sumo.learning.policies import ExpertPolicy
-from comocavs_sumo.learning.training import ExpertTrainingConfig, GateTrainingConfig, load_training_config
+from comocavs_sumo.learning.training import (
+    MAX_EPOCHS,
+    MAX_FRAMES,
+    ExpertTrainingConfig,
+    GateTrainingConfig,
+    check_training_seed,
+    load_training_config,
+)
 from comocavs_sumo.sim.cosim import CoSimulation
 from comocavs_sumo.sim.placement import check_capacity
 from comocavs_sumo.sim.snapshot import Snapshot
@@ -120,11 +127,15 @@ class FitParams:
     lr: float = 1.0e-3
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"fit.{name} = {getattr(self, name)} is out of range; allowed: an integer >= 1")
+        check_count("fit.epochs", self.epochs, 1, MAX_EPOCHS, "passes over the data after each round")
+        check_count("fit.batch_size", self.batch_size, 1, MAX_FRAMES)
         if not self.lr > 0:
             raise ConfigError(f"fit.lr = {self.lr} is out of range; allowed: > 0")
+
+
+MAX_ROUNDS, MAX_EPISODES_PER_ROUND = 100, 1000
+"""Bounds that keep every episode's scenario seed its own (see :meth:`ImitationConfig.scenario_seed`)."""
+MAX_EPISODE_STEPS = 100_000
 
 
 @dataclass(frozen=True)
@@ -163,13 +174,15 @@ class ImitationConfig:
     that several gates can be taught beside one run's experts; None: the experts are taught too."""
 
     def __post_init__(self) -> None:
-        for name in ("rounds", "episodes_per_round", "episode_steps", "n_workers"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name} = {getattr(self, name)} is out of range; allowed: an integer >= 1")
+        seeds_why = "episode k of round r runs scenario seed base + 100,000 seed + 1,000 r + k"
+        check_count("rounds", self.rounds, 1, MAX_ROUNDS, seeds_why)
+        check_count("episodes_per_round", self.episodes_per_round, 1, MAX_EPISODES_PER_ROUND, seeds_why)
+        check_count("episode_steps", self.episode_steps, 1, MAX_EPISODE_STEPS, "a round's data is held in memory")
+        check_count("n_workers", self.n_workers, 1, MAX_WORKERS, "one SUMO process each")
+        check_training_seed(self.seed)
         if not 0.0 <= self.teacher_share_decay < 1.0:
             raise ConfigError(f"teacher_share_decay = {self.teacher_share_decay} is out of range; allowed: 0 <= d < 1")
-        if self.seed < 0 or self.scenario_seed_base < 0:
-            raise ConfigError("seed and scenario_seed_base must be integers >= 0")
+        check_count("scenario_seed_base", self.scenario_seed_base, 0)
         if self.safety_threshold <= 0:
             raise ConfigError(f"safety_threshold = {self.safety_threshold} is out of range; allowed: > 0 m")
 

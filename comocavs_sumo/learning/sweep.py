@@ -191,8 +191,8 @@ def load_grid(path: Path, out: Path | None = None, max_failures: int | None = No
         raise ConfigError(f"{path} has no trials: list groups under `trials:`")
     # outputs, as every command's, from the working directory (absolute: the trials may run elsewhere)
     out = Path(out if out is not None else data.get("out", "training/checkpoints")).resolve()
-    failures = max_failures if max_failures is not None else int(data.get("max_failures", 2))
-    if failures < 0:
+    failures = max_failures if max_failures is not None else data.get("max_failures", 2)
+    if isinstance(failures, bool) or not isinstance(failures, int) or failures < 0:
         raise ConfigError(f"max_failures = {failures} is out of range; allowed: an integer >= 0")
     trains_experts = any(isinstance(g, dict) and g.get("kind") == EXPERT_KIND for g in groups)
     trials = [t for i, g in enumerate(groups) for t in _group_trials(g, i, out, trains_experts)]

@@ -25,10 +25,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from tqdm import tqdm
 
-from comocavs_sumo.base.config import from_dict, load_yaml
+from comocavs_sumo.base.config import MAX_SEED, check_count, from_dict, load_yaml
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.io import atomic_path, write_text_atomic
 from comocavs_sumo.base.signals import StopFlag, Stopped, deferred_stop
+from comocavs_sumo.base.workers import MAX_WORKERS
 from comocavs_sumo.envs.expert_env import ExpertEnvConfig
 from comocavs_sumo.envs.gate_env import GateEnvConfig
 from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig
@@ -47,6 +48,16 @@ from comocavs_sumo.learning.checkpoints import (
     set_rng_states,
 )
 from comocavs_sumo.learning.rollouts import CoSimPPO
+
+MAX_FRAMES = 10_000_000
+MAX_EPOCHS = 10_000
+MAX_LAYERS, MAX_WIDTH = 64, 4096
+"""Upper bounds of a training config's sizes: larger ones do not fit a machine's memory (a rollout's transitions,
+one layer's weights) or never finish an update; each is refused in one line instead."""
+
+
+def check_training_seed(seed: int) -> None:
+    check_count("seed", seed, 0, MAX_SEED, "numpy's and torch's seeds")
 
 
 @dataclass(frozen=True)
@@ -73,11 +84,17 @@ class PPOParams:
     """Iterations between periodic checkpoints."""
 
     def __post_init__(self) -> None:
-        for name in ("n_iters", "frames_per_batch", "num_epochs", "minibatch_size", "checkpoint_every"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"ppo.{name} = {getattr(self, name)} is out of range; allowed: an integer >= 1")
-        if self.n_workers < 0:
-            raise ConfigError(f"ppo.n_workers = {self.n_workers} is out of range; allowed: 0 (in-process) or more")
+        for name in ("n_iters", "checkpoint_every"):
+            check_count(f"ppo.{name}", getattr(self, name), 1)
+        check_count("ppo.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES, "a rollout is held in memory")
+        check_count("ppo.num_epochs", self.num_epochs, 1, MAX_EPOCHS, "passes over each rollout")
+        check_count("ppo.minibatch_size", self.minibatch_size, 2, why="advantages are normalised per minibatch")
+        check_count("ppo.n_workers", self.n_workers, 0, MAX_WORKERS, "0: in-process; one SUMO process each")
+        if not 1 <= len(self.net_arch) <= MAX_LAYERS or not all(1 <= width <= MAX_WIDTH for width in self.net_arch):
+            raise ConfigError(
+                f"ppo.net_arch = {list(self.net_arch)} is out of range; allowed: 1 to {MAX_LAYERS} layer widths, each "
+                f"an integer from 1 to {MAX_WIDTH:,}"
+            )
         if not 0.0 < self.lr_min <= self.lr:
             raise ConfigError(f"ppo.lr_min = {self.lr_min} is out of range; allowed: 0 < lr_min <= lr ({self.lr})")
         for name in ("gamma", "gae_lambda"):
@@ -99,6 +116,9 @@ class ExpertTrainingConfig:
     ppo: PPOParams = field(default_factory=PPOParams)
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        check_training_seed(self.seed)
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
@@ -116,8 +136,8 @@ class GateTrainingConfig:
     def __post_init__(self) -> None:
         if self.backbone not in BACKBONES:
             raise ConfigError(f"backbone = {self.backbone!r} is unknown; allowed: {', '.join(BACKBONES)}")
-        if self.features_dim < 1:
-            raise ConfigError(f"features_dim = {self.features_dim} is out of range; allowed: an integer >= 1")
+        check_count("features_dim", self.features_dim, 1, MAX_WIDTH)
+        check_training_seed(self.seed)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -131,6 +151,9 @@ class MonolithicTrainingConfig:
     ppo: PPOParams = field(default_factory=PPOParams)
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        check_training_seed(self.seed)
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
@@ -143,9 +166,18 @@ def load_training_config(cls: type, path: Path | None, preset: str | None = None
         return cls()
     data = dict(load_yaml(path))
     presets = data.pop("presets", {}) or {}
+    if not isinstance(presets, dict):
+        raise ConfigError(
+            f"presets in {path} must be a mapping of preset names to settings, got {type(presets).__name__}"
+        )
     if preset is not None:
         if preset not in presets:
-            raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {', '.join(sorted(presets)) or '(none)'}")
+            allowed = ", ".join(sorted(map(str, presets))) or "(none)"
+            raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {allowed}")
+        if not isinstance(presets[preset], dict):
+            raise ConfigError(
+                f"preset {preset!r} in {path} must be a mapping of keys to values, got {type(presets[preset]).__name__}"
+            )
         data = deep_merge(data, presets[preset])
     return from_dict(cls, data)
 
@@ -404,7 +436,6 @@ def run_training(
         _check_init(Path(init), job)
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     latest = latest_checkpoint(out_dir)
     total = total_steps if total_steps is not None else cfg.ppo.n_iters * cfg.ppo.frames_per_batch
     venv = CoSimVecEnv(job.factory, n_workers=cfg.ppo.n_workers, seed=cfg.seed)
@@ -442,6 +473,7 @@ def run_training(
             if init is not None:
                 _start_from(model, Path(init))
             curve_path.unlink(missing_ok=True)
+        out_dir.mkdir(parents=True, exist_ok=True)  # once the model is built: a refused config leaves no folder
         model.update_threads = update_threads
         remaining = max(total - model.num_timesteps, 0)
         stats = _Statistics(venv, curve_path, on_iteration)

@@ -51,8 +51,8 @@ def check_capacity(track: RingTrack, cfg: ScenarioConfig) -> None:
     if cfg.n_cavs + cfg.n_slow > capacity:
         raise ConfigError(
             f"n_cavs + n_slow = {cfg.n_cavs + cfg.n_slow} vehicles do not fit on the ring; allowed: at most {capacity} "
-            f"(vehicle length {slot_length(cfg) - cfg.spawn.min_gap} m plus spawn.min_gap {cfg.spawn.min_gap} m per "
-            "slot)"
+            f"(vehicle length {max(cfg.cav.length, cfg.slow.length):g} m plus spawn.min_gap {cfg.spawn.min_gap:g} m "
+            "per slot)"
         )
 
 

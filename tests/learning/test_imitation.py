@@ -46,7 +46,8 @@ def _config(tmp_path: Path, text: str = TINY, **overrides) -> ImitationConfig:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("rounds: 0", "rounds = 0 is out of range; allowed: an integer >= 1"),
+        ("rounds: 0", "rounds = 0 is out of range; allowed: an integer from 1 to 100"),
+        ("n_workers: 100000", "n_workers = 100000 is out of range; allowed: an integer from 1 to 256"),
         ("teacher_share_decay: 1.0", "teacher_share_decay = 1.0 is out of range; allowed: 0 <= d < 1"),
         (
             "traffic: {n_cavs: [6, 4]}",
@@ -194,7 +195,10 @@ def test_the_imitate_command_says_bad_input_in_one_line(tmp_path):
         timeout=300,
     )
     assert res.returncode != 0 and "Traceback" not in res.stderr
-    assert res.stderr.strip().splitlines() == ["comocavs: error: rounds = -1 is out of range; allowed: an integer >= 1"]
+    assert res.stderr.strip().splitlines() == [
+        "comocavs: error: rounds = -1 is out of range; allowed: an integer from 1 to 100 (episode k of round r runs "
+        "scenario seed base + 100,000 seed + 1,000 r + k)"
+    ]
     assert not (tmp_path / "o").exists()
 
 
