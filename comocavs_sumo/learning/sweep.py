@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import os
 import signal
 import time
@@ -124,7 +125,7 @@ def _group_trials(group: Any, index: int, out: Path, trains_experts: bool) -> li
     if not isinstance(group, dict):
         raise ConfigError(f"{where} is not a mapping of trial keys")
     kind = group.get("kind")
-    if kind not in POLICY_KINDS:
+    if not isinstance(kind, str) or kind not in POLICY_KINDS:
         raise ConfigError(f"{where}.kind = {kind!r} is not a policy kind; allowed: {', '.join(POLICY_KINDS)}")
     allowed = GROUP_KEYS["common"] + GROUP_KEYS.get(kind, ())
     unknown = sorted(set(group) - set(allowed))
@@ -146,11 +147,11 @@ def _group_trials(group: Any, index: int, out: Path, trains_experts: bool) -> li
         backbones = _list(group, "backbones", [base["backbone"]], where)
         for backbone in backbones:
             backbone_class(backbone)  # an unknown backbone fails here, before any trial
-        variants = [
-            {"backbone": b, "env": {"safety_threshold": float(t)}}
-            for b in backbones
-            for t in _list(group, "safety_thresholds", [base["env"]["safety_threshold"]], where)
-        ]
+        thresholds = _list(group, "safety_thresholds", [base["env"]["safety_threshold"]], where)
+        for t in thresholds:
+            if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < math.inf:
+                raise ConfigError(f"{where}.safety_thresholds has {t!r}; allowed: numbers > 0 (metres)")
+        variants = [{"backbone": b, "env": {"safety_threshold": float(t)}} for b in backbones for t in thresholds]
         if trains_experts:  # the gates drive the experts this sweep trains
             variants = [deep_merge(v, {"env": {"experts_dir": str(out)}}) for v in variants]
     trials = []
@@ -190,7 +191,10 @@ def load_grid(path: Path, out: Path | None = None, max_failures: int | None = No
     if not isinstance(groups, list) or not groups:
         raise ConfigError(f"{path} has no trials: list groups under `trials:`")
     # outputs, as every command's, from the working directory (absolute: the trials may run elsewhere)
-    out = Path(out if out is not None else data.get("out", "training/checkpoints")).resolve()
+    out = out if out is not None else data.get("out", "training/checkpoints")
+    if not isinstance(out, (str, Path)) or not str(out):
+        raise ConfigError(f"out = {out!r} in {path} is not a folder; allowed: a path")
+    out = Path(out).resolve()
     failures = max_failures if max_failures is not None else data.get("max_failures", 2)
     if isinstance(failures, bool) or not isinstance(failures, int) or failures < 0:
         raise ConfigError(f"max_failures = {failures} is out of range; allowed: an integer >= 0")

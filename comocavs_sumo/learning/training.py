@@ -171,7 +171,7 @@ def load_training_config(cls: type, path: Path | None, preset: str | None = None
             f"presets in {path} must be a mapping of preset names to settings, got {type(presets).__name__}"
         )
     if preset is not None:
-        if preset not in presets:
+        if not isinstance(preset, str) or preset not in presets:
             allowed = ", ".join(sorted(map(str, presets))) or "(none)"
             raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {allowed}")
         if not isinstance(presets[preset], dict):

@@ -1,10 +1,11 @@
 """Property: config files no one wrote. Scenario, training and imitation YAMLs, drawn valid and broken (wrong types,
 NaN and infinity, huge counts, unknown keys, deep nesting, lists where mappings belong, empty, binary and malformed
 files), each run through the command that reads it: every draw either runs (a short evaluation, training or imitation
-run that writes its outputs) or ends in one ``comocavs: error:`` line with exit status 2 and nothing written.
+run that writes its outputs) or ends in one ``comocavs: error:`` line with exit status 2 and nothing written. Sweep
+grids, drawn the same way, are read whole or refused in one line.
 
 The draws start from a tiny valid config of each kind and break it where they land (one to three changes); the fast
-tier draws a dozen of each kind, the long tier more than a thousand in all. Reproducible (derandomized).
+tier draws a dozen of each kind (40 grids), the long tier 350 of each (1,000 grids). Reproducible (derandomized).
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.paths import DATA_ROOT
 from comocavs_sumo.cli.main import main
+from comocavs_sumo.learning.sweep import load_grid
 
 pytestmark = pytest.mark.sumo  # the valid draws run SUMO
 
@@ -143,12 +147,12 @@ def _nearby(value: float) -> st.SearchStrategy:
 
 
 @st.composite
-def config_file(draw: st.DrawFn, kind: str) -> bytes:
-    """A config of ``kind``: the tiny one with one to three changes (a value replaced by junk, or a key that no
-    config has added to a mapping), or one of the broken whole files."""
+def config_file(draw: st.DrawFn, base: dict[str, Any]) -> bytes:
+    """``base`` with one to three changes (a value replaced by junk or nudged, or a key that no config has added to a
+    mapping), or one of the broken whole files."""
     if draw(st.integers(0, 9)) == 0:
         return draw(st.sampled_from(RAW))
-    data = copy.deepcopy(BASES[kind])
+    data = copy.deepcopy(base)
     for _ in range(draw(st.integers(1, 3))):
         place = draw(st.sampled_from(_places(data)[1:]))  # whole files: RAW
         target = data
@@ -202,7 +206,7 @@ def _settings(examples: int) -> settings:
 
 
 def _run(kind: str, data: st.DataObject) -> None:
-    event("ran" if check_config(kind, data.draw(config_file(kind), label="config")) else "refused")
+    event("ran" if check_config(kind, data.draw(config_file(BASES[kind]), label="config")) else "refused")
 
 
 @pytest.mark.parametrize("kind", list(BASES))
@@ -227,3 +231,36 @@ def test_many_configs_no_one_wrote_run_or_are_refused_in_one_line(kind, data):
 @pytest.mark.parametrize("kind", list(BASES))
 def test_the_tiny_configs_run(kind):
     assert check_config(kind, yaml.safe_dump(BASES[kind]).encode())
+
+
+GRID = yaml.safe_load((DATA_ROOT / "training" / "configs" / "sweeps" / "paper.yaml").read_text())
+"""The default sweep grid: ``comocavs sweep`` reads a grid and builds (and checks) every trial's config with
+:func:`load_grid` before Ray starts; a valid grid's sweep is hours of training, so the grid draws stop there."""
+
+
+def check_grid(content: bytes) -> bool:
+    """A sweep grid is read whole or refused in one line, writing nothing. Whether it was read."""
+    with tempfile.TemporaryDirectory() as tmp:
+        grid, out = Path(tmp) / "grid.yaml", Path(tmp) / "out"
+        grid.write_bytes(content)
+        try:
+            load_grid(grid, out=out)
+            read = True
+        except ComocavsError as exc:
+            assert "\n" not in str(exc) and str(exc), (content[:300], str(exc))
+            read = False
+        assert not out.exists(), (content[:300], "reading a grid wrote")
+    return read
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, database=None)
+@given(data=st.data())
+def test_sweep_grids_no_one_wrote_are_read_or_refused_in_one_line(data):
+    event("read" if check_grid(data.draw(config_file(GRID), label="grid")) else "refused")
+
+
+@pytest.mark.long
+@settings(max_examples=1000, deadline=None, derandomize=True, database=None)
+@given(data=st.data())
+def test_many_sweep_grids_no_one_wrote_are_read_or_refused_in_one_line(data):
+    event("read" if check_grid(data.draw(config_file(GRID), label="grid")) else "refused")
