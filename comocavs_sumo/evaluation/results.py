@@ -36,6 +36,10 @@ class EvaluationResult:
     JSON only when there is any."""
     stack: str | None = None
     """CDGMP's shipped stack (``--stack``); written to the JSON only for a controller that has one."""
+    rerun_seeds: list[int] = field(default_factory=list)
+    """Seeds run again from the start because the process running them died (SUMO crashed, or it was killed); each
+    seed's numbers do not depend on what ran before it, so they are those of an undisturbed run. Written to the JSON
+    only when there is any."""
 
     @property
     def policies(self) -> list[str]:
@@ -56,6 +60,7 @@ class EvaluationResult:
             list(data.get("allowed_contract_mismatches", [])),
             list(data.get("controller_overrides", [])),
             data.get("stack"),
+            list(data.get("rerun_seeds", [])),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -138,6 +143,8 @@ class EvaluationResult:
             marks["controller_overrides"] = list(self.controller_overrides)
         if self.stack is not None:
             marks["stack"] = self.stack
+        if self.rerun_seeds:
+            marks["rerun_seeds"] = list(self.rerun_seeds)
         return {
             "version": __version__,
             "controller": self.controller,
@@ -225,6 +232,11 @@ class EvaluationResult:
             lines.append("controller settings changed from training: " + "; ".join(self.controller_overrides))
         if self.stack is not None:
             lines.append(f"stack: {self.stack}")
+        if self.rerun_seeds:
+            lines.append(
+                f"seeds run again from the start: {' '.join(map(str, self.rerun_seeds))} (the process running them "
+                "died: SUMO crashed or it was killed)"
+            )
         return "\n".join(lines)
 
 

@@ -139,7 +139,7 @@ def evaluate(
         sim.close()
         if observer is not None:
             raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")
-        result.per_seed = _evaluate_in_processes(
+        result.per_seed, result.rerun_seeds = _evaluate_in_processes(
             controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers,
             backend, fcd,
         )  # fmt: skip
@@ -252,44 +252,67 @@ def _evaluate_in_processes(
     workers: int,
     backend: SumoBackend,
     fcd: dict[int, Path],
-) -> list[SeedResult]:
+) -> tuple[list[SeedResult], list[int]]:
+    """Every seed's result, and the seeds run again because the process pool running them broke (one of its processes
+    died: SUMO crashed, or it was killed). Those run once more from the start, each in a process of its own (``workers``
+    at a time), so that a seed that dies again is named: a SimulationError."""
     with parts_folder(trace_path) as tmp:
-        parts = [None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds]
-        with worker_pool(min(workers, len(seeds))) as pool:
-            futures = [
-                pool.submit(
-                    _evaluate_one_seed,
-                    *(controller_name, cfg, seed, steps, options, net_dir, map_path, part, backend, fcd.get(seed)),
-                )
-                for seed, part in zip(seeds, parts, strict=True)
-            ]
-            with tqdm(
-                total=len(seeds) * steps,
-                desc=f"evaluate {controller_name} ({workers} processes)",
-                unit="step",
-                disable=not progress,
-                leave=False,
-            ) as bar:
-                try:
-                    for future in as_completed(futures):
-                        future.result()
-                        bar.update(steps)
-                except OutputError as exc:  # a worker's part of the trace
-                    stop_workers(pool)
-                    raise cannot_write(Path(trace_path or "."), exc) from None
-                except BrokenProcessPool:
-                    raise SimulationError(
-                        f"an evaluation process died while running {controller_name} on seeds "
-                        f"{' '.join(map(str, seeds))} (SUMO crashed or the process was killed); --workers 1 runs the "
-                        "seeds here, one after the other"
-                    ) from None
-                except BaseException:  # an error in one seed, or a stop signal: the other seeds stop too
-                    stop_workers(pool)
-                    raise
-            per_seed = [f.result() for f in futures]
+        parts = {seed: None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds}
+        task = (controller_name, cfg, steps, options, net_dir, map_path, backend, parts, fcd, trace_path)
+        with tqdm(
+            total=len(seeds) * steps,
+            desc=f"evaluate {controller_name} ({workers} processes)",
+            unit="step",
+            disable=not progress,
+            leave=False,
+        ) as bar:
+            done = _run_seeds(task, [seeds], workers, bar)
+            rerun = [seed for seed in seeds if seed not in done]
+            for first in range(0, len(rerun), workers):
+                done |= _run_seeds(task, [[seed] for seed in rerun[first : first + workers]], 1, bar)
+        twice = [seed for seed in rerun if seed not in done]
+        if twice:
+            raise SimulationError(
+                f"the process running {controller_name} on seed {' '.join(map(str, twice))} died twice (SUMO crashed "
+                "or it was killed); --workers 1 runs the seeds here, one after the other"
+            )
         if trace_path is not None:
-            merge_traces(parts, Path(trace_path))
-    return per_seed
+            merge_traces([parts[seed] for seed in seeds], Path(trace_path))
+    return [done[seed] for seed in seeds], rerun
+
+
+def _run_seeds(task: tuple, groups: list[list[int]], workers: int, bar: tqdm) -> dict[int, SeedResult]:
+    """The results of the seeds that finished, each group of seeds in a pool of its own (of up to ``workers``
+    processes); the seeds of a pool that broke (one of its processes died) are left out. Any other error, or a stop
+    signal, stops every pool's work."""
+    controller_name, cfg, steps, options, net_dir, map_path, backend, parts, fcd, trace_path = task
+    done: dict[int, SeedResult] = {}
+    with ExitStack() as stack:
+        pools = [stack.enter_context(worker_pool(min(workers, len(group)))) for group in groups]
+        futures = {
+            pool.submit(
+                _evaluate_one_seed,
+                *(controller_name, cfg, seed, steps, options, net_dir, map_path, parts[seed], backend, fcd.get(seed)),
+            ): seed
+            for pool, group in zip(pools, groups, strict=True)
+            for seed in group
+        }
+        try:
+            for future in as_completed(futures):
+                try:
+                    done[futures[future]] = future.result()
+                except BrokenProcessPool:
+                    continue  # its pool broke: each of that pool's unfinished seeds ends here
+                bar.update(steps)
+        except OutputError as exc:  # a worker's part of the trace
+            for pool in pools:
+                stop_workers(pool)
+            raise cannot_write(Path(trace_path or "."), exc) from None
+        except BaseException:  # an error in one seed, or a stop signal: the other seeds stop too
+            for pool in pools:
+                stop_workers(pool)
+            raise
+    return done
 
 
 def _ray_seed(
@@ -442,6 +465,7 @@ class EvaluationBatch:
                     per_seed=[r for part in parts for r in part.per_seed],
                     controller_overrides=list(dict.fromkeys(o for part in parts for o in part.controller_overrides)),
                     contract_mismatches=list(dict.fromkeys(o for part in parts for o in part.contract_mismatches)),
+                    rerun_seeds=list(dict.fromkeys(s for part in parts for s in part.rerun_seeds)),
                 )
         return done
 

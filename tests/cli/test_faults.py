@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -13,7 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from processes import running_in_group
+from processes import descendants, running_in_group
 
 pytestmark = pytest.mark.sumo
 
@@ -171,3 +173,68 @@ def test_the_workers_of_a_killed_evaluation_end_with_it(tmp_path):
     while time.time() < deadline and running_in_group(proc.pid):
         time.sleep(0.2)
     assert running_in_group(proc.pid) == []
+
+
+def _pool_workers(root: int) -> set[int]:
+    """The worker processes of an evaluation ``root``: the children of its forkserver (which is its child)."""
+    below = descendants(root)
+    servers = {pid for pid, (parent, command) in below.items() if parent == root and "forkserver" in command}
+    return {pid for pid, (parent, _) in below.items() if parent in servers}
+
+
+def _kill_workers(proc: subprocess.Popen, kills: int, signum: int = signal.SIGSEGV) -> list[int]:
+    """Kill ``kills`` worker processes of ``proc`` with ``signum`` (SIGSEGV: as a crashing SUMO dies), each one that
+    has run a second; a later kill takes a worker started after the one before."""
+    killed: list[int] = []
+    seen: set[int] = set()
+    deadline = time.time() + 180
+    while len(killed) < kills and time.time() < deadline and proc.poll() is None:
+        fresh = sorted(_pool_workers(proc.pid) - seen)
+        if fresh:
+            time.sleep(1.0)  # it is driving its seed
+            os.kill(fresh[0], signum)
+            killed.append(fresh[0])
+            seen |= _pool_workers(proc.pid) | set(fresh)
+        time.sleep(0.05)
+    return killed
+
+
+EVALUATE = ["evaluate", "--controller", "rule", "--seeds", "0-3", "--steps", "3000", "--workers", "2", "--no-progress"]
+
+
+def test_an_evaluation_process_that_dies_is_replaced_and_its_seeds_run_again_to_the_same_numbers(tmp_path):
+    """A worker killed as a segfaulting SUMO dies: its pool's unfinished seeds run again from the start, the results
+    are an undisturbed run's (JSON but timings, trace byte for byte), and the seeds run again are named."""
+    quiet = cli(*EVALUATE, "--json", str(tmp_path / "a.json"), "--trace", str(tmp_path / "a.csv"))
+    assert quiet.returncode == 0, quiet.stderr
+    args = [*EVALUATE, "--json", str(tmp_path / "b.json"), "--trace", str(tmp_path / "b.csv")]
+    proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    assert len(_kill_workers(proc, 1)) == 1
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    quiet_json, hit = (json.loads((tmp_path / f"{n}.json").read_text()) for n in "ab")
+    rerun = hit.pop("rerun_seeds")
+    assert rerun and set(rerun) <= {0, 1, 2, 3}
+    assert "seeds run again from the start: " + " ".join(map(str, rerun)) in stdout
+    timings = ("decide_ms", "steps_per_s", "wall_s", "reset_ms")
+    for data in (quiet_json, hit):
+        for run in data["per_seed"]:
+            for key in timings:
+                run.pop(key, None)
+        for key in timings:
+            data["summary"].pop(key, None)
+    assert hit == quiet_json
+    assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
+
+
+def test_a_seed_whose_process_dies_twice_is_named_in_one_line_and_nothing_is_written(tmp_path):
+    args = [*EVALUATE, "--json", str(tmp_path / "r.json")]
+    proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    assert len(_kill_workers(proc, 2)) == 2  # a worker of the first pool, then one of the seeds run again
+    _, stderr = proc.communicate(timeout=300)
+    lines = stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, stderr
+    assert re.fullmatch(r"comocavs: error: the process running rule on seed \d died twice .*", lines[0]), lines
+    assert _files(tmp_path) == []
