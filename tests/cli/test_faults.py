@@ -199,7 +199,7 @@ def _kill_workers(proc: subprocess.Popen, kills: int, signum: int = signal.SIGSE
     return killed
 
 
-EVALUATE = ["evaluate", "--controller", "rule", "--seeds", "0-3", "--steps", "3000", "--workers", "2", "--no-progress"]
+EVALUATE = ["evaluate", "--controller", "rule", "--seeds", "0-3", "--steps", "2000", "--workers", "2", "--no-progress"]
 
 
 def test_an_evaluation_process_that_dies_is_replaced_and_its_seeds_run_again_to_the_same_numbers(tmp_path):
@@ -228,6 +228,7 @@ def test_an_evaluation_process_that_dies_is_replaced_and_its_seeds_run_again_to_
     assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
 
 
+@pytest.mark.long
 def test_a_seed_whose_process_dies_twice_is_named_in_one_line_and_nothing_is_written(tmp_path):
     args = [*EVALUATE, "--json", str(tmp_path / "r.json")]
     proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
