@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import shutil
@@ -12,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.cli.main import main
 from comocavs_sumo.evaluation.statistics import improvement_probability, mean_interval
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
@@ -616,9 +619,24 @@ BAD_INPUT = [
 ]
 
 
-@pytest.mark.parametrize("case, build_args, message", BAD_INPUT, ids=[c[0] for c in BAD_INPUT])
-def test_bad_input_is_one_clear_line(tmp_path, case, build_args, message):
-    res = run(*build_args(tmp_path))
+OWN_PROCESS = ("sweep", "--ray", "--address", "--gui", "--delay")
+"""Cases that run in a process of their own, as a user's command does: those that start Ray or a display. The rest
+run ``main`` in this process (the same parser, handlers and exit status, without a Python start and the imports, about
+1.7 s a case); five of them run as a user's command too (``test_bad_input_in_a_process_of_its_own``)."""
+
+
+def _in_this_process(*args: str) -> subprocess.CompletedProcess:
+    """``comocavs ARGS`` by ``main`` in this process, as a CompletedProcess (argparse's exit is its status)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            status = main(list(args))
+        except SystemExit as exc:
+            status = exc.code
+    return subprocess.CompletedProcess(["comocavs", *args], status, out.getvalue(), err.getvalue())
+
+
+def _check_one_clear_line(res: subprocess.CompletedProcess, message: str, tmp_path: Path) -> None:
     assert res.returncode == 2, (res.stdout, res.stderr)
     lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1, res.stderr
@@ -627,6 +645,23 @@ def test_bad_input_is_one_clear_line(tmp_path, case, build_args, message):
     assert not [
         p for p in tmp_path.rglob("*") if p.suffix in (".json", ".png", ".gif", ".mp4") or ".tmp" in p.name
     ]  # nothing half-written
+
+
+@pytest.mark.parametrize("case, build_args, message", BAD_INPUT, ids=[c[0] for c in BAD_INPUT])
+def test_bad_input_is_one_clear_line(tmp_path, case, build_args, message):
+    args = build_args(tmp_path)
+    own = any(a.startswith(OWN_PROCESS) for a in args)
+    _check_one_clear_line(run(*args) if own else _in_this_process(*args), message, tmp_path)
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["unknown controller", "evaluate repeated seed", "dt zero", "train lane out of range", "render unknown type"],
+)
+def test_bad_input_in_a_process_of_its_own(tmp_path, case):
+    """The command as a user runs it: a Python process, its exit status and its stderr."""
+    (_, build_args, message) = next(c for c in BAD_INPUT if c[0] == case)
+    _check_one_clear_line(run(*build_args(tmp_path)), message, tmp_path)
 
 
 def test_failed_build_leaves_committed_files_alone(tmp_path):
