@@ -12,7 +12,7 @@ import dataclasses
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -258,7 +258,13 @@ def _evaluate_in_processes(
     at a time), so that a seed that dies again is named: a SimulationError."""
     with parts_folder(trace_path) as tmp:
         parts = {seed: None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds}
-        task = (controller_name, cfg, steps, options, net_dir, map_path, backend, parts, fcd, trace_path)
+
+        def submit(pool: ProcessPoolExecutor, seed: int) -> Future:
+            return pool.submit(
+                _evaluate_one_seed,
+                *(controller_name, cfg, seed, steps, options, net_dir, map_path, parts[seed], backend, fcd.get(seed)),
+            )
+
         with tqdm(
             total=len(seeds) * steps,
             desc=f"evaluate {controller_name} ({workers} processes)",
@@ -266,10 +272,10 @@ def _evaluate_in_processes(
             disable=not progress,
             leave=False,
         ) as bar:
-            done = _run_seeds(task, [seeds], workers, bar)
+            done = _run_seeds(submit, [seeds], workers, trace_path, bar)
             rerun = [seed for seed in seeds if seed not in done]
             for first in range(0, len(rerun), workers):
-                done |= _run_seeds(task, [[seed] for seed in rerun[first : first + workers]], 1, bar)
+                done |= _run_seeds(submit, [[seed] for seed in rerun[first : first + workers]], 1, trace_path, bar)
         twice = [seed for seed in rerun if seed not in done]
         if twice:
             raise SimulationError(
@@ -281,29 +287,27 @@ def _evaluate_in_processes(
     return [done[seed] for seed in seeds], rerun
 
 
-def _run_seeds(task: tuple, groups: list[list[int]], workers: int, bar: tqdm) -> dict[int, SeedResult]:
+def _run_seeds(
+    submit: Callable[[ProcessPoolExecutor, int], Future],
+    groups: list[list[int]],
+    workers: int,
+    trace_path: Path | None,
+    bar: tqdm,
+) -> dict[int, SeedResult]:
     """The results of the seeds that finished, each group of seeds in a pool of its own (of up to ``workers``
-    processes); the seeds of a pool that broke (one of its processes died) are left out. Any other error, or a stop
-    signal, stops every pool's work."""
-    controller_name, cfg, steps, options, net_dir, map_path, backend, parts, fcd, trace_path = task
+    processes; ``submit(pool, seed)`` starts a seed there); the seeds of a pool that broke (one of its processes died)
+    are left out. Any other error, or a stop signal, stops every pool's work."""
     done: dict[int, SeedResult] = {}
     with ExitStack() as stack:
         pools = [stack.enter_context(worker_pool(min(workers, len(group)))) for group in groups]
-        futures = {
-            pool.submit(
-                _evaluate_one_seed,
-                *(controller_name, cfg, seed, steps, options, net_dir, map_path, parts[seed], backend, fcd.get(seed)),
-            ): seed
-            for pool, group in zip(pools, groups, strict=True)
-            for seed in group
-        }
+        futures = {submit(pool, seed): seed for pool, group in zip(pools, groups, strict=True) for seed in group}
         try:
             for future in as_completed(futures):
                 try:
-                    done[futures[future]] = future.result()
+                    result = done[futures[future]] = future.result()
                 except BrokenProcessPool:
                     continue  # its pool broke: each of that pool's unfinished seeds ends here
-                bar.update(steps)
+                bar.update(result.steps)
         except OutputError as exc:  # a worker's part of the trace
             for pool in pools:
                 stop_workers(pool)

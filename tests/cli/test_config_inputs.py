@@ -253,14 +253,14 @@ def check_grid(content: bytes) -> bool:
     return read
 
 
-@settings(max_examples=40, deadline=None, derandomize=True, database=None)
+@_settings(40)
 @given(data=st.data())
 def test_sweep_grids_no_one_wrote_are_read_or_refused_in_one_line(data):
     event("read" if check_grid(data.draw(config_file(GRID), label="grid")) else "refused")
 
 
 @pytest.mark.long
-@settings(max_examples=1000, deadline=None, derandomize=True, database=None)
+@_settings(1000)
 @given(data=st.data())
 def test_many_sweep_grids_no_one_wrote_are_read_or_refused_in_one_line(data):
     event("read" if check_grid(data.draw(config_file(GRID), label="grid")) else "refused")

@@ -326,8 +326,8 @@ def numpy_steering_preview(snap, speed, steering, bicycle, steps, margin, accel,
 @pytest.mark.parametrize("steer_rate_limit", [None, 4.0])
 def test_the_compiled_steering_preview_chooses_what_the_numpy_one_chose(steer_rate_limit):
     """On random poses (bends, off the lane centres, turned, some at the edge) and random commands: the compiled
-    kernel returns the numpy reference's steering bit for bit, replacements of both kinds included (a safe candidate
-    found, or none and the least bad)."""
+    kernel returns the numpy reference's steering (within 1e-9: the same choices), replacements of both kinds included
+    (a safe candidate found, or none and the least bad)."""
     cfg = ScenarioConfig(n_cavs=16, n_slow=0)
     cfg = dataclasses.replace(cfg, cav=dataclasses.replace(cfg.cav, steer_rate_limit=steer_rate_limit))
     shield = SafetyShield(TRACK, cfg, ShieldParams(steering_preview_steps=6))
@@ -342,7 +342,9 @@ def test_the_compiled_steering_preview_chooses_what_the_numpy_one_chose(steer_ra
         expected = numpy_steering_preview(
             snap, speed, steering, shield.bicycle, 6, p.steering_preview_margin, p.steering_preview_accel, cfg.cav.v_max
         )
-        np.testing.assert_array_equal(got, expected)
+        # 1e-9: the kernel's trigonometry is libm's, numpy's may be its own SIMD code on another CPU; a different
+        # choice of steering would differ by far more
+        np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-9)
         replaced += int(np.sum(got != steering))
     assert replaced >= 30  # the draws do put commands over the edge
 
@@ -370,7 +372,7 @@ def numpy_edge_speed(shield, snap, speed, steering):
 
 def test_the_compiled_edge_guard_gives_the_numpy_guards_speeds():
     """On random poses and commands (some at the edge, some hopeless): the compiled kernel's speeds are the numpy
-    reference's, bit for bit."""
+    reference's (within 1e-9: the same fractions)."""
     cfg = ScenarioConfig(n_cavs=16, n_slow=0)
     shield = SafetyShield(TRACK, cfg, ShieldParams(edge_horizon=0.2))
     lowered = 0
@@ -380,6 +382,6 @@ def test_the_compiled_edge_guard_gives_the_numpy_guards_speeds():
         asked = rng.uniform(0.0, cfg.cav.v_max, snap.n_cavs)
         steering = rng.uniform(-cfg.cav.steer_max, cfg.cav.steer_max, snap.n_cavs)
         got = shield.edge_speed(snap, asked, steering)
-        np.testing.assert_array_equal(got, numpy_edge_speed(shield, snap, asked, steering))
+        np.testing.assert_allclose(got, numpy_edge_speed(shield, snap, asked, steering), rtol=0.0, atol=1e-9)
         lowered += int(np.sum(got < asked))
     assert lowered >= 30
