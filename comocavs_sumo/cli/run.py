@@ -29,7 +29,7 @@ from comocavs_sumo.cli.args import (
     scenario_from_args,
     stack_of_seeds,
 )
-from comocavs_sumo.cli.output import report_written, write_output
+from comocavs_sumo.cli.output import exit_status, report_written, write_output
 from comocavs_sumo.evaluation.fcd import fcd_paths
 from comocavs_sumo.evaluation.registry import controller_class
 
@@ -108,9 +108,10 @@ def evaluate_command(args: argparse.Namespace) -> int:
     print(result.table())
     write_output(args.json, result.to_dict())
     report_written(args.trace)
-    for path in fcd.values():
-        report_written(path)
-    return 0
+    for seed, path in fcd.items():
+        if seed not in result.failed_seeds:
+            report_written(path)
+    return exit_status([result])
 
 
 def compare_command(args: argparse.Namespace) -> int:
@@ -165,7 +166,7 @@ def compare_command(args: argparse.Namespace) -> int:
     if args.plot:
         save_comparison_plot(results, args.plot)
         report_written(args.plot)
-    return 0
+    return exit_status(results)
 
 
 def replay_command(args: argparse.Namespace) -> int:

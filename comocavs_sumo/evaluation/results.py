@@ -5,7 +5,7 @@ The standard deviation over seeds is the population one (numpy ``ddof=0``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -40,6 +40,9 @@ class EvaluationResult:
     """Seeds run again from the start because the process running them died (SUMO crashed, or it was killed); each
     seed's numbers do not depend on what ran before it, so they are those of an undisturbed run. Written to the JSON
     only when there is any."""
+    failed_seeds: list[int] = field(default_factory=list)
+    """Seeds whose process died every time they ran (see ``RUNS_PER_SEED`` in the runner): they have no run in
+    ``per_seed``, and the summary is of the other seeds. Written to the JSON only when there is any."""
 
     @property
     def policies(self) -> list[str]:
@@ -61,6 +64,7 @@ class EvaluationResult:
             list(data.get("controller_overrides", [])),
             data.get("stack"),
             list(data.get("rerun_seeds", [])),
+            list(data.get("failed_seeds", [])),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -145,6 +149,8 @@ class EvaluationResult:
             marks["stack"] = self.stack
         if self.rerun_seeds:
             marks["rerun_seeds"] = list(self.rerun_seeds)
+        if self.failed_seeds:
+            marks["failed_seeds"] = list(self.failed_seeds)
         return {
             "version": __version__,
             "controller": self.controller,
@@ -233,11 +239,26 @@ class EvaluationResult:
         if self.stack is not None:
             lines.append(f"stack: {self.stack}")
         if self.rerun_seeds:
-            lines.append(
-                f"seeds run again from the start: {' '.join(map(str, self.rerun_seeds))} (the process running them "
-                "died: SUMO crashed or it was killed)"
-            )
+            lines.append(rerun_line({"": self}))
+        if self.failed_seeds:
+            lines.append(f"seeds without a run: {' '.join(map(str, self.failed_seeds))} (their process died each time)")
         return "\n".join(lines)
+
+
+def rerun_line(results: Mapping[str, EvaluationResult]) -> str:
+    """One line naming the seeds run again from the start in ``results`` (name -> result; a name may be empty), or
+    nothing when there are none."""
+    named = [
+        f"{name}: {' '.join(map(str, r.rerun_seeds))}" if name else " ".join(map(str, r.rerun_seeds))
+        for name, r in results.items()
+        if r.rerun_seeds
+    ]
+    if not named:
+        return ""
+    return (
+        f"seeds run again from the start: {'; '.join(named)} (the process running them died: SUMO crashed, it was "
+        "killed, or its Ray node was lost)"
+    )
 
 
 def _mean_or_none(values: Sequence[float | None]) -> float | None:
@@ -329,4 +350,5 @@ def comparison_text(results: Sequence[EvaluationResult], reference: EvaluationRe
         "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True)))
         for row in rows
     ]
-    return "\n".join(lines)
+    rerun = rerun_line({r.controller: r for r in results})
+    return "\n".join([*lines, rerun] if rerun else lines)

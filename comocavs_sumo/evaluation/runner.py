@@ -40,6 +40,9 @@ from comocavs_sumo.sim.placement import check_capacity
 from comocavs_sumo.sim.snapshot import Snapshot
 from comocavs_sumo.sim.sumo_sim import LIBSUMO, SumoBackend
 
+RUNS_PER_SEED = 2
+"""How often an evaluation runs a seed whose process dies (SUMO crashed, the process was killed, its Ray node was
+lost): once, and once more from the start; a seed that dies again is named in the result (``failed_seeds``)."""
 StepObserver = Callable[[int, Snapshot, Commands, CollisionEvents], None]
 """Called after every step with (seed, snapshot before re-spawns, the step's commands, its collision onsets)."""
 
@@ -139,7 +142,7 @@ def evaluate(
         sim.close()
         if observer is not None:
             raise ComocavsError("a step observer (e.g. rendering) needs workers = 1")
-        result.per_seed, result.rerun_seeds = _evaluate_in_processes(
+        result.per_seed, result.rerun_seeds, result.failed_seeds = _evaluate_in_processes(
             controller_name, cfg, result.seeds, steps, options, net_dir, map_path, trace_path, progress, workers,
             backend, fcd,
         )  # fmt: skip
@@ -252,10 +255,11 @@ def _evaluate_in_processes(
     workers: int,
     backend: SumoBackend,
     fcd: dict[int, Path],
-) -> tuple[list[SeedResult], list[int]]:
-    """Every seed's result, and the seeds run again because the process pool running them broke (one of its processes
-    died: SUMO crashed, or it was killed). Those run once more from the start, each in a process of its own (``workers``
-    at a time), so that a seed that dies again is named: a SimulationError."""
+) -> tuple[list[SeedResult], list[int], list[int]]:
+    """The results of the seeds that finished, the seeds run again because the process pool running them broke (one
+    of its processes died: SUMO crashed, or it was killed), and the seeds that died again. Those run again run once more
+    from the start, each in a process of its own (``workers`` at a time), so that a seed that dies again is named; the
+    trace has the finished seeds. A SimulationError if no seed finished."""
     with parts_folder(trace_path) as tmp:
         parts = {seed: None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds}
 
@@ -274,17 +278,30 @@ def _evaluate_in_processes(
         ) as bar:
             done = _run_seeds(submit, [seeds], workers, trace_path, bar)
             rerun = [seed for seed in seeds if seed not in done]
-            for first in range(0, len(rerun), workers):
-                done |= _run_seeds(submit, [[seed] for seed in rerun[first : first + workers]], 1, trace_path, bar)
-        twice = [seed for seed in rerun if seed not in done]
-        if twice:
-            raise SimulationError(
-                f"the process running {controller_name} on seed {' '.join(map(str, twice))} died twice (SUMO crashed "
-                "or it was killed); --workers 1 runs the seeds here, one after the other"
-            )
+            for _ in range(RUNS_PER_SEED - 1):
+                again = [seed for seed in rerun if seed not in done]
+                for first in range(0, len(again), workers):
+                    done |= _run_seeds(submit, [[seed] for seed in again[first : first + workers]], 1, trace_path, bar)
+        failed = [seed for seed in rerun if seed not in done]
+        if not done:
+            raise SimulationError(died_each_time(controller_name, failed))
         if trace_path is not None:
-            merge_traces([parts[seed] for seed in seeds], Path(trace_path))
-    return [done[seed] for seed in seeds], rerun
+            merge_traces([parts[seed] for seed in seeds if seed in done], Path(trace_path))
+    return [done[seed] for seed in seeds if seed in done], rerun, failed
+
+
+def without_runs(results: Sequence[EvaluationResult]) -> str | None:
+    """The line that names the seeds left without a run in ``results`` (their process died each time), if any."""
+    lines = [died_each_time(r.controller, r.failed_seeds) for r in results if r.failed_seeds]
+    return "; ".join(lines) + "; the other seeds' results are written (failed_seeds)" if lines else None
+
+
+def died_each_time(controller_name: str, seeds: Sequence[int]) -> str:
+    """The line that names the seeds of ``controller_name`` whose process died each time they ran."""
+    return (
+        f"the process running {controller_name} on seed {' '.join(map(str, seeds))} died each of the "
+        f"{RUNS_PER_SEED} times it ran (SUMO crashed, the process was killed, or its Ray node was lost)"
+    )
 
 
 def _run_seeds(
@@ -343,9 +360,13 @@ def _ray_seed(
 @dataclass
 class _Pending:
     result: EvaluationResult
-    refs: list[Any]
+    submit: Callable[[int], Any]
+    """Starts the Ray task of one of its seeds; returns its object ref."""
     trace_path: Path | None
     fcd: dict[int, Path]
+    outputs: dict[int, tuple[SeedResult, bytes | None, bytes | None]] = dataclasses.field(default_factory=dict)
+    runs: dict[int, int] = dataclasses.field(default_factory=dict)
+    """Seed -> how many times its task was started."""
 
 
 def policy_label(options: ControllerOptions) -> str:
@@ -415,18 +436,18 @@ class EvaluationBatch:
         import ray
 
         if self._task is None:
-            self._task = ray.remote(num_cpus=1, max_retries=3)(_ray_seed)
+            self._task = ray.remote(num_cpus=1, max_retries=0)(_ray_seed)  # reruns: _collect
         result, _, sim = _prepared(controller_name, cfg, seeds, steps, options, net_dir, map_path, None)
         sim.close()
         fcd = fcd_paths(fcd_path, result.seeds)
         with_trace = trace_path is not None
-        refs = [
-            self._task.remote(
+
+        def submit(seed: int) -> Any:
+            return self._task.remote(
                 controller_name, cfg, seed, steps, options, net_dir, map_path, with_trace, fcd.get(seed, Path()).name
             )
-            for seed in result.seeds
-        ]
-        self._pending[key] = _Pending(result, refs, None if trace_path is None else Path(trace_path), fcd)
+
+        self._pending[key] = _Pending(result, submit, None if trace_path is None else Path(trace_path), fcd)
 
     def add_policies(
         self,
@@ -470,7 +491,17 @@ class EvaluationBatch:
                     controller_overrides=list(dict.fromkeys(o for part in parts for o in part.controller_overrides)),
                     contract_mismatches=list(dict.fromkeys(o for part in parts for o in part.contract_mismatches)),
                     rerun_seeds=list(dict.fromkeys(s for part in parts for s in part.rerun_seeds)),
+                    failed_seeds=list(dict.fromkeys(s for part in parts for s in part.failed_seeds)),
                 )
+        return done
+
+    def complete_results(self, what: str) -> dict[str, EvaluationResult]:
+        """:meth:`results`, for ``what`` (a suite, the tables) that compares every evaluation on the same seeds: a
+        SimulationError naming the seeds left without a run (their process died each time), if any."""
+        done = self.results()
+        lost = [died_each_time(key.replace("\0", ": "), r.failed_seeds) for key, r in done.items() if r.failed_seeds]
+        if lost:
+            raise SimulationError("; ".join(lost) + f"; {what} compares every run on the same seeds: run it again")
         return done
 
     def _labelled(self, key: str, result: EvaluationResult) -> EvaluationResult:
@@ -482,32 +513,58 @@ class EvaluationBatch:
         )
 
     def _collect(self) -> None:
+        """Every pending seed's output, fetched as soon as its task ends. A task whose worker process or node died
+        (or whose output was lost with its node) runs again from the start, up to ``RUNS_PER_SEED`` times in all,
+        and its seed is named in ``rerun_seeds``; a seed lost every time is named in ``failed_seeds``."""
         import ray
+        from ray.exceptions import NodeDiedError, ObjectLostError, OutOfMemoryError, WorkerCrashedError
 
-        steps = {ref: p.result.steps for p in self._pending.values() for ref in p.refs}
+        lost = (NodeDiedError, ObjectLostError, OutOfMemoryError, WorkerCrashedError)
+        tasks: dict[Any, tuple[_Pending, int]] = {}
+
+        def start(p: _Pending, seed: int) -> None:
+            p.runs[seed] = p.runs.get(seed, 0) + 1
+            tasks[p.submit(seed)] = (p, seed)
+
+        for p in self._pending.values():
+            for seed in p.result.seeds:
+                start(p, seed)
         with tqdm(
-            total=sum(steps.values()),
-            desc=f"evaluate on Ray ({len(steps)} seeds)",
+            total=sum(p.result.steps * len(p.result.seeds) for p in self._pending.values()),
+            desc=f"evaluate on Ray ({len(tasks)} seeds)",
             unit="step",
             disable=not self.progress,
         ) as bar:
-            waiting = list(steps)
-            while waiting:
-                ready, waiting = ray.wait(waiting, num_returns=1)
-                bar.update(steps[ready[0]])
+            while tasks:
+                (ready,), _ = ray.wait(list(tasks), num_returns=1)
+                p, seed = tasks.pop(ready)
+                try:
+                    p.outputs[seed] = ray.get(ready)
+                except lost:
+                    if seed not in p.result.rerun_seeds:
+                        p.result.rerun_seeds.append(seed)
+                    if p.runs[seed] < RUNS_PER_SEED:
+                        start(p, seed)
+                    continue
+                bar.update(p.result.steps)
+        for p in self._pending.values():
+            if not p.outputs:  # before anything is written
+                raise SimulationError(died_each_time(p.result.controller, p.result.seeds))
         for key, p in self._pending.items():
-            outputs = ray.get(p.refs)
-            p.result.per_seed = [seed_result for seed_result, _, _ in outputs]
+            seeds = [seed for seed in p.result.seeds if seed in p.outputs]
+            p.result.failed_seeds = [seed for seed in p.result.seeds if seed not in p.outputs]
+            p.result.rerun_seeds.sort(key=p.result.seeds.index)
+            p.result.per_seed = [p.outputs[seed][0] for seed in seeds]
             if p.trace_path is not None:
                 with parts_folder(p.trace_path) as tmp:
                     parts = []
-                    for seed, (_, data, _) in zip(p.result.seeds, outputs, strict=True):
+                    for seed in seeds:
                         parts.append(Path(tmp) / f"seed{seed}.csv")
-                        parts[-1].write_bytes(data)
+                        parts[-1].write_bytes(p.outputs[seed][1])
                     merge_traces(parts, p.trace_path)
-            for seed, (_, _, fcd) in zip(p.result.seeds, outputs, strict=True):
+            for seed in seeds:
                 if seed in p.fcd:
-                    write_bytes_atomic(p.fcd[seed], fcd)
+                    write_bytes_atomic(p.fcd[seed], p.outputs[seed][2])
             self._done[key] = p.result
         self._pending = {}
 

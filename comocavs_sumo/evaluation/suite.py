@@ -21,7 +21,7 @@ from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.evaluation.metrics import REGIMES
-from comocavs_sumo.evaluation.results import EvaluationResult
+from comocavs_sumo.evaluation.results import EvaluationResult, rerun_line
 from comocavs_sumo.evaluation.runner import EvaluationBatch
 from comocavs_sumo.evaluation.statistics import (
     Interval,
@@ -231,7 +231,7 @@ def run_suite(
                 announce(f"{name}: {entry.label}")
             key = f"{name}\0{entry.label}"
             batch.add_policies(key, entry.controller, cfg, seeds, steps, entry.variants(), net_dir, map_path)
-    done = batch.results()
+    done = batch.complete_results("the suite")
     results = {name: {e.label: done[f"{name}\0{e.label}"] for e in entries} for name in configs}
     if reference not in results[scenarios[0]]:
         raise ComocavsError(f"the reference {reference!r} is not one of the suite's controllers")
@@ -418,4 +418,5 @@ def suite_text(suite: Suite) -> str:
             c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
         )
 
-    return "\n".join([line(columns), *(line(r) for r in rows)])
+    rerun = rerun_line({f"{name} {label}": r for name in suite.scenarios for label, r in suite.results[name].items()})
+    return "\n".join([line(columns), *(line(r) for r in rows), *([rerun] if rerun else [])])

@@ -397,7 +397,7 @@ def make_tables(
         if announce is not None:
             announce(key)
         batch.add_policies(key, name, cfg, seeds, steps, variants, net_dir, map_path)
-    results = batch.results()
+    results = batch.complete_results("the tables")
     root = _root(checkpoints_dir)
     return Tables(
         [int(s) for s in seeds], steps, results, _table_rows(False, gates, root), _table_rows(True, gates, root)

@@ -202,6 +202,17 @@ def _kill_workers(proc: subprocess.Popen, kills: int, signum: int = signal.SIGSE
 EVALUATE = ["evaluate", "--controller", "rule", "--seeds", "0-3", "--steps", "2000", "--workers", "2", "--no-progress"]
 
 
+def _without_timings(data: dict) -> dict:
+    """A result's JSON without what depends on the machine's load (timings)."""
+    timings = ("decide_ms", "steps_per_s", "wall_s", "reset_ms")
+    for run in data["per_seed"]:
+        for key in timings:
+            run.pop(key, None)
+    for key in timings:
+        data["summary"].pop(key, None)
+    return data
+
+
 def test_an_evaluation_process_that_dies_is_replaced_and_its_seeds_run_again_to_the_same_numbers(tmp_path):
     """A worker killed as a segfaulting SUMO dies: its pool's unfinished seeds run again from the start, the results
     are an undisturbed run's (JSON but timings, trace byte for byte), and the seeds run again are named."""
@@ -217,25 +228,36 @@ def test_an_evaluation_process_that_dies_is_replaced_and_its_seeds_run_again_to_
     rerun = hit.pop("rerun_seeds")
     assert rerun and set(rerun) <= {0, 1, 2, 3}
     assert "seeds run again from the start: " + " ".join(map(str, rerun)) in stdout
-    timings = ("decide_ms", "steps_per_s", "wall_s", "reset_ms")
-    for data in (quiet_json, hit):
-        for run in data["per_seed"]:
-            for key in timings:
-                run.pop(key, None)
-        for key in timings:
-            data["summary"].pop(key, None)
-    assert hit == quiet_json
+    assert _without_timings(hit) == _without_timings(quiet_json)
     assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
 
 
 @pytest.mark.long
-def test_a_seed_whose_process_dies_twice_is_named_in_one_line_and_nothing_is_written(tmp_path):
-    args = [*EVALUATE, "--json", str(tmp_path / "r.json")]
+def test_a_seed_whose_process_dies_twice_is_named_in_one_line_and_the_other_seeds_land(tmp_path):
+    """A worker killed, then the process of one of the seeds run again: that seed is named in one line (exit 2), and
+    the other seeds' results and trace are written, each as an undisturbed run's."""
+    args = [*EVALUATE, "--json", str(tmp_path / "r.json"), "--trace", str(tmp_path / "r.csv")]
     proc = subprocess.Popen([sys.executable, "-m", "comocavs_sumo.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
     assert len(_kill_workers(proc, 2)) == 2  # a worker of the first pool, then one of the seeds run again
-    _, stderr = proc.communicate(timeout=300)
+    stdout, stderr = proc.communicate(timeout=300)
     lines = stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, stderr
-    assert re.fullmatch(r"comocavs: error: the process running rule on seed \d died twice .*", lines[0]), lines
-    assert _files(tmp_path) == []
+    hit = json.loads((tmp_path / "r.json").read_text())
+    failed = hit.pop("failed_seeds")
+    assert len(failed) == 1 and failed[0] in hit.pop("rerun_seeds"), hit
+    assert re.fullmatch(
+        rf"comocavs: error: the process running rule on seed {failed[0]} died each of the 2 times it ran \(.*\); "
+        r"the other seeds' results are written \(failed_seeds\)",
+        lines[0],
+    ), lines
+    assert f"seeds without a run: {failed[0]}" in stdout
+    others = [seed for seed in range(4) if seed != failed[0]]
+    assert [run["seed"] for run in hit["per_seed"]] == others
+    quiet = cli(*EVALUATE[:4], *map(str, others), *EVALUATE[5:], "--json", str(tmp_path / "q.json"),
+                "--trace", str(tmp_path / "q.csv"))  # fmt: skip
+    assert quiet.returncode == 0, quiet.stderr
+    quiet_json = json.loads((tmp_path / "q.json").read_text())
+    assert (hit.pop("seeds"), quiet_json.pop("seeds")) == ([0, 1, 2, 3], others)
+    assert _without_timings(hit) == _without_timings(quiet_json)
+    assert (tmp_path / "r.csv").read_bytes() == (tmp_path / "q.csv").read_bytes()

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 import yaml
 from processes import alive, descendants
+from ray_nodes import loopback_cluster
 
-from comocavs_sumo.base.cluster import LOOPBACK_RAY_ENV, use_loopback
 from comocavs_sumo.base.paths import SOURCE_ROOT
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, load_policy
 from comocavs_sumo.learning.sweep import load_grid
@@ -45,32 +45,10 @@ def test_an_embedded_session_listens_on_loopback_only():
 
 @pytest.fixture(scope="module")
 def cluster():
-    """Two Ray nodes of 1 CPU each, both at 127.0.0.1 and listening on loopback only; shut down at the end.
-
-    Ray's own multi-node test cluster (``ray.cluster_utils.Cluster``: real GCS, raylets and workers) rather than
-    two ``ray start`` calls, because Ray 2.60 cannot do that on loopback (measured): a node binds loopback only
-    when its address is 127.0.0.1, which it takes only with ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, and then
-    ``ray start --address`` refuses to add a second node; a node at any other address binds every interface.
-    """
-    from ray._private import ray_constants
-    from ray.cluster_utils import Cluster
-
-    saved = {k: os.environ.get(k) for k in LOOPBACK_RAY_ENV}, ray_constants.ENABLE_RAY_CLUSTER
-    use_loopback()
-    nodes = Cluster(initialize_head=True, connect=False, head_node_args={"num_cpus": 1, "include_dashboard": False})
-    try:
-        nodes.add_node(num_cpus=1)
-        nodes.wait_for_nodes()
-        assert nodes.address.startswith("127.0.0.1:")
+    """Two Ray nodes of 1 CPU each, both at 127.0.0.1 and listening on loopback only (see
+    :func:`ray_nodes.loopback_cluster`); shut down at the end."""
+    with loopback_cluster() as (nodes, _):
         yield nodes.address
-    finally:
-        nodes.shutdown()
-        for key, value in saved[0].items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-        ray_constants.ENABLE_RAY_CLUSTER = saved[1]
 
 
 def _listening_sockets() -> dict[int, set[str]]:
