@@ -52,3 +52,31 @@ def test_the_examples_run_as_written(page, number, code, tmp_path):
     script.write_text(code)
     done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, f"{page} example {number}:\n{done.stderr[-3000:]}"
+
+
+def test_the_reliability_page_states_the_caps_the_code_enforces():
+    """The caps of a config's counts are written out on the reliability page by hand: each as the code has it."""
+    from comocavs_sumo.base.config import MAX_NESTING, MAX_SEED
+    from comocavs_sumo.base.workers import MAX_WORKERS
+    from comocavs_sumo.learning.imitation import MAX_EPISODE_STEPS, MAX_EPISODES_PER_ROUND, MAX_ROUNDS
+    from comocavs_sumo.learning.training import MAX_EPOCHS, MAX_FRAMES, MAX_WIDTH
+
+    page = (SOURCE_ROOT / "docs" / "reliability.md").read_text()
+    (row,) = [line for line in page.splitlines() if line.startswith("| counts that cannot run")]
+    stated = (
+        f"`n_workers` above {MAX_WORKERS:,}",
+        f"`ppo.frames_per_batch` above {MAX_FRAMES:,}",
+        f"`fit.epochs` above {MAX_EPOCHS:,}",
+        f"`features_dim` above {MAX_WIDTH:,}",
+        f"`rounds` above {MAX_ROUNDS:,}",
+        f"`episodes_per_round` above {MAX_EPISODES_PER_ROUND:,}",
+        f"`episode_steps` above {MAX_EPISODE_STEPS:,}",
+        f"0 to 2**{MAX_SEED.bit_length()} - 1",
+        f"from 0 to {MAX_WORKERS}",
+    )
+    assert [phrase for phrase in stated if phrase not in row] == []
+    assert MAX_SEED == 2 ** MAX_SEED.bit_length() - 1
+    assert (
+        f"| nesting deeper than {MAX_NESTING} levels | `config file FILE nests deeper than {MAX_NESTING} levels` |"
+        in page
+    )
