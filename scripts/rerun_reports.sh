@@ -30,7 +30,7 @@ run() {  # NAME COMMAND...: run it when NAME was asked for (or nothing was)
 }
 SELECTED=("$@")
 
-run baselines $C compare --controllers rule rule-shield rule-lc2013 sumo-lc2013 sumo-lc2013-tuned sumo-sl2015 \
+run baselines $C compare --controllers rule rule-shield rule-teacher rule-lc2013 sumo-lc2013 sumo-lc2013-tuned sumo-sl2015 \
     --seeds 0-5 --steps 2000 $W --json "$OUT/baselines.json" --markdown "$OUT/baselines.md" --plot "$OUT/baselines.png"
 run tables $C tables $W --out-dir "$OUT"
 run suite $C suite $W --json "$OUT/suite.json" --markdown "$OUT/suite.md" --plot "$OUT/suite.png" \

@@ -380,6 +380,45 @@ def load_yaml(path: Path) -> dict[str, Any]:
     return data
 
 
+def load_preset_data(path: Path, preset: str | None = None) -> dict[str, Any]:
+    """A training YAML's mapping, with one of its named presets (under ``presets:``) merged over the top level."""
+    data = dict(load_yaml(path))
+    presets = data.pop("presets", {}) or {}
+    if not isinstance(presets, dict):
+        raise ConfigError(
+            f"presets in {path} must be a mapping of preset names to settings, got {type(presets).__name__}"
+        )
+    if preset is not None:
+        if not isinstance(preset, str) or preset not in presets:
+            allowed = ", ".join(sorted(map(str, presets))) or "(none)"
+            raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {allowed}")
+        if not isinstance(presets[preset], dict):
+            raise ConfigError(
+                f"preset {preset!r} in {path} must be a mapping of keys to values, got {type(presets[preset]).__name__}"
+            )
+        data = deep_merge(data, presets[preset])
+    return data
+
+
+def load_training_config(cls: type, path: Path | None, preset: str | None = None) -> Any:
+    """Read the YAML (optionally a named preset under ``presets:``, merged over the top level) as ``cls``."""
+    if path is None:
+        if preset is not None:
+            raise ConfigError(f"preset {preset!r} needs a --config file that defines it")
+        return cls()
+    return from_dict(cls, load_preset_data(path, preset))
+
+
+def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``over``'s keys; a dict in both is merged key by key (how presets and overrides apply)."""
+    merged = dict(base)
+    for key, value in (over or {}).items():
+        merged[key] = (
+            deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
+        )
+    return merged
+
+
 def scenario_names(directory: Path = SCENARIO_DIR) -> list[str]:
     """The named scenarios (``<name>.yaml`` in ``directory``), sorted."""
     return sorted(p.stem for p in Path(directory).glob("*.yaml"))

@@ -233,6 +233,13 @@ def add_run_args(p: argparse.ArgumentParser, *, steps: int = 2000) -> None:
         "(policy, seed) pair",
     )
     p.add_argument("--lane", type=int, choices=(0, 1), default=None, help="target lane, for a single expert")
+    p.add_argument(
+        "--teacher-preset",
+        default=None,
+        metavar="NAME",
+        help="for rule-teacher: the preset of training/configs/imitation.yaml whose teacher drives, behind its shield "
+        "(default: preview_teacher, the default stack's teacher)",
+    )
     add_cdgmp_setting_args(p)
     p.add_argument(
         "--allow-mismatch",
@@ -345,7 +352,11 @@ def policy_variants(args: argparse.Namespace, controller: str) -> list[Controlle
     if args.checkpoint is not None and args.stack is not None:
         raise ComocavsError("--stack names shipped gates and --checkpoint others; give one of them")
     options = ControllerOptions(
-        backbone=args.backbone, lane=args.lane, allow_mismatch=args.allow_mismatch, **cdgmp_settings(args)
+        backbone=args.backbone,
+        lane=args.lane,
+        teacher_preset=args.teacher_preset,
+        allow_mismatch=args.allow_mismatch,
+        **cdgmp_settings(args),
     )
     if controller != "cdgmp" or args.checkpoint is not None:
         return variants_of(options, args.checkpoint)

@@ -26,7 +26,16 @@ from comocavs_sumo.cli.output import report_written, write_output
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.learning.backbone_names import check_backbone_name
 
-DEFAULT_CONTROLLERS = ("cdgmp", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "rule", "rule-shield", "rule-lc2013")
+DEFAULT_CONTROLLERS = (
+    "cdgmp",
+    "sumo-lc2013",
+    "sumo-lc2013-tuned",
+    "sumo-sl2015",
+    "rule",
+    "rule-shield",
+    "rule-teacher",
+    "rule-lc2013",
+)
 
 
 def suite_command(args: argparse.Namespace) -> int:

@@ -41,6 +41,8 @@ class ShieldReport:
     """The edge guard lowered it (the box would otherwise cross a road edge soon)."""
     vetoed: np.ndarray
     """A gate decision to change the target lane was kept from taking effect."""
+    steering_replaced: np.ndarray
+    """The steering preview replaced the steering command (it would have taken the box off the road)."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,8 @@ class ControllerOptions:
     edge_guard: float | None = None
     """The look-ahead (s) of CDGMP's edge guard (``ShieldParams.edge_horizon``), 0 for none, instead of what the gate
     was trained with (marked in the results)."""
+    teacher_preset: str | None = None
+    """The imitation preset whose teacher ``rule-teacher`` is (``training/configs/imitation.yaml``)."""
 
     def given(self) -> list[str]:
         names = [
@@ -85,6 +89,7 @@ class ControllerOptions:
                 "announced_lanes",
                 "experts",
                 "edge_guard",
+                "teacher_preset",
             )
             if getattr(self, name) is not None
         ]

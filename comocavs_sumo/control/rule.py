@@ -6,12 +6,14 @@ Vectorised over all CAVs; gaps as in :mod:`comocavs_sumo.control.gaps`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.base.config import ScenarioConfig, from_dict, load_preset_data
 from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.lanes import LEFT_LANE, NO_LANE, RIGHT_LANE
+from comocavs_sumo.base.paths import TRAINING_CONFIG_DIR
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.base import Commands, Controller, ControllerOptions, ShieldReport
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
@@ -247,9 +249,10 @@ class ShieldedRuleController(RuleController):
         cfg: ScenarioConfig,
         options: ControllerOptions | None = None,
         params: RuleDriverParams | None = None,
+        shield: ShieldParams | None = None,
     ) -> None:
         super().__init__(track, cfg, options, params)
-        self.shield = SafetyShield(track, cfg, ShieldParams())
+        self.shield = SafetyShield(track, cfg, shield or ShieldParams())
 
     def act(self, snap: Snapshot) -> Commands:
         current = self.target_lane.copy()
@@ -263,6 +266,44 @@ class ShieldedRuleController(RuleController):
             self.hold = np.where(self.target_lane != chosen, 0, self.hold)  # vetoed: free to try again
         speed, steering = self.motion(snap, gaps)
         caps = self.shield.capped_speed(snap, shield_gaps, self.target_lane, speed, steering)
-        steering = self.shield.steering(snap, caps.speed, steering)
-        report = ShieldReport(caps.by_safe_speed, caps.by_lane_change, caps.by_edge, vetoed=self.target_lane != chosen)
-        return Commands(speed=caps.speed, steering=steering, target_lane=self.target_lane.copy(), shield=report)
+        previewed = self.shield.steering(snap, caps.speed, steering)
+        report = ShieldReport(
+            caps.by_safe_speed,
+            caps.by_lane_change,
+            caps.by_edge,
+            vetoed=self.target_lane != chosen,
+            steering_replaced=previewed != steering,
+        )
+        return Commands(speed=caps.speed, steering=previewed, target_lane=self.target_lane.copy(), shield=report)
+
+
+TEACHER_CONFIG = TRAINING_CONFIG_DIR / "imitation.yaml"
+"""The imitation config whose presets hold the teachers (``comocavs imitate``)."""
+DEFAULT_TEACHER_PRESET = "preview_teacher"
+"""The preset that taught the default CDGMP stack."""
+
+
+def teacher_settings(preset: str, path: Path = TEACHER_CONFIG) -> tuple[RuleDriverParams, ShieldParams]:
+    """The teacher's settings and the shield of an imitation preset, as ``comocavs imitate --preset`` reads them."""
+    data = load_preset_data(path, preset)
+    return (
+        from_dict(RuleDriverParams, data.get("teacher"), prefix="teacher."),
+        from_dict(ShieldParams, data.get("shield"), prefix="shield."),
+    )
+
+
+class TeacherRuleController(ShieldedRuleController):
+    """The ``rule-teacher`` baseline: the teacher a taught CDGMP stack imitated, driving every CAV alone, as it does in
+    round 0 of ``comocavs imitate`` (the ``rule`` driver with an imitation preset's teacher settings, behind that
+    preset's shield). A learned stack that drives no better than this has learnt nothing its teacher did not know."""
+
+    name = "rule-teacher"
+    accepts = frozenset({"teacher_preset"})
+    """``--teacher-preset NAME``: the imitation preset whose teacher drives (default ``preview_teacher``)."""
+
+    def __init__(self, track: RingTrack, cfg: ScenarioConfig, options: ControllerOptions | None = None) -> None:
+        options = options or ControllerOptions()
+        preset = options.teacher_preset or DEFAULT_TEACHER_PRESET
+        super().__init__(track, cfg, options, *teacher_settings(preset))
+        if preset != DEFAULT_TEACHER_PRESET:
+            self.overrides.append(f"teacher preset {preset}")

@@ -98,6 +98,8 @@ class SeedResult:
     """Share of CAV time in which the shield's edge guard lowered it."""
     shield_vetoes: int = 0
     """Gate decisions to change lanes that the shield's lane-change check kept from taking effect."""
+    shield_steering_replaced: float = 0.0
+    """Share of CAV time in which the shield's steering preview replaced the steering command."""
     steering_beyond_limit: float = 0.0
     """Share of CAV steps whose turn needs more steering than ``cav.steer_max`` (see :func:`steering_from_poses`)."""
     steering_rate_beyond_limit: float = 0.0
@@ -155,6 +157,7 @@ class EpisodeMetrics:
         self.regime_steps = np.zeros(len(REGIMES))
         self.regime_speed_sum = np.zeros(len(REGIMES))
         self.capped_counts = np.zeros(3)
+        self.steering_replaced = 0
         self.result = SeedResult(seed, steps)
         self.lane_lengths = lane_lengths
         n = snap.n_cavs
@@ -231,6 +234,7 @@ class EpisodeMetrics:
             capped = np.logical_or.reduce(rules)
             self.capped_counts += [rule.sum() for rule in rules]
             self.result.shield_vetoes += int(shield.vetoed.sum())
+            self.steering_replaced += int(shield.steering_replaced.sum())
         following = front_gaps < self.following_distance
         # The first regime of REGIMES that applies; free road (the last) when none does.
         regime = np.select([np.abs(deviation) > CHANGING_TOLERANCE, capped, following], [0, 1, 2], default=3)
@@ -314,5 +318,6 @@ class EpisodeMetrics:
         r.shield_capped_by_safe_speed, r.shield_capped_by_lane_change_speed, r.shield_capped_by_edge_guard = (
             float(c / cav_steps) for c in self.capped_counts
         )
+        r.shield_steering_replaced = float(self.steering_replaced / cav_steps)
         r.steering_beyond_limit, r.steering_rate_beyond_limit = (float(c / cav_steps) for c in self.beyond_counts)
         return r

@@ -18,6 +18,7 @@ from comocavs_sumo.geometry.track import RingTrack
 CONTROLLERS: dict[str, str] = {
     "rule": "comocavs_sumo.control.rule:RuleController",
     "rule-shield": "comocavs_sumo.control.rule:ShieldedRuleController",
+    "rule-teacher": "comocavs_sumo.control.rule:TeacherRuleController",
     "rule-lc2013": "comocavs_sumo.control.sumo_lane_change:RuleLc2013Controller",
     "sumo-lc2013": "comocavs_sumo.control.sumo_lane_change:Lc2013Controller",
     "sumo-lc2013-tuned": "comocavs_sumo.control.sumo_lane_change:Lc2013TunedController",

@@ -136,6 +136,7 @@ class EvaluationResult:
             ),
             "shield_capped_by_edge_guard": float(np.mean([r.shield_capped_by_edge_guard for r in self.per_seed])),
             "shield_vetoes_avg": float(np.mean([r.shield_vetoes for r in self.per_seed])),
+            "shield_steering_replaced": float(np.mean([r.shield_steering_replaced for r in self.per_seed])),
             "steering_beyond_limit": float(np.mean([r.steering_beyond_limit for r in self.per_seed])),
             "steering_rate_beyond_limit": float(np.mean([r.steering_rate_beyond_limit for r in self.per_seed])),
             "sumo_unregistrable": float(np.mean([r.sumo_unregistrable for r in self.per_seed])),
@@ -222,12 +223,14 @@ class EvaluationResult:
                 for name in REGIMES
             ]
             lines.append("CAV time: " + ", ".join(parts))
-            if s["shield_capped_by_safe_speed"] or s["shield_capped_by_lane_change_speed"] or s["shield_vetoes_avg"]:
+            shield_keys = ("shield_capped_by_safe_speed", "shield_capped_by_lane_change_speed", "shield_vetoes_avg")
+            if any(s[key] for key in (*shield_keys, "shield_steering_replaced")):
                 edge = s["shield_capped_by_edge_guard"]
                 lines.append(
                     f"shield: safe speed lowered the speed {100 * s['shield_capped_by_safe_speed']:.0f} % of CAV time, "
                     f"the lane-change cap {100 * s['shield_capped_by_lane_change_speed']:.0f} %"
                     + (f", the edge guard {100 * edge:.1f} %" if edge else "")
+                    + f"; the steering preview replaced the steering {100 * s['shield_steering_replaced']:.1f} %"
                     + f"; {s['shield_vetoes_avg']:.1f} lane changes vetoed per run"
                 )
         if self.contract_mismatches:

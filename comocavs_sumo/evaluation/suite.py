@@ -385,10 +385,18 @@ def suite_markdown(suite: Suite, command: str = "") -> str:
 
 
 def _regime_lines(suite: Suite) -> list[str]:
-    """Where the CAV time goes, per cell: each regime's share of CAV time and mean speed there."""
-    head = ["scenario", "controller", *(name.replace("_", " ") for name in REGIMES), "vetoed lane changes /run"]
+    """Where the CAV time goes, per cell: each regime's share of CAV time and mean speed there, and what the shield
+    took over (the speed it capped behind a leader, the steering its preview replaced, the lane changes it vetoed)."""
+    head = [
+        "scenario",
+        "controller",
+        *(name.replace("_", " ") for name in REGIMES),
+        "speed capped by the safe speed",
+        "steering replaced by the preview",
+        "vetoed lane changes /run",
+    ]
     lines = [
-        "## Where the CAV time goes (share of CAV time, mean speed there)",
+        "## Where the CAV time goes (share of CAV time, mean speed there), and what the shield took over",
         "",
         "| " + " | ".join(head) + " |",
         "|---|---|" + "|".join("---:" for _ in head[2:]) + "|",
@@ -403,7 +411,12 @@ def _regime_lines(suite: Suite) -> list[str]:
                 + ("" if c["regime_speed"][r] is None else f" at {c['regime_speed'][r]:.2f}")
                 for r in REGIMES
             ]
-            lines.append(f"| {name} | {e.label} | " + " | ".join(cells) + f" | {c['shield_vetoes_avg']:.1f} |")
+            cells += [
+                f"{100 * c['shield_capped_by_safe_speed']:.1f} %",
+                f"{100 * c['shield_steering_replaced']:.1f} %",
+                f"{c['shield_vetoes_avg']:.1f}",
+            ]
+            lines.append(f"| {name} | {e.label} | " + " | ".join(cells) + " |")
     return lines if len(lines) > 4 else []  # results from before the regimes were measured have none
 
 

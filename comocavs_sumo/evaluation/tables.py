@@ -52,7 +52,16 @@ PAPER_BACKBONE_THRESHOLD = 2.0
 """The paper's backbone table repeats the Transformer numbers of its 2.0 m row: it compared the backbones at 2.0 m."""
 TRAINING_SEEDS = "0-2"
 """The training seeds (as ``--seeds`` takes them) of every gate the tables read as a folder of seeds."""
-BASELINES = ("rule", "rule-shield", "rule-lc2013", "sumo-lc2013", "sumo-lc2013-tuned", "sumo-sl2015", "monolithic")
+BASELINES = (
+    "rule",
+    "rule-shield",
+    "rule-teacher",
+    "rule-lc2013",
+    "sumo-lc2013",
+    "sumo-lc2013-tuned",
+    "sumo-sl2015",
+    "monolithic",
+)
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ import torch
 from stable_baselines3 import PPO
 from tqdm import tqdm
 
-from comocavs_sumo.base.config import ScenarioConfig, check_count, from_dict
+from comocavs_sumo.base.config import ScenarioConfig, check_count, from_dict, load_training_config
 from comocavs_sumo.base.errors import ComocavsError, ConfigError, SimulationError
 from comocavs_sumo.base.io import atomic_path, write_text_atomic
 from comocavs_sumo.base.lanes import N_LANES, current_lanes
@@ -77,7 +77,6 @@ from comocavs_sumo.learning.training import (
     ExpertTrainingConfig,
     GateTrainingConfig,
     check_training_seed,
-    load_training_config,
 )
 from comocavs_sumo.sim.cosim import CoSimulation
 from comocavs_sumo.sim.placement import check_capacity

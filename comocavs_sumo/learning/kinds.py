@@ -13,7 +13,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from comocavs_sumo.base.config import from_dict
+from comocavs_sumo.base.config import deep_merge, from_dict, load_training_config
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR, TRAINED_OUT_DIR, TRAINING_CONFIG_DIR
 from comocavs_sumo.base.signals import StopFlag
@@ -33,8 +33,6 @@ from comocavs_sumo.learning.training import (
     TrainingJob,
     TrainingReport,
     continuous_policy_kwargs,
-    deep_merge,
-    load_training_config,
     run_training,
 )
 

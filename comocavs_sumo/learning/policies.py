@@ -119,8 +119,13 @@ class ExpertDriver:
         if gaps is not None:
             caps = self.shield.capped_speed(snap, gaps, target, speed, steering)
             speed = caps.speed
-            steering = self.shield.steering(snap, speed, steering)
+            previewed = self.shield.steering(snap, speed, steering)
             self.last_report = ShieldReport(
-                caps.by_safe_speed, caps.by_lane_change, caps.by_edge, vetoed=target != np.asarray(chosen)
+                caps.by_safe_speed,
+                caps.by_lane_change,
+                caps.by_edge,
+                vetoed=target != np.asarray(chosen),
+                steering_replaced=previewed != steering,
             )
+            steering = previewed
         return target, speed, steering

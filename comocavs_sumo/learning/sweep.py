@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
 
-from comocavs_sumo.base.config import from_dict, load_yaml
+from comocavs_sumo.base.config import deep_merge, from_dict, load_yaml
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.io import write_json_atomic, write_text_atomic
 from comocavs_sumo.base.paths import DATA_ROOT, TRAINING_CONFIG_DIR
@@ -46,7 +46,6 @@ from comocavs_sumo.learning.backbones import backbone_class
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, GATE_KIND, MODEL_FILE, latest_checkpoint, read_metadata
 from comocavs_sumo.learning.kinds import POLICY_KINDS, load_config, policy_kind, train
 from comocavs_sumo.learning.seeds import GATE_FAMILY, PAPER_GATE_FAMILY, gate_dir, seed_dir
-from comocavs_sumo.learning.training import deep_merge
 
 SWEEP_DIR = TRAINING_CONFIG_DIR / "sweeps"
 GROUP_KEYS = {

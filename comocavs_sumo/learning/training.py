@@ -25,7 +25,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from tqdm import tqdm
 
-from comocavs_sumo.base.config import MAX_SEED, check_count, from_dict, load_yaml
+from comocavs_sumo.base.config import MAX_SEED, check_count
 from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.io import atomic_path, write_text_atomic
 from comocavs_sumo.base.signals import StopFlag, Stopped, deferred_stop
@@ -156,40 +156,6 @@ class MonolithicTrainingConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
-
-
-def load_training_config(cls: type, path: Path | None, preset: str | None = None) -> Any:
-    """Read the YAML (optionally a named preset under ``presets:``, merged over the top level)."""
-    if path is None:
-        if preset is not None:
-            raise ConfigError(f"preset {preset!r} needs a --config file that defines it")
-        return cls()
-    data = dict(load_yaml(path))
-    presets = data.pop("presets", {}) or {}
-    if not isinstance(presets, dict):
-        raise ConfigError(
-            f"presets in {path} must be a mapping of preset names to settings, got {type(presets).__name__}"
-        )
-    if preset is not None:
-        if not isinstance(preset, str) or preset not in presets:
-            allowed = ", ".join(sorted(map(str, presets))) or "(none)"
-            raise ConfigError(f"preset {preset!r} is not in {path}; allowed: {allowed}")
-        if not isinstance(presets[preset], dict):
-            raise ConfigError(
-                f"preset {preset!r} in {path} must be a mapping of keys to values, got {type(presets[preset]).__name__}"
-            )
-        data = deep_merge(data, presets[preset])
-    return from_dict(cls, data)
-
-
-def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``base`` with ``over``'s keys; a dict in both is merged key by key (how presets and overrides apply)."""
-    merged = dict(base)
-    for key, value in (over or {}).items():
-        merged[key] = (
-            deep_merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) else value
-        )
-    return merged
 
 
 def linear_schedule(start: float, end: float):

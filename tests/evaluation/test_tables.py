@@ -141,7 +141,7 @@ def test_tables_evaluate_every_row_and_write_markdown_json_and_plot(checkpoints,
     assert data["seeds"] == [0, 1] and data["steps"] == 30
     # 6 + 3 + 3 + 6 gates (each family's Transformer at its backbone threshold is in both tables but runs once) + 7
     # baselines.
-    assert len(BASELINES) == 7 and len(data["results"]) == 6 + 3 + 3 + 6 + 7
+    assert len(BASELINES) == 8 and len(data["results"]) == 6 + 3 + 3 + 6 + 8
     paper_rows = [r for r in data["by_backbone"] + data["by_threshold"] if r["setting"] == "paper setting"]
     assert all(r["paper"] for r in paper_rows) and len(paper_rows) == 3 + 4
     with_paper = [(r["setting"], r["label"]) for r in data["by_backbone"] + data["by_threshold"] if r["paper"]]
