@@ -32,6 +32,10 @@ def test_the_suite_spans_the_traffic_the_issue_asks_for():
     assert min(c.n_slow for c in configs) == 0 and max(c.n_slow for c in configs) >= 8
     with_slow = [c for c in configs if c.n_slow]
     assert min(c.slow.speed_min for c in with_slow) <= 0.1 and max(c.slow.speed_max for c in with_slow) >= 0.6
+    # The corners of those ranges (issue 47): the fewest and the most CAVs, among the most slow vehicles all at the
+    # slowest and all at the fastest speed.
+    corners = {(c.n_cavs, c.slow.speed_min) for c in configs if c.n_slow == 8 and c.slow.speed_min == c.slow.speed_max}
+    assert corners >= {(4, 0.1), (4, 0.6), (16, 0.1), (16, 0.6)}
 
 
 def test_suite_runs_every_controller_on_every_scenario_and_writes_md_json_png(tmp_path):
