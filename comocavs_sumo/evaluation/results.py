@@ -249,8 +249,8 @@ class EvaluationResult:
 
 
 def rerun_line(results: Mapping[str, EvaluationResult]) -> str:
-    """One line naming the seeds run again from the start in ``results`` (name -> result; a name may be empty), or
-    nothing when there are none."""
+    """One line naming the seeds run again from the start in ``results`` (name -> result; a name may be empty); empty
+    when there are none."""
     named = [
         f"{name}: {' '.join(map(str, r.rerun_seeds))}" if name else " ".join(map(str, r.rerun_seeds))
         for name, r in results.items()

@@ -257,9 +257,9 @@ def _evaluate_in_processes(
     fcd: dict[int, Path],
 ) -> tuple[list[SeedResult], list[int], list[int]]:
     """The results of the seeds that finished, the seeds run again because the process pool running them broke (one
-    of its processes died: SUMO crashed, or it was killed), and the seeds that died again. Those run again run once more
-    from the start, each in a process of its own (``workers`` at a time), so that a seed that dies again is named; the
-    trace has the finished seeds. A SimulationError if no seed finished."""
+    of its processes died: SUMO crashed, or it was killed), and the seeds that died every time. A seed run again runs
+    from the start in a process of its own (``workers`` at a time), so that a seed that dies again is known; the trace
+    has the finished seeds. A SimulationError if no seed finished."""
     with parts_folder(trace_path) as tmp:
         parts = {seed: None if trace_path is None else Path(tmp) / f"seed{seed}.csv" for seed in seeds}
 
