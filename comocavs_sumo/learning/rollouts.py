@@ -23,7 +23,7 @@ import copy
 import os
 import pickle
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -179,11 +179,40 @@ class CoSimPPO(PPO):
     update_threads: int | None = None
     """Threads of the update: every core of this process by default; a sweep trial sets the CPUs it reserved, so
     that trials sharing a node do not oversubscribe it."""
+    value_warmup_iters: int = 0
+    """The run's first iterations whose update trains only the value function (``ppo.value_warmup_iters``)."""
 
     def train(self) -> None:
         cores = len(os.sched_getaffinity(0))
-        with torch_settings(threads=min(cores, self.update_threads or cores)):
+        iteration = self.num_timesteps // (self.n_steps * self.env.num_envs)  # 1 at the run's first update
+        warmup = frozen_actor(self.policy) if iteration <= self.value_warmup_iters else nullcontext()
+        with torch_settings(threads=min(cores, self.update_threads or cores)), warmup:
             super().train()
+
+
+def value_parameters(policy: ActorCriticPolicy) -> set[int]:
+    """The ids of the parameters only the value function uses (its head, and its own feature extractor if it has
+    one); a shared feature extractor belongs to the actor as well."""
+    own = [policy.mlp_extractor.value_net, policy.value_net]
+    if not policy.share_features_extractor:
+        own.append(policy.vf_features_extractor)
+    return {id(p) for module in own for p in module.parameters()}
+
+
+@contextmanager
+def frozen_actor(policy: ActorCriticPolicy) -> Iterator[None]:
+    """Within the block every parameter but the value function's own takes no gradient, so that an update leaves the
+    policy's actions exactly as they were (Adam skips parameters without a gradient) while the critic learns the
+    returns: a fine-tune's first updates, whose advantages a fresh critic would otherwise make noise."""
+    value = value_parameters(policy)
+    frozen = [p for p in policy.parameters() if id(p) not in value and p.requires_grad]
+    for p in frozen:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in frozen:
+            p.requires_grad_(True)
 
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int

@@ -82,10 +82,14 @@ class PPOParams:
     """SUMO worker processes (one simulation each)."""
     checkpoint_every: int = 10
     """Iterations between periodic checkpoints."""
+    value_warmup_iters: int = 0
+    """The first iterations of a run whose update trains only the value function (the actions stay as they were):
+    for a fine-tune (``--init``) from a policy whose critic never learnt these returns, e.g. a taught one."""
 
     def __post_init__(self) -> None:
         for name in ("n_iters", "checkpoint_every"):
             check_count(f"ppo.{name}", getattr(self, name), 1)
+        check_count("ppo.value_warmup_iters", self.value_warmup_iters, 0, self.n_iters, "iterations of the run")
         check_count("ppo.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES, "a rollout is held in memory")
         check_count("ppo.num_epochs", self.num_epochs, 1, MAX_EPOCHS, "passes over each rollout")
         check_count("ppo.minibatch_size", self.minibatch_size, 2, why="advantages are normalised per minibatch")
@@ -326,7 +330,7 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
             f"ppo.frames_per_batch = {p.frames_per_batch} is not a multiple of the {venv.num_envs} sub-environments "
             f"(ppo.n_workers {max(p.n_workers, 1)} x env.scenario.n_cavs {venv.n_agents})"
         )
-    return CoSimPPO(
+    model = CoSimPPO(
         "MlpPolicy",
         venv,
         n_steps=p.frames_per_batch // venv.num_envs,
@@ -344,6 +348,8 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
         tensorboard_log=None if tb_dir is None else str(tb_dir),
         policy_kwargs=policy_kwargs,
     )
+    model.value_warmup_iters = p.value_warmup_iters
+    return model
 
 
 ADAM_KWARGS: dict[str, Any] = {"eps": 1e-5, "fused": True}

@@ -128,3 +128,31 @@ def test_discrete_gate_actions_and_a_killed_worker_is_replaced():
         assert venv.restarts == 1 and model.rollout_buffer.full
     finally:
         venv.close()
+
+
+@pytest.mark.parametrize("backbone", ("transformer", "lstm", "mlp"))
+def test_a_frozen_actor_lets_an_update_move_only_the_critic(backbone):
+    """:func:`frozen_actor` on a shipped gate, whose feature extractor the actor and the critic share: an Adam step on
+    a loss of both heads moves the value head alone, and every parameter takes gradients again after the block."""
+    import torch
+
+    from comocavs_sumo.learning.checkpoints import load_policy
+    from comocavs_sumo.learning.rollouts import frozen_actor, value_parameters
+    from comocavs_sumo.learning.stacks import named_stack, stack_gates
+
+    policy = load_policy(stack_gates(named_stack(None), backbone)[0], "gate", 33)
+    policy.set_training_mode(True)
+    assert policy.share_features_extractor
+    before = {name: p.detach().clone() for name, p in policy.named_parameters()}
+    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-2)
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (8, 33)), dtype=torch.float32)
+    with frozen_actor(policy):
+        values, log_prob, entropy = policy.evaluate_actions(obs, torch.zeros(8, dtype=torch.long))
+        optimizer.zero_grad()
+        (values.square().mean() - log_prob.mean() - entropy.mean()).backward()
+        optimizer.step()
+    moved = {name for name, p in policy.named_parameters() if not torch.equal(p, before[name])}
+    critic = {name for name, p in policy.named_parameters() if id(p) in value_parameters(policy)}
+    assert moved == critic and critic
+    assert all(name.startswith(("value_net", "mlp_extractor.value_net")) for name in critic)
+    assert all(p.requires_grad for p in policy.parameters())

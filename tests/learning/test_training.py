@@ -124,6 +124,27 @@ def test_init_starts_from_a_trained_policy_and_checks_it(trained, tmp_path):
         assert not (tmp_path / "bad" / "model.zip").exists()
 
 
+def test_a_value_warm_up_leaves_the_policy_as_it_started_and_trains_the_critic(trained, tmp_path):
+    """``ppo.value_warmup_iters``: the first iterations of a fine-tune train only the value function; the actor's
+    weights (and log-std) stay the starting policy's, bit for bit, the critic's move. After the warm-up both learn."""
+    import torch
+
+    _, out = trained
+    source = load_policy(out / "model.zip", "expert", 57, lane=1).state_dict()
+    moved = {}
+    for warmup in (2, 1):
+        cfg = tmp_path / f"warmup{warmup}.yaml"
+        cfg.write_text(TINY.replace("checkpoint_every: 1,", f"checkpoint_every: 1, value_warmup_iters: {warmup},"))
+        res = cli("train-expert", "--lane", "1", "--config", str(cfg), "--out", str(tmp_path / str(warmup)),
+                  "--init", str(out / "model.zip"), "--no-progress")  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        weights = load_policy(tmp_path / str(warmup) / "model.zip", "expert", 57, lane=1).state_dict()
+        moved[warmup] = {k for k in source if not torch.equal(weights[k], source[k])}
+    critic = {k for k in source if k.startswith(("value_net.", "mlp_extractor.value_net."))}
+    assert moved[2] == critic  # the whole run a warm-up: only the critic moved
+    assert moved[1] > critic  # one warm-up iteration of two: the actor moved in the second
+
+
 def test_expert_controller_evaluates_the_checkpoint(trained, tmp_path):
     _, out = trained
     res = cli(
