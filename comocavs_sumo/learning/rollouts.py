@@ -25,6 +25,7 @@ import pickle
 from collections.abc import Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -181,13 +182,89 @@ class CoSimPPO(PPO):
     that trials sharing a node do not oversubscribe it."""
     value_warmup_iters: int = 0
     """The run's first iterations whose update trains only the value function (``ppo.value_warmup_iters``)."""
+    anchor: ActorCriticPolicy | None = None
+    """The policy a fine-tune stays near (its ``--init``), with :attr:`anchor_kl` (``ppo.anchor_kl``)."""
+    anchor_kl: float = 0.0
+    anchor_decay_iters: int = 0
 
     def train(self) -> None:
         cores = len(os.sched_getaffinity(0))
         iteration = self.num_timesteps // (self.n_steps * self.env.num_envs)  # 1 at the run's first update
         warmup = frozen_actor(self.policy) if iteration <= self.value_warmup_iters else nullcontext()
+        weight = anchor_weight(self.anchor_kl, self.anchor_decay_iters, iteration)
         with torch_settings(threads=min(cores, self.update_threads or cores)), warmup:
-            super().train()
+            if self.anchor is None or weight == 0.0:
+                super().train()
+            else:
+                self._train_anchored(weight)
+
+    def _train_anchored(self, weight: float) -> None:
+        """SB3's PPO update (clipped surrogate, value and entropy losses over ``n_epochs`` passes of minibatches, no
+        value clipping) plus ``weight`` x KL(anchor || policy) on each minibatch's observations: a fine-tune pulled
+        back towards the policy it started from."""
+        policy, anchor = self.policy, self.anchor
+        policy.set_training_mode(True)
+        self._update_learning_rate(policy.optimizer)
+        clip = self.clip_range(self._current_progress_remaining)
+        logs: dict[str, list[float]] = {k: [] for k in ("pg", "value", "entropy", "kl", "anchor_kl", "clip")}
+        for _ in range(self.n_epochs):
+            for batch in self.rollout_buffer.get(self.batch_size):
+                actions = batch.actions
+                if isinstance(self.action_space, spaces.Discrete):
+                    actions = actions.long().flatten()
+                dist, values = _distribution_and_values(policy, batch.observations)
+                log_prob, entropy = dist.log_prob(actions), dist.entropy()
+                advantages = batch.advantages
+                if self.normalize_advantage and len(advantages) > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                ratio = torch.exp(log_prob - batch.old_log_prob)
+                pg_loss = -torch.min(advantages * ratio, advantages * torch.clamp(ratio, 1 - clip, 1 + clip)).mean()
+                value_loss = torch.nn.functional.mse_loss(batch.returns, values.flatten())
+                entropy_loss = -torch.mean(entropy)
+                with torch.no_grad():
+                    anchored = anchor.get_distribution(batch.observations)
+                kl = torch.distributions.kl_divergence(anchored.distribution, dist.distribution)
+                anchor_loss = (kl.sum(dim=1) if kl.dim() > 1 else kl).mean()
+                loss = pg_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss + weight * anchor_loss
+                policy.optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
+                policy.optimizer.step()
+                with torch.no_grad():
+                    log_ratio = log_prob - batch.old_log_prob
+                    approx_kl = torch.mean(torch.exp(log_ratio) - 1 - log_ratio).item()
+                for key, value in zip(
+                    logs,
+                    (pg_loss.item(), value_loss.item(), entropy_loss.item(), approx_kl, anchor_loss.item(),
+                     torch.mean((torch.abs(ratio - 1) > clip).float()).item()),
+                    strict=True,
+                ):  # fmt: skip
+                    logs[key].append(value)
+            self._n_updates += 1
+        for key, name in (("pg", "policy_gradient_loss"), ("value", "value_loss"), ("entropy", "entropy_loss"),
+                          ("kl", "approx_kl"), ("anchor_kl", "anchor_kl"), ("clip", "clip_fraction")):  # fmt: skip
+            self.logger.record(f"train/{name}", float(np.mean(logs[key])))
+        self.logger.record("train/anchor_weight", weight)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+def anchor_weight(start: float, decay_iters: int, iteration: int) -> float:
+    """The KL anchor's weight at ``iteration`` (1-based): ``start``, falling linearly to 0 over ``decay_iters``
+    iterations (0: it stays ``start``)."""
+    if decay_iters == 0:
+        return start
+    return start * max(0.0, 1.0 - (iteration - 1) / decay_iters)
+
+
+def _distribution_and_values(policy: ActorCriticPolicy, obs: torch.Tensor) -> tuple[Any, torch.Tensor]:
+    """The policy's action distribution and its values for ``obs`` from one pass of the feature extractor(s)."""
+    features = policy.extract_features(obs)
+    if policy.share_features_extractor:
+        latent_pi, latent_vf = policy.mlp_extractor(features)
+    else:
+        latent_pi = policy.mlp_extractor.forward_actor(features[0])
+        latent_vf = policy.mlp_extractor.forward_critic(features[1])
+    return policy._get_action_dist_from_latent(latent_pi), policy.value_net(latent_vf)
 
 
 def value_parameters(policy: ActorCriticPolicy) -> set[int]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from contextlib import nullcontext
@@ -40,6 +41,7 @@ from comocavs_sumo.learning.checkpoints import (
     check_metadata,
     latest_checkpoint,
     load_model,
+    load_policy,
     read_metadata,
     restore_rng_state,
     rng_states,
@@ -85,11 +87,19 @@ class PPOParams:
     value_warmup_iters: int = 0
     """The first iterations of a run whose update trains only the value function (the actions stay as they were):
     for a fine-tune (``--init``) from a policy whose critic never learnt these returns, e.g. a taught one."""
+    anchor_kl: float = 0.0
+    """The weight of KL(the ``--init`` policy || the policy) added to each update's loss: a fine-tune pulled back
+    towards the policy it started from (0: none; above 0 needs ``--init``)."""
+    anchor_decay_iters: int = 0
+    """Iterations over which ``anchor_kl`` falls linearly to 0 (0: it stays)."""
 
     def __post_init__(self) -> None:
         for name in ("n_iters", "checkpoint_every"):
             check_count(f"ppo.{name}", getattr(self, name), 1)
         check_count("ppo.value_warmup_iters", self.value_warmup_iters, 0, self.n_iters, "iterations of the run")
+        check_count("ppo.anchor_decay_iters", self.anchor_decay_iters, 0, self.n_iters, "iterations of the run")
+        if not 0.0 <= self.anchor_kl < math.inf:
+            raise ConfigError(f"ppo.anchor_kl = {self.anchor_kl} is out of range; allowed: a number >= 0")
         check_count("ppo.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES, "a rollout is held in memory")
         check_count("ppo.num_epochs", self.num_epochs, 1, MAX_EPOCHS, "passes over each rollout")
         check_count("ppo.minibatch_size", self.minibatch_size, 2, why="advantages are normalised per minibatch")
@@ -348,7 +358,6 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
         tensorboard_log=None if tb_dir is None else str(tb_dir),
         policy_kwargs=policy_kwargs,
     )
-    model.value_warmup_iters = p.value_warmup_iters
     return model
 
 
@@ -406,6 +415,8 @@ def run_training(
         if resume:
             raise ComocavsError(INIT_WITH_RESUME)
         _check_init(Path(init), job)
+    elif cfg.ppo.anchor_kl > 0 and not resume:
+        raise ConfigError(f"ppo.anchor_kl = {cfg.ppo.anchor_kl} keeps a fine-tune near its --init policy: give --init")
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     latest = latest_checkpoint(out_dir)
@@ -429,6 +440,8 @@ def run_training(
             resumed = read_metadata(latest)
             check_metadata(latest, resumed, job.kind, obs_size, job.metadata.get("lane"), schema=job.schema)
             earlier_wall_s = resumed.get("wall_s_so_far")  # None: written before checkpoints recorded it
+            init = resumed.get("init")  # a fine-tune's source, for its record and its anchor
+            metadata |= {"init": init} if init is not None else {}
             model = load_model(latest, env=venv, algorithm=CoSimPPO, tensorboard_log=str(out_dir / "tb"))
             restore_rng_state(latest)
             trim_curve(curve_path, model.num_timesteps)
@@ -445,6 +458,7 @@ def run_training(
             if init is not None:
                 _start_from(model, Path(init))
             curve_path.unlink(missing_ok=True)
+        _fine_tune(model, cfg.ppo, init, job, obs_size)
         out_dir.mkdir(parents=True, exist_ok=True)  # once the model is built: a refused config leaves no folder
         model.update_threads = update_threads
         remaining = max(total - model.num_timesteps, 0)
@@ -512,6 +526,18 @@ def trim_curve(path: Path, steps: int) -> None:
         writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
         writer.writerows(kept)
+
+
+def _fine_tune(model: CoSimPPO, p: PPOParams, init: Path | str | None, job: TrainingJob, obs_size: int) -> None:
+    """Give ``model`` the fine-tune's settings of ``p``: the value warm-up, and the KL anchor (``init``'s policy)."""
+    model.value_warmup_iters = p.value_warmup_iters
+    model.anchor_kl, model.anchor_decay_iters = p.anchor_kl, p.anchor_decay_iters
+    if p.anchor_kl > 0:
+        if init is None:  # a resumed run that did not start from a trained policy
+            raise ConfigError(
+                f"ppo.anchor_kl = {p.anchor_kl} keeps a fine-tune near its --init policy; this run had none"
+            )
+        model.anchor = load_policy(Path(init), job.kind, obs_size, job.metadata.get("lane"), schema=job.schema)
 
 
 def _check_init(init: Path, job: TrainingJob) -> None:

@@ -145,6 +145,34 @@ def test_a_value_warm_up_leaves_the_policy_as_it_started_and_trains_the_critic(t
     assert moved[1] > critic  # one warm-up iteration of two: the actor moved in the second
 
 
+def test_a_kl_anchor_keeps_a_fine_tune_near_its_init_policy(trained, tmp_path):
+    """``ppo.anchor_kl``: the same fine-tune with and without a KL term towards its ``--init`` policy (a learning rate
+    large enough to move it); the anchored one's actor ends nearer the source. Without --init it is one line."""
+    import torch
+
+    _, out = trained
+    source = load_policy(out / "model.zip", "expert", 57, lane=1)
+    obs = torch.as_tensor(np.random.default_rng(1).uniform(-1, 1, (256, 57)), dtype=torch.float32)
+    kl = {}
+    for anchor in (0.0, 50.0):
+        cfg = tmp_path / f"anchor{anchor}.yaml"
+        cfg.write_text(TINY.replace("net_arch: [16, 16]", f"net_arch: [16, 16], lr: 3.0e-3, anchor_kl: {anchor}")
+                       .replace("n_iters: 2", "n_iters: 4"))  # fmt: skip
+        res = cli("train-expert", "--lane", "1", "--config", str(cfg), "--out", str(tmp_path / str(anchor)),
+                  "--init", str(out / "model.zip"), "--no-progress")  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        tuned = load_policy(tmp_path / str(anchor) / "model.zip", "expert", 57, lane=1)
+        with torch.no_grad():
+            kl[anchor] = torch.distributions.kl_divergence(
+                source.get_distribution(obs).distribution, tuned.get_distribution(obs).distribution
+            ).sum(dim=1).mean().item()  # fmt: skip
+    assert 0 < kl[50.0] < 0.5 * kl[0.0], kl
+    res = cli("train-expert", "--lane", "1", "--config", str(tmp_path / "anchor50.0.yaml"), "--out",
+              str(tmp_path / "bad"), "--no-progress")  # fmt: skip
+    assert res.returncode == 2 and "ppo.anchor_kl = 50.0 keeps a fine-tune near its --init policy" in res.stderr
+    assert "Traceback" not in res.stderr and not (tmp_path / "bad").exists()
+
+
 def test_expert_controller_evaluates_the_checkpoint(trained, tmp_path):
     _, out = trained
     res = cli(
