@@ -139,3 +139,29 @@ presets:
     env:
       shield:
         enabled: false
+  taught_fine_tune:
+    # PPO on top of a taught gate (issue 47): `train-gate --init <taught gate> --experts <its seed's taught experts>`.
+    # The taught stack's shield (imitation.yaml's preview_teacher), traffic drawn over the suite's ranges, a small
+    # step; the first 10 iterations train only the critic (the taught gate's was never trained), and a KL term keeps
+    # the gate near what it was taught, falling to 0 over the run.
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 60
+    env:
+      rewards:
+        speed: 0.2
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
