@@ -8,6 +8,12 @@ are the suite's own Markdown (`comocavs suite --markdown`, "Against ... over the
 
 With --intervals, one table of that metric instead: a row per scenario, a column per controller, each cell the mean
 over the runs with its 95 % stratified bootstrap interval as the suite computed it.
+
+    .venv/bin/python scripts/suite_summary.py training/reports/suite.json --against rule-teacher
+
+With --against, the suite's aggregates computed from its runs against another of its controllers than its reference
+(the same statistics as `comocavs suite --reference`, without re-running): P(faster), the speed ratio's mean and IQM,
+and each scenario's speed ratio of every controller to that one.
 """
 
 from __future__ import annotations
@@ -61,14 +67,55 @@ def interval_table(data: dict, metric: str) -> list[str]:
     return lines
 
 
+def against_table(data: dict, label: str) -> list[str]:
+    """The suite's aggregates and per-scenario speed ratios of every controller against ``label``."""
+    from types import SimpleNamespace
+
+    from comocavs_sumo.evaluation.results import EvaluationResult
+    from comocavs_sumo.evaluation.suite import Suite
+
+    scenarios = list(data["scenarios"])
+    labels = list(data["scenarios"][scenarios[0]]["results"])
+    if label not in labels:
+        raise SystemExit(f"--against {label!r} is not one of the suite's controllers: {', '.join(labels)}")
+    results = {
+        s: {c: EvaluationResult.from_dict(data["scenarios"][s]["results"][c]) for c in labels} for s in scenarios
+    }
+    entries = [SimpleNamespace(label=c, controller=results[scenarios[0]][c].controller) for c in labels]
+    suite = Suite(data["seeds"], data["steps"], scenarios, entries, results, label)
+    lines = [
+        f"| controller | P(faster than {label}) | speed ratio to {label}, mean | speed ratio, IQM |",
+        "|---|---:|---:|---:|",
+    ]
+    for c in labels:
+        agg = suite.aggregate(c)
+        lines.append(
+            f"| {c} | {agg['p_faster_than_reference'].text(2)} | {agg['speed_ratio_mean'].text(3)} | "
+            f"{agg['speed_ratio_iqm'].text(3)} |"
+        )
+    lines += ["", "| scenario | " + " | ".join(f"{c} / {label}" for c in labels) + " |"]
+    lines.append("|---|" + "---:|" * len(labels))
+    for s in scenarios:
+        reference = results[s][label].summary()["mean_speed"]
+        ratios = [results[s][c].summary()["mean_speed"] / reference for c in labels]
+        lines.append(f"| {s} | " + " | ".join(f"{r:.3f}" for r in ratios) + " |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("suite", type=Path, help="a `comocavs suite --json` output")
     p.add_argument("--cdgmp", default="cdgmp (transformer)", help="the CDGMP column the rows are about")
     p.add_argument("--intervals", choices=sorted(INTERVAL_FIELDS), default=None, help="one metric with intervals")
+    p.add_argument("--against", default=None, metavar="LABEL", help="the aggregates against this controller")
     args = p.parse_args()
     data = json.loads(args.suite.read_text())
-    lines = scenario_table(data, args.cdgmp) if args.intervals is None else interval_table(data, args.intervals)
+    if args.against is not None:
+        lines = against_table(data, args.against)
+    elif args.intervals is not None:
+        lines = interval_table(data, args.intervals)
+    else:
+        lines = scenario_table(data, args.cdgmp)
     print("\n".join(lines))
 
 
