@@ -72,6 +72,7 @@ def against_table(data: dict, label: str) -> list[str]:
     from types import SimpleNamespace
 
     from comocavs_sumo.evaluation.results import EvaluationResult
+    from comocavs_sumo.evaluation.statistics import improvement_statement
     from comocavs_sumo.evaluation.suite import Suite
 
     scenarios = list(data["scenarios"])
@@ -93,6 +94,11 @@ def against_table(data: dict, label: str) -> list[str]:
             f"| {c} | {agg['p_faster_than_reference'].text(2)} | {agg['speed_ratio_mean'].text(3)} | "
             f"{agg['speed_ratio_iqm'].text(3)} |"
         )
+    lines.append("")
+    for c in labels:
+        if c != label:
+            statement = improvement_statement(c, label, "mean speed", suite.aggregate(c)["p_faster_than_reference"])
+            lines.append(f"- {statement}")
     lines += ["", "| scenario | " + " | ".join(f"{c} / {label}" for c in labels) + " |"]
     lines.append("|---|" + "---:|" * len(labels))
     for s in scenarios:
