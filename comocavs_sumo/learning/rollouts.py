@@ -93,16 +93,21 @@ def pickled_policy(policy: ActorCriticPolicy) -> bytes:
     return pickle.dumps(clone, protocol=pickle.HIGHEST_PROTOCOL)
 
 
-def _act(policy: ActorCriticPolicy, obs: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
-    """(actions, values, log-probabilities) as ``ActorCriticPolicy.forward`` computes them, drawn from ``generator``."""
+def _distribution_and_values(policy: ActorCriticPolicy, obs: torch.Tensor) -> tuple[Any, torch.Tensor]:
+    """The policy's action distribution and its values for ``obs`` from one pass of the feature extractor(s)."""
     features = policy.extract_features(obs)
     if policy.share_features_extractor:
         latent_pi, latent_vf = policy.mlp_extractor(features)
     else:
         latent_pi = policy.mlp_extractor.forward_actor(features[0])
         latent_vf = policy.mlp_extractor.forward_critic(features[1])
-    values = policy.value_net(latent_vf).flatten()
-    dist = policy._get_action_dist_from_latent(latent_pi)
+    return policy._get_action_dist_from_latent(latent_pi), policy.value_net(latent_vf)
+
+
+def _act(policy: ActorCriticPolicy, obs: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+    """(actions, values, log-probabilities) as ``ActorCriticPolicy.forward`` computes them, drawn from ``generator``."""
+    dist, values = _distribution_and_values(policy, obs)
+    values = values.flatten()
     if isinstance(dist, DiagGaussianDistribution):
         normal = dist.distribution
         actions = normal.mean + normal.stddev * torch.randn(normal.mean.shape, generator=generator)
@@ -254,17 +259,6 @@ def anchor_weight(start: float, decay_iters: int, iteration: int) -> float:
     if decay_iters == 0:
         return start
     return start * max(0.0, 1.0 - (iteration - 1) / decay_iters)
-
-
-def _distribution_and_values(policy: ActorCriticPolicy, obs: torch.Tensor) -> tuple[Any, torch.Tensor]:
-    """The policy's action distribution and its values for ``obs`` from one pass of the feature extractor(s)."""
-    features = policy.extract_features(obs)
-    if policy.share_features_extractor:
-        latent_pi, latent_vf = policy.mlp_extractor(features)
-    else:
-        latent_pi = policy.mlp_extractor.forward_actor(features[0])
-        latent_vf = policy.mlp_extractor.forward_critic(features[1])
-    return policy._get_action_dist_from_latent(latent_pi), policy.value_net(latent_vf)
 
 
 def value_parameters(policy: ActorCriticPolicy) -> set[int]:
