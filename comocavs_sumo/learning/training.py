@@ -340,7 +340,7 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
             f"ppo.frames_per_batch = {p.frames_per_batch} is not a multiple of the {venv.num_envs} sub-environments "
             f"(ppo.n_workers {max(p.n_workers, 1)} x env.scenario.n_cavs {venv.n_agents})"
         )
-    model = CoSimPPO(
+    return CoSimPPO(
         "MlpPolicy",
         venv,
         n_steps=p.frames_per_batch // venv.num_envs,
@@ -358,7 +358,6 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
         tensorboard_log=None if tb_dir is None else str(tb_dir),
         policy_kwargs=policy_kwargs,
     )
-    return model
 
 
 ADAM_KWARGS: dict[str, Any] = {"eps": 1e-5, "fused": True}
