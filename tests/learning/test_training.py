@@ -145,6 +145,7 @@ def test_a_value_warm_up_leaves_the_policy_as_it_started_and_trains_the_critic(t
     assert moved[1] > critic  # one warm-up iteration of two: the actor moved in the second
 
 
+@pytest.mark.long  # two 4-iteration fine-tunes: the warm-up test above keeps the fast tier's fine-tune check
 def test_a_kl_anchor_keeps_a_fine_tune_near_its_init_policy(trained, tmp_path):
     """``ppo.anchor_kl``: the same fine-tune with and without a KL term towards its ``--init`` policy (a learning rate
     large enough to move it); the anchored one's actor ends nearer the source. Without --init it is one line."""
