@@ -165,3 +165,32 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_speed:
+    # `taught_fine_tune` with a reward that pays for what the suite measures (issue 47): speed along the road at no
+    # collision. The paper's lane terms off (the shield keeps a CAV from running into a slow leader, so a risky lane
+    # costs only time, which the speed term already counts), a small price on a change of the target lane.
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 60
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.05
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
