@@ -42,6 +42,8 @@ plugins:
             docstring_style: sphinx
 nav:
   - Home: index.md
+  - Tutorials:
+      - Your own controller: own-controller.md
   - Concepts:
       - The co-simulation: cosim.md
       - Controllers: controllers.md

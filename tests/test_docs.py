@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -80,3 +81,32 @@ def test_the_reliability_page_states_the_caps_the_code_enforces():
         f"| nesting deeper than {MAX_NESTING} levels | `config file FILE nests deeper than {MAX_NESTING} levels` |"
         in page
     )
+
+
+BASH_BLOCK = re.compile(r"^```bash\n(.*?)^```", re.MULTILINE | re.DOTALL)
+
+
+@pytest.mark.sumo
+@pytest.mark.long
+def test_the_own_controller_tutorial_runs_as_written(tmp_path):
+    """The tutorial's controller, saved as it says, and each of its commands run as a user types them (the console
+    script, in that folder): every command succeeds and the results carry the controller's name."""
+    page = (SOURCE_ROOT / "docs" / "own-controller.md").read_text()
+    (tmp_path / "lane_keeper.py").write_text(PYTHON_BLOCK.search(page).group(1))
+    commands = [shlex.split(block) for block in BASH_BLOCK.findall(page)]
+    assert [c[:2] for c in commands] == [["comocavs", "compare"], ["comocavs", "suite"], ["comocavs", "render"]]
+    script = Path(sys.executable).parent / "comocavs"
+    for command in commands:
+        outputs = ["--json", "out.json"] if command[1] != "render" else []
+        done = subprocess.run(
+            [str(script), *command[1:], *outputs, "--no-progress"], cwd=tmp_path, capture_output=True, text=True
+        )
+        assert done.returncode == 0, f"{' '.join(command)}:\n{done.stderr[-3000:]}"
+        assert "lane_keeper:LaneKeeper" in done.stdout
+    assert (tmp_path / "keeper.gif").stat().st_size > 0
+    error = re.search(r"^```text\n(.*?)\n```", page, re.MULTILINE | re.DOTALL).group(1)
+    done = subprocess.run(
+        [str(script), "evaluate", "--controller", "lane_keeper:LaneKeepr", "--seeds", "0", "--steps", "10"],
+        cwd=tmp_path, capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stderr.strip() == error

@@ -17,7 +17,7 @@ from comocavs_sumo.base.io import check_output_path
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
 from comocavs_sumo.control.shield import LANE_CHANGE_CHECKS
-from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class
+from comocavs_sumo.evaluation.registry import CONTROLLERS, controller_class, controller_entry_point
 from comocavs_sumo.learning.seeds import policy_variants as variants_of
 from comocavs_sumo.learning.stacks import DEFAULT_STACK, STACKS, named_stack, stack_gates
 from comocavs_sumo.sim.sumo_net import SUMO_APIS
@@ -25,8 +25,19 @@ from comocavs_sumo.sim.sumo_net import SUMO_APIS
 if TYPE_CHECKING:
     from comocavs_sumo.sim.sumo_sim import SumoBackend
 
-CONTROLLER_NAMES = sorted(CONTROLLERS)
 DEFAULT_SEEDS = [0, 1, 2, 3, 4, 5]
+CONTROLLER_KINDS = f"{', '.join(sorted(CONTROLLERS))}, an installed controller, or module:Class (your own)"
+"""What a controller argument takes, for the flags' help (the installed ones: ``comocavs controllers``)."""
+
+
+def controller_name(text: str) -> str:
+    """argparse type of a controller name (see :mod:`comocavs_sumo.evaluation.registry`), checked without importing
+    the controller; its class is checked when the command runs it."""
+    try:
+        controller_entry_point(text)
+    except ComocavsError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
 
 
 def non_negative_int(text: str) -> int:
@@ -109,7 +120,7 @@ def add_reference_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--reference",
         default=REFERENCE_CONTROLLER,
-        choices=CONTROLLER_NAMES,
+        type=controller_name,
         help="the controller every other one's chance of driving faster is measured against, run too when not among "
         "the controllers (default: %(default)s)",
     )

@@ -8,9 +8,10 @@ from pathlib import Path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH
 from comocavs_sumo.cli.args import (
-    CONTROLLER_NAMES,
+    CONTROLLER_KINDS,
     add_run_args,
     check_outputs,
+    controller_name,
     non_negative_int,
     options_from_args,
     positive_int,
@@ -105,7 +106,10 @@ def time_space_command(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="draw the ring from above: one frame (.png) or an animation (.gif, .mp4)")
     p.add_argument(
-        "--controller", default="rule", choices=CONTROLLER_NAMES, help="who drives the CAVs (default: %(default)s)"
+        "--controller",
+        default="rule",
+        type=controller_name,
+        help=f"who drives the CAVs: {CONTROLLER_KINDS} (default: %(default)s)",
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="scenario seed (default: %(default)s)")
     p.add_argument("--out", type=Path, required=True, help="output file: .png, .gif or .mp4")

@@ -9,7 +9,7 @@ from pathlib import Path
 from comocavs_sumo.base.config import load_scenario
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
-    CONTROLLER_NAMES,
+    CONTROLLER_KINDS,
     add_net_args,
     add_ray_arg,
     add_reference_arg,
@@ -21,6 +21,7 @@ from comocavs_sumo.cli.args import (
     backend_from_args,
     check_outputs,
     check_seeds,
+    controller_name,
     non_negative_int,
     options_from_args,
     policy_variants,
@@ -189,10 +190,29 @@ def replay_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def controllers_command(args: argparse.Namespace) -> int:
+    from comocavs_sumo.evaluation.registry import controller_listing
+
+    rows = [("controller", "entry point", "from"), *controller_listing()]
+    widths = [max(len(row[k]) for row in rows) for k in range(2)]
+    for name, entry_point, source in rows:
+        print(f"{name:<{widths[0]}}  {entry_point:<{widths[1]}}  {source}")
+    print("\nAny Controller subclass also runs as module:Class (from the Python path or the current folder).")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "controllers", help="the controllers that run by name: the project's and those installed packages offer"
+    )
+    p.set_defaults(func=controllers_command)
+
     p = sub.add_parser("simulate", help="run a controller on one seed and print what happened")
     p.add_argument(
-        "--controller", default="rule", choices=CONTROLLER_NAMES, help="who drives the CAVs (default: %(default)s)"
+        "--controller",
+        default="rule",
+        type=controller_name,
+        help=f"who drives the CAVs: {CONTROLLER_KINDS} (default: %(default)s)",
     )
     p.add_argument("--seed", type=non_negative_int, default=None, help="scenario seed (default: the config's, 0)")
     p.add_argument("--json", type=Path, default=None, help="also write the result as JSON (atomically)")
@@ -203,7 +223,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "evaluate", help="collisions, speed and lane changes of a controller over seeds (the paper's protocol)"
     )
-    p.add_argument("--controller", required=True, choices=CONTROLLER_NAMES, help="who drives the CAVs")
+    p.add_argument("--controller", required=True, type=controller_name, help=f"who drives the CAVs: {CONTROLLER_KINDS}")
     add_seeds_arg(p)
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
     p.add_argument("--trace", type=Path, default=None, help="write one CSV row per vehicle per step (atomically)")
@@ -225,7 +245,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=replay_command)
 
     p = sub.add_parser("compare", help="several controllers on the same seeds, side by side")
-    p.add_argument("--controllers", required=True, nargs="+", choices=CONTROLLER_NAMES, help="controllers to compare")
+    p.add_argument(
+        "--controllers",
+        required=True,
+        nargs="+",
+        type=controller_name,
+        help=f"controllers to compare: {CONTROLLER_KINDS}",
+    )
     add_reference_arg(p)
     add_seeds_arg(p)
     p.add_argument("--json", type=Path, default=None, help="write all results as JSON (atomically)")

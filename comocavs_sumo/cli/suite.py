@@ -9,7 +9,7 @@ from pathlib import Path
 from comocavs_sumo.base.config import named_scenario_path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
-    CONTROLLER_NAMES,
+    CONTROLLER_KINDS,
     add_cdgmp_setting_args,
     add_net_args,
     add_ray_arg,
@@ -20,6 +20,7 @@ from comocavs_sumo.cli.args import (
     check_outputs,
     check_seeds,
     command_line,
+    controller_name,
     ray_context,
 )
 from comocavs_sumo.cli.output import report_written, write_output
@@ -100,9 +101,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--controllers",
         nargs="+",
-        choices=CONTROLLER_NAMES,
+        type=controller_name,
         default=list(DEFAULT_CONTROLLERS),
-        help="controllers (sumo-lc2013, the reference, is added when missing; default: %(default)s)",
+        help=f"controllers: {CONTROLLER_KINDS} (sumo-lc2013, the reference, is added when missing; default: "
+        "%(default)s)",
     )
     p.add_argument(
         "--backbones",

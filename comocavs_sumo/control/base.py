@@ -99,8 +99,10 @@ class ControllerOptions:
 class Controller(ABC):
     """Drives every CAV of a co-simulation; subclasses hold per-episode state (e.g. lane decisions).
 
-    A new controller is one subclass plus one entry in ``controllers.CONTROLLERS``: the
-    evaluation, comparison and rendering commands pick it up by ``name``.
+    A subclass outside the package runs by ``--controller module:Class``, or by a name its package registers as an
+    entry point (:mod:`comocavs_sumo.evaluation.registry`); the project's own are in ``registry.CONTROLLERS``. The
+    runner calls :meth:`reset` at the start of a run, :meth:`act` every step (its commands clipped to the vehicle's
+    limits and moved by the bicycle model) and :meth:`on_respawn` after a CAV that collided is put back.
     """
 
     name: str = "controller"

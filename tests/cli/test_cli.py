@@ -413,7 +413,11 @@ BAD_INPUT = [
         lambda t: ["simulate", "--steps", "5", "--net-dir", str(_bad_net_dir(t, _one_lane))],
         "expected 2",
     ),
-    ("unknown controller", lambda t: ["simulate", "--controller", "nobody"], "invalid choice: 'nobody'"),
+    (
+        "unknown controller",
+        lambda t: ["simulate", "--controller", "nobody"],
+        "unknown controller 'nobody'; allowed: cdgmp, expert",
+    ),
     ("negative cavs", lambda t: ["simulate", "--n-cavs", "-1"], "-1 is negative"),
     ("zero steps", lambda t: ["simulate", "--steps", "0"], "0 is not allowed"),
     ("simulate no cavs", lambda t: ["simulate", "--n-cavs", "0"], "n_cavs = 0: there is no CAV"),
@@ -468,7 +472,11 @@ BAD_INPUT = [
         ],
         "sumo_driver.tau",
     ),
-    ("evaluate unknown controller", lambda t: ["evaluate", "--controller", "nobody"], "invalid choice: 'nobody'"),
+    (
+        "evaluate unknown controller",
+        lambda t: ["evaluate", "--controller", "nobody"],
+        "unknown controller 'nobody'; allowed: cdgmp, expert",
+    ),
     (
         "evaluate seeds not integers",
         lambda t: ["evaluate", "--controller", "rule", "--seeds", "0", "x"],
@@ -524,7 +532,7 @@ BAD_INPUT = [
     (
         "compare unknown controller",
         lambda t: ["compare", "--controllers", "rule", "nobody"],
-        "invalid choice: 'nobody'",
+        "unknown controller 'nobody'; allowed: cdgmp, expert",
     ),
     ("compare twice", lambda t: ["compare", "--controllers", "rule", "rule"], "names a controller twice"),
     (
