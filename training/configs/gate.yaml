@@ -106,6 +106,23 @@ presets:
       shield:
         lane_change_check: safe_speed
         announced_lanes: true
+  fast_wide_view:
+    # `fast` with a gate that sees farther: the 6 nearest vehicles within 5 m, instead of the paper's 4 within 3 m
+    # (the gate of imitation.yaml's `preview_teacher_wide_view`, issue 47).
+    ppo:
+      n_iters: 100
+      num_epochs: 10
+      lr: 3.0e-4
+      lr_min: 3.0e-5
+      clip_epsilon: 0.2
+      gae_lambda: 0.95
+      entropy_epsilon: 0.01
+    env:
+      observation:
+        neighbours: 6
+        sensing_range: 5.0
+      rewards:
+        speed: 0.2
   fast_paper_reward:
     # `fast` with the paper's reward table only (no speed term), for comparison.
     ppo:

@@ -73,6 +73,29 @@ presets:
       min_front_gap: 0.4
       min_rear_gap: 0.2
       min_rear_time_gap: 0.5
+  preview_teacher_wide_view:
+    # `preview_teacher` with a gate that sees as far as its teacher decides (issue 47): the 6 nearest vehicles within
+    # 5 m (gate.yaml's `fast_wide_view`) instead of the paper's 4 within 3 m. The teacher considers a lane change for
+    # a slower leader up to 4 m ahead (change_threshold) and weighs each lane by the gap to its leader at any
+    # distance; the taught gate recalled 83 % of its lane changes.
+    gate_preset: fast_wide_view
+    shield:
+      lane_change_speed: null
+      max_change_curvature: null
+      steering_preview_steps: 6
+    teacher:
+      idm_headway: 0.1
+      idm_accel: 2.5
+      idm_min_gap: 0.05
+      max_approach_angle: 0.4
+      turn_back_curvature: 2.0
+      heading_gain_speed: 0.8
+      edge_preview_steps: 6
+      lane_speed_horizon: 4.0
+      change_threshold: 4.0
+      min_front_gap: 0.4
+      min_rear_gap: 0.2
+      min_rear_time_gap: 0.5
   smoke:
     # A few minutes: to see the whole chain run.
     rounds: 2
