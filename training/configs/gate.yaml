@@ -211,3 +211,33 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_anchored:
+    # `taught_fine_tune_speed` with the KL term towards the taught gate kept for the whole run (anchor_decay_iters 0)
+    # and the paper's price on a change of the target lane (0.5): both fine-tunes with a decaying anchor drifted into
+    # lane changes the shield vetoes (hundreds to thousands per run, against 1-172 taught) and reverted decisions
+    # (issue 47).
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 0
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.5
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
