@@ -71,3 +71,4 @@ nav:
   - Project:
       - Architecture: architecture.md
       - Contributing: contributing.md
+      - Changelog: changelog.md
