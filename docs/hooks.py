@@ -3,6 +3,8 @@
 - ``reports/*``: every file of ``training/reports/`` (the committed report tables and their pictures);
 - ``trained-policies.md``: ``training/checkpoints/README.md``;
 - ``cli.md``: every command and option of ``comocavs``, with its help, from the argparse parsers;
+- in any page, a line ``<!-- comocavs suite-report ARGS -->``: the tables ``comocavs suite-report ARGS`` prints (a
+  committed suite's tables, so that no number of them is copied by hand);
 - ``env-reference.md``: every environment's observation (each field, its size and meaning), actions, reward terms
   (weights of the training YAML's top level, each term's docstring) and episode end, from the code and configs.
 """
@@ -10,6 +12,8 @@
 from __future__ import annotations
 
 import argparse
+import re
+import shlex
 from pathlib import Path
 
 from mkdocs.structure.files import File, Files
@@ -31,6 +35,22 @@ def on_files(files: Files, config) -> Files:
     files.append(File.generated(config, "cli.md", content=cli_reference()))
     files.append(File.generated(config, "env-reference.md", content=env_reference()))
     return files
+
+
+SUITE_REPORT = re.compile(r"^<!-- comocavs suite-report (.+?) -->$", re.MULTILINE)
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:
+    return SUITE_REPORT.sub(lambda match: suite_report_markdown(match.group(1)), markdown)
+
+
+def suite_report_markdown(arguments: str) -> str:
+    """What ``comocavs suite-report ARGUMENTS`` prints, its paths relative to the repository."""
+    from comocavs_sumo.cli.main import build_parser
+    from comocavs_sumo.cli.suite import load_suite_json, suite_report
+
+    args = build_parser().parse_args(["suite-report", *shlex.split(arguments)])
+    return "\n".join(suite_report(load_suite_json(ROOT / args.suite), args.against, args.intervals))
 
 
 def cli_reference() -> str:

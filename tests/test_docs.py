@@ -36,6 +36,9 @@ def test_the_site_builds_strictly(tmp_path):
     assert all(f"comocavs/{kind}-v0" in envs for kind in ("Expert", "Gate", "Monolithic"))
     assert "ego_reference_path" in envs and "risky_lane" in envs and "lane0_ego_ring_phase" in envs
     assert (site / "reports" / "tables" / "index.html").is_file() and (site / "reports" / "suite.png").is_file()
+    suite = (site / "suite" / "index.html").read_text()  # its tables made from the committed suites by the hook
+    assert "<!-- comocavs suite-report" not in suite and suite.count("speed ratio to rule-teacher, mean") == 2
+    assert "<td>default</td>" in suite and "P(faster than sumo-lc2013)" in suite
 
 
 def _examples() -> list[tuple[str, int, str]]:
@@ -110,3 +113,18 @@ def test_the_own_controller_tutorial_runs_as_written(tmp_path):
         cwd=tmp_path, capture_output=True, text=True,
     )  # fmt: skip
     assert done.returncode == 2 and done.stderr.strip() == error
+
+
+def test_the_readme_quotes_the_committed_suite():
+    """The README is read where no hook runs (a repository's front page): its suite table and the sentence against
+    the teacher are checked against what ``comocavs suite-report`` makes of the committed report."""
+    from comocavs_sumo.cli.suite import load_suite_json, suite_report
+
+    readme = (SOURCE_ROOT / "README.md").read_text()
+    data = load_suite_json(SOURCE_ROOT / "training" / "reports" / "suite.json")
+    table = [line for line in readme.splitlines() if line.startswith("| ") and "[" in line and " | 0." in line]
+    generated = suite_report(data, None, "mean_speed")
+    assert table and all(line in generated for line in table)
+    teacher = next(line for line in suite_report(data, "rule-teacher", None) if line.startswith("- cdgmp"))
+    probability = teacher[teacher.index("= ") + 2 : teacher.index(", over")]
+    assert f"P(cdgmp (transformer) > rule-teacher) = {probability}" in " ".join(readme.split())

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import sys
 
 from comocavs_sumo import __version__
@@ -49,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     except ComocavsError as exc:
         print(f"comocavs: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of the output went away (`| head`): nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at the interpreter's exit
+        return 1
     except OSError as exc:  # outside the atomic writers (which name their output): the file and the cause
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"comocavs: error: {where}{exc.strerror or exc} (errno {exc.errno})", file=sys.stderr)

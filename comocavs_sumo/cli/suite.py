@@ -94,7 +94,59 @@ def suite_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def suite_report_command(args: argparse.Namespace) -> int:
+    print("\n".join(suite_report(load_suite_json(args.suite), args.against, args.intervals)))
+    return 0
+
+
+def load_suite_json(path: Path) -> dict:
+    """A ``comocavs suite --json`` output; anything else is one error line naming the file."""
+    import json
+
+    try:
+        data = json.loads(path.read_text())
+    except OSError as e:
+        raise ComocavsError(f"cannot read {path}: {e.strerror or e}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ComocavsError(f"{path} is not JSON ({e}); allowed: what `comocavs suite --json` writes") from None
+    if not (isinstance(data, dict) and isinstance(data.get("scenarios"), dict) and data["scenarios"]):
+        raise ComocavsError(f"{path} is not a suite's results; allowed: what `comocavs suite --json` writes")
+    return data
+
+
+def suite_report(data: dict, against: str | None, intervals: str | None) -> list[str]:
+    """The Markdown lines ``suite-report`` prints (and the documentation's suite page includes)."""
+    from comocavs_sumo.evaluation.suite_report import against_table, interval_table
+
+    try:
+        return against_table(data, against) if against is not None else interval_table(data, intervals or "mean_speed")
+    except (KeyError, TypeError) as e:
+        raise ComocavsError(f"the suite's results lack {e}; allowed: what `comocavs suite --json` writes") from None
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "suite-report",
+        help="tables of a saved suite without running it: a metric with its intervals, or every controller against one",
+    )
+    p.add_argument("suite", type=Path, help="a `comocavs suite --json` output")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument(
+        "--intervals",
+        choices=("mean_speed", "collisions"),
+        default=None,
+        help="a row per scenario, a column per controller: the mean over the runs with its 95 %% interval (default: "
+        "mean_speed)",
+    )
+    how.add_argument(
+        "--against",
+        default=None,
+        metavar="LABEL",
+        help="the aggregates over the suite (P(faster), speed ratio mean and IQM) and each scenario's speed ratio of "
+        "every controller against this one of the suite's controllers, e.g. rule-teacher",
+    )
+    p.set_defaults(func=suite_report_command)
+
     p = sub.add_parser(
         "suite", help="every controller on every named scenario, on the same seeds, with the speed ratio to LC2013"
     )

@@ -180,6 +180,26 @@ class Suite:
             self.cell(scenario, label), self.cell(scenario, REFERENCE), rule, speed_ratio_target(scenario)
         )
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], reference: str | None = None) -> Suite:
+        """A suite from its JSON (``comocavs suite --json``), measured against ``reference`` (one of its
+        controllers; default: the one it was run against), without running anything."""
+        scenarios = list(data["scenarios"])
+        results = {
+            name: {label: EvaluationResult.from_dict(r) for label, r in data["scenarios"][name]["results"].items()}
+            for name in scenarios
+        }
+        labels = list(results[scenarios[0]])
+        reference = data["reference"] if reference is None else reference
+        if reference not in labels:
+            raise ComocavsError(f"reference {reference!r} is not one of the suite's controllers: {', '.join(labels)}")
+        first = results[scenarios[0]]
+        entries = [
+            SuiteEntry(first[label].controller, first[label].backbone if label != first[label].controller else None)
+            for label in labels
+        ]
+        return cls(data["seeds"], data["steps"], scenarios, entries, results, reference)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "seeds": self.seeds,

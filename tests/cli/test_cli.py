@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
+from comocavs_sumo.base.paths import MAP_PATH, SOURCE_ROOT, SUMO_NET_DIR
 from comocavs_sumo.cli.main import main
 from comocavs_sumo.evaluation.statistics import improvement_probability, mean_interval
 
@@ -598,6 +598,22 @@ BAD_INPUT = [
         "not a comocavs trace",
     ),
     ("sweep unreachable address", lambda t: ["sweep", "--address", "127.0.0.1:1"], "no Ray cluster answers there"),
+    ("suite-report missing file", lambda t: ["suite-report", str(t / "none.json")], "cannot read"),
+    (
+        "suite-report not json",
+        lambda t: ["suite-report", str(_write(t, "s.txt", "{not json"))],
+        "is not JSON",
+    ),
+    (
+        "suite-report not a suite",
+        lambda t: ["suite-report", str(_write(t, "s.txt", '{"per_seed": []}'))],
+        "is not a suite's results",
+    ),
+    (
+        "suite-report unknown reference",
+        lambda t: ["suite-report", str(SOURCE_ROOT / "training" / "reports" / "suite.json"), "--against", "nobody"],
+        "'nobody' is not one of the suite's controllers",
+    ),
     ("sweep address not host:port", lambda t: ["sweep", "--address", "head-node"], "is not HOST:PORT"),
     (
         "evaluate on an unreachable cluster",

@@ -1,0 +1,46 @@
+"""``comocavs suite-report``: a saved suite's tables made again from its JSON, with the statistics the suite itself
+computed (the committed reports as the cases; nothing runs SUMO)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from comocavs_sumo.base.errors import ComocavsError
+from comocavs_sumo.base.paths import SOURCE_ROOT
+from comocavs_sumo.evaluation.suite import Suite
+from comocavs_sumo.evaluation.suite_report import against_table, interval_table
+
+REPORTS = [SOURCE_ROOT / "training" / "reports" / "suite.json"]
+
+
+@pytest.mark.parametrize("path", REPORTS, ids=lambda p: p.name)
+def test_a_saved_suite_gives_the_aggregates_it_was_written_with(path):
+    data = json.loads(path.read_text())
+    suite = Suite.from_dict(data)
+    for label, stored in data["aggregate"].items():
+        assert {key: value.to_dict() for key, value in suite.aggregate(label).items()} == stored
+    for name, scenario in data["scenarios"].items():
+        assert {label: suite.faster_probability(label, name).to_dict() for label in scenario["results"]} == scenario[
+            "p_faster_than_reference"
+        ]
+
+
+def test_the_tables_against_another_controller_and_with_intervals():
+    data = json.loads(REPORTS[0].read_text())
+    labels = list(data["aggregate"])
+    lines = against_table(data, "rule-teacher")
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[2 : 2 + len(labels)]}
+    assert set(rows) == set(labels) and "| 0.50 [" in rows["rule-teacher"] and "| 1.000 [" in rows["rule-teacher"]
+    start = next(k for k, line in enumerate(lines) if line.startswith("| scenario |")) + 2
+    ratios = [line.strip("| ").split(" | ") for line in lines[start:]]
+    assert [row[0] for row in ratios] == list(data["scenarios"])
+    assert all(row[1 + labels.index("rule-teacher")] == "1.000" for row in ratios)
+    speeds = interval_table(data, "mean_speed")
+    assert len(speeds) == 2 + len(data["scenarios"])
+    first = data["scenarios"]["default"]["results"]["cdgmp (transformer)"]["summary"]
+    (default,) = [line for line in speeds if line.startswith("| default |")]
+    assert default.split(" | ")[1].startswith(f"{first['mean_speed']:.3f} [")
+    with pytest.raises(ComocavsError, match="'nobody' is not one of the suite's controllers"):
+        against_table(data, "nobody")
