@@ -72,3 +72,4 @@ nav:
       - Architecture: architecture.md
       - Contributing: contributing.md
       - Changelog: changelog.md
+      - Measured changes: changes.md
