@@ -95,7 +95,15 @@ def suite_command(args: argparse.Namespace) -> int:
 
 
 def suite_report_command(args: argparse.Namespace) -> int:
-    print("\n".join(suite_report(load_suite_json(args.suite), args.against, args.intervals)))
+    from comocavs_sumo.evaluation.suite_report import with_variant
+
+    data = load_suite_json(args.suite)
+    for spec in args.add or []:
+        label, _, path = spec.partition("=")
+        if not (label and path):
+            raise ComocavsError(f"--add {spec!r} is not LABEL=FILE")
+        data = with_variant(data, load_suite_json(Path(path)), label)
+    print("\n".join(suite_report(data, args.against, args.intervals)))
     return 0
 
 
@@ -144,6 +152,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="LABEL",
         help="the aggregates over the suite (P(faster), speed ratio mean and IQM) and each scenario's speed ratio of "
         "every controller against this one of the suite's controllers, e.g. rule-teacher",
+    )
+    p.add_argument(
+        "--add",
+        action="append",
+        metavar="LABEL=FILE",
+        help="another suite's cdgmp (transformer) column as a column LABEL (the same scenarios, seeds and steps): a "
+        "variant beside the suite's controllers; repeatable",
     )
     p.set_defaults(func=suite_report_command)
 

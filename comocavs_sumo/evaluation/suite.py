@@ -194,11 +194,14 @@ class Suite:
         if reference not in labels:
             raise ComocavsError(f"reference {reference!r} is not one of the suite's controllers: {', '.join(labels)}")
         first = results[scenarios[0]]
-        entries = [
-            SuiteEntry(first[label].controller, first[label].backbone if label != first[label].controller else None)
-            for label in labels
-        ]
-        return cls(data["seeds"], data["steps"], scenarios, entries, results, reference)
+
+        def entry(label: str) -> SuiteEntry:  # a column under a label of its own (a variant added) keeps that label
+            found = SuiteEntry(
+                first[label].controller, first[label].backbone if label != first[label].controller else None
+            )
+            return found if found.label == label else SuiteEntry(label)
+
+        return cls(data["seeds"], data["steps"], scenarios, [entry(label) for label in labels], results, reference)
 
     def to_dict(self) -> dict[str, Any]:
         return {

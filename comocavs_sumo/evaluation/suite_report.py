@@ -15,6 +15,8 @@ INTERVAL_METRICS = {
     "collisions": ("collisions_avg", "collisions_ci", 2),
 }
 """A metric of ``--intervals``: the summary's mean, its interval's key, and the digits shown."""
+CDGMP_COLUMN = "cdgmp (transformer)"
+"""The column a variant's suite contributes by default: CDGMP with the Transformer gate."""
 
 
 def interval_table(data: dict[str, Any], metric: str) -> list[str]:
@@ -62,3 +64,26 @@ def against_table(data: dict[str, Any], reference: str) -> list[str]:
         ratios = [suite.results[scenario][label].summary()["mean_speed"] / own for label in labels]
         lines.append(f"| {scenario} | " + " | ".join(f"{r:.3f}" for r in ratios) + " |")
     return lines
+
+
+def with_variant(data: dict[str, Any], other: dict[str, Any], label: str, column: str = CDGMP_COLUMN) -> dict[str, Any]:
+    """``data`` with ``other``'s ``column`` added under ``label``: a variant (another training, another preset) set
+    beside a suite run on the same scenarios, seeds and steps, so that its statistics against any controller of
+    either can be made."""
+    for key in ("seeds", "steps"):
+        if other.get(key) != data.get(key):
+            raise ComocavsError(f"the suites differ in {key}: {data.get(key)} and {other.get(key)}; allowed: the same")
+    if set(other["scenarios"]) != set(data["scenarios"]):
+        raise ComocavsError(
+            f"the suites differ in scenarios: {', '.join(data['scenarios'])} and {', '.join(other['scenarios'])}"
+        )
+    first = next(iter(other["scenarios"].values()))["results"]
+    if column not in first:
+        raise ComocavsError(f"the added suite has no column {column!r}; it has: {', '.join(first)}")
+    if label in next(iter(data["scenarios"].values()))["results"]:
+        raise ComocavsError(f"label {label!r} is a column of the suite already; allowed: a new name")
+    merged = {**data, "scenarios": {}}
+    for name, entry in data["scenarios"].items():
+        results = {**entry["results"], label: other["scenarios"][name]["results"][column]}
+        merged["scenarios"][name] = {**entry, "results": results}
+    return merged

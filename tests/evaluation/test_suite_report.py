@@ -10,7 +10,7 @@ import pytest
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import SOURCE_ROOT
 from comocavs_sumo.evaluation.suite import Suite
-from comocavs_sumo.evaluation.suite_report import against_table, interval_table
+from comocavs_sumo.evaluation.suite_report import against_table, interval_table, with_variant
 
 REPORTS = [SOURCE_ROOT / "training" / "reports" / "suite.json"]
 
@@ -44,3 +44,17 @@ def test_the_tables_against_another_controller_and_with_intervals():
     assert default.split(" | ")[1].startswith(f"{first['mean_speed']:.3f} [")
     with pytest.raises(ComocavsError, match="'nobody' is not one of the suite's controllers"):
         against_table(data, "nobody")
+
+
+def test_a_variant_added_from_another_suite_is_measured_beside_the_columns():
+    data = json.loads(REPORTS[0].read_text())
+    merged = with_variant(data, data, "again")  # the same runs under another label: the same statistics
+    suite = Suite.from_dict(merged, "rule-teacher")
+    assert suite.entries[-1].label == "again"
+    assert suite.aggregate("again") == suite.aggregate("cdgmp (transformer)")
+    with pytest.raises(ComocavsError, match="label 'again' is a column of the suite already"):
+        with_variant(merged, data, "again")
+    with pytest.raises(ComocavsError, match="the suites differ in seeds"):
+        with_variant(data, {**data, "seeds": [6, 7, 8, 9, 10, 11]}, "other")
+    with pytest.raises(ComocavsError, match="the added suite has no column 'cdgmp \\(lstm\\)'"):
+        with_variant(data, data, "other", column="cdgmp (lstm)")
