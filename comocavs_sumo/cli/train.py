@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from comocavs_sumo.base.config import scenario_names
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import TRAINED_OUT_DIR, TRAINING_CONFIG_DIR, portable_path
 from comocavs_sumo.cli.args import (
@@ -21,6 +22,12 @@ from comocavs_sumo.cli.args import (
 )
 from comocavs_sumo.learning.backbone_names import BACKBONE_NAMES
 from comocavs_sumo.learning.seeds import expert_seeds, seed_children, seed_dir
+
+EVAL_SCENARIOS = ("default", "dense", "mixed_speeds", "corner_dense_crawling")
+"""``--eval-scenarios``' default: scenarios of the suite where the taught stack's speed differs most from its
+teacher's and from LC2013's."""
+EVAL_SEEDS = (900, 901)
+"""``--eval-seeds``' default: scenario seeds that no committed report uses."""
 
 
 def _training_out(args: argparse.Namespace, out: Path, resume: bool) -> Path:
@@ -87,6 +94,14 @@ def _train_one(kind: str, cfg: Any, args: argparse.Namespace, what: str, out: Pa
     from comocavs_sumo.learning.kinds import train  # heavy: imported when used
     from comocavs_sumo.viz.curves import save_training_curve
 
+    evaluator = None
+    if args.eval_every:
+        from comocavs_sumo.evaluation.during_training import FixedScenarioEvaluation
+
+        evaluator = FixedScenarioEvaluation(
+            kind, args.eval_scenarios, args.eval_seeds, args.eval_steps, lane=getattr(args, "lane", None),
+            net_dir=args.net_dir, map_path=args.map,
+        )  # fmt: skip
     report = train(
         kind,
         cfg,
@@ -98,6 +113,8 @@ def _train_one(kind: str, cfg: Any, args: argparse.Namespace, what: str, out: Pa
         net_dir=args.net_dir,
         map_path=args.map,
         init=args.init,
+        evaluator=evaluator,
+        eval_every=args.eval_every or 1,
     )
     save_training_curve(
         report.curve_path, report.out_dir / "training_curve.png", f"{report.title} ({report.num_timesteps} transitions)"
@@ -199,6 +216,31 @@ def _add_training_args(p: argparse.ArgumentParser, config: Path, out_default: st
         metavar="MODEL.zip",
         help="start from this trained policy's weights (same kind, lane and observation schema): fine-tuning",
     )
+    p.add_argument(
+        "--eval-every",
+        type=non_negative_int,
+        default=0,
+        metavar="N",
+        help="evaluate the deterministic policy at the start, every N iterations and at the end, on fixed scenarios "
+        "against LC2013, into <out>/evaluation_curve.csv and <out>/evaluations/ (default: 0, none)",
+    )
+    p.add_argument(
+        "--eval-scenarios",
+        nargs="+",
+        choices=scenario_names(),
+        default=list(EVAL_SCENARIOS),
+        metavar="NAME",
+        help="the suite's scenarios of those evaluations (default: %(default)s)",
+    )
+    p.add_argument(
+        "--eval-seeds",
+        type=seed_range,
+        action=JoinSeedRanges,
+        nargs="+",
+        default=list(EVAL_SEEDS),
+        help="their scenario seeds, numbers or ranges A-B (default: 900 901, which no report uses)",
+    )
+    p.add_argument("--eval-steps", type=positive_int, default=1000, help="their steps per seed (default: %(default)s)")
     add_net_args(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 

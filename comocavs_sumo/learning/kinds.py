@@ -30,6 +30,7 @@ from comocavs_sumo.learning.training import (
     ExpertTrainingConfig,
     GateTrainingConfig,
     MonolithicTrainingConfig,
+    PolicyEvaluator,
     TrainingJob,
     TrainingReport,
     continuous_policy_kwargs,
@@ -181,13 +182,16 @@ def train(
     update_threads: int | None = None,
     init: Path | None = None,
     stop: StopFlag | None = None,
+    evaluator: PolicyEvaluator | None = None,
+    eval_every: int = 10,
 ) -> TrainingReport:
     """Train (or resume) a policy of kind ``kind`` with training config ``cfg`` (see
     :func:`~comocavs_sumo.learning.training.run_training`)."""
     job = training_job(kind, cfg, net_dir, map_path)
     return run_training(
-        job, cfg, out_dir, total_steps, resume, progress, command, on_iteration, update_threads, init, stop
-    )
+        job, cfg, out_dir, total_steps, resume, progress, command, on_iteration, update_threads, init, stop,
+        evaluator, eval_every,
+    )  # fmt: skip
 
 
 def training_job(kind: str, cfg: Any, net_dir: Path = SUMO_NET_DIR, map_path: Path = MAP_PATH) -> TrainingJob:

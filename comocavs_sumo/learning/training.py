@@ -304,6 +304,58 @@ class _IterationBoundary(BaseCallback):
         return self.save()
 
 
+PolicyEvaluator = Callable[[Path], dict[str, float]]
+"""A saved policy (its ``.zip``, metadata beside it) -> the figures of its evaluation, e.g. its speed over LC2013's
+and its collisions on fixed scenarios (given by the command line: the training layer runs no evaluation itself)."""
+EVALUATIONS_DIR = "evaluations"
+"""Under a run's folder: the policy of every evaluated iteration (``step<N>.zip``), for a look at any of them later."""
+EVALUATION_CURVE_FILE = "evaluation_curve.csv"
+
+
+class _Evaluations(BaseCallback):
+    """The deterministic policy evaluated during training, every ``every`` iterations (counted from the run's
+    start, resumed or not) and at its start and end: what PPO's curve of sampled returns on ever-changing traffic
+    does not show. Each evaluation saves the policy of that boundary and appends a row to
+    :data:`EVALUATION_CURVE_FILE`; it runs in other processes, so the training's numbers do not change."""
+
+    def __init__(
+        self, out_dir: Path, every: int, frames_per_batch: int, metadata: dict[str, Any], evaluator: PolicyEvaluator
+    ) -> None:
+        super().__init__()
+        self.out_dir, self.every, self.frames_per_batch = out_dir, every, frames_per_batch
+        self.metadata, self.evaluator = metadata, evaluator
+        self.path = out_dir / EVALUATION_CURVE_FILE
+        self.done = {int(float(row["timesteps"])) for row in read_curve(self.path)} if self.path.is_file() else set()
+
+    def _on_training_start(self) -> None:
+        if self.model.num_timesteps == 0:
+            self.evaluate()
+
+    def _on_rollout_start(self) -> None:
+        iteration = self.model.num_timesteps // self.frames_per_batch
+        if iteration and iteration % self.every == 0:
+            self.evaluate()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def evaluate(self) -> None:
+        steps = int(self.model.num_timesteps)
+        if steps in self.done:
+            return
+        policy = self.out_dir / EVALUATIONS_DIR / f"step{steps}.zip"
+        policy.parent.mkdir(parents=True, exist_ok=True)
+        save_checkpoint(self.model, policy, {**self.metadata, "num_timesteps": steps})
+        row = {"timesteps": steps, **self.evaluator(policy)}
+        new = not self.path.exists()
+        with open(self.path, "a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        self.done.add(steps)
+
+
 class _StopAtBoundary(Exception):
     """Raised inside ``learn`` by :class:`_IterationBoundary` after a stop signal."""
 
@@ -403,9 +455,12 @@ def run_training(
     update_threads: int | None = None,
     init: Path | None = None,
     stop: StopFlag | None = None,
+    evaluator: PolicyEvaluator | None = None,
+    eval_every: int = 10,
 ) -> TrainingReport:
     """Train (or resume) a policy; writes ``out_dir/model.zip`` + ``.json``, TensorBoard logs, a CSV curve and
-    TRAINING.md. ``on_iteration`` gets each iteration's curve row (a sweep reports it to Ray Tune);
+    TRAINING.md; with ``evaluator``, the policy is evaluated at the start, every ``eval_every`` iterations and at the
+    end (:class:`_Evaluations`). ``on_iteration`` gets each iteration's curve row (a sweep reports it to Ray Tune);
     ``update_threads`` caps the update's threads (default: every core of this process). ``init`` (a trained
     policy of the same kind, lane and observation schema) gives the network's starting weights: a fine-tuning
     run, with a fresh optimizer and learning-rate schedule. ``stop`` (default: this process's stop signals) ends
@@ -444,6 +499,7 @@ def run_training(
             model = load_model(latest, env=venv, algorithm=CoSimPPO, tensorboard_log=str(out_dir / "tb"))
             restore_rng_state(latest)
             trim_curve(curve_path, model.num_timesteps)
+            trim_curve(out_dir / EVALUATION_CURVE_FILE, model.num_timesteps)
             if model.n_steps * venv.num_envs != cfg.ppo.frames_per_batch:
                 trained_envs = cfg.ppo.frames_per_batch // model.n_steps
                 raise ConfigError(
@@ -457,6 +513,7 @@ def run_training(
             if init is not None:
                 _start_from(model, Path(init))
             curve_path.unlink(missing_ok=True)
+            (out_dir / EVALUATION_CURVE_FILE).unlink(missing_ok=True)
         _fine_tune(model, cfg.ppo, init, job, obs_size)
         out_dir.mkdir(parents=True, exist_ok=True)  # once the model is built: a refused config leaves no folder
         model.update_threads = update_threads
@@ -467,7 +524,13 @@ def run_training(
         model.set_logger(configure(str(out_dir / "tb" / "ppo"), ["tensorboard"]))
         with deferred_stop() if stop is None else nullcontext(stop) as stop:
             boundaries = _IterationBoundary(out_dir, cfg.ppo.checkpoint_every, metadata, stop, earlier_wall_s)
-            callbacks = CallbackList([_Progress(total, f"train {job.title}", progress), stats, boundaries])
+            parts: list[BaseCallback] = [_Progress(total, f"train {job.title}", progress), stats, boundaries]
+            evaluations = None
+            if evaluator is not None:
+                check_count("eval_every", eval_every, 1)
+                evaluations = _Evaluations(out_dir, eval_every, cfg.ppo.frames_per_batch, metadata, evaluator)
+                parts.append(evaluations)
+            callbacks = CallbackList(parts)
             try:
                 if remaining:
                     model.learn(remaining, callback=callbacks, reset_num_timesteps=False, progress_bar=False)
@@ -480,6 +543,8 @@ def run_training(
                     "continue with the same command and --resume",
                 ) from None
         wall = time.perf_counter() - t0
+        if evaluations is not None:
+            evaluations.evaluate()  # the final policy (a no-op where the last boundary evaluated it)
         metadata = {**metadata, "num_timesteps": int(model.num_timesteps), "wall_s": wall}
         if start_steps:  # a resumed run: where it took over, and the time of the parts before
             metadata |= {"resumed_at": int(start_steps), "earlier_wall_s": earlier_wall_s}
@@ -650,4 +715,19 @@ def training_summary(cfg: Any, report: TrainingReport, command: str, title: str)
             f"| {int(r['timesteps'])} | {r['ep_rew_mean']:.1f} | {r['rates/collisions_per_1k_steps']:.2f} | "
             f"{r['rates/departures_per_1k_steps']:.2f} | {r['time/env_steps_per_s']:.0f} |"
         )
+    evaluations = report.out_dir / EVALUATION_CURVE_FILE
+    if evaluations.is_file():
+        lines += [
+            "",
+            f"The deterministic policy as it trained (`{EVALUATION_CURVE_FILE}`; each one's policy in "
+            f"`{EVALUATIONS_DIR}/`), on fixed scenarios and seeds against LC2013 on the same runs:",
+            "",
+            "| transitions | speed / LC2013 | mean speed (m/s) | collisions per run |",
+            "|---:|---:|---:|---:|",
+        ]
+        for r in read_curve(evaluations):
+            lines.append(
+                f"| {int(r['timesteps'])} | {r['speed_ratio_to_lc2013']:.3f} | {r['mean_speed']:.3f} | "
+                f"{r['collisions_per_run']:.2f} |"
+            )
     return "\n".join(lines) + "\n"

@@ -22,6 +22,7 @@ from comocavs_sumo.learning.checkpoints import (
     load_policy,
     read_metadata,
 )
+from comocavs_sumo.learning.training import read_curve
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
@@ -657,3 +658,38 @@ def test_the_training_record_says_when_a_simulation_was_restarted(tmp_path):
 
     assert "simulation restarts" not in record(0.0)
     assert "- simulation restarts: 2 (" in record(2.0)
+
+
+@pytest.mark.long  # three evaluations beside a two-iteration training
+def test_training_evaluates_its_deterministic_policy_as_it_trains(trained, tmp_path):
+    """``--eval-every 1``: the policy of the start, of each iteration and of the end, saved and evaluated on a fixed
+    scenario against LC2013 (a row each); the training itself is the same run as without the evaluations (the
+    module's fixture, same config and seed), and a row's figures are those of ``evaluate`` on its saved policy."""
+    import torch
+
+    config, plain = trained
+    out = tmp_path / "evaluated"
+    evaluations = ["--eval-every", "1", "--eval-scenarios", "default", "--eval-seeds", "900", "--eval-steps", "60"]
+    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out), "--no-progress", *evaluations)
+    assert res.returncode == 0, res.stderr
+    weights = load_policy(out / "model.zip", "expert", 57, lane=1).state_dict()
+    reference = load_policy(plain / "model.zip", "expert", 57, lane=1).state_dict()
+    assert all(torch.equal(weights[k], reference[k]) for k in reference)
+    rows = read_curve(out / "evaluation_curve.csv")
+    assert [int(r["timesteps"]) for r in rows] == [0, 64, 128]
+    assert sorted(p.name for p in (out / "evaluations").glob("*.zip")) == ["step0.zip", "step128.zip", "step64.zip"]
+    final = load_policy(out / "evaluations" / "step128.zip", "expert", 57, lane=1).state_dict()
+    assert all(torch.equal(final[k], weights[k]) for k in weights)
+    figures = {}
+    for controller, extra in (
+        ("expert", ["--lane", "1", "--checkpoint", str(out / "evaluations" / "step64.zip")]),
+        ("sumo-lc2013", ["--n-slow", "0"]),
+    ):  # the traffic the expert runs on: its defaults
+        done = cli("evaluate", "--controller", controller, *extra, "--scenario", "default", "--seeds", "900",
+                   "--steps", "60", "--no-progress", "--json", str(tmp_path / f"{controller}.json"))  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        figures[controller] = json.loads((tmp_path / f"{controller}.json").read_text())["per_seed"][0]
+    assert rows[1]["mean_speed"] == figures["expert"]["mean_speed"]
+    assert rows[1]["collisions_per_run"] == figures["expert"]["collisions"]
+    assert rows[1]["speed_ratio_to_lc2013"] == figures["expert"]["mean_speed"] / figures["sumo-lc2013"]["mean_speed"]
+    assert "| 128 |" in (out / "TRAINING.md").read_text()
