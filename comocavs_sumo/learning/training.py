@@ -240,12 +240,7 @@ class _Statistics(BaseCallback):
             **stats,
         }
         self.rows.append(row)
-        new = not self.log_path.exists()
-        with open(self.log_path, "a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(row))
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
+        append_curve_row(self.log_path, row)
         if self.on_iteration is not None:
             self.on_iteration(row)
 
@@ -346,13 +341,7 @@ class _Evaluations(BaseCallback):
         policy = self.out_dir / EVALUATIONS_DIR / f"step{steps}.zip"
         policy.parent.mkdir(parents=True, exist_ok=True)
         save_checkpoint(self.model, policy, {**self.metadata, "num_timesteps": steps})
-        row = {"timesteps": steps, **self.evaluator(policy)}
-        new = not self.path.exists()
-        with open(self.path, "a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(row))
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
+        append_curve_row(self.path, {"timesteps": steps, **self.evaluator(policy)})
         self.done.add(steps)
 
 
@@ -567,6 +556,16 @@ def run_training(
     )
     write_text_atomic(out_dir / "TRAINING.md", training_summary(cfg, report, command, job.title))
     return report
+
+
+def append_curve_row(path: Path, row: dict[str, float]) -> None:
+    """One row more of a curve CSV (its header written with the first row)."""
+    new = not path.exists()
+    with open(path, "a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(row))
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
 
 
 def read_curve(path: Path) -> list[dict[str, float]]:
