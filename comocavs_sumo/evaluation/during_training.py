@@ -36,14 +36,15 @@ class FixedScenarioEvaluation:
     lane: int | None = None
     """The expert's lane (expert policies)."""
     workers: int = 2
-    """Processes the runs go to (at least 2: never the training's own process, which may hold a simulation)."""
+    """Processes the seeds' runs go to (one seed runs in this process: the training's own simulations are in its
+    worker processes, see :func:`~comocavs_sumo.learning.training.run_training`)."""
     net_dir: Path = SUMO_NET_DIR
     map_path: Path = MAP_PATH
     _configs: dict[str, ScenarioConfig] = field(default_factory=dict, init=False, repr=False)
     _reference: dict[str, float] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        check_count("workers", self.workers, 2, MAX_WORKERS, "the runs' processes, besides the training's")
+        check_count("workers", self.workers, 1, MAX_WORKERS, "one SUMO process each")
         defaults = controller_class(CONTROLLER_OF_KIND[self.kind]).scenario_defaults  # as `evaluate` runs it
         self._configs = {name: load_scenario(named_scenario_path(name), **defaults) for name in self.scenarios}
 

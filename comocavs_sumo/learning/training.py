@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import shutil
 import time
 from collections.abc import Callable
 from contextlib import nullcontext
@@ -460,6 +461,13 @@ def run_training(
         _check_init(Path(init), job)
     elif cfg.ppo.anchor_kl > 0 and not resume:
         raise ConfigError(f"ppo.anchor_kl = {cfg.ppo.anchor_kl} keeps a fine-tune near its --init policy: give --init")
+    if evaluator is not None:
+        check_count("eval_every", eval_every, 1)
+        if cfg.ppo.n_workers == 0:  # the evaluations' simulations would share this process with the env's
+            raise ConfigError(
+                "evaluations during training need the training's simulations in worker processes: ppo.n_workers = 0; "
+                "allowed: 1 or more (--workers)"
+            )
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     latest = latest_checkpoint(out_dir)
@@ -503,6 +511,7 @@ def run_training(
                 _start_from(model, Path(init))
             curve_path.unlink(missing_ok=True)
             (out_dir / EVALUATION_CURVE_FILE).unlink(missing_ok=True)
+            shutil.rmtree(out_dir / EVALUATIONS_DIR, ignore_errors=True)  # an overwritten run's evaluated policies
         _fine_tune(model, cfg.ppo, init, job, obs_size)
         out_dir.mkdir(parents=True, exist_ok=True)  # once the model is built: a refused config leaves no folder
         model.update_threads = update_threads
@@ -516,7 +525,6 @@ def run_training(
             parts: list[BaseCallback] = [_Progress(total, f"train {job.title}", progress), stats, boundaries]
             evaluations = None
             if evaluator is not None:
-                check_count("eval_every", eval_every, 1)
                 evaluations = _Evaluations(out_dir, eval_every, cfg.ppo.frames_per_batch, metadata, evaluator)
                 parts.append(evaluations)
             callbacks = CallbackList(parts)

@@ -583,6 +583,16 @@ BAD_INPUT = [
     ),
     ("train zero steps", lambda t: ["train-expert", "--lane", "0", "--total-steps", "0"], "0 is not allowed"),
     (
+        "train evaluations in-process",
+        lambda t: ["train-expert", "--lane", "0", "--workers", "0", "--eval-every", "1", "--out", str(t / "o")],
+        "evaluations during training need the training's simulations in worker processes",
+    ),
+    (
+        "train unknown evaluation scenario",
+        lambda t: ["train-expert", "--lane", "0", "--eval-every", "1", "--eval-scenarios", "nowhere"],
+        "invalid choice: 'nowhere'",
+    ),
+    (
         "bench json in missing dir",
         lambda t: ["bench", "--quick", "--json", str(t / "no" / "b.json")],
         "output directory does not exist",
