@@ -84,6 +84,7 @@ def test_a_controller_of_the_current_folder_runs_as_module_and_class(tmp_path):
     assert drawn.returncode == 0 and (tmp_path / "x.png").stat().st_size > 0, drawn.stderr
 
 
+@pytest.mark.long  # a suite run; the fast tier keeps the current-folder controller and every bad entry
 def test_an_installed_package_offers_its_controller_by_name(tmp_path, installed):
     listing = comocavs("controllers", cwd=tmp_path, pythonpath=installed)
     assert listing.returncode == 0, listing.stderr
