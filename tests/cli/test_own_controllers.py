@@ -132,3 +132,15 @@ def test_a_bad_controller_is_one_line_and_nothing_is_written(tmp_path, installed
     assert done.returncode == 2
     assert len(done.stderr.strip().splitlines()) == 1 and message in done.stderr, done.stderr
     assert "Traceback" not in done.stderr and not (tmp_path / "out.json").exists()
+
+
+def test_a_bad_controller_in_the_suite_is_refused_before_any_run(tmp_path):
+    (tmp_path / "my_rule.py").write_text(SAME_AS_RULE)
+    done = comocavs(
+        "suite", "--controllers", "rule", "my_rule:Missing", "--scenarios", "default", "--seeds", "0", "--steps",
+        "20", "--no-progress", "--json", "suite.json", cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stderr.strip().splitlines() == [
+        "comocavs: error: controller 'my_rule:Missing': module my_rule has no 'Missing'"
+    ]
+    assert not (tmp_path / "suite.json").exists()
