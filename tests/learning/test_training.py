@@ -663,15 +663,16 @@ def test_the_training_record_says_when_a_simulation_was_restarted(tmp_path):
 @pytest.mark.long  # three evaluations beside a two-iteration training
 def test_training_evaluates_its_deterministic_policy_as_it_trains(trained, tmp_path):
     """``--eval-every 1``: the policy of the start, of each iteration and of the end, saved and evaluated on a fixed
-    scenario against LC2013 (a row each); the training itself is the same run as without the evaluations (the
-    module's fixture, same config and seed), and a row's figures are those of ``evaluate`` on its saved policy."""
+    scenario against LC2013 (a row each); the training itself is the same run as without the evaluations (same
+    config and seed), and a row's figures are those of ``evaluate`` on its saved policy."""
     import torch
 
-    config, plain = trained
-    out = tmp_path / "evaluated"
+    config, _ = trained
+    out, plain = tmp_path / "evaluated", tmp_path / "plain"  # (the module's own run may be changed by other tests)
     evaluations = ["--eval-every", "1", "--eval-scenarios", "default", "--eval-seeds", "900", "--eval-steps", "60"]
-    res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(out), "--no-progress", *evaluations)
-    assert res.returncode == 0, res.stderr
+    for folder, extra in ((out, evaluations), (plain, [])):
+        res = cli("train-expert", "--lane", "1", "--config", str(config), "--out", str(folder), "--no-progress", *extra)
+        assert res.returncode == 0, res.stderr
     weights = load_policy(out / "model.zip", "expert", 57, lane=1).state_dict()
     reference = load_policy(plain / "model.zip", "expert", 57, lane=1).state_dict()
     assert all(torch.equal(weights[k], reference[k]) for k in reference)
