@@ -46,8 +46,9 @@ def against_table(data: dict[str, Any], reference: str) -> list[str]:
         f"| controller | P(faster than {reference}) | speed ratio to {reference}, mean | speed ratio, IQM |",
         "|---|---:|---:|---:|",
     ]
+    aggregates = {label: suite.aggregate(label) for label in labels}  # bootstraps: each computed once
     for label in labels:
-        agg = suite.aggregate(label)
+        agg = aggregates[label]
         lines.append(
             f"| {label} | {agg['p_faster_than_reference'].text(2)} | {agg['speed_ratio_mean'].text(3)} | "
             f"{agg['speed_ratio_iqm'].text(3)} |"
@@ -55,7 +56,7 @@ def against_table(data: dict[str, Any], reference: str) -> list[str]:
     lines.append("")
     for label in labels:
         if label != reference:
-            probability = suite.aggregate(label)["p_faster_than_reference"]
+            probability = aggregates[label]["p_faster_than_reference"]
             lines.append(f"- {improvement_statement(label, reference, 'mean speed', probability)}")
     lines += ["", "| scenario | " + " | ".join(f"{label} / {reference}" for label in labels) + " |"]
     lines.append("|---|" + "---:|" * len(labels))
