@@ -20,11 +20,21 @@ def test_a_saved_suite_gives_the_aggregates_it_was_written_with(path):
     data = json.loads(path.read_text())
     suite = Suite.from_dict(data)
     for label, stored in data["aggregate"].items():
-        assert {key: value.to_dict() for key, value in suite.aggregate(label).items()} == stored
+        # the same statistics; to rounding, as another CPU's sums may differ in the last digit
+        recomputed = {key: value.to_dict() for key, value in suite.aggregate(label).items()}
+        assert _flat(recomputed) == pytest.approx(_flat(stored), rel=1e-9)
     for name, scenario in data["scenarios"].items():
-        assert {label: suite.faster_probability(label, name).to_dict() for label in scenario["results"]} == scenario[
-            "p_faster_than_reference"
-        ]
+        recomputed = {label: suite.faster_probability(label, name).to_dict() for label in scenario["results"]}
+        assert _flat(recomputed) == pytest.approx(_flat(scenario["p_faster_than_reference"]), rel=1e-9)
+
+
+def _flat(value, prefix=""):
+    """Nested dicts and lists of numbers as one {path: number} dict (pytest.approx compares flat mappings)."""
+    if isinstance(value, dict):
+        return {k: v for key, item in value.items() for k, v in _flat(item, f"{prefix}/{key}").items()}
+    if isinstance(value, list | tuple):
+        return {k: v for i, item in enumerate(value) for k, v in _flat(item, f"{prefix}/{i}").items()}
+    return {prefix: value}
 
 
 def test_the_tables_against_another_controller_and_with_intervals():
