@@ -252,39 +252,6 @@ class CoSimPPO(PPO):
         self.logger.record("train/anchor_weight", weight)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
 
-
-def anchor_weight(start: float, decay_iters: int, iteration: int) -> float:
-    """The KL anchor's weight at ``iteration`` (1-based): ``start``, falling linearly to 0 over ``decay_iters``
-    iterations (0: it stays ``start``)."""
-    if decay_iters == 0:
-        return start
-    return start * max(0.0, 1.0 - (iteration - 1) / decay_iters)
-
-
-def value_parameters(policy: ActorCriticPolicy) -> set[int]:
-    """The ids of the parameters only the value function uses (its head, and its own feature extractor if it has
-    one); a shared feature extractor belongs to the actor as well."""
-    own = [policy.mlp_extractor.value_net, policy.value_net]
-    if not policy.share_features_extractor:
-        own.append(policy.vf_features_extractor)
-    return {id(p) for module in own for p in module.parameters()}
-
-
-@contextmanager
-def frozen_actor(policy: ActorCriticPolicy) -> Iterator[None]:
-    """Within the block every parameter but the value function's own takes no gradient, so that an update leaves the
-    policy's actions exactly as they were (Adam skips parameters without a gradient) while the critic learns the
-    returns: a fine-tune's first updates, whose advantages a fresh critic would otherwise make noise."""
-    value = value_parameters(policy)
-    frozen = [p for p in policy.parameters() if id(p) not in value and p.requires_grad]
-    for p in frozen:
-        p.requires_grad_(False)
-    try:
-        yield
-    finally:
-        for p in frozen:
-            p.requires_grad_(True)
-
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
     ) -> bool:
@@ -327,3 +294,36 @@ def frozen_actor(policy: ActorCriticPolicy) -> Iterator[None]:
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+
+def anchor_weight(start: float, decay_iters: int, iteration: int) -> float:
+    """The KL anchor's weight at ``iteration`` (1-based): ``start``, falling linearly to 0 over ``decay_iters``
+    iterations (0: it stays ``start``)."""
+    if decay_iters == 0:
+        return start
+    return start * max(0.0, 1.0 - (iteration - 1) / decay_iters)
+
+
+def value_parameters(policy: ActorCriticPolicy) -> set[int]:
+    """The ids of the parameters only the value function uses (its head, and its own feature extractor if it has
+    one); a shared feature extractor belongs to the actor as well."""
+    own = [policy.mlp_extractor.value_net, policy.value_net]
+    if not policy.share_features_extractor:
+        own.append(policy.vf_features_extractor)
+    return {id(p) for module in own for p in module.parameters()}
+
+
+@contextmanager
+def frozen_actor(policy: ActorCriticPolicy) -> Iterator[None]:
+    """Within the block every parameter but the value function's own takes no gradient, so that an update leaves the
+    policy's actions exactly as they were (Adam skips parameters without a gradient) while the critic learns the
+    returns: a fine-tune's first updates, whose advantages a fresh critic would otherwise make noise."""
+    value = value_parameters(policy)
+    frozen = [p for p in policy.parameters() if id(p) not in value and p.requires_grad]
+    for p in frozen:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in frozen:
+            p.requires_grad_(True)

@@ -82,6 +82,23 @@ def test_the_buffer_holds_what_the_policy_and_the_env_say():
         venv.close()
 
 
+def test_the_rollout_is_sampled_in_the_worker_from_the_runs_stream():
+    """PPO's buffer is what :func:`sample_rollout` draws with the iteration's seed, not SB3's own rollout."""
+    venv, twin = _expert_venv(1), _expert_venv(0)
+    try:
+        model = _model(venv)
+        policy = pickled_policy(model.policy)
+        _collect(model)
+        twin.seed(0)  # as SB3 seeds the model's env with the model's seed
+        twin.reset()
+        expected = sample_rollout(twin._remotes[0].env, RolloutRequest(policy, N_STEPS, GAMMA, rollout_seed(0, 0, 0)))
+        assert np.array_equal(model.rollout_buffer.actions, expected.actions)
+        assert np.array_equal(model.rollout_buffer.observations, expected.observations)
+    finally:
+        venv.close()
+        twin.close()
+
+
 def test_truncated_episodes_learn_the_value_of_their_last_observation():
     venv = _expert_venv(0)
     try:
