@@ -50,6 +50,7 @@ from numba import njit
 
 from comocavs_sumo.base.config import ScenarioConfig, VehicleParams
 from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.lanes import N_LANES
 from comocavs_sumo.base.units import wrap_angle
 from comocavs_sumo.control.gaps import LaneGaps, lane_gaps
 from comocavs_sumo.geometry.track import GridTable, LineTable, RingTrack, project_point
@@ -340,6 +341,11 @@ class SafetyShield:
             ahead = snap.s[: snap.n_cavs, None] + self._preview[None, :]
             safe &= np.abs(self.track.centre.curvature_at_s(ahead)).max(axis=1) <= self.p.max_change_curvature
         return np.where((chosen == current) | safe, chosen, current)
+
+    def open_lanes(self, snap: Snapshot, gaps: LaneGaps, current: np.ndarray) -> np.ndarray:
+        """(n_cavs, N_LANES): whether :meth:`lanes` would let each CAV target each lane (its current one always)."""
+        n = snap.n_cavs
+        return np.stack([self.lanes(snap, gaps, current, np.full(n, lane)) == lane for lane in range(N_LANES)], axis=1)
 
     def _room_by_safe_speed(self, snap: Snapshot, gaps: LaneGaps, lane: np.ndarray) -> np.ndarray:
         """Per CAV, whether ``lane`` has room by the "safe_speed" rule (see the module docstring)."""

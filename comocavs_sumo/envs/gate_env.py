@@ -74,6 +74,10 @@ class LaneDriver(Protocol):
         """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
         ...
 
+    def open_lanes(self, snap: Snapshot, current: np.ndarray) -> np.ndarray:
+        """(n_cavs, N_LANES): which choices :meth:`drive` would carry out (the others it vetoes)."""
+        ...
+
 
 class MultiAgentGateEnv(MultiAgentCoSimEnv):
     """Every CAV of one simulation is an agent of the shared gate policy: Discrete(2) = target lane.
@@ -111,6 +115,11 @@ class MultiAgentGateEnv(MultiAgentCoSimEnv):
 
     def on_new_episodes(self, agents: np.ndarray, snap: Snapshot) -> None:
         self.target_lane[agents] = current_lanes(snap)[agents]
+
+    def action_choices(self) -> np.ndarray:
+        """(n_agents, N_LANES): the lanes the next step would carry out, the current target lane always; a choice the
+        shield would veto leaves the CAV where it heads, as choosing that lane does."""
+        return self.driver.open_lanes(self.snapshot, self.target_lane)[: self.n_agents]
 
     def commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         chosen = np.asarray(actions).reshape(-1).astype(int)

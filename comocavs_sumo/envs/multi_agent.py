@@ -21,7 +21,7 @@ from typing import ClassVar
 import numpy as np
 
 from comocavs_sumo.base.config import ScenarioConfig
-from comocavs_sumo.base.errors import ConfigError
+from comocavs_sumo.base.errors import ComocavsError, ConfigError
 from comocavs_sumo.base.lanes import current_lanes
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import Controller
@@ -171,6 +171,11 @@ class MultiAgentCoSimEnv(ABC):
 
     def on_new_episodes(self, agents: np.ndarray, snap: Snapshot) -> None:  # noqa: B027 (optional hook)
         """Agents ``agents`` start new episodes in ``snap`` (after a reset or a re-spawn)."""
+
+    def action_choices(self) -> np.ndarray:
+        """(n_agents, n_actions): which discrete actions of the next step are open to each agent (training with
+        ``ppo.mask_vetoed``); only an env with discrete actions and a shield has them."""
+        raise ComocavsError(f"{type(self).__name__} has no action choices to mask: its actions are not lanes")
 
     def heading_lanes(self) -> np.ndarray:
         """The lane each CAV heads for (what ``render`` draws): the lane it is in, unless the env keeps target lanes."""

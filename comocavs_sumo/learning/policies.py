@@ -102,6 +102,12 @@ class ExpertDriver:
         """The experts and shield a gate env config names."""
         return cls(load_experts(cfg, track, scenario, allow_mismatch), SafetyShield(track, scenario, cfg.shield))
 
+    def open_lanes(self, snap: Snapshot, current: np.ndarray) -> np.ndarray:
+        """(n_cavs, N_LANES): the lanes :meth:`drive` would let each CAV target (every lane with the shield off)."""
+        if not self.shield.enabled:
+            return np.ones((snap.n_cavs, N_LANES), dtype=bool)
+        return self.shield.open_lanes(snap, self.shield.gaps(snap, current), current)
+
     def drive(
         self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -25,7 +25,7 @@ import pickle
 from collections.abc import Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -35,6 +35,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.distributions import CategoricalDistribution, DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import RolloutBufferSamples
 from stable_baselines3.common.vec_env import VecEnv
 from torch.distributions import Distribution
 
@@ -53,6 +54,9 @@ class RolloutRequest:
     gamma: float
     seed: int
     """Seeds the worker's action noise for this rollout (see :func:`rollout_seed`)."""
+    mask_actions: bool = False
+    """Draw each action among those the env leaves open (:meth:`MultiAgentCoSimEnv.action_choices`), and record
+    them (``ppo.mask_vetoed``)."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,8 @@ class Rollout:
     term_names: tuple[str, ...]
     terms: np.ndarray
     """(len(term_names), n_steps, n_agents): the weighted reward terms."""
+    choices: np.ndarray | None = None
+    """(n_steps, n_agents, n_actions): the actions open at each step, with ``mask_actions``."""
 
 
 def rollout_seed(seed: int, worker: int, iteration: int) -> int:
@@ -104,9 +110,26 @@ def _distribution_and_values(policy: ActorCriticPolicy, obs: torch.Tensor) -> tu
     return policy._get_action_dist_from_latent(latent_pi), policy.value_net(latent_vf)
 
 
-def _act(policy: ActorCriticPolicy, obs: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
-    """(actions, values, log-probabilities) as ``ActorCriticPolicy.forward`` computes them, drawn from ``generator``."""
+def masked(dist: Any, choices: torch.Tensor | None) -> Any:
+    """The categorical ``dist`` over the open actions only (``choices``: bool, one row per observation), as invalid
+    action masking does it (Huang and Ontanon 2022): the closed ones get the lowest logit, so that a step with one open
+    action has log-probability 0 and entropy 0 whatever the weights, and adds nothing to the policy's gradient."""
+    if choices is None:
+        return dist
+    logits = dist.distribution.logits
+    dist.distribution = torch.distributions.Categorical(
+        logits=torch.where(choices, logits, torch.finfo(logits.dtype).min)
+    )
+    return dist
+
+
+def _act(
+    policy: ActorCriticPolicy, obs: torch.Tensor, generator: torch.Generator, choices: torch.Tensor | None = None
+) -> tuple[torch.Tensor, ...]:
+    """(actions, values, log-probabilities) as ``ActorCriticPolicy.forward`` computes them, drawn from ``generator``
+    (among ``choices`` where given)."""
     dist, values = _distribution_and_values(policy, obs)
+    dist = masked(dist, choices)
     values = values.flatten()
     if isinstance(dist, DiagGaussianDistribution):
         normal = dist.distribution
@@ -139,11 +162,17 @@ def sample_rollout(env: MultiAgentCoSimEnv, request: RolloutRequest) -> Rollout:
     space = policy.action_space
     generator = torch.Generator().manual_seed(request.seed)
     steps: dict[str, list[np.ndarray]] = {name: [] for name in _PER_STEP}
+    choices: list[np.ndarray] = []
     # A batch of one simulation's agents: one thread is fastest (see learning.inference).
     with torch_settings(threads=1), torch.inference_mode():
         obs, starts = env.observations, env.episode_starts
         for _ in range(request.n_steps):
-            actions, values, log_probs = _act(policy, torch.as_tensor(obs), generator)
+            open_now = env.action_choices() if request.mask_actions else None
+            if open_now is not None:
+                choices.append(open_now)
+            actions, values, log_probs = _act(
+                policy, torch.as_tensor(obs), generator, None if open_now is None else torch.as_tensor(open_now)
+            )
             actions = actions.numpy()
             out = env.step(np.clip(actions, space.low, space.high) if isinstance(space, spaces.Box) else actions)
             truncated = np.flatnonzero(out.truncated)
@@ -168,6 +197,7 @@ def sample_rollout(env: MultiAgentCoSimEnv, request: RolloutRequest) -> Rollout:
         last_values=last_values,
         term_names=names,
         terms=terms,
+        choices=np.stack(choices) if choices else None,
     )
 
 
@@ -175,6 +205,37 @@ _PER_STEP = (
     "observations", "actions", "rewards", "bootstrap", "episode_starts", "values", "log_probs", "dones", "terms",
 )  # fmt: skip
 """The :class:`Rollout` fields recorded at every step (``terms`` per term, stacked on the term axis)."""
+
+
+class ChoiceSamples(NamedTuple):
+    """SB3's rollout minibatch with the open actions of each of its steps (bool, (batch, n_actions))."""
+
+    observations: torch.Tensor
+    actions: torch.Tensor
+    old_values: torch.Tensor
+    old_log_prob: torch.Tensor
+    advantages: torch.Tensor
+    returns: torch.Tensor
+    choices: torch.Tensor
+
+
+class ChoiceRolloutBuffer(RolloutBuffer):
+    """SB3's rollout buffer that also keeps each step's open actions (``ppo.mask_vetoed``), shuffled with the rest."""
+
+    choices: np.ndarray
+
+    def reset(self) -> None:
+        super().reset()
+        self.choices = np.ones((self.buffer_size, self.n_envs, int(self.action_space.n)), dtype=bool)
+
+    def get(self, batch_size: int | None = None) -> Iterator[ChoiceSamples]:  # type: ignore[override]
+        if not self.generator_ready:  # SB3 flattens its own arrays once, on the first call
+            self.choices = self.swap_and_flatten(self.choices)
+        yield from super().get(batch_size)  # type: ignore[misc]
+
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> ChoiceSamples:  # type: ignore[override]
+        samples: RolloutBufferSamples = super()._get_samples(batch_inds, env)
+        return ChoiceSamples(*samples, choices=torch.as_tensor(self.choices[batch_inds]))
 
 
 class CoSimPPO(PPO):
@@ -191,6 +252,20 @@ class CoSimPPO(PPO):
     """The policy a fine-tune stays near (its ``--init``), with :attr:`anchor_kl` (``ppo.anchor_kl``)."""
     anchor_kl: float = 0.0
     anchor_decay_iters: int = 0
+    mask_vetoed: bool = False
+    """Sample and learn each lane choice among the lanes the shield leaves open (``ppo.mask_vetoed``); needs a
+    :class:`ChoiceRolloutBuffer`."""
+
+    def mask_vetoed_choices(self) -> None:
+        """Turn on :attr:`mask_vetoed`, with the buffer that keeps the open choices."""
+        if not isinstance(self.action_space, spaces.Discrete):
+            raise ComocavsError("ppo.mask_vetoed masks lane choices; this policy's actions are not discrete")
+        self.mask_vetoed = True
+        if not isinstance(self.rollout_buffer, ChoiceRolloutBuffer):
+            self.rollout_buffer = ChoiceRolloutBuffer(
+                self.n_steps, self.observation_space, self.action_space, device=self.device, gamma=self.gamma,
+                gae_lambda=self.gae_lambda, n_envs=self.n_envs,
+            )  # fmt: skip
 
     def train(self) -> None:
         cores = len(os.sched_getaffinity(0))
@@ -198,15 +273,16 @@ class CoSimPPO(PPO):
         warmup = frozen_actor(self.policy) if iteration <= self.value_warmup_iters else nullcontext()
         weight = anchor_weight(self.anchor_kl, self.anchor_decay_iters, iteration)
         with torch_settings(threads=min(cores, self.update_threads or cores)), warmup:
-            if self.anchor is None or weight == 0.0:
+            if (self.anchor is None or weight == 0.0) and not self.mask_vetoed:
                 super().train()
             else:
-                self._train_anchored(weight)
+                self._train_own(weight if self.anchor is not None else 0.0)
 
-    def _train_anchored(self, weight: float) -> None:
+    def _train_own(self, weight: float) -> None:
         """SB3's PPO update (clipped surrogate, value and entropy losses over ``n_epochs`` passes of minibatches, no
-        value clipping) plus ``weight`` x KL(anchor || policy) on each minibatch's observations: a fine-tune pulled
-        back towards the policy it started from."""
+        value clipping) plus ``weight`` x KL(anchor || policy) on each minibatch's observations (a fine-tune pulled
+        back towards the policy it started from), the distributions over the open actions only with
+        :attr:`mask_vetoed`."""
         policy, anchor = self.policy, self.anchor
         policy.set_training_mode(True)
         self._update_learning_rate(policy.optimizer)
@@ -217,7 +293,9 @@ class CoSimPPO(PPO):
                 actions = batch.actions
                 if isinstance(self.action_space, spaces.Discrete):
                     actions = actions.long().flatten()
+                choices = batch.choices if self.mask_vetoed else None
                 dist, values = _distribution_and_values(policy, batch.observations)
+                dist = masked(dist, choices)
                 log_prob, entropy = dist.log_prob(actions), dist.entropy()
                 advantages = batch.advantages
                 if self.normalize_advantage and len(advantages) > 1:
@@ -226,10 +304,12 @@ class CoSimPPO(PPO):
                 pg_loss = -torch.min(advantages * ratio, advantages * torch.clamp(ratio, 1 - clip, 1 + clip)).mean()
                 value_loss = torch.nn.functional.mse_loss(batch.returns, values.flatten())
                 entropy_loss = -torch.mean(entropy)
-                with torch.no_grad():
-                    anchored = anchor.get_distribution(batch.observations)
-                kl = torch.distributions.kl_divergence(anchored.distribution, dist.distribution)
-                anchor_loss = (kl.sum(dim=1) if kl.dim() > 1 else kl).mean()
+                anchor_loss = torch.zeros(())
+                if weight > 0.0:
+                    with torch.no_grad():
+                        anchored = masked(anchor.get_distribution(batch.observations), choices)
+                    kl = torch.distributions.kl_divergence(anchored.distribution, dist.distribution)
+                    anchor_loss = (kl.sum(dim=1) if kl.dim() > 1 else kl).mean()
                 loss = pg_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss + weight * anchor_loss
                 policy.optimizer.zero_grad()
                 loss.backward()
@@ -250,12 +330,16 @@ class CoSimPPO(PPO):
                           ("kl", "approx_kl"), ("anchor_kl", "anchor_kl"), ("clip", "clip_fraction")):  # fmt: skip
             self.logger.record(f"train/{name}", float(np.mean(logs[key])))
         self.logger.record("train/anchor_weight", weight)
+        if self.mask_vetoed:
+            self.logger.record("train/open_choice_share", float(np.mean(self.rollout_buffer.choices.all(axis=-1))))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
 
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
     ) -> bool:
         if not isinstance(env, CoSimVecEnv) or self.use_sde:
+            if self.mask_vetoed:
+                raise ComocavsError("ppo.mask_vetoed needs the rollouts sampled in the simulations (a CoSimVecEnv)")
             return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
@@ -263,7 +347,9 @@ class CoSimPPO(PPO):
         iteration = self.num_timesteps // (n_rollout_steps * env.num_envs)
         policy = pickled_policy(self.policy)
         requests = [
-            RolloutRequest(policy, n_rollout_steps, self.gamma, rollout_seed(self.seed or 0, k, iteration))
+            RolloutRequest(
+                policy, n_rollout_steps, self.gamma, rollout_seed(self.seed or 0, k, iteration), self.mask_vetoed
+            )
             for k in range(env.n_simulations)
         ]
         parts: list[Rollout] = env.call(sample_rollout, requests)
@@ -279,6 +365,8 @@ class CoSimPPO(PPO):
         self.ep_info_buffer.extend(info for _, info in episodes)
         if isinstance(self.action_space, spaces.Discrete):
             actions = actions[..., None]
+        if self.mask_vetoed:
+            rollout_buffer.choices[:] = joined("choices")
         for t in range(n_rollout_steps):
             rollout_buffer.add(
                 obs[t], actions[t], learned_rewards[t], starts[t], torch.as_tensor(values[t]),

@@ -38,6 +38,7 @@ from comocavs_sumo.envs.monolithic_env import MonolithicEnvConfig
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.learning.backbones import BACKBONES
 from comocavs_sumo.learning.checkpoints import (
+    GATE_KIND,
     MODEL_FILE,
     check_metadata,
     latest_checkpoint,
@@ -93,12 +94,17 @@ class PPOParams:
     towards the policy it started from (0: none; above 0 needs ``--init``)."""
     anchor_decay_iters: int = 0
     """Iterations over which ``anchor_kl`` falls linearly to 0 (0: it stays)."""
+    mask_vetoed: bool = False
+    """A gate's lane choices drawn and learnt among the lanes the shield leaves open (invalid-action masking): a
+    choice the shield would veto changes nothing, so without the mask its advantage is noise the policy follows."""
 
     def __post_init__(self) -> None:
         for name in ("n_iters", "checkpoint_every"):
             check_count(f"ppo.{name}", getattr(self, name), 1)
         check_count("ppo.value_warmup_iters", self.value_warmup_iters, 0, self.n_iters, "iterations of the run")
         check_count("ppo.anchor_decay_iters", self.anchor_decay_iters, 0, self.n_iters, "iterations of the run")
+        if not isinstance(self.mask_vetoed, bool):
+            raise ConfigError(f"ppo.mask_vetoed = {self.mask_vetoed!r} is not allowed; allowed: true or false")
         if not 0.0 <= self.anchor_kl < math.inf:
             raise ConfigError(f"ppo.anchor_kl = {self.anchor_kl} is out of range; allowed: a number >= 0")
         check_count("ppo.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES, "a rollout is held in memory")
@@ -461,6 +467,8 @@ def run_training(
         _check_init(Path(init), job)
     elif cfg.ppo.anchor_kl > 0 and not resume:
         raise ConfigError(f"ppo.anchor_kl = {cfg.ppo.anchor_kl} keeps a fine-tune near its --init policy: give --init")
+    if cfg.ppo.mask_vetoed and job.kind != GATE_KIND:
+        raise ConfigError(f"ppo.mask_vetoed masks a gate's lane choices; a {job.kind} policy has none; allowed: false")
     if evaluator is not None:
         check_count("eval_every", eval_every, 1)
         if cfg.ppo.n_workers == 0:  # the evaluations' simulations would share this process with the env's
@@ -603,6 +611,8 @@ def _fine_tune(model: CoSimPPO, p: PPOParams, init: Path | str | None, job: Trai
     """Give ``model`` the fine-tune's settings of ``p``: the value warm-up, and the KL anchor (``init``'s policy)."""
     model.value_warmup_iters = p.value_warmup_iters
     model.anchor_kl, model.anchor_decay_iters = p.anchor_kl, p.anchor_decay_iters
+    if p.mask_vetoed:
+        model.mask_vetoed_choices()
     if p.anchor_kl > 0:
         if init is None:  # a resumed run that did not start from a trained policy
             raise ConfigError(
