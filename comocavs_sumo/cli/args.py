@@ -40,6 +40,14 @@ def controller_name(text: str) -> str:
     return text
 
 
+def check_controllers(names: list[str]) -> None:
+    """Before any run: ``--controllers`` names each controller once, and each one's class imports and can run."""
+    if len(set(names)) != len(names):
+        raise ComocavsError(f"--controllers {' '.join(names)} names a controller twice")
+    for name in names:
+        controller_class(name)
+
+
 def non_negative_int(text: str) -> int:
     try:
         value = int(text)

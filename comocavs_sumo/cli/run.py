@@ -19,6 +19,7 @@ from comocavs_sumo.cli.args import (
     add_sumo_args,
     add_workers_arg,
     backend_from_args,
+    check_controllers,
     check_outputs,
     check_seeds,
     controller_name,
@@ -124,11 +125,9 @@ def compare_command(args: argparse.Namespace) -> int:
 
     check_seeds(args.seeds)
     check_outputs(args.json, args.markdown, args.plot)
-    if len(set(args.controllers)) != len(args.controllers):
-        raise ComocavsError(f"--controllers {' '.join(args.controllers)} names a controller twice")
     controllers = list(args.controllers) + ([] if args.reference in args.controllers else [args.reference])
-    for name in controllers:
-        controller_class(name)  # unknown names fail before any run
+    check_controllers(list(args.controllers))
+    controller_class(args.reference)
     if args.plot is not None:
         check_picture_path(args.plot, (".png",))
     cfg = scenario_from_args(args)

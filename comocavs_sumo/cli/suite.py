@@ -17,6 +17,7 @@ from comocavs_sumo.cli.args import (
     add_suite_scope_args,
     add_workers_arg,
     cdgmp_settings,
+    check_controllers,
     check_outputs,
     check_seeds,
     command_line,
@@ -25,7 +26,6 @@ from comocavs_sumo.cli.args import (
 )
 from comocavs_sumo.cli.output import report_written, write_output
 from comocavs_sumo.control.base import ControllerOptions
-from comocavs_sumo.evaluation.registry import controller_class
 from comocavs_sumo.learning.backbone_names import check_backbone_name
 
 DEFAULT_CONTROLLERS = (
@@ -50,10 +50,7 @@ def suite_command(args: argparse.Namespace) -> int:
     for picture in (args.plot, args.profile):
         if picture is not None:
             check_picture_path(picture, (".png",))
-    if len(set(args.controllers)) != len(args.controllers):
-        raise ComocavsError(f"--controllers {' '.join(args.controllers)} names a controller twice")
-    for name in args.controllers:
-        controller_class(name)  # a controller that cannot run fails before any run
+    check_controllers(list(args.controllers))
     if len(set(args.backbones)) != len(args.backbones):
         raise ComocavsError(f"--backbones {' '.join(args.backbones)} names a backbone twice")
     for backbone in args.backbones:

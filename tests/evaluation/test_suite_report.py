@@ -3,6 +3,7 @@ computed (the committed reports as the cases; nothing runs SUMO)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import pytest
@@ -68,3 +69,14 @@ def test_a_variant_added_from_another_suite_is_measured_beside_the_columns():
         with_variant(data, {**data, "seeds": [6, 7, 8, 9, 10, 11]}, "other")
     with pytest.raises(ComocavsError, match="the added suite has no column 'cdgmp \\(lstm\\)'"):
         with_variant(data, data, "other", column="cdgmp (lstm)")
+
+
+def test_the_commands_interval_choices_are_the_reports_metrics():
+    """The CLI names the metrics without importing the report (start-up); they must stay the same."""
+    from comocavs_sumo.cli.main import build_parser
+    from comocavs_sumo.evaluation.suite_report import INTERVAL_METRICS
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices["suite-report"]
+    intervals = next(a for a in sub._actions if a.dest == "intervals")
+    assert tuple(intervals.choices) == tuple(INTERVAL_METRICS)
