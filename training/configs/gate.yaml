@@ -271,3 +271,34 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_masked_short:
+    # `taught_fine_tune_masked` with a horizon of 2 s instead of 10 (gamma 0.95, GAE lambda 0.9): with the traffic
+    # drawn anew every 2,048 steps, the returns of a 10 s horizon varied far more than a lane choice moves them (the
+    # masked fine-tune's value loss stayed near 150, issue 47); a lane change pays off within seconds.
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gamma: 0.95
+      gae_lambda: 0.9
+      entropy_epsilon: 0.0
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 0
+      mask_vetoed: true
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.5
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
