@@ -271,18 +271,19 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
-  taught_fine_tune_masked_short:
-    # `taught_fine_tune_masked` with a horizon of 2 s instead of 10 (gamma 0.95, GAE lambda 0.9): with the traffic
-    # drawn anew every 2,048 steps, the returns of a 10 s horizon varied far more than a lane choice moves them (the
-    # masked fine-tune's value loss stayed near 150, issue 47); a lane change pays off within seconds.
+  taught_fine_tune_masked_mc:
+    # `taught_fine_tune_masked` with the lane-change price of `taught_fine_tune_speed` (0.05) and GAE lambda 1.0 (the
+    # discounted return itself, no critic in the sum): the masked fine-tune with the price 0.5 and lambda 0.95 learnt
+    # to stop changing lanes (seed 1: 3 lane changes in 1,000 steps of `default` against the taught gate's 63, behind
+    # slow leaders 94 % of the time): the price is paid at once and for sure, while lambda 0.95 over a critic that had
+    # not learnt these returns counted little of the speed a change wins over the following seconds (issue 47).
     ppo:
       n_iters: 60
       num_epochs: 10
       lr: 3.0e-5
       lr_min: 1.0e-5
       clip_epsilon: 0.1
-      gamma: 0.95
-      gae_lambda: 0.9
+      gae_lambda: 1.0
       entropy_epsilon: 0.0
       value_warmup_iters: 10
       anchor_kl: 1.0
@@ -291,7 +292,7 @@ presets:
     env:
       rewards:
         agent_collision: 20.0
-        lane_change: 0.5
+        lane_change: 0.05
         risky_lane: 0.0
         safe_lane: 0.0
         speed: 1.0
