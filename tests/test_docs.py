@@ -3,9 +3,12 @@ they promise, and the Python examples of the README and the quick-start and envi
 
 from __future__ import annotations
 
+import html
+import json
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -19,13 +22,19 @@ EXAMPLE_PAGES = ("README.md", "docs/index.md", "docs/environments.md")
 PYTHON_BLOCK = re.compile(r"^```python\n(.*?)^```", re.MULTILINE | re.DOTALL)
 
 
-def test_the_site_builds_strictly(tmp_path):
-    site = tmp_path / "site"
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    """The site built with --strict (once per module)."""
+    site = tmp_path_factory.mktemp("docs") / "site"
     done = subprocess.run(
         [str(Path(sys.executable).parent / "mkdocs"), "build", "--strict", "--site-dir", str(site)],
         cwd=SOURCE_ROOT, capture_output=True, text=True, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
     )  # fmt: skip
     assert done.returncode == 0 and "WARNING" not in done.stderr, done.stderr[-3000:]
+    return site
+
+
+def test_the_site_builds_strictly(site):
     cli = (site / "cli" / "index.html").read_text()
     commands = next(a for a in build_parser()._actions if a.dest == "command").choices
     assert all(f"comocavs {name}" in cli for name in commands)
@@ -128,3 +137,48 @@ def test_the_readme_quotes_the_committed_suite():
     teacher = next(line for line in suite_report(data, "rule-teacher", None) if line.startswith("- cdgmp"))
     probability = teacher[teacher.index("= ") + 2 : teacher.index(", over")]
     assert f"P(cdgmp (transformer) > rule-teacher) = {probability}" in " ".join(readme.split())
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+SEEN_PAGES = ("", "own-controller/", "cosim/", "suite/", "reports/suite/", "cli/", "changelog/")
+"""The home page and one page of each section of the navigation."""
+PAGE_CHECK = """<script>
+window.addEventListener('load', () => {
+  const images = [...document.images];
+  const root = document.documentElement;
+  document.body.setAttribute('data-check', JSON.stringify({
+    images: images.length,
+    broken: images.filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.getAttribute('src')),
+    scroll_width: root.scrollWidth, width: root.clientWidth}));
+});
+</script>"""
+
+
+def _seen_by_chromium(page: Path) -> dict:
+    """What headless Chromium at 1,280 px finds on ``page`` once it has loaded: its images, those that did not load,
+    and the page's width against the window's."""
+    page.write_text(page.read_text().replace("</body>", PAGE_CHECK + "</body>"))
+    done = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--window-size=1280,900",
+         "--virtual-time-budget=10000", "--dump-dom", page.as_uri()],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    found = re.search(r'data-check="([^"]*)"', done.stdout)
+    assert found, f"{page}: no check result ({done.returncode}): {done.stderr[-2000:]}"
+    return json.loads(html.unescape(found.group(1)))
+
+
+@pytest.mark.long
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (`.ci/run` installs Debian's chromium)")
+def test_the_site_renders_in_chromium(site, tmp_path):
+    """As a user sees it: the home page and a page of each section render at 1,280 px, every image loads, and nothing
+    is wider than the window. A page made to fail both checks shows that they can."""
+    control = tmp_path / "control.html"
+    control.write_text('<html><body><img src="missing.png"><div style="width:3000px">wide</div></body></html>')
+    failing = _seen_by_chromium(control)
+    assert failing["broken"] == ["missing.png"] and failing["scroll_width"] > failing["width"]
+    seen = {name or "home": _seen_by_chromium(site / name / "index.html") for name in SEEN_PAGES}
+    for name, found in seen.items():
+        assert not found["broken"], f"{name}: images that did not load: {found['broken']}"
+        assert found["scroll_width"] <= found["width"], f"{name}: {found['scroll_width']} px wide in {found['width']}"
+    assert seen["home"]["images"] >= 2  # the ring GIF and the suite's chart
