@@ -43,6 +43,7 @@ plugins:
 nav:
   - Home: index.md
   - Tutorials:
+      - Your first evaluation: first-evaluation.md
       - Your own controller: own-controller.md
   - Concepts:
       - The co-simulation: cosim.md

@@ -124,6 +124,31 @@ def test_the_own_controller_tutorial_runs_as_written(tmp_path):
     assert done.returncode == 2 and done.stderr.strip() == error
 
 
+@pytest.mark.sumo
+@pytest.mark.long
+def test_the_first_evaluation_tutorial_runs_as_written(tmp_path):
+    """Each command of the first tutorial as a user types it (the console script): it succeeds, writes what the page
+    says, and prints the tables the page explains (their header lines as quoted; the numbers may differ a little on
+    another CPU, as the evaluation page says)."""
+    page = (SOURCE_ROOT / "docs" / "first-evaluation.md").read_text()
+    commands = [shlex.split(block) for block in BASH_BLOCK.findall(page)]
+    assert [c[:2] for c in commands] == [["comocavs", "evaluate"], ["comocavs", "compare"], ["comocavs", "render"]]
+    quoted = re.findall(r"^```text\n(.*?)\n```", page, re.MULTILINE | re.DOTALL)
+    script = Path(sys.executable).parent / "comocavs"
+    printed = []
+    for command in commands:
+        line = [str(script), *command[1:], "--no-progress"]
+        done = subprocess.run(line, cwd=tmp_path, capture_output=True, text=True)
+        assert done.returncode == 0, f"{' '.join(command)}:\n{done.stderr[-3000:]}"
+        printed.append(done.stdout)
+    evaluate_header, *_, summary = quoted[0].splitlines()
+    assert evaluate_header in printed[0].splitlines()
+    assert summary.split(" 0.")[0] in printed[0] and "over 9 runs (3 policies x 3 seeds) x 600 steps" in printed[0]
+    compare_header = printed[1].splitlines()[0]
+    assert all(part.strip() in compare_header for part in quoted[1].splitlines()[0].split("...") if part.strip())
+    assert all((tmp_path / name).stat().st_size > 0 for name in ("first.json", "first.md", "first.gif"))
+
+
 def test_the_readme_quotes_the_committed_suite():
     """The README is read where no hook runs (a repository's front page): its suite table and the sentence against
     the teacher are checked against what ``comocavs suite-report`` makes of the committed report."""
