@@ -282,12 +282,14 @@ class CoSimPPO(PPO):
         """SB3's PPO update (clipped surrogate, value and entropy losses over ``n_epochs`` passes of minibatches, no
         value clipping) plus ``weight`` x KL(anchor || policy) on each minibatch's observations (a fine-tune pulled
         back towards the policy it started from), the distributions over the open actions only with
-        :attr:`mask_vetoed`."""
+        :attr:`mask_vetoed`; with ``target_kl``, an update's epochs stop where SB3's stop (the approximate KL to the
+        rollout's policy over 1.5 x ``target_kl`` on a minibatch, before its step)."""
         policy, anchor = self.policy, self.anchor
         policy.set_training_mode(True)
         self._update_learning_rate(policy.optimizer)
         clip = self.clip_range(self._current_progress_remaining)
         logs: dict[str, list[float]] = {k: [] for k in ("pg", "value", "entropy", "kl", "anchor_kl", "clip")}
+        stopped = False
         for _ in range(self.n_epochs):
             for batch in self.rollout_buffer.get(self.batch_size):
                 actions = batch.actions
@@ -311,13 +313,16 @@ class CoSimPPO(PPO):
                     kl = torch.distributions.kl_divergence(anchored.distribution, dist.distribution)
                     anchor_loss = (kl.sum(dim=1) if kl.dim() > 1 else kl).mean()
                 loss = pg_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss + weight * anchor_loss
+                with torch.no_grad():
+                    log_ratio = log_prob - batch.old_log_prob
+                    approx_kl = torch.mean(torch.exp(log_ratio) - 1 - log_ratio).item()
+                if self.target_kl is not None and approx_kl > 1.5 * self.target_kl:
+                    stopped = True
+                    break
                 policy.optimizer.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
                 policy.optimizer.step()
-                with torch.no_grad():
-                    log_ratio = log_prob - batch.old_log_prob
-                    approx_kl = torch.mean(torch.exp(log_ratio) - 1 - log_ratio).item()
                 for key, value in zip(
                     logs,
                     (pg_loss.item(), value_loss.item(), entropy_loss.item(), approx_kl, anchor_loss.item(),
@@ -326,9 +331,11 @@ class CoSimPPO(PPO):
                 ):  # fmt: skip
                     logs[key].append(value)
             self._n_updates += 1
+            if stopped:
+                break
         for key, name in (("pg", "policy_gradient_loss"), ("value", "value_loss"), ("entropy", "entropy_loss"),
                           ("kl", "approx_kl"), ("anchor_kl", "anchor_kl"), ("clip", "clip_fraction")):  # fmt: skip
-            self.logger.record(f"train/{name}", float(np.mean(logs[key])))
+            self.logger.record(f"train/{name}", float(np.mean(logs[key])) if logs[key] else float("nan"))
         self.logger.record("train/anchor_weight", weight)
         if self.mask_vetoed:
             self.logger.record("train/open_choice_share", float(np.mean(self.rollout_buffer.choices.all(axis=-1))))

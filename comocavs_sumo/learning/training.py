@@ -94,6 +94,9 @@ class PPOParams:
     towards the policy it started from (0: none; above 0 needs ``--init``)."""
     anchor_decay_iters: int = 0
     """Iterations over which ``anchor_kl`` falls linearly to 0 (0: it stays)."""
+    target_kl: float | None = None
+    """An update's epochs stop once a minibatch's approximate KL to the rollout's policy passes 1.5 x this (SB3's
+    ``target_kl``); None: every epoch runs."""
     mask_vetoed: bool = False
     """A gate's lane choices drawn and learnt among the lanes the shield leaves open (invalid-action masking): a
     choice the shield would veto changes nothing, so without the mask its advantage is noise the policy follows."""
@@ -103,6 +106,8 @@ class PPOParams:
             check_count(f"ppo.{name}", getattr(self, name), 1)
         check_count("ppo.value_warmup_iters", self.value_warmup_iters, 0, self.n_iters, "iterations of the run")
         check_count("ppo.anchor_decay_iters", self.anchor_decay_iters, 0, self.n_iters, "iterations of the run")
+        if self.target_kl is not None and not 0.0 < self.target_kl < math.inf:
+            raise ConfigError(f"ppo.target_kl = {self.target_kl} is out of range; allowed: a number > 0, or null (off)")
         if not isinstance(self.mask_vetoed, bool):
             raise ConfigError(f"ppo.mask_vetoed = {self.mask_vetoed!r} is not allowed; allowed: true or false")
         if not 0.0 <= self.anchor_kl < math.inf:
@@ -399,6 +404,7 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
         gae_lambda=p.gae_lambda,
         clip_range=p.clip_epsilon,
         ent_coef=p.entropy_epsilon,
+        target_kl=p.target_kl,
         max_grad_norm=p.max_grad_norm,
         seed=cfg.seed,
         device="cpu",
@@ -610,6 +616,7 @@ def trim_curve(path: Path, steps: int) -> None:
 def _fine_tune(model: CoSimPPO, p: PPOParams, init: Path | str | None, job: TrainingJob, obs_size: int) -> None:
     """Give ``model`` the fine-tune's settings of ``p``: the value warm-up, and the KL anchor (``init``'s policy)."""
     model.value_warmup_iters = p.value_warmup_iters
+    model.target_kl = p.target_kl  # on resume too: this config's
     model.anchor_kl, model.anchor_decay_iters = p.anchor_kl, p.anchor_decay_iters
     if p.mask_vetoed:
         model.mask_vetoed_choices()

@@ -1,6 +1,6 @@
 """``ppo.mask_vetoed``: a gate's lane choices drawn and learnt among the lanes the shield leaves open (invalid-action
 masking). What is open is what the shield carries out; a step with one open lane adds nothing to the policy's
-gradient; the rollouts draw no closed lane; the masked update runs in a real training."""
+gradient; the rollouts draw no closed lane; ``ppo.target_kl`` stops an update's epochs."""
 
 from __future__ import annotations
 
@@ -97,6 +97,7 @@ def test_masked_rollouts_draw_only_open_lanes_and_the_update_leaves_closed_steps
         taken = np.take_along_axis(buffer.choices, buffer.actions.astype(int), axis=-1)
         assert taken.all() and not buffer.choices.all()
         # With every step left one choice (the lane each took), the update moves the critic but not the actor's head.
+        drawn = buffer.choices.copy()
         buffer.choices[:] = False
         np.put_along_axis(buffer.choices, buffer.actions.astype(int), True, axis=-1)
         actor = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
@@ -107,5 +108,20 @@ def test_masked_rollouts_draw_only_open_lanes_and_the_update_leaves_closed_steps
         assert not all(
             torch.equal(p, b) for p, b in zip(model.policy.value_net.parameters(), critic_before, strict=True)
         )
+        # ppo.target_kl stops the epochs as SB3 does: the first minibatch is still the rollout's policy (KL about 0)
+        # and takes its step, a large one here; after it the KL is past the target, and the update stops before
+        # the next minibatch's step.
+        buffer.choices[:] = buffer.swap_and_flatten(drawn)  # the rollout's own
+        steps = []
+        step = model.policy.optimizer.step
+        model.policy.optimizer.step = lambda *a, **k: steps.append(1) or step(*a, **k)
+        updates = model._n_updates
+        model.lr_schedule = lambda _: 0.5
+        model.target_kl = 0.01
+        model.train()
+        assert len(steps) == 1 and model._n_updates == updates + 1
+        model.target_kl = None
+        model.train()
+        assert len(steps) == 1 + model.n_epochs * (64 * venv.num_envs // model.batch_size)
     finally:
         venv.close()

@@ -303,3 +303,35 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_masked_kl:
+    # `taught_fine_tune_masked` with SB3's early stop of an update at an approximate KL of 1.5 x 0.01 to the
+    # rollout's policy: in the masked and anchored fine-tunes one traffic draw's updates ran away (approximate KL
+    # 0.03-0.07 per update and a third of the samples clipped at iterations 14-16, the gate's entropy from 0.02 to
+    # 0.37 nats), after which its argmax stopped changing lanes and its samples dithered (issue 47).
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 0
+      mask_vetoed: true
+      target_kl: 0.01
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.5
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
