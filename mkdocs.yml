@@ -45,12 +45,12 @@ nav:
   - Tutorials:
       - Your first evaluation: first-evaluation.md
       - Your own controller: own-controller.md
-  - Concepts:
+  - Explanation:
       - The co-simulation: cosim.md
       - Controllers: controllers.md
       - Experts: experts.md
       - Environments: environments.md
-  - Using it:
+  - How-to guides:
       - Commands at a glance: commands.md
       - Training: training.md
       - Evaluation: evaluation.md
