@@ -31,13 +31,16 @@ demo: setup $(NET)
 	$(BIN)/comocavs compare --controllers cdgmp sumo-lc2013 --seeds 0 1 2 3 4 5 --steps 2000 --workers 2 --markdown results/demo.md --plot results/demo.png
 	$(BIN)/comocavs render --controller cdgmp --seed 1 --steps 300 --every 3 --out results/demo_cdgmp.gif
 
-# The fast tier: every layer's logic, short real-SUMO runs, one short PPO update, the CLI's errors.
+# The fast tier: every layer's logic, short real-SUMO runs, one short PPO update, the CLI's errors; its tests run
+# one per core (pytest-xdist: one process, so one libsumo simulation, per core).
 test: setup $(NET)
-	$(BIN)/python -m pytest -m "not long"
+	$(BIN)/python -m pytest -m "not long" -n auto
 
-# Both tiers: the fast one plus the long tests (trainings, sweeps, Ray clusters, the wheel, ...); CI runs this.
+# Both tiers: the fast one as above, then the long tests (trainings, sweeps, Ray clusters, the wheel, ...) one at a
+# time, since they start worker processes of their own; CI runs this.
 test-all: setup $(NET)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not long" -n auto
+	$(BIN)/python -m pytest -m long
 
 docs: setup
 	$(BIN)/mkdocs build --strict --site-dir site
