@@ -10,6 +10,7 @@ from comocavs_sumo.base.config import ScenarioConfig, from_dict
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.lanes import N_LANES
 from comocavs_sumo.control.base import ShieldReport
+from comocavs_sumo.control.gaps import LaneGaps
 from comocavs_sumo.control.shield import SafetyShield
 from comocavs_sumo.envs.actions import action_to_commands
 from comocavs_sumo.envs.gate_env import GateEnvConfig
@@ -94,6 +95,7 @@ class ExpertDriver:
         self.shield = shield
         self.last_report: ShieldReport | None = None
         """What the shield changed in the last :meth:`drive` (None with the shield off)."""
+        self._last_gaps: tuple[Snapshot, np.ndarray, LaneGaps] | None = None
 
     @classmethod
     def for_gate(
@@ -106,13 +108,23 @@ class ExpertDriver:
         """(n_cavs, N_LANES): the lanes :meth:`drive` would let each CAV target (every lane with the shield off)."""
         if not self.shield.enabled:
             return np.ones((snap.n_cavs, N_LANES), dtype=bool)
-        return self.shield.open_lanes(snap, self.shield.gaps(snap, current), current)
+        return self.shield.open_lanes(snap, self._gaps(snap, current), current)
+
+    def _gaps(self, snap: Snapshot, current: np.ndarray) -> LaneGaps:
+        """The shield's gaps of ``snap`` with these target lanes, computed once: a masked training step asks for them
+        in :meth:`open_lanes` and again in :meth:`drive`."""
+        last = self._last_gaps
+        if last is not None and last[0] is snap and np.array_equal(last[1], current):
+            return last[2]
+        gaps = self.shield.gaps(snap, current)
+        self._last_gaps = (snap, np.array(current, copy=True), gaps)
+        return gaps
 
     def drive(
         self, snap: Snapshot, current: np.ndarray, chosen: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(target lane, speed, steering) of every CAV, given its current target lane and the gate's choice."""
-        gaps = self.shield.gaps(snap, current) if self.shield.enabled else None
+        gaps = self._gaps(snap, current) if self.shield.enabled else None
         target = self.shield.lanes(snap, gaps, current, chosen) if gaps is not None else np.asarray(chosen, dtype=int)
         self.last_report = None
         obs = self.experts[0].observations(snap, target)
