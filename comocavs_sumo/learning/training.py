@@ -97,6 +97,10 @@ class PPOParams:
     target_kl: float | None = None
     """An update's epochs stop once a minibatch's approximate KL to the rollout's policy passes 1.5 x this (SB3's
     ``target_kl``); None: every epoch runs."""
+    entropy_price: float = 0.0
+    """A price on the policy's entropy (the entropy bonus turned round: ``ent_coef = entropy_epsilon -
+    entropy_price``): a fine-tuned gate kept decisive, so that its argmax (as ``cdgmp`` drives) stays the choice its
+    samples make; 0: none."""
     mask_vetoed: bool = False
     """A gate's lane choices drawn and learnt among the lanes the shield leaves open (invalid-action masking): a
     choice the shield would veto changes nothing, so without the mask its advantage is noise the policy follows."""
@@ -110,6 +114,8 @@ class PPOParams:
             raise ConfigError(f"ppo.target_kl = {self.target_kl} is out of range; allowed: a number > 0, or null (off)")
         if not isinstance(self.mask_vetoed, bool):
             raise ConfigError(f"ppo.mask_vetoed = {self.mask_vetoed!r} is not allowed; allowed: true or false")
+        if not 0.0 <= self.entropy_price < math.inf:
+            raise ConfigError(f"ppo.entropy_price = {self.entropy_price} is out of range; allowed: a number >= 0")
         if not 0.0 <= self.anchor_kl < math.inf:
             raise ConfigError(f"ppo.anchor_kl = {self.anchor_kl} is out of range; allowed: a number >= 0")
         check_count("ppo.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES, "a rollout is held in memory")
@@ -403,7 +409,7 @@ def _ppo(cfg: Any, venv: CoSimVecEnv, tb_dir: Path | None, policy_kwargs: dict[s
         gamma=p.gamma,
         gae_lambda=p.gae_lambda,
         clip_range=p.clip_epsilon,
-        ent_coef=p.entropy_epsilon,
+        ent_coef=p.entropy_epsilon - p.entropy_price,
         target_kl=p.target_kl,
         max_grad_norm=p.max_grad_norm,
         seed=cfg.seed,

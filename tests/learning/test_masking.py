@@ -18,7 +18,7 @@ from comocavs_sumo.envs.gate_env import GateEnvConfig
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.learning.kinds import PolicyEnvFactory, load_config, train
 from comocavs_sumo.learning.rollouts import CoSimPPO, masked
-from comocavs_sumo.learning.training import PPOParams
+from comocavs_sumo.learning.training import PPOParams, _ppo
 
 
 def _categorical(logits: torch.Tensor) -> CategoricalDistribution:
@@ -125,3 +125,42 @@ def test_masked_rollouts_draw_only_open_lanes_and_the_update_leaves_closed_steps
         assert len(steps) == 1 + model.n_epochs * (64 * venv.num_envs // model.batch_size)
     finally:
         venv.close()
+
+
+@pytest.mark.sumo
+def test_the_entropy_price_makes_an_update_more_decisive_and_nothing_else():
+    """``ppo.entropy_price`` is SB3's entropy coefficient turned round: with no advantage to follow, an update lowers
+    the gate's entropy on the rollout's steps, where without the price it leaves the actor as it was."""
+    cfg = load_config("gate", None)
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(
+        cfg.ppo, entropy_epsilon=0.0, entropy_price=0.5, frames_per_batch=384, minibatch_size=64, num_epochs=2
+    ))
+    venv = CoSimVecEnv(PolicyEnvFactory("gate", _dense_gate_cfg()), n_workers=1, seed=3)
+    try:
+        model = _ppo(cfg, venv, None, {})
+        assert model.ent_coef == -0.5
+        model._setup_learn(64 * venv.num_envs, callback=None)
+        callback = CallbackList([])
+        callback.init_callback(model)
+        assert model.collect_rollouts(venv, callback, model.rollout_buffer, 64)
+        model.rollout_buffer.advantages[:] = 0.0
+        obs = torch.as_tensor(model.rollout_buffer.observations.reshape(-1, *venv.observation_space.shape))
+
+        def entropy() -> float:
+            with torch.no_grad():
+                return float(model.policy.get_distribution(obs).entropy().mean())
+
+        actor = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
+        before = [p.detach().clone() for p in actor]
+        entropy_before = entropy()
+        model.lr_schedule = lambda _: 1e-3
+        model.ent_coef = 0.0
+        model.train()
+        assert all(torch.equal(p, b) for p, b in zip(actor, before, strict=True))
+        model.ent_coef = -0.5
+        model.train()
+        assert entropy() < entropy_before - 1e-3
+    finally:
+        venv.close()
+    with pytest.raises(ConfigError, match=r"ppo.entropy_price = -0.1 is out of range; allowed: a number >= 0"):
+        PPOParams(entropy_price=-0.1)

@@ -335,6 +335,38 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_masked_kl_decisive:
+    # `taught_fine_tune_masked_kl` with a price on the gate's entropy (0.05 per nat): with the early stop the
+    # entropy still crept from 0.01 to 0.48 nats, and a gate near 0.5 per step dithers when sampled while its argmax
+    # flips to staying (issue 47). Kept decisive, the argmax that drives stays the choice the rollouts learn from.
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      entropy_price: 0.05
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 0
+      mask_vetoed: true
+      target_kl: 0.01
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.5
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
   taught_fine_tune_masked_kl_anchor10:
     # `taught_fine_tune_masked_kl` with ten times the KL anchor: with the early stop, no update ran away, yet the
     # gate's entropy still crept from 0.01 to 0.48 nats over 15 iterations at a KL of 0.35 to the taught gate (seed 1,
