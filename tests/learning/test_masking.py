@@ -132,9 +132,12 @@ def test_the_entropy_price_makes_an_update_more_decisive_and_nothing_else():
     """``ppo.entropy_price`` is SB3's entropy coefficient turned round: with no advantage to follow, an update lowers
     the gate's entropy on the rollout's steps, where without the price it leaves the actor as it was."""
     cfg = load_config("gate", None)
-    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(
-        cfg.ppo, entropy_epsilon=0.0, entropy_price=0.5, frames_per_batch=384, minibatch_size=64, num_epochs=2
-    ))
+    cfg = dataclasses.replace(
+        cfg,
+        ppo=dataclasses.replace(
+            cfg.ppo, entropy_epsilon=0.0, entropy_price=0.5, frames_per_batch=384, minibatch_size=64, num_epochs=2
+        ),
+    )
     venv = CoSimVecEnv(PolicyEnvFactory("gate", _dense_gate_cfg()), n_workers=1, seed=3)
     try:
         model = _ppo(cfg, venv, None, {})
