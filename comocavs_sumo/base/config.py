@@ -424,12 +424,29 @@ def scenario_names(directory: Path = SCENARIO_DIR) -> list[str]:
     return sorted(p.stem for p in Path(directory).glob("*.yaml"))
 
 
-def named_scenario_path(name: str, directory: Path = SCENARIO_DIR) -> Path:
-    """The file of scenario ``name``; an unknown name is a ConfigError listing the known ones."""
-    path = Path(directory) / f"{name}.yaml"
+SCENARIO_SUFFIXES = (".yaml", ".yml")
+
+
+def scenario_path(scenario: str, directory: Path = SCENARIO_DIR) -> Path:
+    """The file of a named scenario, or ``scenario`` itself where it is a scenario YAML of one's own (a path ending
+    in .yaml or .yml); an unknown name or a missing file is a ConfigError saying what is allowed."""
+    if scenario.endswith(SCENARIO_SUFFIXES):
+        path = Path(scenario)
+        if not path.is_file():
+            raise ConfigError(f"scenario file {scenario} does not exist; allowed: a named scenario or a scenario YAML")
+        return path
+    path = Path(directory) / f"{scenario}.yaml"
     if not path.is_file():
-        raise ConfigError(f"unknown scenario {name!r}; allowed: {', '.join(scenario_names(directory))}")
+        raise ConfigError(
+            f"unknown scenario {scenario!r}; allowed: {', '.join(scenario_names(directory))}, or a scenario YAML "
+            "(a path ending in .yaml)"
+        )
     return path
+
+
+def scenario_label(scenario: str) -> str:
+    """How results name a scenario: its name, or its YAML file's name without the suffix."""
+    return Path(scenario).stem if scenario.endswith(SCENARIO_SUFFIXES) else scenario
 
 
 def load_scenario(path: Path | None = None, **overrides: Any) -> ScenarioConfig:

@@ -11,7 +11,7 @@ from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from comocavs_sumo.base.config import ScenarioConfig, load_scenario, named_scenario_path, scenario_names
+from comocavs_sumo.base.config import ScenarioConfig, load_scenario, scenario_names, scenario_path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.io import check_output_path
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
@@ -135,13 +135,15 @@ def add_reference_arg(p: argparse.ArgumentParser) -> None:
 
 
 def add_suite_scope_args(p: argparse.ArgumentParser) -> None:
-    """What a run over the scenario suite covers: the named scenarios, the seeds and the steps per seed."""
+    """What a run over the scenario suite covers: the scenarios (named, or YAMLs of one's own), the seeds and the
+    steps per seed."""
     p.add_argument(
         "--scenarios",
         nargs="+",
         default=scenario_names(),
         metavar="NAME",
-        help="named scenarios of training/configs/scenarios/ (default: all: %(default)s)",
+        help="named scenarios of training/configs/scenarios/, or scenario YAMLs of your own (paths ending in .yaml, "
+        "named in the results by their file name) (default: all: %(default)s)",
     )
     add_seeds_arg(p)
     p.add_argument("--steps", type=positive_int, default=2000, help="simulation steps per seed (default: %(default)s)")
@@ -340,7 +342,7 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
 
 def scenario_file(args: argparse.Namespace) -> Path | None:
     """The scenario YAML that --config or --scenario names (None: the built-in defaults)."""
-    return named_scenario_path(args.scenario) if args.scenario is not None else args.config
+    return scenario_path(args.scenario) if args.scenario is not None else args.config
 
 
 def scenario_from_args(args: argparse.Namespace, controllers: list[str] | None = None) -> ScenarioConfig:

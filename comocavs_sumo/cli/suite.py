@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from comocavs_sumo.base.config import named_scenario_path
+from comocavs_sumo.base.config import scenario_path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.cli.args import (
     CONTROLLER_KINDS,
@@ -56,7 +56,7 @@ def suite_command(args: argparse.Namespace) -> int:
     for backbone in args.backbones:
         check_backbone_name(backbone)  # unknown names fail before any run
     for name in args.scenarios:
-        named_scenario_path(name)
+        scenario_path(name)
     if args.checkpoints is not None and not args.checkpoints.is_dir():
         raise ComocavsError(f"--checkpoints {args.checkpoints} is not a folder")
     from comocavs_sumo.viz.charts import save_performance_profile, save_suite_plot

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from comocavs_sumo.base.config import named_scenario_path
+from comocavs_sumo.base.config import scenario_path
 from comocavs_sumo.base.io import write_text_atomic
 from comocavs_sumo.base.paths import LC2013_TUNED_PATH
 from comocavs_sumo.cli.args import (
@@ -35,7 +35,7 @@ def tune_command(args: argparse.Namespace) -> int:
     check_seeds(args.seeds)
     check_outputs(args.out, args.json, args.markdown)
     for name in args.scenarios:
-        named_scenario_path(name)
+        scenario_path(name)
 
     def announce(t) -> None:
         if not args.no_progress:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from comocavs_sumo.base.config import ScenarioConfig, check_count, load_scenario, named_scenario_path
+from comocavs_sumo.base.config import ScenarioConfig, check_count, load_scenario, scenario_path
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.base.workers import MAX_WORKERS
 from comocavs_sumo.control.base import ControllerOptions
@@ -46,7 +46,7 @@ class FixedScenarioEvaluation:
     def __post_init__(self) -> None:
         check_count("workers", self.workers, 1, MAX_WORKERS, "one SUMO process each")
         defaults = controller_class(CONTROLLER_OF_KIND[self.kind]).scenario_defaults  # as `evaluate` runs it
-        self._configs = {name: load_scenario(named_scenario_path(name), **defaults) for name in self.scenarios}
+        self._configs = {name: load_scenario(scenario_path(name), **defaults) for name in self.scenarios}
 
     def __call__(self, policy: Path) -> dict[str, float]:
         if not self._reference:

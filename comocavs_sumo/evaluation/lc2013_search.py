@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import optuna
 
-from comocavs_sumo.base.config import ScenarioConfig, load_scenario, named_scenario_path
+from comocavs_sumo.base.config import ScenarioConfig, load_scenario, scenario_label, scenario_path
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.sumo_lane_change import TUNED_KEYS
 from comocavs_sumo.evaluation.runner import EvaluationBatch
@@ -77,7 +77,7 @@ def search_lc2013(
     announce: Callable[[Trial], None] | None = None,
 ) -> list[Trial]:
     """Run the search (see the module docstring); the trials in order, the first the defaults."""
-    configs = {name: load_scenario(named_scenario_path(name)) for name in scenarios}
+    configs = {scenario_label(name): load_scenario(scenario_path(name)) for name in scenarios}
 
     def run(params: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
         batch = EvaluationBatch(workers, False, progress=False)
@@ -94,8 +94,8 @@ def search_lc2013(
         collisions, speed = run(params)
         if not reference:
             reference.update(collisions=collisions, speed=speed)
-        ratio = float(np.mean([speed[n] / reference["speed"][n] for n in scenarios]))
-        excess = float(sum(max(collisions[n] - reference["collisions"][n], 0.0) for n in scenarios))
+        ratio = float(np.mean([speed[n] / reference["speed"][n] for n in configs]))
+        excess = float(sum(max(collisions[n] - reference["collisions"][n], 0.0) for n in configs))
         done = Trial(trial.number, params, collisions, speed, ratio, excess)
         found.append(done)
         if announce is not None:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from comocavs_sumo.base.config import load_scenario, named_scenario_path
+from comocavs_sumo.base.config import load_scenario, scenario_label, scenario_path
 from comocavs_sumo.base.errors import ComocavsError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.base import ControllerOptions
@@ -244,9 +244,10 @@ def run_suite(
 ) -> Suite:
     """Evaluate every entry on every scenario on the same seeds (all at once with ``ray``, see
     :class:`~comocavs_sumo.evaluation.runner.EvaluationBatch`); scenario files are all read (and checked) first."""
-    if len(set(scenarios)) != len(scenarios):
+    labels = [scenario_label(scenario) for scenario in scenarios]
+    if len(set(labels)) != len(labels):
         raise ComocavsError(f"--scenarios {' '.join(scenarios)} names a scenario twice")
-    configs = {name: load_scenario(named_scenario_path(name)) for name in scenarios}
+    configs = {label: load_scenario(scenario_path(s)) for label, s in zip(labels, scenarios, strict=True)}
     batch = EvaluationBatch(workers, ray, progress)
     for name, cfg in configs.items():
         for entry in entries:
@@ -256,9 +257,9 @@ def run_suite(
             batch.add_policies(key, entry.controller, cfg, seeds, steps, entry.variants(), net_dir, map_path)
     done = batch.complete_results("the suite")
     results = {name: {e.label: done[f"{name}\0{e.label}"] for e in entries} for name in configs}
-    if reference not in results[scenarios[0]]:
+    if reference not in results[labels[0]]:
         raise ComocavsError(f"the reference {reference!r} is not one of the suite's controllers")
-    return Suite([int(s) for s in seeds], steps, list(scenarios), list(entries), results, reference)
+    return Suite([int(s) for s in seeds], steps, labels, list(entries), results, reference)
 
 
 def suite_columns(reference: str) -> tuple[str, ...]:

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from comocavs_sumo.base.config import load_scenario, named_scenario_path, scenario_names
+from comocavs_sumo.base.config import load_scenario, scenario_names, scenario_path
 from comocavs_sumo.base.paths import SCENARIO_DIR
 from comocavs_sumo.evaluation.statistics import improvement_probability, iqm_interval, mean_interval
 
@@ -27,7 +27,7 @@ def test_the_suite_spans_the_traffic_the_issue_asks_for():
     names = scenario_names()
     assert "default" in names and len(names) >= 7
     configs = [load_scenario(SCENARIO_DIR / f"{n}.yaml") for n in names]
-    assert load_scenario(named_scenario_path("default")) == load_scenario()
+    assert load_scenario(scenario_path("default")) == load_scenario()
     assert min(c.n_cavs for c in configs) <= 4 and max(c.n_cavs for c in configs) >= 16
     assert min(c.n_slow for c in configs) == 0 and max(c.n_slow for c in configs) >= 8
     with_slow = [c for c in configs if c.n_slow]
@@ -151,11 +151,29 @@ def test_suite_runs_cdgmp_with_the_settings_given_and_marks_them(tmp_path):
     assert "controller_overrides" not in results["rule"] and "controller_overrides" not in results["sumo-lc2013"]
 
 
+def test_the_suite_runs_a_traffic_mix_of_ones_own_beside_the_named_ones(tmp_path):
+    (tmp_path / "my_mix.yaml").write_text("scenario:\n  n_cavs: 4\n  n_slow: 2\n  slow: {speed_min: 0.3, speed_max: 0.5}\n")
+    js = tmp_path / "suite.json"
+    res = cli("suite", "--controllers", "rule", "--scenarios", "free_road", str(tmp_path / "my_mix.yaml"), "--seeds",
+              "0", "--steps", "30", "--workers", "1", "--json", str(js), "--no-progress")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    scenarios = json.loads(js.read_text())["scenarios"]
+    assert list(scenarios) == ["free_road", "my_mix"]
+    mine = scenarios["my_mix"]
+    assert (mine["scenario"]["n_cavs"], mine["scenario"]["slow"]["speed_min"]) == (4, 0.3)
+    assert mine["results"]["rule"]["scenario"] == mine["scenario"] and len(mine["results"]["rule"]["per_seed"]) == 1
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "my_mix.yaml").write_text("scenario: {n_cavs: 5}\n")
+    res = cli("suite", "--scenarios", str(tmp_path / "my_mix.yaml"), str(tmp_path / "other" / "my_mix.yaml"))
+    assert res.returncode == 2 and "names a scenario twice" in res.stderr
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
         (["--scenarios", "default", "nowhere"], "unknown scenario 'nowhere'; allowed: "),
         (["--scenarios", "default", "default"], "names a scenario twice"),
+        (["--scenarios", "default", "mine.yaml"], "scenario file mine.yaml does not exist; allowed: a named scenario"),
         (["--backbones", "cnn"], "unknown backbone 'cnn'"),
         (["--controllers", "rule", "rule"], "names a controller twice"),
         (["--plot", "suite.jpg"], "unknown picture type '.jpg'"),
