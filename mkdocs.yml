@@ -44,20 +44,25 @@ nav:
   - Home: index.md
   - Tutorials:
       - Your first evaluation: first-evaluation.md
+      - Train an expert: train-expert.md
+      - Teach a CDGMP stack: teach-stack.md
+      - SB3, PettingZoo and TorchRL: learn-with-envs.md
       - Your own controller: own-controller.md
+  - How-to guides:
+      - Use your own traffic mix: own-traffic.md
+      - Resume a stopped training: resume-training.md
+      - Reproduce the paper's tables: paper.md
+      - Scale out with Ray: ray.md
+      - Watch in sumo-gui: gui.md
+      - Commands at a glance: commands.md
   - Explanation:
       - The co-simulation: cosim.md
-      - Controllers: controllers.md
+      - Controllers and the shield: controllers.md
       - Experts: experts.md
       - Environments: environments.md
-  - How-to guides:
-      - Commands at a glance: commands.md
       - Training: training.md
-      - Evaluation: evaluation.md
+      - Evaluation and statistics: evaluation.md
       - The scenario suite: suite.md
-      - Reproducing the paper: paper.md
-      - sumo-gui and SUMO's outputs: gui.md
-      - Scale-out with Ray: ray.md
       - Reliability: reliability.md
   - Results:
       - Trained policies: trained-policies.md

@@ -18,7 +18,7 @@ import pytest
 from comocavs_sumo.base.paths import SOURCE_ROOT
 from comocavs_sumo.cli.main import build_parser
 
-EXAMPLE_PAGES = ("README.md", "docs/index.md", "docs/environments.md")
+EXAMPLE_PAGES = ("README.md", "docs/index.md", "docs/environments.md", "docs/learn-with-envs.md")
 PYTHON_BLOCK = re.compile(r"^```python\n(.*?)^```", re.MULTILINE | re.DOTALL)
 
 
@@ -124,29 +124,93 @@ def test_the_own_controller_tutorial_runs_as_written(tmp_path):
     assert done.returncode == 2 and done.stderr.strip() == error
 
 
+def _run_page_commands(page: str, tmp_path: Path) -> tuple[list[list[str]], list[str], list[str]]:
+    """Each ``bash`` block of a tutorial as a user types it (the console script, in an empty folder), in order: the
+    commands, what each printed, and the page's quoted ``text`` blocks. Every command must succeed."""
+    text = (SOURCE_ROOT / "docs" / page).read_text()
+    commands = [shlex.split(block) for block in BASH_BLOCK.findall(text)]
+    script = Path(sys.executable).parent / "comocavs"
+    printed = []
+    for command in commands:
+        done = subprocess.run(
+            [str(script), *command[1:], "--no-progress"], cwd=tmp_path, capture_output=True, text=True
+        )
+        assert done.returncode == 0, f"{' '.join(command)}:\n{done.stderr[-3000:]}"
+        printed.append(done.stdout)
+    return commands, printed, re.findall(r"^```text\n(.*?)\n```", text, re.MULTILINE | re.DOTALL)
+
+
+def _collisions(summary: str) -> float:
+    return float(re.search(r"collisions avg ([0-9.]+)", summary).group(1))
+
+
 @pytest.mark.sumo
 @pytest.mark.long
 def test_the_first_evaluation_tutorial_runs_as_written(tmp_path):
     """Each command of the first tutorial as a user types it (the console script): it succeeds, writes what the page
     says, and prints the tables the page explains (their header lines as quoted; the numbers may differ a little on
     another CPU, as the evaluation page says)."""
-    page = (SOURCE_ROOT / "docs" / "first-evaluation.md").read_text()
-    commands = [shlex.split(block) for block in BASH_BLOCK.findall(page)]
+    commands, printed, quoted = _run_page_commands("first-evaluation.md", tmp_path)
     assert [c[:2] for c in commands] == [["comocavs", "evaluate"], ["comocavs", "compare"], ["comocavs", "render"]]
-    quoted = re.findall(r"^```text\n(.*?)\n```", page, re.MULTILINE | re.DOTALL)
-    script = Path(sys.executable).parent / "comocavs"
-    printed = []
-    for command in commands:
-        line = [str(script), *command[1:], "--no-progress"]
-        done = subprocess.run(line, cwd=tmp_path, capture_output=True, text=True)
-        assert done.returncode == 0, f"{' '.join(command)}:\n{done.stderr[-3000:]}"
-        printed.append(done.stdout)
     evaluate_header, *_, summary = quoted[0].splitlines()
     assert evaluate_header in printed[0].splitlines()
     assert summary.split(" 0.")[0] in printed[0] and "over 9 runs (3 policies x 3 seeds) x 600 steps" in printed[0]
     compare_header = printed[1].splitlines()[0]
     assert all(part.strip() in compare_header for part in quoted[1].splitlines()[0].split("...") if part.strip())
     assert all((tmp_path / name).stat().st_size > 0 for name in ("first.json", "first.md", "first.gif"))
+
+
+@pytest.mark.sumo
+@pytest.mark.long
+def test_the_train_expert_tutorial_runs_as_written(tmp_path):
+    """The expert tutorial's commands: the short training writes what the page lists, its expert still leaves the road
+    where the shipped one does not (as the page says), and the render and sumo-gui runs succeed."""
+    commands, printed, quoted = _run_page_commands("train-expert.md", tmp_path)
+    assert [c[:2] for c in commands] == [
+        ["comocavs", "train-expert"], ["comocavs", "evaluate"], ["comocavs", "evaluate"], ["comocavs", "render"],
+        ["comocavs", "evaluate"],
+    ]  # fmt: skip
+    assert quoted[0].split(":")[0] in printed[0]
+    out = tmp_path / "my_expert"
+    assert all((out / name).is_file() for name in ("model.zip", "model.json", "TRAINING.md", "training_curve.png"))
+    mine, shipped = (next(line for line in p.splitlines() if line.startswith("expert: ")) for p in printed[1:3])
+    assert [line.split(" avg ")[0] for line in quoted[1].splitlines()] == ["expert: collisions"] * 2
+    assert _collisions(mine) > 5 and _collisions(shipped) == 0
+    assert (tmp_path / "my_expert.gif").stat().st_size > 0
+
+
+@pytest.mark.sumo
+@pytest.mark.long
+def test_the_teach_stack_tutorial_runs_as_written(tmp_path):
+    """The teaching tutorial's commands: the quick preset's two rounds print the lines the page explains and write
+    the stack, and the comparison runs it beside its teacher and LC2013 with the header the page quotes."""
+    commands, printed, quoted = _run_page_commands("teach-stack.md", tmp_path)
+    assert [c[:2] for c in commands] == [["comocavs", "imitate"], ["comocavs", "compare"]]
+    rounds = [line for line in printed[0].splitlines() if line.startswith("round ")]
+    assert [line.split(",")[0] for line in rounds] == [line.split(",")[0] for line in quoted[0].splitlines()[:2]]
+    assert all((tmp_path / "my_stack" / part / "model.zip").is_file() for part in
+               ("expert_lane0", "expert_lane1", "gate_transformer_t1"))  # fmt: skip
+    header = printed[1].splitlines()[0]
+    assert all(part.strip() in header for part in quoted[1].splitlines()[0].split("...") if part.strip())
+    rows = [line.split("  ")[0] for line in printed[1].splitlines()[1:4]]
+    assert rows == ["cdgmp (transformer)", "rule-teacher", "sumo-lc2013"]
+
+
+@pytest.mark.sumo
+@pytest.mark.long
+def test_the_own_traffic_guide_runs_as_written(tmp_path):
+    """The guide's YAML, saved as it says, runs in compare and, beside a named scenario, in the suite, which names it
+    by its file name and judges CDGMP's targets on it."""
+    page = (SOURCE_ROOT / "docs" / "own-traffic.md").read_text()
+    (tmp_path / "my_mix.yaml").write_text(re.search(r"^```yaml\n(.*?)^```", page, re.MULTILINE | re.DOTALL).group(1))
+    commands, printed, _ = _run_page_commands("own-traffic.md", tmp_path)
+    assert [c[:2] for c in commands] == [["comocavs", "compare"], ["comocavs", "suite"]]
+    assert [line.split("  ")[0] for line in printed[0].splitlines()[1:4]] == [
+        "cdgmp (transformer)", "rule-teacher", "sumo-lc2013"
+    ]  # fmt: skip
+    suite = json.loads((tmp_path / "my_suite.json").read_text())["scenarios"]
+    assert list(suite) == ["dense", "my_mix"] and suite["my_mix"]["scenario"]["n_cavs"] == 10
+    assert set(suite["my_mix"]["cdgmp_targets"]["cdgmp (transformer)"]) == {"collisions", "road_departures", "speed"}
 
 
 def test_the_readme_quotes_the_committed_suite():
@@ -165,7 +229,7 @@ def test_the_readme_quotes_the_committed_suite():
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-SEEN_PAGES = ("", "own-controller/", "cosim/", "suite/", "reports/suite/", "cli/", "changelog/")
+SEEN_PAGES = ("", "own-controller/", "own-traffic/", "suite/", "reports/suite/", "cli/", "changelog/")
 """The home page and one page of each section of the navigation."""
 PAGE_CHECK = """<script>
 window.addEventListener('load', () => {

@@ -49,6 +49,29 @@ presets:
       min_front_gap: 0.4
       min_rear_gap: 0.2
       min_rear_time_gap: 0.5
+  preview_teacher_quick:
+    # `preview_teacher` with an eighth of its data (2 rounds of 4 episodes of 500 steps instead of 4 of 8 of 1,000):
+    # a stack taught in a couple of minutes, to see the method work (docs/teach-stack.md), not to ship.
+    rounds: 2
+    episodes_per_round: 4
+    episode_steps: 500
+    shield:
+      lane_change_speed: null
+      max_change_curvature: null
+      steering_preview_steps: 6
+    teacher:
+      idm_headway: 0.1
+      idm_accel: 2.5
+      idm_min_gap: 0.05
+      max_approach_angle: 0.4
+      turn_back_curvature: 2.0
+      heading_gain_speed: 0.8
+      edge_preview_steps: 6
+      lane_speed_horizon: 4.0
+      change_threshold: 4.0
+      min_front_gap: 0.4
+      min_rear_gap: 0.2
+      min_rear_time_gap: 0.5
   no_shield:
     # CDGMP without its shield, the paper's setting (issue 28's stop 41): nothing caps the experts' speed or checks
     # the gate's lane changes, so the experts must drive safely on their own. The teacher keeps margins that the
