@@ -4,7 +4,10 @@
 - ``trained-policies.md``: ``training/checkpoints/README.md``;
 - ``cli.md``: every command and option of ``comocavs``, with its help, from the argparse parsers;
 - in any page, a line ``<!-- comocavs suite-report ARGS -->``: the tables ``comocavs suite-report ARGS`` prints (a
-  committed suite's tables, so that no number of them is copied by hand);
+  committed suite's tables, so that no number of them is copied by hand); ``<!-- comocavs report-table FILE [N] -->``:
+  the N-th (default: first) table of a committed Markdown report; ``<!-- comocavs seed-intervals FILE.json N ... -->``:
+  an evaluation's intervals with its first N seeds, for each N; ``<!-- comocavs policies DIR -->``: every policy
+  under DIR, from its checkpoint's metadata (what it is, how it was made, the command);
 - ``env-reference.md``: every environment's observation (each field, its size and meaning), actions, reward terms
   (weights of the training YAML's top level, each term's docstring) and episode end, from the code and configs.
 """
@@ -29,7 +32,9 @@ def on_files(files: Files, config) -> Files:
             )
     files.append(
         File.generated(
-            config, "trained-policies.md", content=(ROOT / "training" / "checkpoints" / "README.md").read_text()
+            config,
+            "trained-policies.md",  # its links to the documentation, as GitHub reads them, made the site's
+            content=(ROOT / "training" / "checkpoints" / "README.md").read_text().replace("](../../docs/", "]("),
         )
     )
     files.append(File.generated(config, "cli.md", content=cli_reference()))
@@ -40,8 +45,92 @@ def on_files(files: Files, config) -> Files:
 SUITE_REPORT = re.compile(r"^<!-- comocavs suite-report (.+?) -->$", re.MULTILINE)
 
 
+REPORT_TABLE = re.compile(r"^<!-- comocavs report-table (\S+)(?: (\d+))? -->$", re.MULTILINE)
+POLICIES = re.compile(r"^<!-- comocavs policies (\S+) -->$", re.MULTILINE)
+SEED_INTERVALS = re.compile(r"^<!-- comocavs seed-intervals (\S+)((?: \d+)+) -->$", re.MULTILINE)
+MARKDOWN_TABLE = re.compile(r"^\|.*\|\n\|[-:| ]+\|\n(?:\|.*\|\n?)+", re.MULTILINE)
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
-    return SUITE_REPORT.sub(lambda match: suite_report_markdown(match.group(1)), markdown)
+    markdown = SUITE_REPORT.sub(lambda match: suite_report_markdown(match.group(1)), markdown)
+    markdown = REPORT_TABLE.sub(lambda match: report_table(match.group(1), int(match.group(2) or 1)), markdown)
+    markdown = POLICIES.sub(lambda match: policies_table(match.group(1)), markdown)
+    return SEED_INTERVALS.sub(
+        lambda match: seed_intervals(match.group(1), [int(n) for n in match.group(2).split()]), markdown
+    )
+
+
+def policies_table(folder: str) -> str:
+    """One row per shipped policy, read from its ``model.json``: the policy, how it was made (PPO's transitions and
+    the last iteration's mean episode return, or DAgger's rounds and samples), the seed, the wall time, the command."""
+    import csv
+    import json
+
+    lines = [
+        "| folder | policy | made by | seed | wall time | command |",
+        "|---|---|---|---:|---:|---|",
+    ]
+    root = ROOT / folder
+    for path in sorted(root.rglob("model.json")):
+        meta = json.loads(path.read_text())
+        kind = meta["kind"]
+        policy = {
+            "expert": f"expert, lane {meta.get('lane')}",
+            "gate": f"gate, {meta.get('backbone')}, {meta.get('safety_threshold')} m",
+            "monolithic": "monolithic",
+        }[kind]
+        if "imitation" in meta:
+            taught = meta["imitation"]
+            made = f"DAgger, {taught['round'] + 1} rounds, {taught['samples']:,} samples"
+        else:
+            made = f"PPO, {meta['num_timesteps']:,} transitions"
+            curve = path.parent / "training_curve.csv"
+            if curve.is_file():
+                with curve.open() as rows:
+                    last = list(csv.DictReader(rows))[-1]
+                made += f", final return {float(last['ep_rew_mean']):.1f}"
+        wall = f"{meta['wall_s']:,.0f} s" if meta.get("wall_s") is not None else "-"
+        command = meta["command"].replace("|", "\\|")
+        where = path.parent.relative_to(root).as_posix()
+        lines.append(f"| `{where}/` | {policy} | {made} | {meta['seed']} | {wall} | `{command}` |")
+    return "\n".join(lines)
+
+
+def report_table(path: str, number: int) -> str:
+    """The ``number``-th Markdown table of a committed report (a page quotes it without copying a digit)."""
+    tables = MARKDOWN_TABLE.findall((ROOT / path).read_text())
+    if not 1 <= number <= len(tables):
+        raise ValueError(f"{path} has {len(tables)} tables; table {number} asked for")
+    return tables[number - 1].rstrip("\n")
+
+
+def seed_intervals(path: str, counts: list[int]) -> str:
+    """How wide an evaluation's 95 % intervals are with its first N seeds, for each N: over the runs (a run is a
+    (policy, seed) pair), and over the seeds (each seed's mean over the variant's policies: they drive the same
+    traffic on a seed, so this counts the traffic's draws, not the runs)."""
+    import json
+    from statistics import mean
+
+    from comocavs_sumo.evaluation.statistics import mean_interval
+
+    runs = json.loads((ROOT / path).read_text())["per_seed"]
+    seeds = sorted({run["seed"] for run in runs})
+    lines = [
+        "| seeds | runs | collisions avg [95 % CI] | width | mean speed (m/s) [95 % CI] | width | by seed: mean speed "
+        "[95 % CI] | width |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for n in counts:
+        if n > len(seeds):
+            raise ValueError(f"{path} has {len(seeds)} seeds; {n} asked for")
+        chosen = [run for run in runs if run["seed"] in set(seeds[:n])]
+        collisions = mean_interval([run["collisions"] for run in chosen])
+        speed = mean_interval([run["mean_speed"] for run in chosen])
+        per_seed = mean_interval([mean(r["mean_speed"] for r in chosen if r["seed"] == s) for s in seeds[:n]])
+        cells = [f"{collisions.text(2)} | {collisions.high - collisions.low:.2f}"]
+        cells += [f"{i.text(3)} | {i.high - i.low:.3f}" for i in (speed, per_seed)]
+        lines.append(f"| {n} | {len(chosen)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def suite_report_markdown(arguments: str) -> str:

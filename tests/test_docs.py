@@ -48,6 +48,8 @@ def test_the_site_builds_strictly(site):
     suite = (site / "suite" / "index.html").read_text()  # its tables made from the committed suites by the hook
     assert "<!-- comocavs suite-report" not in suite and suite.count("speed ratio to rule-teacher, mean") == 2
     assert "<td>default</td>" in suite and "P(faster than sumo-lc2013)" in suite
+    evaluation = (site / "evaluation" / "index.html").read_text()  # the seed-interval and report tables, generated
+    assert "<!-- comocavs" not in evaluation and evaluation.count(">90</td>") == 1 and ">sumo-sl2015</td>" in evaluation
 
 
 def _examples() -> list[tuple[str, int, str]]:

@@ -14,7 +14,7 @@ episode starts, values, log-probabilities) and the same advantages. Only the ran
 draw the actions differ: each worker draws from its own generator, seeded by the training seed,
 the worker and the iteration, so a run is the same for the same seed and worker count. With a
 trained policy fixed, both ways give the same buffer statistics within their standard errors
-(training/checkpoints/README.md, "Re-trained with the rollouts in the workers").
+(docs/changes.md, "Re-trained with the rollouts in the workers").
 """
 
 from __future__ import annotations
