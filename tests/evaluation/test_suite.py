@@ -152,7 +152,9 @@ def test_suite_runs_cdgmp_with_the_settings_given_and_marks_them(tmp_path):
 
 
 def test_the_suite_runs_a_traffic_mix_of_ones_own_beside_the_named_ones(tmp_path):
-    (tmp_path / "my_mix.yaml").write_text("scenario:\n  n_cavs: 4\n  n_slow: 2\n  slow: {speed_min: 0.3, speed_max: 0.5}\n")
+    (tmp_path / "my_mix.yaml").write_text(
+        "scenario:\n  n_cavs: 4\n  n_slow: 2\n  slow: {speed_min: 0.3, speed_max: 0.5}\n"
+    )
     js = tmp_path / "suite.json"
     res = cli("suite", "--controllers", "rule", "--scenarios", "free_road", str(tmp_path / "my_mix.yaml"), "--seeds",
               "0", "--steps", "30", "--workers", "1", "--json", str(js), "--no-progress")  # fmt: skip
