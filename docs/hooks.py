@@ -1,6 +1,7 @@
 """MkDocs hooks: pages made from the project's own files at build time, so they never go stale.
 
-- ``reports/*``: every file of ``training/reports/`` (the committed report tables and their pictures);
+- ``reports/*``: every file of ``training/reports/`` and of its ``archive/`` (the committed report tables and their
+  pictures; the archive holds the reports of stacks that no longer ship);
 - ``trained-policies.md``: ``training/checkpoints/README.md``;
 - ``cli.md``: every command and option of ``comocavs``, with its help, from the argparse parsers;
 - in any page, a line ``<!-- comocavs suite-report ARGS -->``: the tables ``comocavs suite-report ARGS`` prints (a
@@ -25,10 +26,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def on_files(files: Files, config) -> Files:
-    for path in sorted((ROOT / "training" / "reports").glob("*")):
+    reports = ROOT / "training" / "reports"
+    for path in sorted([*reports.glob("*"), *(reports / "archive").glob("*")]):
         if path.is_file():
+            name = path.relative_to(reports).as_posix()
             files.append(
-                File(f"reports/{path.name}", str(ROOT / "training"), config["site_dir"], config["use_directory_urls"])
+                File(f"reports/{name}", str(ROOT / "training"), config["site_dir"], config["use_directory_urls"])
             )
     files.append(
         File.generated(

@@ -6,12 +6,12 @@
 #     .venv/bin/python scripts/before_after.py training/reports /tmp/reports --markdown /tmp/reports/before_after.md
 #
 # Not re-run here: bench.json (timings), lc2013_search.json (SUMO drives every CAV: `comocavs tune-lc2013`), and the
-# historical records in retrained/ (made before SUMO registered moved CAVs in both lanes, and kept as they were).
+# historical records in archive/retrained/ (made before SUMO registered moved CAVs in both lanes, and kept as they were).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: scripts/rerun_reports.sh OUT [NAME ...]}
 shift
-mkdir -p "$OUT/paper_setting" "$OUT/seeds"
+mkdir -p "$OUT/paper_setting" "$OUT/seeds" "$OUT/archive/seeds"
 C=.venv/bin/comocavs
 W="--workers 2 --no-progress"
 V1="--stack v1"  # the PPO-trained gates and experts of earlier releases (the default is the taught stack)
@@ -37,16 +37,16 @@ run suite $C suite $W --json "$OUT/suite.json" --markdown "$OUT/suite.md" --plot
     --profile "$OUT/suite_profile.png"  # the default: the taught stack
 run suite_seeds6-11 $C suite $SIX_TO_ELEVEN $W --json "$OUT/suite_seeds6-11.json" \
     --markdown "$OUT/suite_seeds6-11.md" --plot "$OUT/suite_seeds6-11.png"
-run suite_v1 $C suite --stack v1 --backbones transformer lstm mlp $W --json "$OUT/suite_v1.json" \
-    --markdown "$OUT/suite_v1.md" --plot "$OUT/suite_v1.png" --profile "$OUT/suite_v1_profile.png"
-run suite_traffic $C suite $V1 --backbones transformer lstm mlp $TRAFFIC $W --json "$OUT/suite_traffic.json" \
-    --markdown "$OUT/suite_traffic.md" --plot "$OUT/suite_traffic.png"
+run suite_v1 $C suite --stack v1 --backbones transformer lstm mlp $W --json "$OUT/archive/suite_v1.json" \
+    --markdown "$OUT/archive/suite_v1.md" --plot "$OUT/archive/suite_v1.png" --profile "$OUT/archive/suite_v1_profile.png"
+run suite_traffic $C suite $V1 --backbones transformer lstm mlp $TRAFFIC $W --json "$OUT/archive/suite_traffic.json" \
+    --markdown "$OUT/archive/suite_traffic.md" --plot "$OUT/archive/suite_traffic.png"
 run suite_traffic_seeds6-11 $C suite $V1 --backbones transformer $SIX_TO_ELEVEN $TRAFFIC $W \
-    --json "$OUT/suite_traffic_seeds6-11.json" --markdown "$OUT/suite_traffic_seeds6-11.md"
+    --json "$OUT/archive/suite_traffic_seeds6-11.json" --markdown "$OUT/archive/suite_traffic_seeds6-11.md"
 run suite_edge_guard $C suite --controllers cdgmp $V1 --backbones transformer lstm mlp $TRAFFIC --edge-guard 0.2 $W \
-    --json "$OUT/suite_edge_guard.json" --markdown "$OUT/suite_edge_guard.md" --plot "$OUT/suite_edge_guard.png"
+    --json "$OUT/archive/suite_edge_guard.json" --markdown "$OUT/archive/suite_edge_guard.md" --plot "$OUT/archive/suite_edge_guard.png"
 run suite_edge_guard_seeds6-11 $C suite --controllers cdgmp $V1 --backbones transformer $SIX_TO_ELEVEN $TRAFFIC \
-    --edge-guard 0.2 $W --json "$OUT/suite_edge_guard_seeds6-11.json" --markdown "$OUT/suite_edge_guard_seeds6-11.md"
+    --edge-guard 0.2 $W --json "$OUT/archive/suite_edge_guard_seeds6-11.json" --markdown "$OUT/archive/suite_edge_guard_seeds6-11.md"
 for gate in paper_transformer_t2 paper_lstm_t2 paper_mlp_t2 paper_transformer_t1.5 paper_transformer_t1 \
     paper_transformer_t0.5; do
     run paper_setting $C evaluate --controller cdgmp --checkpoint "training/checkpoints/$gate" \
@@ -55,13 +55,13 @@ done
 run paper_setting .venv/bin/python scripts/paper_ranking.py "$OUT/paper_setting" \
     --markdown "$OUT/paper_setting/paper_ranking.md"
 run seeds $C evaluate --controller cdgmp --seeds 0-29 $W --json "$OUT/seeds/cdgmp_taught_seeds0-29.json"  # default
-run seeds $C evaluate --controller cdgmp $V1 --seeds 0-29 $W --json "$OUT/seeds/cdgmp_v1_seeds0-29.json"
+run seeds $C evaluate --controller cdgmp $V1 --seeds 0-29 $W --json "$OUT/archive/seeds/cdgmp_v1_seeds0-29.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/gate_transformer_t1 --seeds 0-11 $W \
-    --json "$OUT/seeds/cdgmp_gate_transformer_t1_seeds0-2.json"
+    --json "$OUT/archive/seeds/cdgmp_gate_transformer_t1_seeds0-2.json"
 run seeds $C evaluate --controller cdgmp $V1 --experts training/checkpoints/seeds/experts --seeds 0-11 $W \
-    --json "$OUT/seeds/cdgmp_expert_seeds0-2.json"
+    --json "$OUT/archive/seeds/cdgmp_expert_seeds0-2.json"
 run seeds $C evaluate --controller cdgmp --checkpoint training/checkpoints/seeds/gate_transformer_t1_on_expert_seeds \
-    --seeds 0-11 $W --json "$OUT/seeds/cdgmp_retrained_stack_seeds0-2.json"
+    --seeds 0-11 $W --json "$OUT/archive/seeds/cdgmp_retrained_stack_seeds0-2.json"
 for backbone in transformer lstm mlp; do  # the taught stack without its shield, each gate beside its seed's experts
     name=$([ $backbone = transformer ] && echo cdgmp_no_shield || echo cdgmp_no_shield_$backbone)
     run no_shield $C evaluate --controller cdgmp \
