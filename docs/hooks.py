@@ -4,11 +4,12 @@
   pictures; the archive holds the reports of stacks that no longer ship);
 - ``trained-policies.md``: ``training/checkpoints/README.md``;
 - ``cli.md``: every command and option of ``comocavs``, with its help, from the argparse parsers;
-- in any page, a line ``<!-- comocavs suite-report ARGS -->``: the tables ``comocavs suite-report ARGS`` prints (a
-  committed suite's tables, so that no number of them is copied by hand); ``<!-- comocavs report-table FILE [N] -->``:
-  the N-th (default: first) table of a committed Markdown report; ``<!-- comocavs seed-intervals FILE.json N ... -->``:
-  an evaluation's intervals with its first N seeds, for each N; ``<!-- comocavs policies DIR -->``: every policy
-  under DIR, from its checkpoint's metadata (what it is, how it was made, the command);
+- in any page, a line of one of these forms, so that no number of a committed report is copied by hand:
+  ``<!-- comocavs suite-report ARGS -->``: the tables ``comocavs suite-report ARGS`` prints;
+  ``<!-- comocavs report-table FILE [N] -->``: the N-th (default: first) table of a committed Markdown report;
+  ``<!-- comocavs report-section FILE [HEADING] -->``: its section under ``## HEADING`` (or all of it below its title);
+  ``<!-- comocavs seed-intervals FILE.json N ... -->``: an evaluation's intervals with its first N seeds, for each N;
+  ``<!-- comocavs policies DIR -->``: every policy under DIR, from its checkpoint's metadata;
 - ``env-reference.md``: every environment's observation (each field, its size and meaning), actions, reward terms
   (weights of the training YAML's top level, each term's docstring) and episode end, from the code and configs.
 """
@@ -49,6 +50,7 @@ SUITE_REPORT = re.compile(r"^<!-- comocavs suite-report (.+?) -->$", re.MULTILIN
 
 
 REPORT_TABLE = re.compile(r"^<!-- comocavs report-table (\S+)(?: (\d+))? -->$", re.MULTILINE)
+REPORT_SECTION = re.compile(r"^<!-- comocavs report-section (.+?) -->$", re.MULTILINE)
 POLICIES = re.compile(r"^<!-- comocavs policies (\S+) -->$", re.MULTILINE)
 SEED_INTERVALS = re.compile(r"^<!-- comocavs seed-intervals (\S+)((?: \d+)+) -->$", re.MULTILINE)
 MARKDOWN_TABLE = re.compile(r"^\|.*\|\n\|[-:| ]+\|\n(?:\|.*\|\n?)+", re.MULTILINE)
@@ -57,6 +59,7 @@ MARKDOWN_TABLE = re.compile(r"^\|.*\|\n\|[-:| ]+\|\n(?:\|.*\|\n?)+", re.MULTILIN
 def on_page_markdown(markdown: str, page, config, files) -> str:
     markdown = SUITE_REPORT.sub(lambda match: suite_report_markdown(match.group(1)), markdown)
     markdown = REPORT_TABLE.sub(lambda match: report_table(match.group(1), int(match.group(2) or 1)), markdown)
+    markdown = REPORT_SECTION.sub(lambda match: report_section(*shlex.split(match.group(1))), markdown)
     markdown = POLICIES.sub(lambda match: policies_table(match.group(1)), markdown)
     return SEED_INTERVALS.sub(
         lambda match: seed_intervals(match.group(1), [int(n) for n in match.group(2).split()]), markdown
@@ -105,6 +108,21 @@ def report_table(path: str, number: int) -> str:
     if not 1 <= number <= len(tables):
         raise ValueError(f"{path} has {len(tables)} tables; table {number} asked for")
     return tables[number - 1].rstrip("\n")
+
+
+def report_section(path: str, heading: str | None = None) -> str:
+    """What a committed report says under ``## heading`` (tables and the statements computed with them), or all of
+    it below its title; its own "Made by" line is left to the page, which names the command."""
+    lines = (ROOT / path).read_text().splitlines()
+    if heading is None:
+        body = lines[1:] if lines and lines[0].startswith("# ") else lines
+    else:
+        if f"## {heading}" not in lines:
+            raise ValueError(f"{path} has no section {heading!r}")
+        start = lines.index(f"## {heading}") + 1
+        end = next((i for i in range(start, len(lines)) if lines[i].startswith("## ")), len(lines))
+        body = lines[start:end]
+    return "\n".join(line for line in body if not line.startswith("Made by ")).strip("\n")
 
 
 def seed_intervals(path: str, counts: list[int]) -> str:
