@@ -10,6 +10,7 @@
   ``<!-- comocavs report-section FILE [HEADING] -->``: its section under ``## HEADING`` (or all of it below its title);
   ``<!-- comocavs seed-intervals FILE.json N ... -->``: an evaluation's intervals with its first N seeds, for each N;
   ``<!-- comocavs policies DIR -->``: every policy under DIR, from its checkpoint's metadata;
+  ``<!-- comocavs bench FILE.json -->``: what ``comocavs bench`` printed for a committed benchmark;
 - ``env-reference.md``: every environment's observation (each field, its size and meaning), actions, reward terms
   (weights of the training YAML's top level, each term's docstring) and episode end, from the code and configs.
 """
@@ -51,6 +52,7 @@ SUITE_REPORT = re.compile(r"^<!-- comocavs suite-report (.+?) -->$", re.MULTILIN
 
 REPORT_TABLE = re.compile(r"^<!-- comocavs report-table (\S+)(?: (\d+))? -->$", re.MULTILINE)
 REPORT_SECTION = re.compile(r"^<!-- comocavs report-section (.+?) -->$", re.MULTILINE)
+BENCH = re.compile(r"^<!-- comocavs bench (\S+) -->$", re.MULTILINE)
 POLICIES = re.compile(r"^<!-- comocavs policies (\S+) -->$", re.MULTILINE)
 SEED_INTERVALS = re.compile(r"^<!-- comocavs seed-intervals (\S+)((?: \d+)+) -->$", re.MULTILINE)
 MARKDOWN_TABLE = re.compile(r"^\|.*\|\n\|[-:| ]+\|\n(?:\|.*\|\n?)+", re.MULTILINE)
@@ -60,10 +62,20 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     markdown = SUITE_REPORT.sub(lambda match: suite_report_markdown(match.group(1)), markdown)
     markdown = REPORT_TABLE.sub(lambda match: report_table(match.group(1), int(match.group(2) or 1)), markdown)
     markdown = REPORT_SECTION.sub(lambda match: report_section(*shlex.split(match.group(1))), markdown)
+    markdown = BENCH.sub(lambda match: bench_text(match.group(1)), markdown)
     markdown = POLICIES.sub(lambda match: policies_table(match.group(1)), markdown)
     return SEED_INTERVALS.sub(
         lambda match: seed_intervals(match.group(1), [int(n) for n in match.group(2).split()]), markdown
     )
+
+
+def bench_text(path: str) -> str:
+    """A committed ``comocavs bench --json`` as the command prints it."""
+    import json
+
+    from comocavs_sumo.evaluation.bench import bench_table
+
+    return "```text\n" + bench_table(json.loads((ROOT / path).read_text())) + "\n```"
 
 
 def policies_table(folder: str) -> str:
