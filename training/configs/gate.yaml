@@ -398,6 +398,38 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_masked_kl_gamma95:
+    # `taught_fine_tune_masked_kl` with a discount of 0.95 (a horizon of about 2 s) instead of 0.99 (10 s): a lane
+    # choice pays off within the seconds of an overtaking, while the returns over 10 s carry every later draw of the
+    # traffic (the fine-tunes' value loss stayed near 150), noise that the advantages of one step's choice drown in.
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gamma: 0.95
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 0
+      mask_vetoed: true
+      target_kl: 0.01
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.5
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
   taught_fine_tune_masked_kl_anchor10:
     # `taught_fine_tune_masked_kl` with ten times the KL anchor: with the early stop, no update ran away, yet the
     # gate's entropy still crept from 0.01 to 0.48 nats over 15 iterations at a KL of 0.35 to the taught gate (seed 1,
