@@ -227,7 +227,25 @@ def test_the_readme_quotes_the_committed_suite():
     assert table and all(line in generated for line in table)
     teacher = next(line for line in suite_report(data, "rule-teacher", None) if line.startswith("- cdgmp"))
     probability = teacher[teacher.index("= ") + 2 : teacher.index(", over")]
-    assert f"P(cdgmp (transformer) > rule-teacher) = {probability}" in " ".join(readme.split())
+    text = " ".join(readme.split())
+    assert f"P(cdgmp (transformer) > rule-teacher) = {probability}" in text
+    # The headline: the speed ratio over the suite on both seed sets, the collisions, the corner's ratio.
+    label = "cdgmp (transformer)"
+    both = [data, load_suite_json(SOURCE_ROOT / "training" / "reports" / "suite_seeds6-11.json")]
+    ratios = [next(row for row in suite_report(d, "sumo-lc2013", None) if row.startswith(f"| {label} |")) for d in both]
+    assert (
+        f"drives {ratios[0].split(' | ')[2]} x LC2013's speed" in text
+        and f"; {ratios[1].split(' | ')[2]} on seeds 6-11" in text
+    )
+    runs = [run for d in both for cell in d["scenarios"].values() for run in cell["results"][label]["per_seed"]]
+    corner = [run for d in both for run in d["scenarios"]["corner_dense_crawling"]["results"][label]["per_seed"]]
+    collisions, in_corner = sum(r["collisions"] for r in runs), sum(r["collisions"] for r in corner)
+    assert f"It has {collisions} collisions in {len(runs)} runs, {in_corner} of them in `corner_dense_crawling`" in text
+    assert sum(r["road_departures"] for r in runs) == 0 and "and no road departure" in text
+    corner_ratio = next(
+        row for row in suite_report(data, "sumo-lc2013", None) if row.startswith("| corner_dense_crawling")
+    )
+    assert f"({float(corner_ratio.split(' | ')[1]):.2f}x LC2013)" in text
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
