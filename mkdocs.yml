@@ -73,6 +73,7 @@ nav:
   - Reference:
       - Command line: cli.md
       - Environment reference: env-reference.md
+      - Result JSON reference: results-reference.md
       - Python API: api.md
   - Project:
       - Architecture: architecture.md

@@ -11,6 +11,8 @@
   ``<!-- comocavs seed-intervals FILE.json N ... -->``: an evaluation's intervals with its first N seeds, for each N;
   ``<!-- comocavs policies DIR -->``: every policy under DIR, from its checkpoint's metadata;
   ``<!-- comocavs bench FILE.json -->``: what ``comocavs bench`` printed for a committed benchmark;
+- ``results-reference.md``: every field of an evaluation's JSON (each run's, the summary's, the top level's), from
+  the result classes and their docstrings;
 - ``env-reference.md``: every environment's observation (each field, its size and meaning), actions, reward terms
   (weights of the training YAML's top level, each term's docstring) and episode end, from the code and configs.
 """
@@ -44,6 +46,7 @@ def on_files(files: Files, config) -> Files:
     )
     files.append(File.generated(config, "cli.md", content=cli_reference()))
     files.append(File.generated(config, "env-reference.md", content=env_reference()))
+    files.append(File.generated(config, "results-reference.md", content=results_reference()))
     return files
 
 
@@ -281,3 +284,113 @@ def env_reference() -> str:
                   "leaves the road earns the penalty and is re-spawned at a free place (info `respawned`), never "
                   "terminated.", ""]  # fmt: skip
     return "\n".join(lines)
+
+
+SUMMARY_MEANINGS = {
+    "collisions_avg": "collisions per run: the mean of the runs' `collisions`",
+    "collisions_std": "the population standard deviation (numpy `ddof=0`) of the runs' `collisions`",
+    "collisions_best": "the fewest `collisions` of a run",
+    "min_gap": "the smallest `min_gap` of the runs (m; null if none was measurable)",
+    "lane_changes_per_cav_per_min": "the runs' mean `lane_changes` per CAV and minute of simulated time",
+    "regime_share": "where the CAV time goes, over all runs: the share of each regime (`changing_lanes`, "
+    "`shield_capped`, `following`, `free_road`: per CAV and step the first that applies); the shares sum to 1",
+    "regime_speed": "the mean CAV speed (m/s) in each regime over all runs, weighted by its time (null where it "
+    "never occurred)",
+    "runs": "the number of runs (seeds, or (policy, seed) pairs where a variant is several policies)",
+    "collision_free_share": "the share of runs with no collision",
+    "collisions_ci": "the 95 % stratified bootstrap interval [low, high] of `collisions_avg` over the runs "
+    "(rliable's definition; [Evaluation](evaluation.md#intervals-probabilities-of-improvement-training-seeds))",
+    "mean_speed_ci": "the same interval of `mean_speed`",
+}
+TOP_LEVEL_MEANINGS = {
+    "version": "the package version that wrote it",
+    "controller": "who drove the CAVs (`--controller`)",
+    "backbone": "the gate's backbone, for CDGMP (null otherwise)",
+    "steps": "simulation steps per seed",
+    "seeds": "the scenario seeds",
+    "scenario": "the whole scenario config the runs used (`training/configs/scenario.yaml`'s keys)",
+    "lateral_resolution_used": "SUMO's sublane resolution (m) the run used, null where sublanes were off",
+    "policies": "the policy files of a variant of several policies (one per training seed); each run's `policy` "
+    "names one",
+    "per_seed": "one object per run, below",
+    "summary": "over all runs, below",
+}
+
+
+def _attribute_docs(module: str, class_name: str) -> dict[str, str]:
+    """Each attribute's docstring as Markdown: Sphinx's roles and double backticks made plain code, and a module
+    constant it names followed by its value."""
+    import importlib
+
+    import griffe
+
+    values = vars(importlib.import_module(module))
+    members = griffe.load(module, search_paths=[str(ROOT)])[class_name].members
+    docs = {}
+    for name, member in members.items():
+        if member.docstring:
+            text = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", " ".join(member.docstring.value.split())).replace("``", "`")
+            docs[name] = re.sub(
+                r"(?<!`)\b([A-Z][A-Z_]{3,})\b(?!`)",
+                lambda m: f"`{m.group(1)}` ({values[m.group(1)]})" if m.group(1) in values else m.group(1),
+                text,
+            )
+    return docs
+
+
+def results_reference() -> str:
+    """The fields of ``evaluate --json`` (and of every result inside ``compare``'s, ``suite``'s and ``tables``'s
+    JSON): made from a result as the code writes it, each field with its docstring or meaning, so a field that the
+    code adds and nobody documents fails the site's build."""
+    import dataclasses
+
+    from comocavs_sumo.base.config import ScenarioConfig
+    from comocavs_sumo.evaluation.metrics import REGIMES, SeedResult
+    from comocavs_sumo.evaluation.results import EvaluationResult
+
+    run = SeedResult(
+        seed=0, steps=10, regime_share=dict.fromkeys(REGIMES, 0.25), regime_speed=dict.fromkeys(REGIMES, 1.0)
+    )
+    marks = {"contract_mismatches": ["-"], "controller_overrides": ["-"], "rerun_seeds": [0], "failed_seeds": [1]}
+    result = EvaluationResult("rule", None, 10, [0], ScenarioConfig(), None, per_seed=[run], stack="taught", **marks)
+    data = result.to_dict()
+    seed_docs = _attribute_docs("comocavs_sumo.evaluation.metrics", "SeedResult")
+    result_docs = _attribute_docs("comocavs_sumo.evaluation.results", "EvaluationResult")
+    result_docs["allowed_contract_mismatches"] = result_docs["contract_mismatches"]
+    lines = [
+        "# Result JSON reference",
+        "",
+        "Every field of `comocavs evaluate --json` (`compare`, `suite` and `tables` hold one such result per "
+        "controller and scenario), generated from the code that writes it. Lab units: metres, seconds, m/s. How the "
+        "protocol and the intervals are defined: [Evaluation](evaluation.md).",
+        "",
+        "## Top level",
+        "",
+        "| field | meaning |",
+        "|---|---|",
+    ]
+    undocumented = []
+    for key in data:
+        meaning = TOP_LEVEL_MEANINGS.get(key) or result_docs.get(key)
+        undocumented += [] if meaning else [key]
+        lines.append(f"| `{key}` | {meaning} |")
+    lines += ["", "## `per_seed[]`: one run", "", "| field | type | meaning |", "|---|---|---|"]
+    for f in dataclasses.fields(SeedResult):
+        meaning = seed_docs.get(f.name)
+        undocumented += [] if meaning else [f"per_seed.{f.name}"]
+        kind = str(f.type).replace(" | None", " or null").replace("|", "or")
+        lines.append(f"| `{f.name}` | `{kind}` | {meaning} |")
+    lines += ["", "## `summary`: over all runs", "", "| field | meaning |", "|---|---|"]
+    for key in data["summary"]:
+        base = key.removesuffix("_avg")
+        if key in SUMMARY_MEANINGS:
+            meaning = SUMMARY_MEANINGS[key]
+        elif base in seed_docs:
+            meaning = f"the mean over the runs of `per_seed[].{base}`"
+        else:
+            meaning = None
+            undocumented.append(f"summary.{key}")
+        lines.append(f"| `{key}` | {meaning} |")
+    if undocumented:
+        raise ValueError(f"result fields without a meaning: {', '.join(undocumented)}")
+    return "\n".join(lines) + "\n"

@@ -41,6 +41,8 @@ def test_the_site_builds_strictly(site):
     assert "--safety-threshold" in cli and "--resume" in cli
     api = (site / "api" / "index.html").read_text()
     assert "CoSimParallelEnv" in api and "GateEnvConfig" in api and "make_controller" in api
+    fields = (site / "results-reference" / "index.html").read_text()  # every field of the result JSON, documented
+    assert "per_seed[]" in fields and "shield_steering_replaced" in fields and "collisions_ci" in fields
     envs = (site / "env-reference" / "index.html").read_text()
     assert all(f"comocavs/{kind}-v0" in envs for kind in ("Expert", "Gate", "Monolithic"))
     assert "ego_reference_path" in envs and "risky_lane" in envs and "lane0_ego_ring_phase" in envs

@@ -54,12 +54,17 @@ class SeedResult:
     """What one seed's run measured (lab units)."""
 
     seed: int
+    """The scenario seed: it fixes every vehicle's start, lane and speed."""
     steps: int
+    """Simulation steps of the run."""
     collisions: int = 0
     """Total onsets: cav_cav + cav_slow + road_departures."""
     cav_cav: int = 0
+    """Onsets of overlap between two CAVs' boxes (heading-aware separating-axis test), once per pair and contact."""
     cav_slow: int = 0
+    """Onsets of overlap between a CAV's box and a slow vehicle's."""
     road_departures: int = 0
+    """Onsets of a CAV corner beyond the road's solid boundary."""
     mean_speed: float = 0.0
     """Mean CAV speed over all steps and CAVs (m/s)."""
     background_speed: float | None = None
@@ -74,6 +79,7 @@ class SeedResult:
     hesitations: int = 0
     """Lane decisions reverted within HESITATION_WINDOW steps."""
     respawns: int = 0
+    """CAVs put back at a free place after a collision or a road departure."""
     lateral_rms: float | None = None
     """RMS distance (m) from the target lane's centre line once a CAV has reached it; None if none did."""
     lane_reach_s: float | None = None
@@ -84,8 +90,11 @@ class SeedResult:
     decide_ms: float = 0.0
     """Mean wall time of the controller's decision per step, for all CAVs together."""
     wall_s: float = 0.0
+    """Wall time of the run's episode (s)."""
     steps_per_s: float = 0.0
+    """Simulation steps per second of wall time, decisions and metrics included."""
     reset_ms: float = 0.0
+    """Wall time of the scenario's reset (ms)."""
     regime_share: dict[str, float] = field(default_factory=dict)
     """Share of CAV time in each of :data:`REGIMES`."""
     regime_speed: dict[str, float | None] = field(default_factory=dict)
