@@ -18,6 +18,7 @@ import numpy as np
 import optuna
 
 from comocavs_sumo.base.config import ScenarioConfig, load_scenario, scenario_label, scenario_path
+from comocavs_sumo.base.errors import ConfigError
 from comocavs_sumo.base.paths import MAP_PATH, SUMO_NET_DIR
 from comocavs_sumo.control.sumo_lane_change import TUNED_KEYS
 from comocavs_sumo.evaluation.runner import EvaluationBatch
@@ -78,6 +79,8 @@ def search_lc2013(
 ) -> list[Trial]:
     """Run the search (see the module docstring); the trials in order, the first the defaults."""
     configs = {scenario_label(name): load_scenario(scenario_path(name)) for name in scenarios}
+    if len(configs) != len(scenarios):
+        raise ConfigError(f"--scenarios {' '.join(scenarios)} names a scenario twice")
 
     def run(params: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
         batch = EvaluationBatch(workers, False, progress=False)

@@ -66,3 +66,12 @@ def test_a_bad_tuned_file_is_one_clear_error(tmp_path, text, message):
 def test_no_tuned_file_names_the_command_that_makes_it(tmp_path):
     with pytest.raises(ConfigError, match="run `comocavs tune-lc2013`"):
         tuned_driver(SumoDriverParams(), tmp_path / "missing.yaml")
+
+
+def test_a_scenario_named_twice_is_one_line_before_any_trial(tmp_path):
+    (tmp_path / "default.yaml").write_text("scenario: {n_cavs: 4}\n")
+    out = tmp_path / "tuned.yaml"
+    res = cli("tune-lc2013", "--trials", "1", "--scenarios", "default", str(tmp_path / "default.yaml"), "--out",
+              str(out), "--no-progress")  # fmt: skip
+    assert res.returncode == 2 and "names a scenario twice" in res.stderr and "Traceback" not in res.stderr
+    assert not out.exists()
