@@ -430,6 +430,38 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_masked_kl_busy:
+    # `taught_fine_tune_masked_kl` on traffic where a lane choice matters: 3-8 slow vehicles instead of 0-8. Every
+    # seed-1 fine-tune's entropy rose in the same iterations (to 0.48-0.49 nats at iteration 25), when most steps
+    # left both lanes open: on a ring with few slow vehicles, which lane a CAV takes changes almost nothing, so the
+    # advantages there are noise, and the logits' random walk from a near-certain gate raises its entropy (issue 47).
+    ppo:
+      n_iters: 60
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      value_warmup_iters: 10
+      anchor_kl: 1.0
+      anchor_decay_iters: 0
+      mask_vetoed: true
+      target_kl: 0.01
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.5
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [3, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
   taught_fine_tune_masked_kl_anchor10:
     # `taught_fine_tune_masked_kl` with ten times the KL anchor: with the early stop, no update ran away, yet the
     # gate's entropy still crept from 0.01 to 0.48 nats over 15 iterations at a KL of 0.35 to the taught gate (seed 1,
