@@ -1,5 +1,5 @@
 """Where the step time goes: cProfile of the co-simulation core, or of the expert or gate environment; or the parts of
-a cdgmp evaluation step, each timed (cProfile's own cost distorts torch's many small calls).
+a cdgmp evaluation step, each timed (as `comocavs bench` reports them in `cdgmp_step_ms`).
 
 .venv/bin/python scripts/profile_env.py [--steps 2000] [--target core|expert|gate|cdgmp] [--top 25]
 """
@@ -48,61 +48,6 @@ def profile_env(kind: str, steps: int) -> cProfile.Profile:
     return prof
 
 
-CDGMP_PARTS = (
-    ("gate observation", "comocavs_sumo.envs.observations", "GateObservationBuilder", "build"),
-    ("lane-change check (gaps, lanes)", "comocavs_sumo.control.shield", "SafetyShield", "gaps"),
-    ("lane-change check (gaps, lanes)", "comocavs_sumo.control.shield", "SafetyShield", "lanes"),
-    ("expert observations", "comocavs_sumo.learning.policies", "ExpertPolicy", "observations"),
-    ("expert forwards", "comocavs_sumo.learning.policies", "ExpertPolicy", "predict"),
-    ("speed cap", "comocavs_sumo.control.shield", "SafetyShield", "capped_speed"),
-    ("steering preview", "comocavs_sumo.control.shield", "SafetyShield", "steering"),
-    ("co-simulation step (bicycle, moveToXY, SUMO, snapshot, collisions)", "comocavs_sumo.sim.cosim", "CoSimulation",
-     "step"),
-)  # fmt: skip
-
-
-def profile_cdgmp(steps: int, n_cavs: int, n_slow: int) -> dict[str, float]:
-    """ms per step of each part of a cdgmp evaluation (the default stack's first gate, seed 0), by wrapping each part's
-    method with a timer; ``decision`` is ``Controller.act`` whole, and the gate's forward what it leaves to the
-    others."""
-    import importlib
-    import time
-
-    from comocavs_sumo.evaluation.runner import evaluate
-
-    spent: dict[str, float] = {}
-
-    def timed(label, method):
-        def wrapper(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return method(*args, **kwargs)
-            finally:
-                spent[label] = spent.get(label, 0.0) + time.perf_counter() - t0
-
-        return wrapper
-
-    from comocavs_sumo.learning.controllers import CdgmpController
-
-    parts = [*CDGMP_PARTS, ("decision", "comocavs_sumo.learning.controllers", "CdgmpController", "act")]
-    originals = []
-    for label, module, cls, name in parts:
-        owner = getattr(importlib.import_module(module), cls)
-        originals.append((owner, name, getattr(owner, name)))
-        setattr(owner, name, timed(label, getattr(owner, name)))
-    try:
-        result = evaluate("cdgmp", ScenarioConfig(n_cavs=n_cavs, n_slow=n_slow), [0], steps, progress=False)
-    finally:
-        for owner, name, method in originals:
-            setattr(owner, name, method)
-    assert CdgmpController.act is originals[-1][2]
-    ms = {label: 1e3 * s / steps for label, s in spent.items()}
-    inside = sum(v for k, v in ms.items() if k not in ("decision", CDGMP_PARTS[-1][0]))
-    ms["gate forward and the rest of the decision"] = ms["decision"] - inside
-    ms["whole step (the run's wall time)"] = 1e3 * result.per_seed[0].wall_s / steps
-    return ms
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
@@ -112,8 +57,11 @@ def main() -> None:
     parser.add_argument("--n-slow", type=int, default=3, help="cdgmp: the slow vehicles")
     args = parser.parse_args()
     if args.target == "cdgmp":
-        for label, ms in profile_cdgmp(args.steps, args.n_cavs, args.n_slow).items():
-            print(f"{ms:7.3f} ms/step  {label}")
+        from comocavs_sumo.evaluation.step_parts import CDGMP_STEP_PARTS, cdgmp_step_ms
+
+        parts = cdgmp_step_ms(ScenarioConfig(n_cavs=args.n_cavs, n_slow=args.n_slow), args.steps)
+        for key, label in CDGMP_STEP_PARTS.items():
+            print(f"{parts[key]:7.3f} ms/step  {label}")
         return
     prof = profile_core(args.steps) if args.target == "core" else profile_env(args.target, args.steps)
     pstats.Stats(prof).strip_dirs().sort_stats("tottime").print_stats(args.top)
