@@ -79,4 +79,3 @@ nav:
       - Architecture: architecture.md
       - Contributing: contributing.md
       - Changelog: changelog.md
-      - Measured changes: changes.md

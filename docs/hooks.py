@@ -1,7 +1,7 @@
 """MkDocs hooks: pages made from the project's own files at build time, so they never go stale.
 
-- ``reports/*``: every file of ``training/reports/`` and of its ``archive/`` (the committed report tables and their
-  pictures; the archive holds the reports of stacks that no longer ship);
+- ``reports/*``: every file of ``training/reports/``, of its ``archive/`` and of ``held_out/`` (the committed report
+  tables and their pictures; the archive holds the reports of stacks that no longer ship);
 - ``trained-policies.md``: ``training/checkpoints/README.md``;
 - ``cli.md``: every command and option of ``comocavs``, with its help, from the argparse parsers;
 - in any page, a line of one of these forms, so that no number of a committed report is copied by hand:
@@ -10,7 +10,10 @@
   ``<!-- comocavs report-section FILE [HEADING] -->``: its section under ``## HEADING`` (or all of it below its title);
   ``<!-- comocavs seed-intervals FILE.json N ... -->``: an evaluation's intervals with its first N seeds, for each N;
   ``<!-- comocavs policies DIR -->``: every policy under DIR, from its checkpoint's metadata;
-  ``<!-- comocavs bench FILE.json -->``: what ``comocavs bench`` printed for a committed benchmark;
+  ``<!-- comocavs bench FILE.json [parts] -->``: what ``comocavs bench`` printed for a committed benchmark (``parts``:
+  its cdgmp step's parts as a table);
+  and inside a sentence, ``<!-- comocavs value FILE.json KEY [FORMAT] -->``: one value of a committed JSON report
+  (``KEY`` a dotted path, in a list a position or ``field=value``; ``FORMAT`` a Python format spec such as ``.2f``);
 - ``results-reference.md``: every field of an evaluation's JSON (each run's, the summary's, the top level's), from
   the result classes and their docstrings;
 - ``env-reference.md``: every environment's observation (each field, its size and meaning), actions, reward terms
@@ -31,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def on_files(files: Files, config) -> Files:
     reports = ROOT / "training" / "reports"
-    for path in sorted([*reports.glob("*"), *(reports / "archive").glob("*")]):
+    for path in sorted([*reports.glob("*"), *(reports / "archive").glob("*"), *(reports / "held_out").glob("*")]):
         if path.is_file():
             name = path.relative_to(reports).as_posix()
             files.append(
@@ -41,7 +44,10 @@ def on_files(files: Files, config) -> Files:
         File.generated(
             config,
             "trained-policies.md",  # its links to the documentation, as GitHub reads them, made the site's
-            content=(ROOT / "training" / "checkpoints" / "README.md").read_text().replace("](../../docs/", "]("),
+            content=(ROOT / "training" / "checkpoints" / "README.md")
+            .read_text()
+            .replace("](../../docs/", "](")
+            .replace("](../reports/", "](reports/"),
         )
     )
     files.append(File.generated(config, "cli.md", content=cli_reference()))
@@ -55,9 +61,10 @@ SUITE_REPORT = re.compile(r"^<!-- comocavs suite-report (.+?) -->$", re.MULTILIN
 
 REPORT_TABLE = re.compile(r"^<!-- comocavs report-table (\S+)(?: (\d+))? -->$", re.MULTILINE)
 REPORT_SECTION = re.compile(r"^<!-- comocavs report-section (.+?) -->$", re.MULTILINE)
-BENCH = re.compile(r"^<!-- comocavs bench (\S+) -->$", re.MULTILINE)
+BENCH = re.compile(r"^<!-- comocavs bench (\S+)( parts)? -->$", re.MULTILINE)
 POLICIES = re.compile(r"^<!-- comocavs policies (\S+) -->$", re.MULTILINE)
 SEED_INTERVALS = re.compile(r"^<!-- comocavs seed-intervals (\S+)((?: \d+)+) -->$", re.MULTILINE)
+VALUE = re.compile(r"<!-- comocavs value (.+?) -->")
 MARKDOWN_TABLE = re.compile(r"^\|.*\|\n\|[-:| ]+\|\n(?:\|.*\|\n?)+", re.MULTILINE)
 
 
@@ -65,20 +72,26 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     markdown = SUITE_REPORT.sub(lambda match: suite_report_markdown(match.group(1)), markdown)
     markdown = REPORT_TABLE.sub(lambda match: report_table(match.group(1), int(match.group(2) or 1)), markdown)
     markdown = REPORT_SECTION.sub(lambda match: report_section(*shlex.split(match.group(1))), markdown)
-    markdown = BENCH.sub(lambda match: bench_text(match.group(1)), markdown)
+    markdown = BENCH.sub(lambda match: bench_text(match.group(1), parts=bool(match.group(2))), markdown)
     markdown = POLICIES.sub(lambda match: policies_table(match.group(1)), markdown)
+    markdown = fill_values(markdown)
     return SEED_INTERVALS.sub(
         lambda match: seed_intervals(match.group(1), [int(n) for n in match.group(2).split()]), markdown
     )
 
 
-def bench_text(path: str) -> str:
-    """A committed ``comocavs bench --json`` as the command prints it."""
+def bench_text(path: str, parts: bool = False) -> str:
+    """A committed ``comocavs bench --json`` as the command prints it, or (``parts``) its cdgmp step's parts as a
+    table."""
     import json
 
     from comocavs_sumo.evaluation.bench import bench_table
+    from comocavs_sumo.evaluation.step_parts import cdgmp_step_table
 
-    return "```text\n" + bench_table(json.loads((ROOT / path).read_text())) + "\n```"
+    result = json.loads((ROOT / path).read_text())
+    if parts:
+        return cdgmp_step_table(result["cdgmp_step_ms"])
+    return "```text\n" + bench_table(result) + "\n```"
 
 
 def policies_table(folder: str) -> str:
@@ -115,6 +128,30 @@ def policies_table(folder: str) -> str:
         where = path.parent.relative_to(root).as_posix()
         lines.append(f"| `{where}/` | {policy} | {made} | {meta['seed']} | {wall} | `{command}` |")
     return "\n".join(lines)
+
+
+def fill_values(markdown: str) -> str:
+    """Every ``<!-- comocavs value ... -->`` of a page replaced by its value."""
+    return VALUE.sub(lambda match: report_value(*shlex.split(match.group(1))), markdown)
+
+
+def report_value(path: str, key: str, spec: str = "") -> str:
+    """One value of a committed JSON report, formatted: a number in a sentence that is read, not copied. ``key`` is
+    a dotted path (quoted where a key has a space); in a list, a part is a position (``3``) or ``field=value``, the
+    item whose field has that value."""
+    import json
+
+    value = json.loads((ROOT / path).read_text())
+    for part in key.split("."):
+        try:
+            if isinstance(value, list) and "=" in part:
+                field, wanted = part.split("=", 1)
+                value = next(item for item in value if str(item.get(field)) == wanted)
+            else:
+                value = value[int(part)] if isinstance(value, list) else value[part]
+        except (KeyError, IndexError, ValueError, TypeError, StopIteration):
+            raise ValueError(f"{path} has no value {key!r} (no {part!r})") from None
+    return format(value, spec)
 
 
 def report_table(path: str, number: int) -> str:
