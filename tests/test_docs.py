@@ -4,6 +4,7 @@ they promise, and the Python examples of the README and the quick-start and envi
 from __future__ import annotations
 
 import html
+import importlib.util
 import json
 import os
 import re
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from comocavs_sumo.base.display import display_available
 from comocavs_sumo.base.paths import SOURCE_ROOT
 from comocavs_sumo.cli.main import build_parser
 
@@ -52,6 +54,29 @@ def test_the_site_builds_strictly(site):
     assert "<td>default</td>" in suite and "P(faster than sumo-lc2013)" in suite
     evaluation = (site / "evaluation" / "index.html").read_text()  # the seed-interval and report tables, generated
     assert "<!-- comocavs" not in evaluation and evaluation.count(">90</td>") == 1 and ">sumo-sl2015</td>" in evaluation
+    assert not [page for page in site.rglob("*.html") if "<!-- comocavs" in page.read_text()]  # every hook replaced
+    bench = json.loads((SOURCE_ROOT / "training" / "reports" / "bench.json").read_text())
+    benchmark = (site / "benchmark" / "index.html").read_text()  # numbers in sentences, read from the report
+    assert f"(<code>ratio_traci</code> {bench['ratio_traci']:.2f})" in benchmark
+    assert f">{bench['cdgmp_step_ms']['default']['ms']['steering_preview']:.3f}</td>" in benchmark
+
+
+def _hooks():
+    spec = importlib.util.spec_from_file_location("docs_hooks", SOURCE_ROOT / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    return hooks
+
+
+def test_a_value_in_a_sentence_is_read_from_its_report():
+    hooks = _hooks()
+    path = "training/reports/baselines.json"
+    runs = json.loads((SOURCE_ROOT / path).read_text())["results"]
+    lc2013 = next(r for r in runs if r["controller"] == "sumo-lc2013")["summary"]["mean_speed"]
+    page = f"LC2013 drives <!-- comocavs value {path} results.controller=sumo-lc2013.summary.mean_speed .3f --> m/s."
+    assert hooks.fill_values(page) == f"LC2013 drives {lc2013:.3f} m/s."
+    with pytest.raises(ValueError, match=re.escape("has no value 'results.controller=nobody.summary'")):
+        hooks.report_value(path, "results.controller=nobody.summary")
 
 
 def _examples() -> list[tuple[str, int, str]]:
@@ -144,6 +169,35 @@ def _run_page_commands(page: str, tmp_path: Path) -> tuple[list[list[str]], list
     return commands, printed, re.findall(r"^```text\n(.*?)\n```", text, re.MULTILINE | re.DOTALL)
 
 
+NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+
+
+def _close(quoted: str, printed: str) -> bool:
+    """The numbers a page quotes are those the command printed: the same count, each within 0.006 + 3 % (another CPU
+    may move a float's last bits, and a lane decision with them)."""
+    shown, got = ([float(x) for x in NUMBER.findall(text)] for text in (quoted, printed))
+    return len(shown) == len(got) and all(abs(a - b) <= 0.006 + 0.03 * abs(b) for a, b in zip(shown, got, strict=True))
+
+
+def _cells(line: str) -> list[str]:
+    return re.split(r"\s{2,}", line.strip())
+
+
+def _assert_quoted_table(quoted: str, printed: str, timings: tuple[str, ...] = ("steps/s",)) -> None:
+    """A table a page quotes (columns left out as ``...``, rows left out as a ``...`` line) holds, in every column it
+    shows but the timings, the numbers the command printed in that row and column."""
+    header, *rows = [line for line in quoted.splitlines() if line.strip() != "..."]
+    columns = _cells(header)
+    lines = printed.splitlines()
+    printed_header = next(_cells(line) for line in lines if all(c in _cells(line) for c in columns if c != "..."))
+    for row in rows:
+        cells = _cells(row)
+        match = next(_cells(line) for line in lines if _cells(line)[0] == cells[0])
+        for column, cell in zip(columns, cells, strict=True):
+            if column not in ("...", *timings) and column != columns[0]:
+                assert _close(cell, match[printed_header.index(column)]), (row, column, match)
+
+
 def _collisions(summary: str) -> float:
     return float(re.search(r"collisions avg ([0-9.]+)", summary).group(1))
 
@@ -152,20 +206,21 @@ def _collisions(summary: str) -> float:
 @pytest.mark.long
 def test_the_first_evaluation_tutorial_runs_as_written(tmp_path):
     """Each command of the first tutorial as a user types it (the console script): it succeeds, writes what the page
-    says, and prints the tables the page explains (their header lines as quoted; the numbers may differ a little on
-    another CPU, as the evaluation page says)."""
+    says, and prints the tables the page quotes, with the numbers it quotes (within what another CPU may move)."""
     commands, printed, quoted = _run_page_commands("first-evaluation.md", tmp_path)
     assert [c[:2] for c in commands] == [["comocavs", "evaluate"], ["comocavs", "compare"], ["comocavs", "render"]]
-    evaluate_header, *_, summary = quoted[0].splitlines()
-    assert evaluate_header in printed[0].splitlines()
-    assert summary.split(" 0.")[0] in printed[0] and "over 9 runs (3 policies x 3 seeds) x 600 steps" in printed[0]
-    compare_header = printed[1].splitlines()[0]
-    assert all(part.strip() in compare_header for part in quoted[1].splitlines()[0].split("...") if part.strip())
+    *table, summary = quoted[0].splitlines()
+    assert table[0] in printed[0].splitlines()
+    _assert_quoted_table("\n".join(table), printed[0])
+    label = summary.split(":")[0] + ":"
+    assert _close(summary, next(line for line in printed[0].splitlines() if line.startswith(label)))
+    _assert_quoted_table(quoted[1], printed[1])
     assert all((tmp_path / name).stat().st_size > 0 for name in ("first.json", "first.md", "first.gif"))
 
 
 @pytest.mark.sumo
 @pytest.mark.long
+@pytest.mark.skipif(display_available() is not None, reason=f"its last command opens sumo-gui: {display_available()}")
 def test_the_train_expert_tutorial_runs_as_written(tmp_path):
     """The expert tutorial's commands: the short training writes what the page lists, its expert still leaves the road
     where the shipped one does not (as the page says), and the render and sumo-gui runs succeed."""
@@ -180,6 +235,7 @@ def test_the_train_expert_tutorial_runs_as_written(tmp_path):
     mine, shipped = (next(line for line in p.splitlines() if line.startswith("expert: ")) for p in printed[1:3])
     assert [line.split(" avg ")[0] for line in quoted[1].splitlines()] == ["expert: collisions"] * 2
     assert _collisions(mine) > 5 and _collisions(shipped) == 0
+    assert _close(quoted[1].splitlines()[1], shipped)  # the shipped expert's line as the page quotes it
     assert (tmp_path / "my_expert.gif").stat().st_size > 0
 
 

@@ -47,6 +47,7 @@ from comocavs_sumo.control.rule import RuleController
 from comocavs_sumo.envs.vec_env import CoSimVecEnv
 from comocavs_sumo.evaluation.registry import make_controller
 from comocavs_sumo.evaluation.runner import evaluate
+from comocavs_sumo.evaluation.step_parts import CDGMP_STEP_PARTS, cdgmp_step_ms
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, expert_checkpoint, load_policy
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.kinds import PolicyEnvFactory, load_config, policy_kind, training_job
@@ -316,6 +317,41 @@ BUSY_TRAFFIC = {"n_cavs": 16, "n_slow": 8}
 """The busiest traffic of the bench's evaluations (the most CAVs and slow vehicles of the scaling runs)."""
 
 
+def _hosted_env_rates(kind: str, steps: int, warmup: int, rounds: int) -> dict[str, float]:
+    """The PettingZoo env's steps/s with random actions when its simulation runs in this process and when it runs
+    in a worker process (as a second live env of a process does, ``envs/hosting.py``): medians of paired rounds, each
+    timed after ``warmup`` of its ``steps``."""
+    from comocavs_sumo.learning.env_makers import parallel_env
+
+    rates: dict[str, list[float]] = {"in_process": [], "worker": []}
+    for _ in range(rounds):
+        for where, in_process in (("in_process", True), ("worker", False)):
+            env = parallel_env(kind, in_process=in_process)
+            try:
+                env.reset(seed=0)
+                rng = np.random.default_rng(0)
+                actions = [{a: _sample(env.action_space(a), rng) for a in env.possible_agents} for _ in range(steps)]
+                t0 = 0.0
+                for k, action in enumerate(actions):
+                    if k == warmup:
+                        t0 = time.perf_counter()
+                    if not env.agents:
+                        env.reset()
+                    env.step(action)
+                rates[where].append((steps - warmup) / (time.perf_counter() - t0))
+            finally:
+                env.close()
+    out = {where: float(np.median(r)) for where, r in rates.items()}
+    return out | {"ratio": out["worker"] / out["in_process"]}
+
+
+def _sample(space: Any, rng: np.random.Generator) -> Any:
+    """A random action of a Box or Discrete space from ``rng`` (reproducible, unlike ``space.sample()``)."""
+    if hasattr(space, "n"):
+        return int(rng.integers(space.n))
+    return rng.uniform(space.low, space.high).astype(space.dtype)
+
+
 def _evaluation_rates(cfg: ScenarioConfig, steps: int, names: tuple[str, ...]) -> dict[str, float | None]:
     """Simulation steps/s of one seed's evaluation per controller (``evaluate``'s episode: decisions, SUMO, metrics;
     its start-up and reset aside), in this process; None where a controller's checkpoint is not shipped."""
@@ -449,6 +485,11 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         out["ratio_expert_env_trained"] = out["expert_env_trained_sim_steps_per_s"] / out["bare_steps_per_s"]
     for kind, preset in TRAINING_PRESETS.items():
         out |= _training_figures(kind, preset, plan, say)
+    say("the PettingZoo envs, their simulation in this process and in a worker")
+    out["hosted_env_steps_per_s"] = {
+        kind: _hosted_env_rates(kind, plan.warmup + plan.vec_steps, plan.warmup, max(plan.repeats // 2, 1))
+        for kind in ("expert", "gate")
+    }
     for kind in ("expert", "gate"):
         # What the ratio would be if the project added nothing to SUMO's own calls in that environment.
         out[f"ratio_{kind}_env_sumo_only"] = 1e3 / out["bare_steps_per_s"] / out[f"{kind}_env_ms_per_step"]["sumo"]
@@ -492,6 +533,11 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
             "ratio_to_bare": {name: None if rate is None else rate / bare for name, rate in rates.items()},
         }
     out["evaluation"] = evaluations
+    say("a cdgmp step, part by part, default traffic and the busiest")
+    out["cdgmp_step_ms"] = {
+        traffic: {"n_cavs": tcfg.n_cavs, "n_slow": tcfg.n_slow, "ms": cdgmp_step_ms(tcfg, plan.steps)}
+        for traffic, tcfg in (("default", cfg), ("busy", ScenarioConfig(**BUSY_TRAFFIC)))
+    }
     say("evaluate's start-up")
     out["evaluate_startup"] = _evaluate_startup(STARTUP_STEPS)
     say("decision latency")
@@ -578,6 +624,13 @@ def bench_table(result: dict[str, Any]) -> str:
             f"{result['gate_env_agent_steps_per_s']['vec_2_workers']:.0f} transitions/s",
         ),
         ("gate env ms/step", _split(result["gate_env_ms_per_step"], result["ratio_gate_env_sumo_only"])),
+        *(
+            (
+                f"{kind} PettingZoo env, hosted",
+                f"{h['in_process']:.0f} steps/s in the process, {h['worker']:.0f} in a worker (ratio {h['ratio']:.2f})",
+            )
+            for kind, h in result["hosted_env_steps_per_s"].items()
+        ),
         *((f"{kind} training ({preset})", _training(result, kind)) for kind, preset in TRAINING_PRESETS.items()),
         ("reset", f"{result['reset_ms']:.1f} ms"),
         *(
@@ -613,6 +666,12 @@ def bench_table(result: dict[str, Any]) -> str:
             for name, rate in e["steps_per_s"].items()
         )
         lines.append(f"  {traffic} ({e['n_cavs']} CAVs, {e['n_slow']} slow; bare {e['bare_steps_per_s']:.0f}): {cells}")
+    lines.append("")
+    lines.append("a cdgmp step, part by part (ms per step)")
+    parts = result["cdgmp_step_ms"]
+    for key, label in CDGMP_STEP_PARTS.items():
+        cells = "   ".join(f"{traffic} {p['ms'][key]:.3f}" for traffic, p in parts.items())
+        lines.append(f"  {label}: {cells}")
     lines.append("")
     lines.append("scaling (core ms/step; bare ms/step in brackets)")
     runs = result["scaling"]["runs"]

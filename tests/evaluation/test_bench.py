@@ -75,6 +75,18 @@ def test_quick_bench_writes_well_formed_json(tmp_path):
         assert set(e["steps_per_s"]) == {"rule", "expert", "cdgmp", "monolithic", "sumo-lc2013"}
         for name, rate in e["steps_per_s"].items():
             assert rate > 0 and math.isclose(e["ratio_to_bare"][name], rate / e["bare_steps_per_s"]), name
+    # The parts of a cdgmp step add up: the decision's parts within the decision, the decision within the step.
+    from comocavs_sumo.evaluation.step_parts import CDGMP_STEP_PARTS
+
+    assert set(data["cdgmp_step_ms"]) == {"default", "busy"}
+    for parts in data["cdgmp_step_ms"].values():
+        ms = parts["ms"]
+        assert set(ms) == set(CDGMP_STEP_PARTS) and all(v > 0 for v in ms.values()), ms
+        assert ms["decision"] + ms["cosim_step"] <= ms["whole_step"]
+    assert "a cdgmp step, part by part" in res.stdout
+    for kind in ("expert", "gate"):
+        hosted = data["hosted_env_steps_per_s"][kind]
+        assert hosted["in_process"] > 0 and math.isclose(hosted["ratio"], hosted["worker"] / hosted["in_process"])
     startup = data["evaluate_startup"]
     assert startup["runs"] == 3 and 0 < startup["beyond_simulation_s"] < startup["wall_s"]
     assert "evaluate's start-up" in res.stdout and "sumo-lc2013" in res.stdout
