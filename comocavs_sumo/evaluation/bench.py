@@ -49,6 +49,7 @@ from comocavs_sumo.evaluation.registry import make_controller
 from comocavs_sumo.evaluation.runner import evaluate
 from comocavs_sumo.evaluation.step_parts import CDGMP_STEP_PARTS, cdgmp_step_ms
 from comocavs_sumo.learning.checkpoints import EXPERT_KIND, expert_checkpoint, load_policy
+from comocavs_sumo.learning.env_makers import parallel_env
 from comocavs_sumo.learning.inference import deterministic_actions
 from comocavs_sumo.learning.kinds import PolicyEnvFactory, load_config, policy_kind, training_job
 from comocavs_sumo.learning.training import training_rate
@@ -321,8 +322,6 @@ def _hosted_env_rates(kind: str, steps: int, warmup: int, rounds: int) -> dict[s
     """The PettingZoo env's steps/s with random actions when its simulation runs in this process and when it runs
     in a worker process (as a second live env of a process does, ``envs/hosting.py``): medians of paired rounds, each
     timed after ``warmup`` of its ``steps``."""
-    from comocavs_sumo.learning.env_makers import parallel_env
-
     rates: dict[str, list[float]] = {"in_process": [], "worker": []}
     for _ in range(rounds):
         for where, in_process in (("in_process", True), ("worker", False)):

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 from comocavs_sumo.base.config import ScenarioConfig
+from comocavs_sumo.evaluation.runner import evaluate
 
 CDGMP_STEP_PARTS: dict[str, str] = {
     "gate_observation": "gate observation",
@@ -43,8 +44,6 @@ def cdgmp_step_ms(cfg: ScenarioConfig, steps: int, seed: int = 0) -> dict[str, f
     """ms per step of each part of one cdgmp evaluation (the default stack's first training seed, scenario seed
     ``seed``); the gate's forward is what the decision spends beyond its timed parts, the whole step the run's wall
     time. The methods are restored afterwards, whatever happens."""
-    from comocavs_sumo.evaluation.runner import evaluate
-
     spent: dict[str, float] = dict.fromkeys(CDGMP_STEP_PARTS, 0.0)
 
     def timed(key: str, method: Callable[..., Any]) -> Callable[..., Any]:
