@@ -493,3 +493,35 @@ presets:
         lane_change_speed: null
         max_change_curvature: null
         steering_preview_steps: 6
+  taught_fine_tune_masked_kl_big_batch:
+    # `taught_fine_tune_masked_kl` with four times the rollout per update and a quarter of the updates (the same
+    # 245,760 transitions and gradient steps): every seed-1 fine-tune fell after the same iterations whatever its
+    # traffic or reward, as if a few rollouts' draws steered whole updates; four times the draws per update tests that.
+    ppo:
+      n_iters: 15
+      frames_per_batch: 16384
+      num_epochs: 10
+      lr: 3.0e-5
+      lr_min: 1.0e-5
+      clip_epsilon: 0.1
+      gae_lambda: 0.95
+      entropy_epsilon: 0.0
+      value_warmup_iters: 3
+      anchor_kl: 1.0
+      anchor_decay_iters: 0
+      mask_vetoed: true
+      target_kl: 0.01
+    env:
+      rewards:
+        agent_collision: 20.0
+        lane_change: 0.5
+        risky_lane: 0.0
+        safe_lane: 0.0
+        speed: 1.0
+      traffic:
+        n_slow: [0, 8]
+        slow_speed: [0.1, 0.6]
+      shield:
+        lane_change_speed: null
+        max_change_curvature: null
+        steering_preview_steps: 6
