@@ -328,8 +328,9 @@ def _hosted_env_rates(kind: str, steps: int, warmup: int, rounds: int) -> dict[s
             env = parallel_env(kind, in_process=in_process)
             try:
                 env.reset(seed=0)
-                rng = np.random.default_rng(0)
-                actions = [{a: _sample(env.action_space(a), rng) for a in env.possible_agents} for _ in range(steps)]
+                agents = env.possible_agents
+                drawn = _random_actions(env.action_space(agents[0]), np.random.default_rng(0), steps, len(agents))
+                actions = [dict(zip(agents, row, strict=True)) for row in drawn]
                 t0 = 0.0
                 for k, action in enumerate(actions):
                     if k == warmup:
@@ -342,13 +343,6 @@ def _hosted_env_rates(kind: str, steps: int, warmup: int, rounds: int) -> dict[s
                 env.close()
     out = {where: float(np.median(r)) for where, r in rates.items()}
     return out | {"ratio": out["worker"] / out["in_process"]}
-
-
-def _sample(space: Any, rng: np.random.Generator) -> Any:
-    """A random action of a Box or Discrete space from ``rng`` (reproducible, unlike ``space.sample()``)."""
-    if hasattr(space, "n"):
-        return int(rng.integers(space.n))
-    return rng.uniform(space.low, space.high).astype(space.dtype)
 
 
 def _evaluation_rates(cfg: ScenarioConfig, steps: int, names: tuple[str, ...]) -> dict[str, float | None]:

@@ -36,8 +36,8 @@ _TIMED: tuple[tuple[str, str, str, str], ...] = (
     ("cosim_step", "comocavs_sumo.sim.cosim", "CoSimulation", "step"),
     ("decision", "comocavs_sumo.learning.controllers", "CdgmpController", "act"),
 )
-_INSIDE_DECISION = ("gate_observation", "lane_change_check", "expert_observations", "expert_forwards", "speed_cap",
-                    "steering_preview")  # fmt: skip
+_INSIDE_DECISION = tuple(dict.fromkeys(key for key, *_ in _TIMED if key not in ("cosim_step", "decision")))
+"""The timed parts that run inside ``Controller.act`` (each once)."""
 
 
 def cdgmp_step_ms(cfg: ScenarioConfig, steps: int, seed: int = 0) -> dict[str, float]:
